@@ -1,0 +1,48 @@
+"""ament_python package definition; the same file serves ``colcon build`` and ``pip install``."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "dualslip_ros"
+
+# The ROS client libraries come from the system on a ROS install (colcon never installs pip
+# requirements), and from the PyPI wheels in a plain venv: they are an extra, so the entry-point
+# wrappers written by colcon never look for pip distributions that a ROS install does not have.
+ROS_WHEELS = ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"]
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*"]),
+    package_data={PACKAGE: ["data/*.npz", "py.typed"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/bags", glob("bags/*.mcap") + glob("bags/README.md")),
+    ],
+    python_requires=">=3.10",
+    install_requires=["numpy>=1.24", "scipy>=1.10", "numba>=0.58", "mcap>=1.1", "matplotlib>=3.6"],
+    extras_require={
+        "ros": ROS_WHEELS,
+        "test": ["pytest>=7", "hypothesis>=6", "rosbags>=0.11", "ruff>=0.4"],
+    },
+    zip_safe=False,
+    maintainer="dualslip_ros maintainers",
+    maintainer_email="dualslip@example.com",
+    description="Speed and slope intent estimation with the actuated dual-SLIP model (ROS 2).",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            f"intent_node = {PACKAGE}.intent_node:main",
+            f"build_library = {PACKAGE}.build_cli:main",
+            f"report = {PACKAGE}.report_cli:main",
+            f"synth_walk = {PACKAGE}.synth_cli:main",
+            f"replay = {PACKAGE}.replay:main",
+            f"record = {PACKAGE}.record:main",
+            f"demo = {PACKAGE}.demo_main:main",
+            f"bench = {PACKAGE}.bench_main:main",
+        ],
+    },
+)
