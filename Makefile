@@ -1,0 +1,52 @@
+# Everything runs in a local venv (.venv) built from PyPI: ROS 2 Jazzy's rclpy and common_interfaces
+# wheels included, so no ROS install is needed. `make test` and `make demo` work on a fresh machine.
+PYTHON ?= python3.11
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+# The ROS wheels do not set AMENT_PREFIX_PATH; ament_index_python needs it to find message packages.
+RUN    := AMENT_PREFIX_PATH=$(abspath $(VENV)) $(BIN)/
+PYTEST_ARGS ?=
+
+.PHONY: all venv install test lint demo bench library report clean
+
+all: test
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+
+# Dependencies once (they change only with setup.py); the package itself at every call, so the
+# installed copy under test is always the working tree's.
+$(VENV)/.deps: setup.py | $(BIN)/python
+	$(BIN)/python -m pip install -q '.[ros,test]'
+	touch $@
+
+install: $(VENV)/.deps
+	$(BIN)/python -m pip install -q --no-deps --force-reinstall .
+
+venv: install
+
+test: install
+	$(RUN)ruff check --line-length 110 dualslip_ros test
+	$(RUN)pytest test -q -p no:cacheprovider $(PYTEST_ARGS)
+
+lint: install
+	$(RUN)ruff check --line-length 110 dualslip_ros test
+
+# The main job: the node on the embedded library, fed a shipped walk, estimates against truth.
+demo: install
+	$(RUN)demo
+
+bench: install
+	$(RUN)bench
+
+# Rebuild the shipped default library (about 10 s with two cores).
+library: install
+	$(RUN)build_library --speeds 1.0:1.6:0.05 --slopes -10:10:0.25 --jobs 2 \
+		--output dualslip_ros/data/gait_library.npz
+
+report: install
+	$(RUN)report --output out/report
+
+clean:
+	rm -rf $(VENV) build *.egg-info out
