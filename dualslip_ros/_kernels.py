@@ -111,7 +111,7 @@ def _locate(kind, level, phase, t0, x, y, vx, vy, h, g0, g1, m, k, g, sn, cs, lm
     sigma = h * g0 / (g0 - g1)
     for _ in range(30):
         s = _rk4(phase, t0, x, y, vx, vy, sigma, m, k, g, sn, cs, lms, ba, ltd, bb, ttd, d)
-        ax, ay = _accel(phase, t0 + sigma, s[0], s[1], m, k, g, sn, cs, lms, ba, ltd, bb, ttd, d)
+        _, ay = _accel(phase, t0 + sigma, s[0], s[1], m, k, g, sn, cs, lms, ba, ltd, bb, ttd, d)
         gv, dg = _event(kind, s[0], s[1], s[2], s[3], ay, level)
         if (gv > 0.0) == (g0 > 0.0):
             lo = sigma
@@ -311,7 +311,7 @@ def dense_states(gait, consts, t_td, t_lo, t_end, d, n_per_phase, h_max):
         ta = bounds[phase]
         tb = bounds[phase + 1]
         dt = (tb - ta) / (n - 1)
-        sub = max(1, int(math.ceil(dt / h_max)))
+        sub = max(1, math.ceil(dt / h_max))
         hs = dt / sub
         t = ta
         out[row, 0], out[row, 1], out[row, 2], out[row, 3], out[row, 4] = t, x, y, vx, vy

@@ -92,9 +92,10 @@ def constraints(model: DualSlipModel, p: np.ndarray, slope: float, speed: float)
 
 def solve_gait(
     model: DualSlipModel, speed: float, slope: float, seed: GaitParameters,
-    settings: OptimiserSettings = OptimiserSettings(),
+    settings: OptimiserSettings | None = None,
 ) -> tuple[GaitParameters, int]:
     """SLSQP with scipy's finite differences on the paper's cost (Eq 16); returns params, evaluations."""
+    settings = settings or OptimiserSettings()
     x0 = np.clip(seed.as_array(), settings.lower, settings.upper)
     count = [0]
 

@@ -46,8 +46,8 @@ class BuildSpec:
 
     speeds: tuple[float, ...]
     slopes_deg: tuple[float, ...]
-    model: DualSlipModel = DualSlipModel()
-    settings: OptimiserSettings = OptimiserSettings()
+    model: DualSlipModel = field(default_factory=DualSlipModel)
+    settings: OptimiserSettings = field(default_factory=OptimiserSettings)
     min_increment_deg: float = 0.25 / 16
 
     def __post_init__(self) -> None:

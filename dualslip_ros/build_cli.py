@@ -36,7 +36,7 @@ def parse_range(text: str, lo: float, hi: float, unit: str) -> tuple[float, ...]
             raise argparse.ArgumentTypeError(f"{text!r}: step must be positive")
         if stop < start:
             raise argparse.ArgumentTypeError(f"{text!r}: stop {stop:g} is below start {start:g}")
-        n = int(round((stop - start) / step))
+        n = round((stop - start) / step)
         if not math.isclose(start + n * step, stop, abs_tol=1e-9 * max(1.0, abs(stop))):
             raise argparse.ArgumentTypeError(f"{text!r}: (stop - start) is not a whole number of steps")
         grid = start + step * np.arange(n + 1)

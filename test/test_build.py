@@ -56,7 +56,7 @@ def test_shipped_library_meets_the_constraints() -> None:
 
 def test_killed_build_resumes_to_the_identical_library(tmp_path: Path) -> None:
     reference = tmp_path / "reference.npz"
-    assert subprocess.run(_cli(reference), capture_output=True, timeout=120).returncode == 0
+    assert subprocess.run(_cli(reference), check=False, capture_output=True, timeout=120).returncode == 0
     out = tmp_path / "resumed.npz"
     rng = random.Random(7)
     kills = 0
@@ -71,7 +71,7 @@ def test_killed_build_resumes_to_the_identical_library(tmp_path: Path) -> None:
         if out.exists():
             load_library(out)
     assert kills >= 1
-    assert subprocess.run(_cli(out), capture_output=True, timeout=120).returncode == 0
+    assert subprocess.run(_cli(out), check=False, capture_output=True, timeout=120).returncode == 0
     a, b = load_library(reference), load_library(out)
     np.testing.assert_array_equal(a.params, b.params)
     np.testing.assert_array_equal(a.templates, b.templates)
