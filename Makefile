@@ -7,7 +7,7 @@ BIN    := $(VENV)/bin
 RUN    := AMENT_PREFIX_PATH=$(abspath $(VENV)) $(BIN)/
 PYTEST_ARGS ?=
 
-.PHONY: all venv install test lint demo bench library report clean
+.PHONY: all venv install test lint demo bench library report bags clean
 
 all: test
 
@@ -50,3 +50,17 @@ report: install
 
 clean:
 	rm -rf $(VENV) build *.egg-info out
+
+# Regenerate the shipped walks in bags/ (the exact commands are listed in bags/README.md).
+SYNTH := $(RUN)synth_walk --grf-noise 0.02 --com-noise 0.02
+bags: install
+	$(SYNTH) --speed 1.3 --slope 0 --steps 20 --rate 200 --seed 1 --output bags/level_1.30mps.mcap
+	$(SYNTH) --speed 1.1 --slope 6 --steps 16 --rate 200 --seed 2 --output bags/incline_6deg_1.10mps.mcap
+	$(SYNTH) --speed 1.5 --slope -6 --steps 16 --rate 200 --seed 3 --output bags/decline_6deg_1.50mps.mcap
+	$(SYNTH) --speed 1.27 --slope 3.6 --steps 16 --rate 500 --seed 4 --output bags/offgrid_3.6deg_1.27mps.mcap
+	$(SYNTH) --scenario slope-step --speed 1.3 --slope 6 --steps 16 --rate 200 --seed 5 \
+		--output bags/slope_step_0to6deg_1.30mps.mcap
+	$(SYNTH) --scenario speed-ramp --speed 1.5 --slope 0 --steps 20 --rate 200 --seed 6 \
+		--output bags/speed_ramp_1.1to1.5mps.mcap
+	$(RUN)synth_walk --speed 1.2 --slope -3 --steps 16 --rate 1000 --grf-noise 0.04 --com-noise 0.04 \
+		--drop 0.2 --com-drift 0.01,0.0 --seed 7 --output bags/noisy_dropouts_-3deg_1.20mps.mcap

@@ -22,7 +22,7 @@ setup(
         (f"share/{PACKAGE}/bags", glob("bags/*.mcap") + glob("bags/README.md")),
     ],
     python_requires=">=3.10",
-    install_requires=["numpy>=1.24", "scipy>=1.10", "numba>=0.58", "mcap>=1.1", "matplotlib>=3.6"],
+    install_requires=["numpy>=1.24", "scipy>=1.10", "numba>=0.58", "mcap>=1.6", "PyYAML>=5", "matplotlib>=3.6"],
     extras_require={
         "ros": ROS_WHEELS,
         "test": ["pytest>=7", "hypothesis>=6", "rosbags>=0.11", "ruff>=0.4"],
