@@ -39,7 +39,7 @@ def _messages():
 
 
 def _stamp(msg, t: float) -> None:
-    ns = int(round(t * 1e9))
+    ns = round(float(t) * 1e9)
     msg.header.stamp.sec = ns // 1_000_000_000
     msg.header.stamp.nanosec = ns % 1_000_000_000
 
@@ -55,7 +55,7 @@ def write_walk(walk: SynthesisedWalk, path: Path, frame: str, sensor: SensorMode
     next_truth = walk.t[0]
     with BagWriter(path, metadata) as bag:
         for i, t in enumerate(walk.t):
-            ns = int(round(t * 1e9))
+            ns = round(float(t) * 1e9)
             if t >= next_truth or round(t, 9) in truth_times:
                 msg = twist()
                 _stamp(msg, t)
