@@ -1,0 +1,608 @@
+"""Walking-intent estimator: speed and slope from GRF and CoM streams with the actuated dual-SLIP.
+
+Per sample (``add_grf``, ``add_com``): the sample is checked (finite, plausible, stamp after the
+stream's last one), stored, and the GRF normal to the current ground estimate drives each leg's
+contact detector (:mod:`dualslip_ros.gait_events`). Four alternating contact events close one
+step of the paper (mid-stance of leg A to mid-stance of leg B, leg A = the leg that lifts off).
+
+Per step: the step is compared with every library gait (:mod:`dualslip_ros.matching`), giving a
+continuous measurement ``m = (speed, slope)`` with covariance ``R = (J^T J)^-1 max(1, chi2/dof)``
+plus a floor. Intent is modelled as a random walk between steps, ``x_k = x_{k-1} + w``,
+``w ~ N(0, Q)``, and filtered by a Kalman update ``x = x^- + K (m - x^-)``,
+``K = P^- (P^- + R)^-1``, ``P^- = P + Q``. A measurement beyond the gate
+``(m - x^-)^T (P^- + R)^-1 (m - x^-) > change_gate`` is a change of intent and replaces the prior
+(an interacting-model filter with a uniform jump component reduces to this), so a slope step is
+followed within one or two steps while steady walking averages.
+
+Safety: nothing raises out of ``add_*``/``actuation``; NaN never leaves; walks the library cannot
+explain (running, standing, backwards, too steep, too fast) give estimates clamped to the
+library's feasible region, flagged, with low confidence and an inflated covariance, and the
+actuation reference is withheld unless the estimator is locked on an in-library walk and all
+streams are live.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from .actuation import ActuationReference, LegActuation, MatchedGait
+from .errors import ParameterError
+from .gait_events import LIFTOFF, SIDES, TOUCHDOWN, ContactDetector, GaitEvent, StepWindow, walking_step
+from .library import GaitLibrary
+from .matching import Measurement, NoiseModel, TemplateBank
+from .sample_buffer import SampleBuffer
+from .scaling import Similarity, WearerScaling
+
+__all__ = [
+    "ActuationReference",
+    "EstimatorConfig",
+    "EstimatorStatus",
+    "IntentEstimate",
+    "IntentEstimator",
+    "LegActuation",
+    "WearerScaling",
+]
+
+STREAMS: tuple[str, str, str] = ("com", "grf/left", "grf/right")
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Tuning of the estimator (SI units; ``*_deg`` in degrees)."""
+
+    contact_threshold: float = 60.0  # N, on the GRF component normal to the ground estimate
+    stale_timeout: float = 0.25  # s without samples on a stream -> actuation withheld
+    contact_hysteresis: float = 0.5  # contact ends below this fraction of contact_threshold
+    debounce_samples: int = 3  # consecutive samples beyond a threshold that confirm a contact change
+    backwards_reset: float = 0.5  # s; a stamp jump further back resets the estimator (looped bag)
+    gap_reset: float = 1.0  # s of silence on a stream after which step segmentation restarts
+    step_timeout: float = 2.0  # s without a completed step -> a flagged "no_steps" estimate
+    max_step_time: float = 2.5  # s; longer event windows are not a step
+    min_swing_time: float = 0.1  # s; a lift-off followed this soon by the same leg's touchdown is a GRF dip
+    bins_per_phase: int = 10  # bins per gait phase in the step features
+    grf_noise: float = 0.02  # GRF noise std assumed, fraction of body weight
+    velocity_noise: float = 0.02  # CoM velocity noise std assumed, m/s
+    event_time_noise: float = 0.004  # gait-event time jitter assumed, s
+    model_error_scale: float = 1.0  # scales the library's interpolation-error estimate
+    process_speed: float = 0.03  # m/s per step: random-walk std of the intended speed
+    process_slope_deg: float = 0.5  # deg per step: random-walk std of the slope
+    change_gate: float = 16.0  # squared Mahalanobis distance that is a change of intent
+    speed_floor: float = 0.004  # m/s, floor on the per-step measurement std
+    slope_floor_deg: float = 0.08  # deg, floor on the per-step measurement std
+    fit_tolerance: float = 4.0  # reduced chi2 above 1 + this: the walk is unlike the library
+    kinematic_speed_tolerance: float = 0.02  # m/s between the estimate and the step's mean CoM velocity
+    kinematic_slope_tolerance_deg: float = 0.5  # deg between the estimate and the mean CoM velocity direction
+    lock_steps: int = 3  # steps before the estimator can lock
+    lock_confidence: float = 0.5  # confidence needed to lock
+    stiffness_tolerance: float = 0.25  # relative difference of k L/(m g) to the library's that is flagged
+    max_force_bw: float = 10.0  # GRF components above this many body weights are rejected
+    max_velocity: float = 15.0  # m/s; faster CoM samples are rejected
+    max_position: float = 1.0e5  # m; CoM positions further out are rejected
+    buffer_samples: int = 16384  # samples kept per stream
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise ParameterError(f"EstimatorConfig.{f.name} must be a positive finite number, got {v!r}")
+        if self.contact_hysteresis >= 1.0:
+            raise ParameterError("EstimatorConfig.contact_hysteresis must be below 1")
+        if self.buffer_samples < 256:
+            raise ParameterError("EstimatorConfig.buffer_samples must be at least 256")
+
+
+@dataclass(frozen=True)
+class IntentEstimate:
+    """Estimated intent after a step: speed along the ground (m/s), slope (rad, + uphill)."""
+
+    stamp: float
+    speed: float
+    slope: float
+    covariance: np.ndarray  # 2x2 over (speed, slope)
+    confidence: float  # 0..1
+    steps: int  # steps used since the last reset
+    in_library: bool  # False: clamped to the library range / walk not like the library
+    flags: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class EstimatorStatus:
+    """State for diagnostics: ``waiting`` | ``tracking`` | ``locked`` | ``stale``."""
+
+    state: str
+    steps_seen: int
+    rejected_samples: int
+    resets: int
+    last_problem: str
+    dimensionless_stiffness: float
+    library_dimensionless_stiffness: float
+
+
+@dataclass(frozen=True)
+class _NonWalk:
+    """An interval that is not a walking step (flight phase or no steps), with its flag."""
+
+    start: float
+    end: float
+    flag: str
+
+
+class IntentEstimator:
+    """Speed and slope intent from GRF and CoM samples (see the module docstring)."""
+
+    def __init__(
+        self, library: GaitLibrary, wearer: WearerScaling | None = None, config: EstimatorConfig | None = None
+    ) -> None:
+        wearer = WearerScaling() if wearer is None else wearer
+        config = EstimatorConfig() if config is None else config
+        self._lib = library
+        self._wearer = wearer
+        self._cfg = config
+        self._sim = Similarity.between(wearer, library.mass, library.nominal_length, library.gravity)
+        on = config.contact_threshold / wearer.weight
+        self._bank = TemplateBank(
+            library, on, on * config.contact_hysteresis, config.bins_per_phase, config.model_error_scale
+        )
+        self._noise = NoiseModel(config.grf_noise, config.velocity_noise, config.event_time_noise)
+        self._speed_range = library.speed_range
+        self._half_cell = (
+            0.5 * _spacing(library.speeds),
+            0.5 * _spacing(library.slopes),
+        )
+        self._q = np.diag([config.process_speed / self._sim.speed, math.radians(config.process_slope_deg)]) ** 2
+        self._floor = np.diag([config.speed_floor / self._sim.speed, math.radians(config.slope_floor_deg)]) ** 2
+        self._com = SampleBuffer(4, config.buffer_samples)
+        self._grf = {s: SampleBuffer(2, config.buffer_samples) for s in SIDES}
+        self._detector = {
+            s: ContactDetector(s, config.contact_threshold, config.contact_threshold * config.contact_hysteresis,
+                               config.debounce_samples)
+            for s in SIDES
+        }
+        self._rejected = 0
+        self._resets = 0
+        self._steps_seen = 0
+        self._problem = ""
+        k_w, k_l = wearer.dimensionless_stiffness, library.dimensionless_stiffness
+        self._stiffness_far = abs(k_w / k_l - 1.0) > config.stiffness_tolerance
+        if self._stiffness_far:
+            self._problem = (
+                f"wearer's dimensionless stiffness k L/(m g) = {k_w:.1f} is far from the library's {k_l:.1f}: "
+                "the library's gaits may not be the wearer's"
+            )
+        self._clear()
+
+    # ---- state -----------------------------------------------------------------------------
+    def _clear(self) -> None:
+        self._com.clear()
+        for b in self._grf.values():
+            b.clear()
+        for d in self._detector.values():
+            d.reset()
+        self._last: dict[str, float | None] = dict.fromkeys(STREAMS)
+        self._first: float | None = None
+        self._latest = -math.inf
+        self._events: list[GaitEvent] = []
+        self._pending: list[StepWindow | _NonWalk] = []
+        self._flight_since: float | None = None
+        self._mean: np.ndarray | None = None
+        self._cov = np.eye(2)
+        self._steps = 0
+        self._estimate: IntentEstimate | None = None
+        self._matched: MatchedGait | None = None
+        self._locked = False
+        self._last_step_end: float | None = None
+        self._cos, self._sin = 1.0, 0.0
+
+    def reset(self, reason: str) -> None:
+        """Forget everything learnt from the streams (counters of rejects and resets are kept)."""
+        self._resets += 1
+        self._problem = f"reset: {reason}"
+        self._clear()
+
+    @property
+    def estimate(self) -> IntentEstimate | None:
+        return self._estimate
+
+    @property
+    def library(self) -> GaitLibrary:
+        return self._lib
+
+    @property
+    def wearer(self) -> WearerScaling:
+        return self._wearer
+
+    @property
+    def config(self) -> EstimatorConfig:
+        return self._cfg
+
+    @property
+    def status(self) -> EstimatorStatus:
+        if self._first is None:
+            state = "waiting"
+        elif self.stale_streams(self._latest):
+            state = "stale"
+        elif self._locked:
+            state = "locked"
+        elif self._estimate is not None:
+            state = "tracking"
+        else:
+            state = "waiting"
+        return EstimatorStatus(
+            state=state,
+            steps_seen=self._steps_seen,
+            rejected_samples=self._rejected,
+            resets=self._resets,
+            last_problem=self._problem,
+            dimensionless_stiffness=self._wearer.dimensionless_stiffness,
+            library_dimensionless_stiffness=self._lib.dimensionless_stiffness,
+        )
+
+    def stale_streams(self, now: float) -> tuple[str, ...]:
+        """Streams silent for more than ``stale_timeout`` at ``now`` (never-seen ones count from the first sample)."""
+        try:
+            now = float(now)
+        except (TypeError, ValueError):
+            return STREAMS
+        if self._first is None or not math.isfinite(now):
+            return STREAMS if self._first is not None else ()
+        out = []
+        for s in STREAMS:
+            last = self._last[s]
+            ref = self._first if last is None else last
+            if now - ref > self._cfg.stale_timeout:
+                out.append(s)
+        return tuple(out)
+
+    # ---- input -------------------------------------------------------------------------------
+    def _reject(self, why: str) -> None:
+        self._rejected += 1
+        self._problem = why
+
+    def _accept_stamp(self, stream: str, t: float) -> bool:
+        last = self._last[stream]
+        if last is not None:
+            if t <= last:
+                if last - t > self._cfg.backwards_reset:
+                    self.reset(f"stamps of {stream} jumped back {last - t:.3f} s (a looped or restarted source)")
+                else:
+                    self._reject(f"{stream}: stamp {t:.6f} not after the previous {last:.6f} (out of order or duplicate)")
+                    return False
+            elif t - last > self._cfg.gap_reset:
+                self._restart_segmentation(f"{stream} was silent for {t - last:.3f} s")
+        self._last[stream] = t
+        if self._first is None:
+            self._first = t
+            self._last_step_end = t
+        self._latest = max(self._latest, t)
+        return True
+
+    def _restart_segmentation(self, why: str) -> None:
+        self._problem = f"gait events restarted: {why}"
+        self._events.clear()
+        self._pending.clear()
+        self._flight_since = None
+        for d in self._detector.values():
+            d.reset()
+        self._locked = False
+
+    def add_grf(self, stamp: float, side: str, force: Sequence[float]) -> None:
+        """One GRF sample of leg ``side`` ("left"/"right"): world-frame (fx, fy, fz) in N."""
+        try:
+            if side not in SIDES:
+                self._reject(f"grf: unknown side {side!r}")
+                return
+            t = float(stamp)
+            if len(force) != 3:
+                self._reject(f"grf/{side}: force needs 3 components, got {len(force)}")
+                return
+            fx, fz = float(force[0]), float(force[2])
+            limit = self._cfg.max_force_bw * self._wearer.weight
+            if not (math.isfinite(t) and math.isfinite(fx) and math.isfinite(fz)):
+                self._reject(f"grf/{side}: non-finite sample")
+                return
+            if abs(fx) > limit or abs(fz) > limit:
+                self._reject(f"grf/{side}: force ({fx:.0f}, {fz:.0f}) N beyond {self._cfg.max_force_bw:g} body weights")
+                return
+            if not self._accept_stamp("grf/" + side, t):
+                return
+            self._grf[side].append(t, (fx, fz))
+            event = self._detector[side].update(t, -fx * self._sin + fz * self._cos)
+            if event is not None:
+                self._on_event(event)
+        except Exception as exc:  # noqa: BLE001 - the safety net: a bad sample must never stop the node
+            self._reject(f"grf: sample dropped ({type(exc).__name__}: {exc})")
+
+    def add_com(self, stamp: float, position: Sequence[float], velocity: Sequence[float]) -> IntentEstimate | None:
+        """One CoM sample (world frame); returns the new estimate if this sample completed a step."""
+        try:
+            t = float(stamp)
+            if len(position) != 3 or len(velocity) != 3:
+                self._reject("com: position and velocity need 3 components")
+                return None
+            px, pz = float(position[0]), float(position[2])
+            vx, vz = float(velocity[0]), float(velocity[2])
+            if not all(math.isfinite(v) for v in (t, px, pz, vx, vz)):
+                self._reject("com: non-finite sample")
+                return None
+            if abs(vx) > self._cfg.max_velocity or abs(vz) > self._cfg.max_velocity:
+                self._reject(f"com: velocity ({vx:.2f}, {vz:.2f}) m/s beyond {self._cfg.max_velocity:g} m/s")
+                return None
+            if abs(px) > self._cfg.max_position or abs(pz) > self._cfg.max_position:
+                self._reject("com: position beyond the plausible range")
+                return None
+            if not self._accept_stamp("com", t):
+                return None
+            self._com.append(t, (px, pz, vx, vz))
+            return self._advance(t)
+        except Exception as exc:  # noqa: BLE001 - the safety net
+            self._reject(f"com: sample dropped ({type(exc).__name__}: {exc})")
+            return None
+
+    # ---- events and steps --------------------------------------------------------------------
+    def _on_event(self, ev: GaitEvent) -> None:
+        if ev.kind == TOUCHDOWN and self._events:
+            prev = self._events[-1]
+            if prev.side == ev.side and prev.kind == LIFTOFF and ev.time - prev.time < self._cfg.min_swing_time:
+                # A dip of the normal GRF in mid-stance (fast gaits), not a swing: undo the lift-off.
+                self._events.pop()
+                if self._flight_since == prev.time:
+                    self._flight_since = None
+                return
+        self._events.append(ev)
+        del self._events[:-8]
+        other = self._detector["right" if ev.side == "left" else "left"]
+        if ev.kind == LIFTOFF and other.known and not other.in_contact:
+            self._flight_since = ev.time
+        if ev.kind != TOUCHDOWN:
+            return
+        if self._flight_since is not None:
+            start = self._flight_since
+            self._flight_since = None
+            if ev.time - start > 0.01:
+                self._pending.append(_NonWalk(max(start - 0.3, ev.time - 1.0), ev.time, "flight_phase"))
+                del self._pending[:-4]
+                return
+        win = walking_step(self._events)
+        if win is not None and win.duration <= self._cfg.max_step_time:
+            self._pending.append(win)
+        if len(self._pending) > 4:  # the CoM stream lags far behind: keep the latest steps only
+            del self._pending[:-4]
+            self._problem = "steps dropped: the com stream lags the grf streams"
+
+
+    def _advance(self, t: float) -> IntentEstimate | None:
+        result = None
+        while self._pending:
+            item = self._pending[0]
+            end = item.td_a_next if isinstance(item, StepWindow) else item.end
+            if end > t:
+                break
+            self._pending.pop(0)
+            est = self._step(item, t) if isinstance(item, StepWindow) else self._non_walk(item, t)
+            if est is not None:
+                result = est
+        if result is None and self._last_step_end is not None and t - self._last_step_end > self._cfg.step_timeout:
+            result = self._non_walk(_NonWalk(t - self._cfg.step_timeout, t, "no_steps"), t)
+        return result
+
+    def _step(self, win: StepWindow, stamp: float) -> IntentEstimate | None:
+        ct, cv = self._com.window(win.lo_b_prev, win.td_a_next)
+        obs = self._bank.observe(
+            win, (ct, cv[:, 2:4]), self._grf[win.side_a].window(win.lo_b_prev, win.td_a_next),
+            self._grf[win.side_b].window(win.lo_b_prev, win.td_a_next), self._wearer, self._noise,
+        )
+        if obs is None:
+            self._problem = f"step ending {win.td_a_next:.3f} s skipped: too few samples in it"
+            return None
+        chi2 = self._bank.chi2(obs)
+        if not np.isfinite(chi2).any():
+            self._problem = "step skipped: no library gait could be compared"
+            return None
+        cost = chi2 + self._prior_grid()
+        node = np.unravel_index(int(np.argmin(cost)), cost.shape)
+        meas = self._bank.refine(obs, (int(node[0]), int(node[1])), chi2)
+        if not (math.isfinite(meas.speed) and math.isfinite(meas.slope) and np.all(np.isfinite(meas.information))):
+            self._problem = "step skipped: the match gave no finite estimate"
+            return None
+        self._steps_seen += 1
+        self._last_step_end = win.td_a_next
+        return self._update(stamp, meas, obs)
+
+    def _prior_grid(self) -> np.ndarray:
+        """``min(d^2, gate)`` of each grid node from the predicted intent: a Gaussian plus a jump floor."""
+        if self._mean is None:
+            return 0.0 * self._bank.feasible
+        p = self._cov + self._q
+        inv = np.linalg.inv(p)
+        ds = self._lib.speeds[:, None] - self._mean[0]
+        dt = self._lib.slopes[None, :] - self._mean[1]
+        d2 = inv[0, 0] * ds * ds + 2 * inv[0, 1] * ds * dt + inv[1, 1] * dt * dt
+        return np.minimum(d2, self._cfg.change_gate)
+
+    def _update(self, stamp: float, meas: Measurement, obs: object) -> IntentEstimate:
+        cfg = self._cfg
+        red = meas.chi2 / max(meas.dof, 1)
+        info = meas.information + 1e-12 * np.eye(2)
+        r = np.linalg.inv(info) * max(1.0, red) + self._floor
+        m = np.array([meas.speed, meas.slope])
+        if self._mean is None:
+            self._mean, self._cov = m, r
+        else:
+            pp = self._cov + self._q
+            s = pp + r
+            d = m - self._mean
+            if float(d @ np.linalg.solve(s, d)) > cfg.change_gate:
+                self._mean, self._cov = m, r
+            else:
+                k = pp @ np.linalg.inv(s)
+                self._mean = self._mean + k @ d
+                cov = (np.eye(2) - k) @ pp
+                self._cov = 0.5 * (cov + cov.T)
+        self._steps += 1
+        flags: list[str] = []
+        # Kinematics that need no model: the step's mean CoM velocity lies along the ground.
+        j = int(np.argmin(np.abs(self._lib.slopes - self._mean[1])))
+        mv = obs.mean_velocity[j]  # type: ignore[attr-defined]
+        kin_speed, kin_slope = self._kinematics(mv)
+        self._range_flags(kin_speed, kin_slope, flags)
+        if red > 1.0 + cfg.fit_tolerance:
+            flags.append("unlike_library")
+        speed, slope, clamped = self._lib.clamp(float(self._mean[0]), float(self._mean[1]))
+        if abs(kin_speed - speed) * self._sim.speed > cfg.kinematic_speed_tolerance or abs(
+            kin_slope - slope
+        ) > math.radians(cfg.kinematic_slope_tolerance_deg):
+            # The model-free average velocity disagrees: no library gait explains this walk.
+            flags.append("kinematics_disagree")
+        if clamped and (abs(speed - self._mean[0]) > self._half_cell[0] or abs(slope - self._mean[1]) > self._half_cell[1]):
+            flags.append("clamped")
+        in_library = not flags
+        cov = self._cov.copy()
+        if not in_library:
+            # No library gait explains the step: report the model-free kinematics clamped into the
+            # library's region, with a covariance that covers both them and the best match.
+            k_speed, k_slope, _ = self._lib.clamp(kin_speed, kin_slope)
+            spread = np.array([
+                max(abs(kin_speed - k_speed), abs(speed - k_speed)) ** 2 + self._half_cell[0] ** 2,
+                max(abs(kin_slope - k_slope), abs(slope - k_slope)) ** 2 + self._half_cell[1] ** 2,
+            ])
+            cov = cov + np.diag(spread)
+            speed, slope = k_speed, k_slope
+        if self._stiffness_far:
+            flags.append("stiffness_mismatch")
+        conf = self._confidence(red, cov, in_library)
+        est = self._publish(stamp, speed, slope, cov, conf, in_library, flags)
+        self._locked = in_library and conf >= cfg.lock_confidence and self._steps >= cfg.lock_steps
+        try:
+            self._matched = MatchedGait.at(
+                self._lib, self._bank.threshold_events, speed, slope, self._sim, self._wearer.leg_stiffness
+            )
+        except Exception as exc:  # noqa: BLE001 - a bad interpolation must only cost the actuation
+            self._matched = None
+            self._locked = False
+            self._problem = f"matched gait unavailable ({exc})"
+        self._cos, self._sin = math.cos(slope), math.sin(slope)
+        return est
+
+    def _kinematics(self, mean_velocity: np.ndarray) -> tuple[float, float]:
+        """Model-free speed (library units, negative when walking backwards) and slope (rad).
+
+        Over a whole periodic step the CoM returns to its height above the ground, so its mean
+        velocity ``(vx, vz)`` lies along the ground: slope ``atan2(vz, |vx|)``, speed ``|v|``.
+        """
+        vx, vz = float(mean_velocity[0]), float(mean_velocity[1])
+        v = math.hypot(vx, vz)
+        if v < 0.1 * self._sim.speed:  # hardly moving: the direction is noise, call it level
+            return v / self._sim.speed, 0.0
+        return (v if vx > 0 else -v) / self._sim.speed, math.atan2(vz, abs(vx))
+
+    def _range_flags(self, kin_speed: float, kin_slope: float, flags: list[str]) -> None:
+        lo, hi = self._speed_range
+        if not (lo - self._half_cell[0] <= kin_speed <= hi + self._half_cell[0]):
+            flags.append("outside_speed_range")
+        s_lo, s_hi = self._lib.slope_range(kin_speed)
+        if not (s_lo - self._half_cell[1] <= kin_slope <= s_hi + self._half_cell[1]):
+            flags.append("outside_slope_range")
+
+    def _confidence(self, red: float, cov: np.ndarray, in_library: bool) -> float:
+        cfg = self._cfg
+        fit = 1.0 / (1.0 + max(0.0, red - 1.0) / cfg.fit_tolerance)
+        steps = min(1.0, self._steps / cfg.lock_steps)
+        sd_speed = math.sqrt(max(cov[0, 0], 0.0)) * self._sim.speed
+        sd_slope = math.sqrt(max(cov[1, 1], 0.0))
+        precision = math.exp(-0.5 * ((sd_speed / 0.05) ** 2 + (sd_slope / math.radians(1.0)) ** 2))
+        conf = fit * steps * precision
+        if not in_library:
+            conf = min(conf, 0.2)
+        return float(min(max(conf, 0.0), 1.0)) if math.isfinite(conf) else 0.0
+
+    def _publish(
+        self, stamp: float, speed: float, slope: float, cov: np.ndarray, conf: float, in_library: bool, flags: list[str]
+    ) -> IntentEstimate:
+        g = np.diag([self._sim.speed, 1.0])
+        c = g @ cov @ g
+        if not np.all(np.isfinite(c)):
+            c = np.diag([1.0, 1.0])
+        est = IntentEstimate(
+            stamp=float(stamp),
+            speed=float(speed * self._sim.speed),
+            slope=float(slope),
+            covariance=0.5 * (c + c.T),
+            confidence=conf,
+            steps=self._steps,
+            in_library=in_library,
+            flags=tuple(flags),
+        )
+        self._estimate = est
+        return est
+
+    def _non_walk(self, item: _NonWalk, stamp: float) -> IntentEstimate | None:
+        """A flagged, clamped, zero-confidence estimate for an interval that is not a walking step."""
+        self._last_step_end = item.end
+        t, v = self._com.window(item.start, item.end)
+        if t.size >= 2:
+            mv = v[:, 2:4].mean(axis=0)
+        else:
+            mv = np.zeros(2)
+        kin_speed, kin_slope = self._kinematics(mv)
+        flags = [item.flag]
+        self._range_flags(kin_speed, kin_slope, flags)
+        speed, slope, _ = self._lib.clamp(kin_speed, kin_slope)
+        lo, hi = self._speed_range
+        cov = np.diag([(kin_speed - speed) ** 2 + (0.5 * (hi - lo)) ** 2, (kin_slope - slope) ** 2 + math.radians(5) ** 2])
+        if self._stiffness_far:
+            flags.append("stiffness_mismatch")
+        self._locked = False
+        self._problem = f"not a walking step ({item.flag}) between {item.start:.3f} and {item.end:.3f} s"
+        return self._publish(stamp, speed, slope, cov, 0.0, False, flags)
+
+    # ---- output ------------------------------------------------------------------------------
+    def actuation(self, stamp: float) -> ActuationReference | None:
+        """Reference actuation of both legs at ``stamp``; None until locked or while a stream is stale."""
+        try:
+            t = float(stamp)
+            if not math.isfinite(t) or not self._locked or self._matched is None or self.stale_streams(t):
+                return None
+            gait = self._matched
+            legs: dict[str, LegActuation] = {}
+            for side in SIDES:
+                ev = next((e for e in reversed(self._events) if e.side == side), None)
+                det = self._detector[side]
+                if ev is None or not det.known:
+                    return None
+                if det.in_contact and ev.kind == TOUCHDOWN:
+                    legs[side] = gait.stance_leg(t - ev.time)
+                elif not det.in_contact and ev.kind == LIFTOFF:
+                    legs[side] = gait.swing_leg(t - ev.time)
+                else:
+                    return None
+            last_td = max((e.time for e in self._events if e.kind == TOUCHDOWN), default=-math.inf)
+            if not math.isfinite(last_td):
+                return None
+            ref = ActuationReference(
+                stamp=t,
+                left=legs["left"],
+                right=legs["right"],
+                phase=gait.phase(t - last_td),
+                next_touchdown_angle=gait.touchdown_angle,
+                next_free_length_td=gait.free_length_td,
+                next_free_length_lo=gait.free_length_lo,
+            )
+            return ref if _finite_reference(ref) else None
+        except Exception as exc:  # noqa: BLE001 - the safety net
+            self._problem = f"actuation withheld ({type(exc).__name__}: {exc})"
+            return None
+
+
+def _finite_reference(ref: ActuationReference) -> bool:
+    values = [ref.phase, ref.next_touchdown_angle, ref.next_free_length_td, ref.next_free_length_lo]
+    for leg in (ref.left, ref.right):
+        values += [leg.free_length, leg.free_length_rate, leg.axial_force]
+    return all(math.isfinite(v) for v in values)
+
+
+def _spacing(grid: np.ndarray) -> float:
+    return float(np.min(np.diff(grid))) if grid.size > 1 else 1.0

@@ -1,0 +1,123 @@
+"""Gait events from the ground reaction forces: contact on/off with hysteresis and debouncing.
+
+A leg is in contact when the GRF component normal to the (estimated) ground,
+``F_n = -F_x sin(theta) + F_z cos(theta)`` (the ground frame's ``y``, Fig. 1), rises above
+``threshold_on`` for ``debounce`` consecutive samples, and out of contact when it stays below
+``threshold_off`` as long. The event time is the interpolated threshold crossing at the start of that
+run, so debouncing delays the detection but not the time stamped on the event. Noise of a few
+percent of body weight therefore neither chatters the contact state nor shifts events by more than
+its crossing jitter.
+
+A walking step of the paper (mid-stance of leg A to mid-stance of leg B) is bracketed by the event
+pattern ``LO_B, TD_B, LO_A, TD_A`` (leg B's previous lift-off, its touchdown, leg A's lift-off, leg
+A's next touchdown): the single support of A, which holds leg A's mid-stance, lies between the first
+two, double support between the middle two, and the single support of B (mid-stance of B) between
+the last two.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+TOUCHDOWN = "td"
+LIFTOFF = "lo"
+SIDES: tuple[str, str] = ("left", "right")
+
+
+@dataclass(frozen=True)
+class GaitEvent:
+    """A contact change of one leg at ``time`` (s): ``kind`` is ``"td"`` or ``"lo"``."""
+
+    time: float
+    kind: str
+    side: str
+
+
+@dataclass(frozen=True)
+class StepWindow:
+    """The events that bracket one walking step; leg A trails (lifts off at ``lo_a``)."""
+
+    lo_b_prev: float  # lift-off of leg B before the step (start of single support A)
+    td_b: float  # touchdown of leg B (start of double support)
+    lo_a: float  # lift-off of leg A (start of single support B)
+    td_a_next: float  # next touchdown of leg A (end of single support B)
+    side_a: str
+    side_b: str
+
+    @property
+    def duration(self) -> float:
+        return self.td_a_next - self.lo_b_prev
+
+
+class ContactDetector:
+    """Hysteresis + debounce contact state of one leg on the normal GRF ``F_n`` (N)."""
+
+    def __init__(self, side: str, threshold_on: float, threshold_off: float, debounce: int) -> None:
+        self.side = side
+        self.on, self.off, self.debounce = threshold_on, threshold_off, max(int(debounce), 1)
+        self.in_contact = False
+        self.known = False  # False until the first full debounce run decided the state
+        self._run = 0
+        self._run_start = 0.0
+        self._prev_t = float("nan")
+        self._prev_f = float("nan")
+
+    def reset(self) -> None:
+        self.in_contact = False
+        self.known = False
+        self._run = 0
+        self._prev_t = self._prev_f = float("nan")
+
+    def update(self, t: float, f_n: float) -> GaitEvent | None:
+        """Feed one sample; return the event it confirmed, if any."""
+        level = self.off if self.in_contact else self.on
+        beyond = f_n < level if self.in_contact else f_n > level
+        if not self.known:
+            # The first state is whatever the signal says for a debounce run; no event for it.
+            want = f_n > self.on
+            if want or f_n < self.off:
+                self._run = self._run + 1 if (self._run and self.in_contact == want) else 1
+                self.in_contact = want
+                if self._run >= self.debounce:
+                    self.known = True
+                    self._run = 0
+            else:
+                self._run = 0
+            self._prev_t, self._prev_f = t, f_n
+            return None
+        event = None
+        if beyond:
+            if self._run == 0:
+                self._run_start = self._crossing(t, f_n, level)
+            self._run += 1
+            if self._run >= self.debounce:
+                self.in_contact = not self.in_contact
+                self._run = 0
+                event = GaitEvent(self._run_start, TOUCHDOWN if self.in_contact else LIFTOFF, self.side)
+        else:
+            self._run = 0
+        self._prev_t, self._prev_f = t, f_n
+        return event
+
+    def _crossing(self, t: float, f: float, level: float) -> float:
+        """Time at which the straight line between the previous and this sample crosses ``level``."""
+        pt, pf = self._prev_t, self._prev_f
+        if math.isnan(pt) or pf == f:
+            return t
+        u = (level - pf) / (f - pf)
+        return pt + min(max(u, 0.0), 1.0) * (t - pt)
+
+
+def walking_step(events: list[GaitEvent]) -> StepWindow | None:
+    """The step that the last four events close, if they are ``LO_q, TD_q, LO_r, TD_r`` with q != r."""
+    if len(events) < 4:
+        return None
+    e0, e1, e2, e3 = events[-4:]
+    if (e0.kind, e1.kind, e2.kind, e3.kind) != (LIFTOFF, TOUCHDOWN, LIFTOFF, TOUCHDOWN):
+        return None
+    if not (e0.side == e1.side and e2.side == e3.side and e0.side != e2.side):
+        return None
+    if not (e0.time < e1.time < e2.time < e3.time):
+        return None
+    return StepWindow(e0.time, e1.time, e2.time, e3.time, side_a=e2.side, side_b=e1.side)

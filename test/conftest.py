@@ -1,0 +1,83 @@
+"""Shared rclpy fixtures: one rclpy.Context per test, an executor on it, and spin-until helpers.
+
+A test module picks its DDS domain with a module-level ``ROS_DOMAIN_ID = <30..60>`` so that modules run
+by parallel engineers (or pytest-xdist) do not hear each other; the default is 42.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from typing import TYPE_CHECKING, Any
+
+import pytest
+
+if TYPE_CHECKING:  # rclpy is imported lazily so that ROS-free tests run without a ROS install
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+DEFAULT_DOMAIN_ID = 42
+
+
+def _rclpy() -> Any:
+    return pytest.importorskip("rclpy", reason="rclpy is not installed (source ROS 2 Jazzy or use the venv)")
+
+
+def domain_id_of(request: pytest.FixtureRequest) -> int:
+    """The module's ROS_DOMAIN_ID (30..60), or the default."""
+    domain = int(getattr(request.module, "ROS_DOMAIN_ID", DEFAULT_DOMAIN_ID))
+    assert 30 <= domain <= 60, f"ROS_DOMAIN_ID {domain} outside the 30-60 band reserved for tests"
+    return domain
+
+
+@pytest.fixture
+def ros_context(request: pytest.FixtureRequest) -> Iterator[Context]:
+    """A fresh, initialised rclpy context on the module's domain; shut down after the test."""
+    rclpy = _rclpy()
+    context = rclpy.context.Context()
+    # A non-default context gets no signal handlers: Ctrl-C still stops pytest.
+    rclpy.init(context=context, domain_id=domain_id_of(request))
+    try:
+        yield context
+    finally:
+        context.try_shutdown()
+
+
+@pytest.fixture
+def executor(ros_context: Context) -> Iterator[SingleThreadedExecutor]:
+    """A SingleThreadedExecutor on the test's context (add the nodes under test and the feeders)."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    ex = SingleThreadedExecutor(context=ros_context)
+    try:
+        yield ex
+    finally:
+        for node in list(ex.get_nodes()):
+            ex.remove_node(node)
+            node.destroy_node()
+        ex.shutdown(timeout_sec=1.0)
+
+
+def spin_until(
+    executor: SingleThreadedExecutor, condition: Callable[[], bool], timeout: float = 5.0, step: float = 0.01
+) -> bool:
+    """Spin ``executor`` until ``condition()`` holds or ``timeout`` s of wall time pass; returns the condition."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            return condition()
+        executor.spin_once(timeout_sec=step)
+    return True
+
+
+def spin_for(executor: SingleThreadedExecutor, seconds: float) -> None:
+    """Spin ``executor`` for ``seconds`` of wall time (to let timers fire or to drain queues)."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=min(0.01, max(deadline - time.monotonic(), 0.0)))
+
+
+@pytest.fixture
+def spin() -> Callable[..., bool]:
+    """The :func:`spin_until` helper as a fixture (tests that prefer fixtures over imports)."""
+    return spin_until

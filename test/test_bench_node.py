@@ -1,0 +1,55 @@
+"""Smoke test of the benchmark (dualslip_ros.bench_node_main): both halves run briefly and report numbers.
+
+Benchmarks are not timed tests: nothing here asserts a performance target, only that every measurement
+comes back, with the keys the ``bench`` command prints, as a finite number.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+pytest.importorskip("rclpy", reason="rclpy is not installed")
+from dualslip_ros.bench_node_main import run_estimator_benchmark, run_node_benchmark, summary
+
+ROS_DOMAIN_ID = 57  # this module's own DDS domain (conftest's 30-60 test band)
+
+ESTIMATOR_KEYS = (
+    "library_load_s", "sample_cost_mean_us", "sample_cost_p99_us", "step_cost_mean_us", "step_cost_max_us",
+    "actuation_cost_mean_us", "estimator_cpu_share_pct",
+)
+# Measured in any run that reaches the node; the actuation keys need a locked estimator and may be NaN here.
+NODE_KEYS = (
+    "node_first_diagnostics_s", "feeder_rate_achieved_hz", "feeder_cpu_share_pct", "samples_sent_per_stream",
+    "node_received_com", "node_cpu_share_pct", "intents_received", "intent_latency_mean_ms",
+    "intent_latency_p99_ms", "node_diag_callback_mean_us", "node_callback_mean_us",
+    "node_callback_p99_us", "node_step_callback_mean_us",
+)
+
+
+def test_summary_is_mean_p99_max() -> None:
+    mean, p99, worst = summary([1.0] * 99 + [101.0])
+    assert mean == pytest.approx(2.0) and worst == 101.0 and 1.0 < p99 < 101.0
+    assert all(math.isnan(v) for v in summary([]))
+
+
+def test_estimator_benchmark_reports_finite_costs() -> None:
+    result = run_estimator_benchmark(steps=3, rate_hz=1000.0)
+    assert all(isinstance(v, float) for v in result.values()), result
+    for key in ESTIMATOR_KEYS:
+        assert math.isfinite(result[key]) and result[key] >= 0.0, (key, result[key])
+    assert result["steps_completed"] >= 1.0
+    assert result["step_cost_mean_us"] >= result["sample_cost_mean_us"]  # a step's work is in those calls
+
+
+def test_node_benchmark_reports_finite_numbers() -> None:
+    result = run_node_benchmark(
+        duration_s=4.0, rate_hz=1000.0, domain_id=ROS_DOMAIN_ID, warmup_s=0.5, callback_samples=1500
+    )
+    assert all(isinstance(v, float) for v in result.values()), result
+    for key in NODE_KEYS:
+        assert math.isfinite(result[key]), (key, result)
+    assert result["samples_sent_per_stream"] >= 1500.0
+    assert 0.0 < result["node_received_com"] <= result["samples_sent_per_stream"]
+    assert result["intents_received"] >= 1.0

@@ -1,0 +1,278 @@
+"""The estimator under bad input and walks the library cannot explain: never a crash, never a NaN.
+
+Property-based tests throw arbitrary floats, stamps and shapes at the public add_*/actuation API;
+scenario tests cover stamps out of order, duplicated, far in the future or jumping back (a looped
+bag), and walks that are not in the library: running with a flight phase, standing still, walking
+backwards, a 15 deg slope and a speed beyond the library's range. Also the per-sample cost.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from walks import Walk, feed, make_walk, mirrored, rotated, running, standing
+
+from dualslip_ros.estimator import EstimatorConfig, IntentEstimate, IntentEstimator
+from dualslip_ros.library import GaitLibrary, load_library
+from dualslip_ros.scaling import Similarity
+
+DEG = math.pi / 180.0
+
+
+@pytest.fixture(scope="module")
+def lib() -> GaitLibrary:
+    return load_library(None)
+
+
+@pytest.fixture(scope="module")
+def corner(lib: GaitLibrary) -> GaitLibrary:
+    """A 3 x 9 piece of the shipped library: cheap to build an estimator on for every example."""
+    i, j = slice(3, 6), slice(36, 45)
+    kw = {}
+    for f in dataclasses.fields(GaitLibrary):
+        v = getattr(lib, f.name)
+        if f.name in ("speeds", "slope_limits"):
+            v = v[i]
+        elif f.name == "slopes":
+            v = v[j]
+        elif isinstance(v, np.ndarray) and v.ndim >= 2 and v.shape[:2] == lib.shape:
+            v = v[i, j]
+        kw[f.name] = v
+    return GaitLibrary(**kw)
+
+
+@pytest.fixture(scope="module")
+def walk(lib: GaitLibrary) -> Walk:
+    return make_walk(lib, [(1.25, 2.0 * DEG)] * 9, seed=21)
+
+
+def _finite_estimate(e: IntentEstimate, lib: GaitLibrary) -> None:
+    assert math.isfinite(e.stamp) and math.isfinite(e.speed) and math.isfinite(e.slope)
+    assert e.covariance.shape == (2, 2) and np.all(np.isfinite(e.covariance))
+    assert np.all(np.linalg.eigvalsh(e.covariance) > 0.0)
+    assert 0.0 <= e.confidence <= 1.0
+    lo, hi = lib.speed_range
+    assert lo - 1e-9 <= e.speed <= hi + 1e-9  # clamped (default wearer: library units)
+    assert lib.slopes[0] - 1e-9 <= e.slope <= lib.slopes[-1] + 1e-9
+
+
+def _check_outputs(est: IntentEstimator, lib: GaitLibrary, stamp: float) -> None:
+    if est.estimate is not None:
+        _finite_estimate(est.estimate, lib)
+    ref = est.actuation(stamp)
+    if ref is not None:
+        values = [ref.stamp, ref.phase, ref.next_touchdown_angle, ref.next_free_length_td, ref.next_free_length_lo]
+        for leg in (ref.left, ref.right):
+            values += [leg.free_length, leg.free_length_rate, leg.axial_force]
+        assert all(math.isfinite(v) for v in values)
+    s = est.status
+    assert s.state in ("waiting", "tracking", "locked", "stale") and s.rejected_samples >= 0
+    assert isinstance(est.stale_streams(stamp), tuple)
+
+
+any_float = st.floats(allow_nan=True, allow_infinity=True, width=64)
+vector = st.one_of(
+    st.lists(any_float, min_size=0, max_size=4),
+    st.tuples(any_float, any_float, any_float),
+    st.just("abc"),
+    st.none(),
+)
+side = st.one_of(st.sampled_from(["left", "right", "middle", ""]), st.none(), st.integers())
+operation = st.one_of(
+    st.tuples(st.just("grf"), any_float, side, vector),
+    st.tuples(st.just("com"), any_float, vector, vector),
+    st.tuples(st.just("act"), any_float, st.none(), st.none()),
+    st.tuples(st.just("stale"), any_float, st.none(), st.none()),
+)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(ops=st.lists(operation, max_size=40))
+def test_arbitrary_input_never_raises_or_leaks_nan(corner: GaitLibrary, ops: list) -> None:
+    est = IntentEstimator(corner)
+    for kind, stamp, a, b in ops:
+        if kind == "grf":
+            assert est.add_grf(stamp, a, b) is None
+        elif kind == "com":
+            r = est.add_com(stamp, a, b)
+            if r is not None:
+                _finite_estimate(r, corner)
+        elif kind == "act":
+            est.actuation(stamp)
+        else:
+            est.stale_streams(stamp)
+        _check_outputs(est, corner, stamp if isinstance(stamp, float) and math.isfinite(stamp) else 0.0)
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    picks=st.lists(st.tuples(st.integers(0, 10**6), st.sampled_from(["nan", "inf", "huge", "dup", "back"])),
+                   min_size=1, max_size=30),
+)
+def test_corrupted_samples_in_a_real_walk_are_rejected_and_the_walk_still_tracks(
+    lib: GaitLibrary, walk: Walk, picks: list
+) -> None:
+    samples = walk.samples()
+    bad: dict[int, str] = {k % len(samples): how for k, how in picks}
+    est = IntentEstimator(lib)
+    rejected_expected = 0
+    last_stamp: dict[str, float] = {}
+    for n, (stamp, stream, vec, vel) in enumerate(samples):
+        how = bad.get(n)
+        v, w, t = np.array(vec, dtype=float), None if vel is None else np.array(vel, dtype=float), stamp
+        if how == "nan":
+            v[0] = np.nan
+        elif how == "inf":
+            v[2] = np.inf
+        elif how == "huge":
+            v[2] = 1e9
+        elif how == "dup" and stream in last_stamp:
+            t = last_stamp[stream]
+        elif how == "back" and stream in last_stamp:
+            t = last_stamp[stream] - 0.01
+        corrupted = how in ("nan", "inf", "huge") or (how in ("dup", "back") and stream in last_stamp)
+        rejected_expected += corrupted
+        if stream == "com":
+            r = est.add_com(t, v, w)
+            if r is not None:
+                _finite_estimate(r, lib)
+        else:
+            est.add_grf(t, stream, v)
+        if not corrupted:
+            last_stamp[stream] = stamp
+    assert est.status.rejected_samples == rejected_expected
+    assert est.status.resets == 0
+    final = est.estimate
+    assert final is not None and final.in_library
+    assert abs(final.speed - 1.25) < 0.02 and abs(final.slope - 2.0 * DEG) < 0.3 * DEG
+
+
+def test_duplicate_and_slightly_older_stamps_are_rejected_without_reset(lib: GaitLibrary) -> None:
+    est = IntentEstimator(lib)
+    est.add_grf(1.0, "left", (0.0, 0.0, 400.0))
+    est.add_grf(1.0, "left", (0.0, 0.0, 400.0))
+    assert est.status.rejected_samples == 1 and "duplicate" in est.status.last_problem
+    est.add_grf(0.9, "left", (0.0, 0.0, 400.0))
+    assert est.status.rejected_samples == 2 and est.status.resets == 0
+    est.add_grf(1.001, "left", (0.0, 0.0, 400.0))
+    assert est.status.rejected_samples == 2
+
+
+def test_looped_bag_resets_and_converges_again(lib: GaitLibrary, walk: Walk) -> None:
+    est = IntentEstimator(lib)
+    first, _ = feed(est, walk)
+    assert first and first[-1].in_library and est.status.resets == 0
+    second, _ = feed(est, walk)  # the same stamps again: a jump back of the whole walk
+    st_ = est.status
+    assert st_.resets == 1 and "jumped back" in st_.last_problem
+    assert second and second[-1].steps < first[-1].steps + 1  # counted from the reset
+    assert second[-1].in_library and abs(second[-1].speed - 1.25) < 0.02
+
+
+def test_far_future_stamp_does_not_wedge_the_estimator(lib: GaitLibrary, walk: Walk) -> None:
+    est = IntentEstimator(lib)
+    samples = walk.samples()
+    half = len(samples) // 2
+    for stamp, stream, vec, vel in samples[:half]:
+        if stream == "com":
+            est.add_com(stamp, vec, vel)
+        else:
+            est.add_grf(stamp, stream, vec)
+    est.add_com(1e12, walk.com_p[0], walk.com_v[0])
+    est.add_grf(1e12, "left", walk.grf_left[0])
+    got = []
+    for stamp, stream, vec, vel in samples[half:]:
+        if stream == "com":
+            r = est.add_com(stamp, vec, vel)
+            if r is not None:
+                got.append(r)
+        else:
+            est.add_grf(stamp, stream, vec)
+    assert est.status.resets >= 1
+    assert got and all(math.isfinite(e.speed) for e in got)
+    _check_outputs(est, lib, samples[-1][0])
+
+
+def _out_of_library(est: IntentEstimator, walk: Walk, lib: GaitLibrary) -> list[IntentEstimate]:
+    estimates, refs = feed(est, walk, actuation=True)
+    assert estimates, "an out-of-library walk must still give (flagged) estimates"
+    for e in estimates:
+        _finite_estimate(e, lib)
+    late = estimates[len(estimates) // 2:]
+    assert all(not e.in_library and e.confidence <= 0.2 and e.flags for e in late)
+    assert est.status.state != "locked"
+    assert not refs[-50:] if refs else True  # actuation withheld once the walk is recognised
+    return late
+
+
+def test_running_with_flight_is_flagged(lib: GaitLibrary) -> None:
+    late = _out_of_library(IntentEstimator(lib), running(), lib)
+    assert any("flight_phase" in e.flags for e in late)
+    assert all(e.speed == pytest.approx(lib.speed_range[1]) for e in late if "flight_phase" in e.flags)
+
+
+def test_standing_still_is_flagged(lib: GaitLibrary) -> None:
+    late = _out_of_library(IntentEstimator(lib), standing(), lib)
+    assert all("no_steps" in e.flags and "outside_speed_range" in e.flags for e in late)
+    assert all(e.speed == pytest.approx(lib.speed_range[0]) for e in late)
+
+
+def test_walking_backwards_is_flagged(lib: GaitLibrary) -> None:
+    back = mirrored(make_walk(lib, [(1.2, 0.0)] * 8, seed=3))
+    late = _out_of_library(IntentEstimator(lib), back, lib)
+    assert all("outside_speed_range" in e.flags for e in late)
+
+
+def test_slope_beyond_the_library_is_flagged_and_clamped(lib: GaitLibrary) -> None:
+    steep = rotated(make_walk(lib, [(1.2, 6.0 * DEG)] * 9, seed=4), 9.0 * DEG)  # 15 deg
+    late = _out_of_library(IntentEstimator(lib), steep, lib)
+    _, top = lib.slope_range(1.2)
+    assert all("outside_slope_range" in e.flags for e in late)
+    assert all(e.slope <= top + 1e-9 for e in late)
+    assert all(e.covariance[1, 1] > (4.0 * DEG) ** 2 for e in late)  # honest: not presented as certain
+
+
+def test_speed_beyond_the_library_is_flagged_and_clamped(lib: GaitLibrary) -> None:
+    # The 1.55 m/s gait of a walker 1.44x as long-legged, read as the default wearer: 1.86 m/s.
+    fast = make_walk(lib, [(1.55, 0.0)] * 9, seed=5, scale=Similarity(1.44, 1.2, 1.2, 1.0))
+    late = _out_of_library(IntentEstimator(lib), fast, lib)
+    assert all("outside_speed_range" in e.flags for e in late)
+    assert all(e.speed <= lib.speed_range[1] + 1e-9 for e in late)
+
+
+def test_per_sample_cost_is_small(lib: GaitLibrary) -> None:
+    """3 streams at 1 kHz: well under 30 % of a core; < 20 us per sample and < 5 ms per step (CPU)."""
+    w = make_walk(lib, [(1.3, -2.0 * DEG)] * 10, seed=6)
+    est = IntentEstimator(lib)
+    clock = time.process_time
+    per_sample, per_step = [], []
+    start = clock()
+    for stamp, stream, vec, vel in w.samples():
+        t0 = clock()
+        if stream == "com":
+            r = est.add_com(stamp, vec, vel)
+            (per_step if r is not None else per_sample).append(clock() - t0)
+        else:
+            est.add_grf(stamp, stream, vec)
+            per_sample.append(clock() - t0)
+    total = clock() - start
+    duration = w.com_t[-1] - w.com_t[0]
+    assert len(per_step) >= 7
+    assert total / duration < 0.3
+    assert float(np.mean(per_sample)) < 20e-6
+    assert float(np.median(per_step)) < 5e-3
+
+
+def test_config_is_validated() -> None:
+    from dualslip_ros.errors import ParameterError
+
+    with pytest.raises(ParameterError):
+        EstimatorConfig(contact_threshold=-1.0)
+    with pytest.raises(ParameterError):
+        EstimatorConfig(stale_timeout=float("nan"))
