@@ -5,8 +5,9 @@ process only listens (``intent``, ``actuation``, ``diagnostics``), as on a robot
 the node, the player and the listener on one executor instead. The domain is ``ROS_DOMAIN_ID`` (or ROS's
 default), shared with the children through the environment.
 
-While the walk plays, one table row per estimate: the truth (the bag's ``/truth/intent`` at the stamp of
-the estimate), the estimate and its 2-sigma half width. The speed ``v`` and slope ``theta`` come back
+While the walk plays, one table row per estimate: the truth of the step the estimate measured (the bag's
+``/truth/intent`` midway between this estimate's stamp and the previous one's: an estimate is published
+when a step completes and describes that step), the estimate and its 2-sigma half width. The speed ``v`` and slope ``theta`` come back
 from the intent twist ``(vx, vz) = v (cos theta, sin theta)`` as ``v = hypot(vx, vz)``,
 ``theta = atan2(vz, vx)``, and their covariance as ``J^-1 B J^-T`` from the twist's (x, z) covariance
 block ``B`` with ``J = [[cos theta, -v sin theta], [sin theta, v cos theta]]`` (the inverse of
@@ -45,6 +46,7 @@ DEFAULT_BAG = "slope_step_0to6deg_1.30mps.mcap"
 INPUT_TOPICS: tuple[str, str, str] = ("/com", "/grf/left", "/grf/right")
 TRUTH_TOPIC = "/truth/intent"
 SETTLE_ESTIMATES = 3  # RMSE and coverage from the third estimate on
+FIRST_STEP_GUESS_S = 0.5  # s: the first estimate has no predecessor; a step of a walk lasts about this
 FOLLOW_SLOPE_DEG = 1.0  # a change is followed once the error stays below these (the issue's targets)
 FOLLOW_SPEED = 0.05
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -118,12 +120,13 @@ def load_truth(path: Path) -> Truth:
 
 @dataclass(frozen=True)
 class StepRow:
-    """One row of the table: the n-th estimate against the truth at its stamp."""
+    """One row of the table: the n-th estimate against the truth of the step it measured."""
 
     step: int
     estimate: IntentSample
     true_speed: float
     true_slope: float
+    window_start: float  # s: the previous estimate's stamp (the step measured lies in between)
 
     @property
     def speed_error(self) -> float:
@@ -154,7 +157,7 @@ def summarise(rows: Sequence[StepRow], truth: Truth, settle: int = SETTLE_ESTIMA
     """RMSE and 2-sigma coverage over ``rows[settle - 1:]``, and for each change of the truth the number
     of estimates after it until the error stays within FOLLOW_SLOPE_DEG and FOLLOW_SPEED (None: never)."""
     late = list(rows[settle - 1 :])
-    firsts = {min((r.step for r in rows if r.estimate.stamp > t), default=-1) for t in truth.change_times()}
+    firsts = {r.step for r in rows for t in truth.change_times() if r.window_start < t <= r.estimate.stamp}
     steady = [r for r in late if r.step not in firsts]
     dv = np.array([r.speed_error for r in late])
     dth = np.array([r.slope_error for r in late])
@@ -379,8 +382,9 @@ class _Collector:
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         lin = msg.twist.twist.linear
         sample = intent_from_twist(stamp, lin.x, lin.z, msg.twist.covariance)
-        speed, slope = self.truth.at(stamp)
-        row = StepRow(len(self.rows) + 1, sample, speed, slope)
+        start = self.rows[-1].estimate.stamp if self.rows else stamp - FIRST_STEP_GUESS_S
+        speed, slope = self.truth.at(0.5 * (start + stamp))
+        row = StepRow(len(self.rows) + 1, sample, speed, slope, start)
         self.rows.append(row)
         self._echo(format_row(row))
 
