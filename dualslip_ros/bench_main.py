@@ -107,6 +107,15 @@ def main(argv: list[str] | None = None) -> int:
     _table("full library grid 1.0-1.6 m/s x -10..+10 deg (13 x 81)", grid)
     baseline_grid = opt["baseline_s_per_gait"] * grid["gaits"]
     print(f"  {'baseline estimate for the grid (1 core), s':<40} {baseline_grid:>14.6g}")
+    print("\ntargets (issue 5, library build), measured in this run")
+    for text, ok in (
+        (f"full grid <= 60 s wall with --jobs 2: {grid['wall_s']:.1f} s", grid["wall_s"] <= 60.0),
+        (f"fast path >= 20x less time per gait than the baseline: {opt['speedup']:.0f}x", opt["speedup"] >= 20.0),
+        (f"same solutions, parameters within 1e-6: {opt['max_param_difference']:.1e}",
+         opt["max_param_difference"] <= 1e-6),
+        (f"residuals below 1e-8: {opt['max_residual_fast']:.1e}", opt["max_residual_fast"] < 1e-8),
+    ):
+        print(f"  [{'met' if ok else 'NOT MET'}] {text}")
     if not args.skip_node:
         from .bench_node_main import run_estimator_benchmark, run_node_benchmark
 
