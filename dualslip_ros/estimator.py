@@ -80,8 +80,10 @@ class EstimatorConfig:
     lock_confidence: float = 0.5  # confidence needed to lock
     stiffness_tolerance: float = 0.25  # relative difference of k L/(m g) to the library's that is flagged
     max_force_bw: float = 10.0  # GRF components above this many body weights are rejected
+    max_pull_bw: float = 0.5  # GRF normal components below minus this many body weights are rejected (the ground only pushes)
     max_velocity: float = 15.0  # m/s; faster CoM samples are rejected
     max_position: float = 1.0e5  # m; CoM positions further out are rejected
+    max_position_jump: float = 0.5  # m; a CoM position this far from the previous one advanced by the velocities is rejected
     buffer_samples: int = 16384  # samples kept per stream
 
     def __post_init__(self) -> None:
@@ -185,6 +187,8 @@ class IntentEstimator:
         self._last: dict[str, float | None] = dict.fromkeys(STREAMS)
         self._first: float | None = None
         self._latest = -math.inf
+        self._com_ref: tuple[float, float, float, float, float] | None = None  # last accepted (t, px, pz, vx, vz)
+        self._com_jump: tuple[float, float, float, float, float] | None = None  # last sample rejected as a jump
         self._events: list[GaitEvent] = []
         self._pending: list[StepWindow | _NonWalk] = []
         self._flight_since: float | None = None
@@ -307,10 +311,15 @@ class IntentEstimator:
             if abs(fx) > limit or abs(fz) > limit:
                 self._reject(f"grf/{side}: force ({fx:.0f}, {fz:.0f}) N beyond {self._cfg.max_force_bw:g} body weights")
                 return
+            f_n = -fx * self._sin + fz * self._cos
+            if f_n < -self._cfg.max_pull_bw * self._wearer.weight:
+                self._reject(f"grf/{side}: normal force {f_n:.0f} N pulls into the ground "
+                             f"(below -{self._cfg.max_pull_bw:g} body weights)")
+                return
             if not self._accept_stamp("grf/" + side, t):
                 return
             self._grf[side].append(t, (fx, fz))
-            event = self._detector[side].update(t, -fx * self._sin + fz * self._cos)
+            event = self._detector[side].update(t, f_n)
             if event is not None:
                 self._on_event(event)
         except Exception as exc:  # noqa: BLE001 - the safety net: a bad sample must never stop the node
@@ -334,13 +343,38 @@ class IntentEstimator:
             if abs(px) > self._cfg.max_position or abs(pz) > self._cfg.max_position:
                 self._reject("com: position beyond the plausible range")
                 return None
+            sample = (t, px, pz, vx, vz)
+            jump = self._position_error(self._com_ref, sample)
+            if jump is not None and jump > self._cfg.max_position_jump:
+                # Odometry is continuous (REP 105): a lone jump is a glitch. Two consecutive samples that
+                # agree with each other but not with the past are a real jump (a restarted source): accept.
+                again = self._position_error(self._com_jump, sample)
+                if again is None or again > self._cfg.max_position_jump:
+                    self._com_jump = sample
+                    self._reject(f"com: position ({px:.2f}, {pz:.2f}) m is {jump:.2f} m from where the "
+                                 f"previous sample and the velocities put it (limit {self._cfg.max_position_jump:g} m)")
+                    return None
             if not self._accept_stamp("com", t):
                 return None
+            self._com_ref, self._com_jump = sample, None
             self._com.append(t, (px, pz, vx, vz))
             return self._advance(t)
         except Exception as exc:  # noqa: BLE001 - the safety net
             self._reject(f"com: sample dropped ({type(exc).__name__}: {exc})")
             return None
+
+    def _position_error(self, ref: tuple[float, float, float, float, float] | None,
+                        sample: tuple[float, float, float, float, float]) -> float | None:
+        """Distance (m) of ``sample``'s position from ``ref``'s moved on by the mean velocity; None if the two
+        are not comparable (no reference, stamps not increasing, or further apart than gap_reset)."""
+        if ref is None:
+            return None
+        dt = sample[0] - ref[0]
+        if not 0.0 < dt <= self._cfg.gap_reset:
+            return None  # stamp order and long gaps are judged elsewhere
+        ex = sample[1] - ref[1] - 0.5 * (sample[3] + ref[3]) * dt
+        ez = sample[2] - ref[2] - 0.5 * (sample[4] + ref[4]) * dt
+        return math.hypot(ex, ez)
 
     # ---- events and steps --------------------------------------------------------------------
     def _on_event(self, ev: GaitEvent) -> None:

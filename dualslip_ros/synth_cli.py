@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .errors import DualSlipError
+from .errors import DualSlipError, ParameterError
 from .library import GaitLibrary, load_library
 from .walk_synthesis import SCENARIOS, SensorModel, SynthesisedWalk, Wearer, scenario, synthesise
 
@@ -122,6 +122,8 @@ def _pair(text: str) -> tuple[float, float]:
         a, b = (float(v) for v in text.split(","))
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not VX,VZ") from None
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise argparse.ArgumentTypeError(f"{text!r}: VX and VZ must be finite")
     return a, b
 
 
@@ -160,6 +162,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--steps {args.steps} is outside 2-10000")
     if args.output.suffix != ".mcap":
         parser.error(f"--output {args.output}: the bag is an .mcap file")
+    if args.seed < 0:
+        parser.error(f"--seed {args.seed} must be a non-negative integer")
+    if not args.frame.strip():
+        parser.error("--frame must not be empty")
     try:
         sensor = SensorModel(rate_hz=args.rate, grf_noise=args.grf_noise, com_velocity_noise=args.com_noise,
                              com_position_noise=args.com_position_noise, com_drift=args.com_drift,
@@ -168,9 +174,12 @@ def main(argv: list[str] | None = None) -> int:
         library = load_library(args.library or None)
         walk = synthesise(library, scenario(args.scenario, args.speed, args.slope, args.steps), sensor, wearer)
         count = write_walk(walk, args.output, args.frame, sensor, provenance(args, library, walk, argv))
-    except DualSlipError as exc:
+    except ParameterError as exc:  # a malformed or out-of-range argument: a usage error
+        print(f"synth_walk: error: {exc}", file=sys.stderr)
+        return 2
+    except DualSlipError as exc:  # a bad library file, no gait at the condition, a bag not written
         print(f"synth_walk: {exc}", file=sys.stderr)
-        return 2 if "outside" in str(exc) or "must be" in str(exc) else 1
+        return 1
     duration = walk.t[-1] - walk.t[0]
     print(f"wrote {args.output}: {len(walk.conditions)} steps, {duration:.1f} s, {count} messages")
     return 0
