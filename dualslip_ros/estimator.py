@@ -24,6 +24,7 @@ streams are live.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
 
@@ -184,6 +185,7 @@ class IntentEstimator:
             b.clear()
         for d in self._detector.values():
             d.reset()
+        self._contact_queue: dict[str, deque[tuple[float, float]]] = {s: deque() for s in SIDES}
         self._last: dict[str, float | None] = dict.fromkeys(STREAMS)
         self._first: float | None = None
         self._latest = -math.inf
@@ -284,6 +286,30 @@ class IntentEstimator:
         self._latest = max(self._latest, t)
         return True
 
+    def _release_contacts(self) -> None:
+        """Feed the legs' contact detectors in stamp order across both GRF streams.
+
+        The step and flight-phase logic compare the two legs' states, so events must come in time
+        order whatever the order of arrival: a sample is released once the other leg's stream has
+        passed its stamp (at most one sample of delay when the streams are in step), or once it is
+        ``stale_timeout`` older than the newest GRF sample (a dead stream is not waited for).
+        """
+        queues = self._contact_queue
+        lasts = [self._last["grf/" + s] for s in SIDES]
+        seen = [x for x in lasts if x is not None]
+        if not seen:
+            return
+        mark = max(min(x if x is not None else -math.inf for x in lasts), max(seen) - self._cfg.stale_timeout)
+        while True:
+            ready = [s for s in SIDES if queues[s] and queues[s][0][0] <= mark]
+            if not ready:
+                return
+            side = min(ready, key=lambda s: queues[s][0][0])
+            t, f_n = queues[side].popleft()
+            event = self._detector[side].update(t, f_n)
+            if event is not None:
+                self._on_event(event)
+
     def _restart_segmentation(self, why: str) -> None:
         self._problem = f"gait events restarted: {why}"
         self._events.clear()
@@ -291,6 +317,8 @@ class IntentEstimator:
         self._flight_since = None
         for d in self._detector.values():
             d.reset()
+        for q in self._contact_queue.values():
+            q.clear()
         self._locked = False
 
     def add_grf(self, stamp: float, side: str, force: Sequence[float]) -> None:
@@ -319,9 +347,8 @@ class IntentEstimator:
             if not self._accept_stamp("grf/" + side, t):
                 return
             self._grf[side].append(t, (fx, fz))
-            event = self._detector[side].update(t, f_n)
-            if event is not None:
-                self._on_event(event)
+            self._contact_queue[side].append((t, f_n))
+            self._release_contacts()
         except Exception as exc:  # noqa: BLE001 - the safety net: a bad sample must never stop the node
             self._reject(f"grf: sample dropped ({type(exc).__name__}: {exc})")
 

@@ -189,6 +189,21 @@ def test_bursts_of_one_stream_ahead_of_the_others_still_track(lib: GaitLibrary) 
     assert est.status.state == "locked"
 
 
+@pytest.mark.parametrize("lag", [0.1, 0.2])
+def test_one_grf_stream_arriving_late_still_tracks(lib: GaitLibrary, lag: float) -> None:
+    """grf/right arrives ``lag`` s after the other streams (a slow transport): stamps, not arrival order,
+    decide, so the contact events are merged in stamp order and no step is lost or called a flight."""
+    w = make_walk(lib, [(SPEED, SLOPE)] * 9, rate=1000.0, seed=15)
+    late = sorted(w.samples(), key=lambda s: s[0] + (lag if s[1] == "right" else 0.0))
+    est = IntentEstimator(lib)
+    estimates, refs = _play(est, late)
+    _assert_finite(estimates, refs)
+    _assert_tracks(estimates)
+    assert len(estimates) >= 6, [e.flags for e in estimates]
+    assert not any(e.flags for e in estimates[2:]), [e.flags for e in estimates]
+    assert est.status.state == "locked" and est.status.rejected_samples == 0
+
+
 def test_twenty_percent_random_dropouts_still_track(lib: GaitLibrary) -> None:
     w = make_walk(lib, [(SPEED, SLOPE)] * 9, rate=1000.0, seed=14)
     samples = w.samples()
