@@ -18,7 +18,9 @@ similarity (lengths x L_w/L_0, times x sqrt(L_w g_0 / (L_0 g_w))), stiffness is 
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from dataclasses import dataclass
+from math import isnan
 
 import numpy as np
 
@@ -69,6 +71,22 @@ class MatchedGait:
     # Template actual leg lengths over the stance of one leg (as B from TD, then as A), wearer units.
     stance_time: np.ndarray
     stance_length: np.ndarray
+
+    def __post_init__(self) -> None:
+        # stance_leg() runs for every com sample: a scalar np.interp costs more than the rest of it, so
+        # the table is kept as Python lists too, for _interp (np.interp's arithmetic, bit for bit).
+        xp = np.asarray(self.stance_time, dtype=np.float64)
+        fp = np.asarray(self.stance_length, dtype=np.float64)
+        table = None
+        if xp.ndim == 1 and xp.shape == fp.shape and xp.size >= 1 and bool(np.all(np.diff(xp) >= 0.0)):
+            table = (xp.tolist(), fp.tolist())
+        object.__setattr__(self, "_table", table)
+
+    def _actual_length(self, s: float) -> float:
+        table = self._table  # type: ignore[attr-defined]
+        if table is None:
+            return float(np.interp(s, self.stance_time, self.stance_length))
+        return _interp(s, table[0], table[1])
 
     @classmethod
     def at(
@@ -130,7 +148,7 @@ class MatchedGait:
             free, rate = self.free_length_ms + self.beta_a * (s - t_b), self.beta_a
         else:  # later than the gait's lift-off: hold the lift-off length
             free, rate = self.free_length_lo, 0.0
-        actual = float(np.interp(s, self.stance_time, self.stance_length))
+        actual = self._actual_length(s)
         free = self._clamp(free)
         return LegActuation(free, rate, max(self.stiffness * (free - actual), 0.0), True)
 
@@ -148,3 +166,31 @@ class MatchedGait:
         if tau >= self.t_end:  # past mid-stance of the leg that touched down: the next step
             tau -= self.t_end
         return min(max(tau / self.t_end, 0.0), 1.0 - 1e-9)
+
+
+def _interp(x: float, xp: list[float], fp: list[float]) -> float:
+    """``float(np.interp(x, xp, fp))`` for a scalar ``x`` and non-decreasing ``xp``, without numpy.
+
+    The same steps as numpy's C implementation for one point (whose slope is computed in place): clamp
+    outside ``xp``, exact ``fp`` at a knot, ``slope * (x - xp[j]) + fp[j]`` inside, and its fall-backs
+    when that gives NaN; so the result is identical.
+    """
+    n = len(xp)
+    if n == 1:
+        return fp[0]
+    if isnan(x):
+        return x
+    if x > xp[n - 1]:
+        return fp[n - 1]
+    if x < xp[0]:
+        return fp[0]
+    j = bisect_right(xp, x) - 1
+    if j == n - 1 or xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    out = slope * (x - xp[j]) + fp[j]
+    if isnan(out):
+        out = slope * (x - xp[j + 1]) + fp[j + 1]
+        if isnan(out) and fp[j] == fp[j + 1]:
+            out = fp[j]
+    return out

@@ -348,12 +348,14 @@ def node_callback_cost(walk: object, samples: int, domain_id: int) -> dict[str, 
     """Per-sample cost (us) of the node's subscription callbacks, called directly for ``samples`` instants.
 
     Builds an :class:`~dualslip_ros.intent_node.IntentNode` in this process (its publishers are live but
-    nobody listens) and times each callback with ``perf_counter_ns``: message decoding is not included (DDS
-    does that before the callback), conversion, estimation and publishing are.
+    nobody listens) and times each callback with ``perf_counter_ns``, called with what its subscription
+    hands over (the serialised message for the node's raw subscriptions): decoding, estimation and
+    publishing are included, DDS transport and the executor are not.
     """
     import rclpy
     from geometry_msgs.msg import WrenchStamped
     from nav_msgs.msg import Odometry
+    from rclpy.serialization import serialize_message
 
     from .intent_node import IntentNode
 
@@ -363,6 +365,7 @@ def node_callback_cost(walk: object, samples: int, domain_id: int) -> dict[str, 
     try:
         node = IntentNode(context=context)
         callbacks = {s.topic_name.lstrip("/"): s.callback for s in node.subscriptions}
+        raw = all(s.raw for s in node.subscriptions)
         on_com, on_left, on_right = callbacks["com"], callbacks["grf/left"], callbacks["grf/right"]
         com, grf_l, grf_r = Odometry(), WrenchStamped(), WrenchStamped()
         com.header.frame_id = com.child_frame_id = grf_l.header.frame_id = grf_r.header.frame_id = "odom"
@@ -381,13 +384,17 @@ def node_callback_cost(walk: object, samples: int, domain_id: int) -> dict[str, 
             grf_r.wrench.force.x, grf_r.wrench.force.y, grf_r.wrench.force.z = right[i]
             com.pose.pose.position.x, com.pose.pose.position.y, com.pose.pose.position.z = pos[i]
             com.twist.twist.linear.x, com.twist.twist.linear.y, com.twist.twist.linear.z = vel[i]
+            # what the node's subscriptions hand over: raw subscriptions get the serialised message
+            data_l, data_r, data_c = (
+                serialize_message(m) if raw else m for m in (grf_l, grf_r, com)
+            )
             before = node.estimator.estimate
             a = clock()
-            on_left(grf_l)
+            on_left(data_l)
             b = clock()
-            on_right(grf_r)
+            on_right(data_r)
             c = clock()
-            on_com(com)
+            on_com(data_c)
             d = clock()
             plain += (b - a, c - b)
             (step if node.estimator.estimate is not before else plain).append(d - c)
@@ -451,16 +458,20 @@ def run_node_benchmark(
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
+    from .intent_node import TIMING_ENV
+
     if not (duration_s > 0 and 10.0 <= rate_hz <= 10000.0):
         raise DualSlipError(
             f"benchmark needs a positive duration and 10-10000 Hz, got {duration_s} s, {rate_hz} Hz"
         )
     warmup = min(5.0, 0.2 * duration_s) if warmup_s is None else warmup_s
     tmp = pathlib.Path(tempfile.mkdtemp(prefix="dualslip_bench_"))
-    walk_path, feed_path, node_log, feeder_log = (
-        tmp / n for n in ("walk.npz", "feed.npz", "node.log", "feeder.log")
+    walk_path, feed_path, node_log, feeder_log, timing_path = (
+        tmp / n for n in ("walk.npz", "feed.npz", "node.log", "feeder.log", "intent_timing.txt")
     )
     env = _env(domain_id)
+    node_env = {**env, TIMING_ENV: str(timing_path)}  # the node records each intent's node-side latency
+    node_timing = np.zeros((0, 3), np.int64)
     node_proc = feeder = None
     context = rclpy.context.Context()
     rclpy.init(context=context, domain_id=domain_id)
@@ -475,7 +486,7 @@ def run_node_benchmark(
         with open(node_log, "wb") as log:
             node_proc = subprocess.Popen(
                 [sys.executable, "-m", "dualslip_ros.intent_node"],
-                env=env,
+                env=node_env,
                 stdout=log,
                 stderr=subprocess.STDOUT,
             )
@@ -518,13 +529,14 @@ def run_node_benchmark(
         startup_s = (listener.diagnostics[0][0] - spawn_ns) * 1e-9
     finally:
         _stop(feeder)
-        _stop(node_proc)
+        _stop(node_proc)  # SIGINT: the node writes timing_path on its way out
+        node_timing = load_intent_timing(timing_path)
         executor.remove_node(listener.node)
         listener.node.destroy_node()
         executor.shutdown(timeout_sec=1.0)
         context.try_shutdown()
         shutil.rmtree(tmp, ignore_errors=True)
-    results = _node_results(fed, listener, cpu_node, cpu_feeder, walk, rate_hz, warmup, startup_s)
+    results = _node_results(fed, listener, cpu_node, cpu_feeder, walk, rate_hz, warmup, startup_s, node_timing)
     results["listener_cpu_share_pct"] = 100.0 * cpu_share(
         cpu_self, fed.start_ns + int(warmup * 1e9), fed.end_ns
     )
@@ -543,8 +555,12 @@ def _node_results(
     rate_hz: float,
     warmup_s: float,
     startup_s: float,
+    node_timing: np.ndarray | None = None,
 ) -> dict[str, float]:
-    """The numbers of :func:`run_node_benchmark` from what the feeder and the listener recorded."""
+    """The numbers of :func:`run_node_benchmark` from what the feeder, the listener and the node recorded.
+
+    ``node_timing`` rows are the node's ``(stamp, callback entry, intent published)`` ns per intent.
+    """
     measured_from = fed.start_ns + int(warmup_s * 1e9)
     intent = np.array(listener.intent, np.int64).reshape(-1, 2)
     act = np.array(listener.actuation, np.int64).reshape(-1, 2)
@@ -570,6 +586,14 @@ def _node_results(
     diag_mean, diag_max = diagnostics_callback_cost(listener.diagnostics, measured_from, fed.end_ns)
     lat_mean, lat_p99, lat_max = summary(lat)
     act_mean, act_p99, act_max = summary(act_lat)
+    timing = np.zeros((0, 3), np.int64) if node_timing is None else node_timing
+    timing = timing[timing[:, 0] >= measured_from]
+    node_mean, node_p99, node_max = summary((timing[:, 2] - timing[:, 1]) * 1e-6)
+    # transport in: feeder publish of the completing com sample to the node's callback entry
+    in_mean, in_p99, in_max = summary(latencies_ms(timing[:, 0], timing[:, 1], fed.com_stamp_ns, fed.com_publish_ns))
+    published = dict(zip(timing[:, 0].tolist(), timing[:, 2].tolist()))
+    out = [(r - published[st]) * 1e-6 for st, r in intent[steady].tolist() if st in published]
+    out_mean, _, out_max = summary(out)
     late_mean, late_p99, _ = summary(fed.late_ns * 1e-6)
     return {
         "node_first_diagnostics_s": startup_s,
@@ -590,6 +614,14 @@ def _node_results(
         "intent_latency_p99_ms": lat_p99,
         "intent_latency_max_ms": lat_max,
         "intent_latency_max_incl_warmup_ms": float(all_intent_lat.max()) if all_intent_lat.size else math.nan,
+        "intent_node_latency_mean_ms": node_mean,
+        "intent_node_latency_p99_ms": node_p99,
+        "intent_node_latency_max_ms": node_max,
+        "intent_transport_in_mean_ms": in_mean,
+        "intent_transport_in_p99_ms": in_p99,
+        "intent_transport_in_max_ms": in_max,
+        "intent_transport_out_mean_ms": out_mean,
+        "intent_transport_out_max_ms": out_max,
         "actuation_received": float(len(act)),
         "actuation_latency_mean_ms": act_mean,
         "actuation_latency_p99_ms": act_p99,
@@ -600,6 +632,62 @@ def _node_results(
         "node_diag_callback_mean_us": diag_mean,
         "node_diag_callback_max_us": diag_max,
     }
+
+
+def load_intent_timing(path: pathlib.Path) -> np.ndarray:
+    """The node's intent timing file (:data:`~dualslip_ros.intent_node.TIMING_ENV`) as (n, 3) int64 ns."""
+    try:
+        rows = [line.split() for line in path.read_text().splitlines() if line.strip()]
+    except OSError:
+        return np.zeros((0, 3), np.int64)
+    return np.array([[int(v) for v in r] for r in rows if len(r) == 3], np.int64).reshape(-1, 3)
+
+
+# ------------------------------------------------------------------------------------------------ targets
+@dataclass(frozen=True)
+class Target:
+    """One requirement of issue 5, checked on a run's numbers."""
+
+    name: str
+    key: str
+    limit: float
+    unit: str
+    at_most: bool = True  # met when value <= limit (else value >= limit)
+
+    def met(self, value: float) -> bool:
+        if not math.isfinite(value):
+            return False
+        return value <= self.limit if self.at_most else value >= self.limit
+
+
+TARGETS = (
+    Target("library load", "library_load_s", 0.5, "s"),
+    Target("node CPU at 3 x 1 kHz", "node_cpu_share_pct", 30.0, "% of one core"),
+    Target("no lost input samples", "node_lost_samples", 0.0, "samples"),
+    Target("no queue growth: actuation lag, last minus first tenth", "actuation_lag_growth_ms", 1.0, "ms"),
+    Target("no queue growth: backlog after the last sample", "final_stamp_gap_ms", 2.0, "ms"),
+    Target("intent within 5 ms, node side (callback entry to publish), max", "intent_node_latency_max_ms", 5.0, "ms"),
+    Target("intent within 5 ms, end to end (incl. DDS both ways), p99", "intent_latency_p99_ms", 5.0, "ms"),
+    Target("intent within 5 ms, end to end (incl. DDS both ways), max", "intent_latency_max_ms", 5.0, "ms"),
+)
+
+
+def format_targets(results: dict[str, float]) -> str:
+    """Each target with this run's value and whether it is met."""
+    values = dict(results)
+    values["actuation_lag_growth_ms"] = values.get("actuation_lag_last_tenth_ms", math.nan) - values.get(
+        "actuation_lag_first_tenth_ms", math.nan
+    )
+    rows = []
+    for t in TARGETS:
+        v = values.get(t.key, math.nan)
+        shown = f"{v:.3f}" if math.isfinite(v) else "n/a"
+        sign = "<=" if t.at_most else ">="
+        rows.append(
+            f"{'MET    ' if t.met(v) else 'NOT MET'}  {t.name}: {shown} {sign} {t.limit:g} {t.unit} ({t.key})"
+        )
+    title = "targets (issue 5), measured in this run"
+    return "\n".join([title, "-" * len(title), *rows])
 
 
 # ------------------------------------------------------------------------------------------------ main
@@ -627,16 +715,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.feeder:
         return feed(pathlib.Path(args.feeder[0]), pathlib.Path(args.feeder[1]), args.domain)
     try:
-        print(
-            format_table("estimator (in process)", run_estimator_benchmark(args.steps, args.rate)), flush=True
-        )
+        estimator = run_estimator_benchmark(args.steps, args.rate)
+        print(format_table("estimator (in process)", estimator), flush=True)
         print()
-        print(
-            format_table(
-                f"node at 3 x {args.rate:g} Hz for {args.duration:g} s",
-                run_node_benchmark(args.duration, args.rate, args.domain),
-            )
-        )
+        node = run_node_benchmark(args.duration, args.rate, args.domain)
+        print(format_table(f"node at 3 x {args.rate:g} Hz for {args.duration:g} s", node))
+        print()
+        print(format_targets({**estimator, **node}))
     except DualSlipError as exc:
         print(f"bench: {exc}", file=sys.stderr)
         return 1

@@ -17,12 +17,16 @@ doc/node.md is the user documentation (topics, parameters, safety and failure be
 from __future__ import annotations
 
 import dataclasses
+import gc
 import math
+import os
+import struct
 import sys
 import time
 from collections.abc import Callable, Sequence
 
 import rclpy
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistWithCovarianceStamped, WrenchStamped
 from nav_msgs.msg import Odometry
@@ -32,6 +36,7 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
@@ -55,6 +60,9 @@ STIFFNESS_TOLERANCE = 0.25
 (the estimator's ``EstimatorConfig.stiffness_tolerance`` when it has one)."""
 WARN_THROTTLE_S = 5.0
 STAMP_JUMP_BACK_S = 0.5
+TIMING_ENV = "DUALSLIP_INTENT_TIMING"
+"""Benchmark hook: when set, the node records the node-side latency of each intent and main() saves it
+there at exit (text, one ``stamp_ns entry_ns published_ns`` line per intent, CLOCK_REALTIME)."""
 INPUT_QUEUE_DEPTH = 200  # samples per input topic the subscriber queues (qos_profile_sensor_data keeps 5)
 
 EstimatorFactory = Callable[[GaitLibrary, WearerScaling, EstimatorConfig], IntentEstimator]
@@ -127,6 +135,9 @@ class IntentNode(Node):
         self._cb_ns_sum = self._cb_ns_max = self._cb_count = 0
         self._cb_total_count = 0
         self._last_resets = 0
+        # (stamp, callback entry, intent published) in CLOCK_REALTIME ns per intent, kept only when the
+        # benchmark asks for them (TIMING_ENV names the file main() writes them to at exit).
+        self._intent_timing: list[tuple[int, int, int]] | None = [] if os.environ.get(TIMING_ENV) else None
         self._build_estimator()
 
         self._pub_intent = self.create_publisher(TwistWithCovarianceStamped, "intent", 10)
@@ -137,12 +148,12 @@ class IntentNode(Node):
         # Sensor-data QoS (best effort, volatile) with a deeper queue than its 5: at 1 kHz a step's
         # estimate takes a few ms, and a queue of 5 would drop the samples that arrive meanwhile.
         sensor_qos = QoSProfile(**{**_qos_fields(qos_profile_sensor_data), "depth": INPUT_QUEUE_DEPTH})
-        self.create_subscription(Odometry, "com", self._on_com, sensor_qos)
+        self.create_subscription(Odometry, "com", self._on_com_raw, sensor_qos, raw=True)
         self.create_subscription(
-            WrenchStamped, "grf/left", lambda m: self._on_grf(m, GRF_LEFT, "left"), sensor_qos
+            WrenchStamped, "grf/left", lambda d: self._on_grf_raw(d, GRF_LEFT, "left"), sensor_qos, raw=True
         )
         self.create_subscription(
-            WrenchStamped, "grf/right", lambda m: self._on_grf(m, GRF_RIGHT, "right"), sensor_qos
+            WrenchStamped, "grf/right", lambda d: self._on_grf_raw(d, GRF_RIGHT, "right"), sensor_qos, raw=True
         )
         self._monitor = StreamMonitor(self._settings.stale_timeout)
         self._stale_timer = self.create_timer(self._settings.stale_timeout / 4.0, self._on_stale_tick)
@@ -200,6 +211,7 @@ class IntentNode(Node):
         self._guard = conv.actuation_guard(self._library, wearer)
         self._last_resets = self._estimator.status.resets
         self._frame = s.world_frame
+        self._frame_bytes = self._frame.encode()
 
     def _log_configuration(self) -> None:
         s, status = self._settings, self._estimator.status
@@ -221,53 +233,105 @@ class IntentNode(Node):
         )
 
     # ----------------------------------------------------------------------------------------- inputs
-    def _on_com(self, msg: Odometry) -> None:
+    # The subscriptions are raw: the callbacks read the serialised messages with the small exact decoders
+    # of ros_conversions (rclpy's conversion to message objects was a quarter of the node's CPU at
+    # 3 x 1 kHz) and fall back to rclpy's deserialisation for an encoding those do not read.
+    # ``_on_com``/``_on_grf`` take message objects (same processing) for callers that have them.
+    def _on_com_raw(self, data: bytes) -> None:
         t0 = time.perf_counter_ns()
+        try:
+            fields = conv.decode_odometry(data)
+        except (conv.CdrError, struct.error):
+            try:
+                fields = _odometry_fields(deserialize_message(data, Odometry))
+            except Exception as exc:  # noqa: BLE001 - an undecodable sample is dropped, counted, logged
+                self._undecodable(COM, exc, t0)
+                return
+        self._com(t0, *fields)
+
+    def _on_grf_raw(self, data: bytes, k: int, side: str) -> None:
+        t0 = time.perf_counter_ns()
+        try:
+            fields = conv.decode_wrench_stamped(data)
+        except (conv.CdrError, struct.error):
+            try:
+                fields = _wrench_fields(deserialize_message(data, WrenchStamped))
+            except Exception as exc:  # noqa: BLE001 - see _on_com_raw
+                self._undecodable(k, exc, t0)
+                return
+        self._grf(t0, k, side, *fields)
+
+    def _on_com(self, msg: Odometry) -> None:
+        self._com(time.perf_counter_ns(), *_odometry_fields(msg))
+
+    def _on_grf(self, msg: WrenchStamped, k: int, side: str) -> None:
+        self._grf(time.perf_counter_ns(), k, side, *_wrench_fields(msg))
+
+    def _com(
+        self, t0: int, sec: int, nanosec: int, frame: bytes, child: bytes,
+        position: tuple[float, float, float], velocity: tuple[float, float, float],
+    ) -> None:  # fmt: skip
         try:
             if self._monitor.arrived(COM):
                 self._log_recovered(COM)
-            header = msg.header
-            child = msg.child_frame_id
-            if header.frame_id != self._frame or (child and child != self._frame):
-                self._reject_frame("com", header.frame_id if header.frame_id != self._frame else child)
+            if frame != self._frame_bytes or (child and child != self._frame_bytes):
+                self._reject_frame("com", _text(frame if frame != self._frame_bytes else child))
                 return
-            stamp = header.stamp.sec + header.stamp.nanosec * 1e-9
+            stamp = sec + nanosec * 1e-9
             self._note_stamp(stamp)
-            p, v = msg.pose.pose.position, msg.twist.twist.linear
-            estimate = self._estimator.add_com(stamp, (p.x, p.y, p.z), (v.x, v.y, v.z))
+            estimate = self._estimator.add_com(stamp, position, velocity)
+            if estimate is not None:  # the intent first: it is the latency-critical output of a step
+                self._pub_intent.publish(conv.intent_message(estimate, self._frame, Time(sec=sec, nanosec=nanosec)))
+                self._intent_published(t0, sec, nanosec)
             reference = None if self._monitor.any_stale else self._estimator.actuation(stamp)
             if reference is not None:
                 problem = self._guard.problem(reference)
                 if problem is None:
-                    conv.fill_actuation(self._actuation_msg, reference, header.stamp)
-                    self._pub_actuation.publish(self._actuation_msg)
+                    msg = self._actuation_msg
+                    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+                    conv.fill_actuation(msg, reference)
+                    self._pub_actuation.publish(msg)
                 else:
                     self._counters["dropped_actuation"] += 1
                     self._warn_throttled("actuation", lambda: f"actuation dropped: {problem}")
             if estimate is not None:
-                self._publish_step(estimate, reference, header.stamp)
+                self._publish_preview(estimate, reference, Time(sec=sec, nanosec=nanosec))
         except Exception as exc:  # noqa: BLE001 - a bug must not kill diagnostics; actuation stops instead
             self._internal_error(exc)
         finally:
             self._account(t0)
 
-    def _on_grf(self, msg: WrenchStamped, k: int, side: str) -> None:
-        t0 = time.perf_counter_ns()
+    def _grf(
+        self, t0: int, k: int, side: str, sec: int, nanosec: int, frame: bytes, force: tuple[float, float, float]
+    ) -> None:
         try:
             if self._monitor.arrived(k):
                 self._log_recovered(k)
-            header = msg.header
-            if header.frame_id != self._frame:
-                self._reject_frame(STREAMS[k], header.frame_id)
+            if frame != self._frame_bytes:
+                self._reject_frame(STREAMS[k], _text(frame))
                 return
-            stamp = header.stamp.sec + header.stamp.nanosec * 1e-9
+            stamp = sec + nanosec * 1e-9
             self._note_stamp(stamp)
-            f = msg.wrench.force
-            self._estimator.add_grf(stamp, side, (f.x, f.y, f.z))
-        except Exception as exc:  # noqa: BLE001 - see _on_com
+            self._estimator.add_grf(stamp, side, force)
+        except Exception as exc:  # noqa: BLE001 - see _com
             self._internal_error(exc)
         finally:
             self._account(t0)
+
+    def _undecodable(self, k: int, exc: Exception, t0: int) -> None:
+        if self._monitor.arrived(k):
+            self._log_recovered(k)
+        self._internal_error(exc)
+        self._account(t0)
+
+    def _intent_published(self, t0: int, sec: int, nanosec: int) -> None:
+        """Node-side latency of an intent: callback entry of the completing sample to after the publish."""
+        if self._intent_timing is not None:
+            done = time.perf_counter_ns()
+            wall = time.time_ns()
+            self._intent_timing.append(
+                (sec * 1_000_000_000 + nanosec, wall - (done - t0), wall)
+            )
 
     def _note_stamp(self, stamp: float) -> None:
         """Latest input stamp: the estimator's notion of "now"; follows a backwards jump (bag --loop)."""
@@ -281,8 +345,7 @@ class IntentNode(Node):
         self._cb_ns_max = max(self._cb_ns_max, dt)
 
     # ----------------------------------------------------------------------------------------- outputs
-    def _publish_step(self, estimate: object, reference: object, stamp: object) -> None:
-        self._pub_intent.publish(conv.intent_message(estimate, self._frame, stamp))  # type: ignore[arg-type]
+    def _publish_preview(self, estimate: object, reference: object, stamp: Time) -> None:
         if not self._settings.publish_preview or reference is None:
             return
         left, right = reference.left.in_stance, reference.right.in_stance  # type: ignore[attr-defined]
@@ -440,6 +503,7 @@ class IntentNode(Node):
             self._library = self._pending_libraries.pop(self._settings.library)
         self._pending_libraries = {}
         self._frame = self._settings.world_frame
+        self._frame_bytes = self._frame.encode()
         if self._settings.stale_timeout != old.stale_timeout:
             self._monitor.timeout = self._settings.stale_timeout
             self.destroy_timer(self._stale_timer)
@@ -460,6 +524,34 @@ class IntentNode(Node):
             self._build_estimator()
             self.get_logger().warning(f"parameters {', '.join(changed)} changed: estimator restarted")
             self._log_configuration()
+
+
+def _odometry_fields(
+    msg: Odometry,
+) -> tuple[int, int, bytes, bytes, tuple[float, float, float], tuple[float, float, float]]:
+    """What the node reads of an Odometry, as :func:`~dualslip_ros.ros_conversions.decode_odometry`."""
+    h, p, v = msg.header, msg.pose.pose.position, msg.twist.twist.linear
+    return (
+        h.stamp.sec, h.stamp.nanosec, h.frame_id.encode(), msg.child_frame_id.encode(),
+        (p.x, p.y, p.z), (v.x, v.y, v.z),
+    )  # fmt: skip
+
+
+def _wrench_fields(msg: WrenchStamped) -> tuple[int, int, bytes, tuple[float, float, float]]:
+    """What the node reads of a WrenchStamped, as :func:`~dualslip_ros.ros_conversions.decode_wrench_stamped`."""
+    h, f = msg.header, msg.wrench.force
+    return h.stamp.sec, h.stamp.nanosec, h.frame_id.encode(), (f.x, f.y, f.z)
+
+
+def _text(frame: bytes) -> str:
+    return frame.decode("utf-8", errors="replace")
+
+
+def save_intent_timing(node: IntentNode, path: str) -> None:
+    """Write the node's recorded intent timing (see :data:`TIMING_ENV`) to ``path``."""
+    rows = node._intent_timing or []
+    with open(path, "w", encoding="ascii") as out:
+        out.writelines(f"{s} {a} {b}\n" for s, a, b in rows)
 
 
 def _std(estimate: object, index: int) -> float:
@@ -488,6 +580,10 @@ def main(args: list[str] | None = None) -> int:
     try:
         executor = _make_executor()
         executor.add_node(node)
+        # Everything built so far (library, template bank, rclpy) lives as long as the node: keep it out
+        # of the cyclic garbage collector, whose full passes would otherwise stall a step by milliseconds.
+        gc.collect()
+        gc.freeze()
         # spin_once in a loop, not spin(): the events executor's spin() blocks inside C++ and starves
         # the node's timers (diagnostics, stale check) of the GIL.
         while node.context.ok():
@@ -495,6 +591,12 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        timing_path = os.environ.get(TIMING_ENV)
+        if timing_path:
+            try:
+                save_intent_timing(node, timing_path)
+            except OSError as exc:
+                print(f"intent_node: cannot write {timing_path}: {exc}", file=sys.stderr)
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -37,6 +37,8 @@ N_CHANNELS = 6  # xdot, ydot, force_a_x, force_a_y, force_b_x, force_b_y
 _FLOOR = np.array([1e-3, 1e-3, 3e-3, 3e-3, 3e-3, 3e-3])  # model-error floors per channel (dimensionless)
 _DURATION_FLOOR = 2e-3
 _MS_DEGREE = 7  # single support lasts up to half a second: a cubic misplaces mid-stance by ms
+_MS_GRID = np.linspace(-1.0, 1.0, 161)  # where the fitted velocity is evaluated, on [-1, 1]
+_MS_VANDER = np.vander(_MS_GRID, _MS_DEGREE + 1)
 
 
 @dataclass(frozen=True)
@@ -107,6 +109,16 @@ class TemplateBank:
             self.features[i, j, :-3] = _bin_means(t, sig, edges[None, :]).reshape(-1)
             self.features[i, j, -3:] = np.array([tau_td, tau_lo - tau_td, t_end - tau_lo]) / tunit
         self.model_var = self._model_variance()
+        # Per step constants, computed once: the bin fractions and the cells of refine() that are usable
+        # (all four corners feasible), indexed by their lower corner.
+        self._u = np.linspace(0.0, 1.0, self.bins + 1)[None, :]
+        self._cos_slopes = np.cos(lib.slopes)[:, None]
+        self._sin_slopes = np.sin(lib.slopes)[:, None]
+        self._cell_ok = np.zeros((max(ns - 1, 1), max(nt - 1, 1)), dtype=bool)
+        for i0 in range(self._cell_ok.shape[0]):
+            for j0 in range(self._cell_ok.shape[1]):
+                i1, j1 = min(i0 + 1, ns - 1), min(j0 + 1, nt - 1)
+                self._cell_ok[i0, j0] = bool(self.feasible[[i0, i1, i0, i1], [j0, j0, j1, j1]].all())
 
     def _model_variance(self) -> np.ndarray:
         h = self.features
@@ -147,17 +159,19 @@ class TemplateBank:
         eps = 1e-4
         ms_a = np.minimum(ms_a, win.td_b - eps)
         ms_b = np.maximum(ms_b, win.lo_a + eps)
-        u = np.linspace(0.0, 1.0, self.bins + 1)[None, :]
+        u = self._u
         nt = slopes.size
         ea = ms_a[:, None] + (win.td_b - ms_a)[:, None] * u
         ed = np.broadcast_to(win.td_b + (win.lo_a - win.td_b) * u[:, 1:], (nt, self.bins))
         eb = win.lo_a + (ms_b - win.lo_a)[:, None] * u[:, 1:]
         edges = np.concatenate([ea, ed, eb], axis=1)
         width = np.diff(edges, axis=1)
-        vel = _bin_means(ct, cv.T, edges)  # (2, nt, nbins)
-        fa = _bin_means(grf_a[0], grf_a[1].T, edges)
-        fb = _bin_means(grf_b[0], grf_b[1].T, edges)
-        c, s = np.cos(slopes)[:, None], np.sin(slopes)[:, None]
+        cum = _cumulative(ct, cv)
+        order = np.argsort(edges.ravel())  # shared by the three streams' bins
+        vel = _bin_means(ct, cv.T, edges, cum, order)  # (2, nt, nbins)
+        fa = _bin_means(grf_a[0], grf_a[1].T, edges, None, order)
+        fb = _bin_means(grf_b[0], grf_b[1].T, edges, None, order)
+        c, s = self._cos_slopes, self._sin_slopes
 
         def ground(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             return w[0] * c + w[1] * s, -w[0] * s + w[1] * c
@@ -173,7 +187,6 @@ class TemplateBank:
         f_var = noise.grf_noise**2 / n_grf
         t_var = np.full((nt, 3), 2.0 * (noise.event_time_noise / wearer.time_unit) ** 2)
         var = np.concatenate([v_var, v_var, f_var, f_var, f_var, f_var, t_var], axis=1)
-        cum = _cumulative(ct, cv)
         span = np.maximum(ms_b - ms_a, eps)
         mean_v = np.stack(
             [(np.interp(ms_b, ct, cum[:, k]) - np.interp(ms_a, ct, cum[:, k])) / span for k in (0, 1)], axis=1
@@ -183,8 +196,17 @@ class TemplateBank:
     # ---- the likelihood over the grid ------------------------------------------------------
     def chi2(self, obs: Observation) -> np.ndarray:
         """``chi2`` (ns, nt) of the observation against every cell; inf where infeasible."""
-        r = obs.z[None, :, :] - self.features
-        out = np.einsum("ijf,ijf->ij", r, r / (obs.var[None, :, :] + self.model_var))
+        # One speed row at a time (the same arithmetic as on the whole grid, bit for bit): the row's
+        # temporaries stay in cache, about three times faster than one pass over the (ns, nt, nf) block.
+        den = obs.var + self.model_var
+        ns, nt = self.features.shape[:2]
+        out = np.empty((ns, nt))
+        r = np.empty(obs.z.shape)
+        q = np.empty(obs.z.shape)
+        for i in range(ns):
+            np.subtract(obs.z, self.features[i], out=r)
+            np.divide(r, den, out=q)
+            out[i] = np.einsum("jf,jf->j", r, q)
         return np.where(self.feasible & np.isfinite(out), out, np.inf)
 
     def refine(self, obs: Observation, node: tuple[int, int], chi2_grid: np.ndarray) -> Measurement:
@@ -197,18 +219,16 @@ class TemplateBank:
         lib = self.lib
         ns, nt = lib.shape
         i, j = node
-        cells = []
-        for i0 in range(max(i - 2, 0), min(i + 2, max(ns - 1, 1))):
-            for j0 in range(max(j - 4, 0), min(j + 4, max(nt - 1, 1))):
-                i1, j1 = min(i0 + 1, ns - 1), min(j0 + 1, nt - 1)
-                if self.feasible[[i0, i1, i0, i1], [j0, j0, j1, j1]].all():
-                    cells.append((i0, i1, j0, j1))
-        if not cells:
+        ia, ja = max(i - 2, 0), max(j - 4, 0)
+        ok_i, ok_j = np.nonzero(self._cell_ok[ia : min(i + 2, max(ns - 1, 1)), ja : min(j + 4, max(nt - 1, 1))])
+        i0s, j0s = ok_i + ia, ok_j + ja
+        if i0s.size == 0:
             # No fully feasible cell near the node: the node itself, curvature from the spacing.
             d = np.array([_spacing(lib.speeds), _spacing(lib.slopes)])
             info = np.diag(1.0 / d**2)
             return Measurement(float(lib.speeds[i]), float(lib.slopes[j]), info, float(chi2_grid[i, j]), self.nf - 2, node)
-        cost, speed, slope, info = self._solve_cells(obs, np.array(cells))
+        cells = np.stack([i0s, np.minimum(i0s + 1, ns - 1), j0s, np.minimum(j0s + 1, nt - 1)], axis=1)
+        cost, speed, slope, info = self._solve_cells(obs, cells)
         return Measurement(speed, slope, info, cost, self.nf - 2, node)
 
     def _solve_cells(self, obs: Observation, cells: np.ndarray) -> tuple[float, float, float, np.ndarray]:
@@ -228,19 +248,38 @@ class TemplateBank:
         n = len(cells)
         u = np.full(n, 0.5)
         v = np.full(n, 0.5)
+        # Each cell's iteration is a fixed function of its own (u, v), and most cells reach an exact fixed
+        # point after one or two of the eight iterations (a clipped corner, or a residual linear enough):
+        # those leave the active set, the others go on with the same arithmetic, so the result is
+        # bit-identical to iterating all of them eight times. np.clip never returns -0.0, so equal means
+        # identical here.
+        act = np.arange(n)
+        ua, va = u.copy(), v.copy()
+        aa, ba, ca, da = a, b, c, d
+        dot = np.einsum
         for _ in range(8):
-            r = a + b * u[:, None] + c * v[:, None] + d * (u * v)[:, None]
-            ju = b + d * v[:, None]
-            jv = c + d * u[:, None]
-            huu = np.einsum("nf,nf->n", ju, ju) + 1e-12
-            hvv = np.einsum("nf,nf->n", jv, jv) + 1e-12
-            huv = np.einsum("nf,nf->n", ju, jv)
-            gu = np.einsum("nf,nf->n", ju, r)
-            gv = np.einsum("nf,nf->n", jv, r)
+            uc, vc = ua[:, None], va[:, None]
+            r = aa + ba * uc + ca * vc + da * (ua * va)[:, None]
+            ju = ba + da * vc
+            jv = ca + da * uc
+            huu = dot("nf,nf->n", ju, ju) + 1e-12
+            hvv = dot("nf,nf->n", jv, jv) + 1e-12
+            huv = dot("nf,nf->n", ju, jv)
+            gu = dot("nf,nf->n", ju, r)
+            gv = dot("nf,nf->n", jv, r)
             det = huu * hvv - huv * huv
             det = np.where(np.abs(det) > 1e-18, det, 1e-18)
-            u = np.clip(u - (hvv * gu - huv * gv) / det, 0.0, 1.0)
-            v = np.clip(v - (huu * gv - huv * gu) / det, 0.0, 1.0)
+            un = np.clip(ua - (hvv * gu - huv * gv) / det, 0.0, 1.0)
+            vn = np.clip(va - (huu * gv - huv * gu) / det, 0.0, 1.0)
+            u[act], v[act] = un, vn
+            moving = (un != ua) | (vn != va)  # NaN keeps moving, as it would
+            if moving.all():
+                ua, va = un, vn
+                continue
+            act, ua, va = act[moving], un[moving], vn[moving]
+            if act.size == 0:
+                break
+            aa, ba, ca, da = aa[moving], ba[moving], ca[moving], da[moving]
         r = a + b * u[:, None] + c * v[:, None] + d * (u * v)[:, None]
         cost = np.einsum("nf,nf->n", r, r)
         k = int(np.argmin(cost))
@@ -271,18 +310,33 @@ def _cumulative(t: np.ndarray, v: np.ndarray) -> np.ndarray:
     return out
 
 
-def _bin_means(t: np.ndarray, sig: np.ndarray, edges: np.ndarray) -> np.ndarray:
+def _bin_means(
+    t: np.ndarray,
+    sig: np.ndarray,
+    edges: np.ndarray,
+    cum: np.ndarray | None = None,
+    order: np.ndarray | None = None,
+) -> np.ndarray:
     """Time averages of each row of ``sig`` (k, n) over the bins between ``edges`` (m, nb+1).
 
     Returns (k, m, nb). Zero-width sample intervals (a repeated instant) add nothing, so a jump
-    in the signal is integrated exactly.
+    in the signal is integrated exactly. ``cum`` is ``_cumulative(t, sig.T)`` when the caller has it;
+    ``order`` is ``np.argsort(edges.ravel())``: np.interp is evaluated at the edges in increasing order
+    (several times faster than row by row, whose every row restarts the search) and put back in place.
+    Each interpolated value is the same either way.
     """
-    cum = _cumulative(t, sig.T)
+    if cum is None:
+        cum = _cumulative(t, sig.T)
     width = np.maximum(np.diff(edges, axis=1), 1e-12)
     out = np.empty((sig.shape[0], edges.shape[0], edges.shape[1] - 1))
+    x = edges.ravel()
+    if order is None:
+        order = np.argsort(x)
+    xs = x[order]
+    ck = np.empty(x.size)
     for k in range(sig.shape[0]):
-        ck = np.interp(edges.ravel(), t, cum[:, k]).reshape(edges.shape)
-        out[k] = np.diff(ck, axis=1) / width
+        ck[order] = np.interp(xs, t, cum[:, k])
+        out[k] = np.diff(ck.reshape(edges.shape), axis=1) / width
     return out
 
 
@@ -325,8 +379,8 @@ def _midstance(t: np.ndarray, v: np.ndarray, t0: float, t1: float, slopes: np.nd
     mid, half = 0.5 * (t0 + t1), 0.5 * (t1 - t0)
     x = (t[sel] - mid) / half
     coef, *_ = np.linalg.lstsq(np.vander(x, _MS_DEGREE + 1), v[sel], rcond=None)
-    xs = np.linspace(-1.0, 1.0, 161)
-    p = np.vander(xs, _MS_DEGREE + 1) @ coef  # (161, 2)
+    xs = _MS_GRID
+    p = _MS_VANDER @ coef  # (161, 2)
     yd = -np.sin(slopes)[:, None] * p[None, :, 0] + np.cos(slopes)[:, None] * p[None, :, 1]
     down = (yd[:, :-1] > 0) & (yd[:, 1:] <= 0)
     has = down.any(axis=1)
@@ -334,5 +388,7 @@ def _midstance(t: np.ndarray, v: np.ndarray, t0: float, t1: float, slopes: np.nd
     rows = np.arange(slopes.size)
     y0, y1 = yd[rows, k], yd[rows, k + 1]
     frac = np.where(y0 != y1, y0 / np.where(y0 != y1, y0 - y1, 1.0), 0.0)
-    x_ms = np.where(has, xs[k] + frac * (xs[1] - xs[0]), xs[np.argmin(np.abs(yd), axis=1)])
+    x_ms = xs[k] + frac * (xs[1] - xs[0])
+    if not has.all():  # the fall-back only where there is no downward crossing
+        x_ms = np.where(has, x_ms, xs[np.argmin(np.abs(yd), axis=1)])
     return mid + half * x_ms

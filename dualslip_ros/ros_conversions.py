@@ -10,6 +10,7 @@ actuation: ``l_A = l_MS + beta_A t`` (Eq 4) from mid-stance to lift-off and ``l_
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -35,6 +36,78 @@ UNESTIMATED_VARIANCE = 1.0e6
 def stamp_seconds(stamp: Time) -> float:
     """A header stamp as float seconds (what the estimator takes)."""
     return stamp.sec + stamp.nanosec * 1e-9
+
+
+# ------------------------------------------------------------------------------------------ raw CDR input
+# The node subscribes with ``raw=True`` and reads the few fields it needs straight from the serialised
+# message: rclpy's own conversion builds some 15 Python objects per Odometry, a quarter of the node's CPU at
+# 3 x 1 kHz. Layout (plain CDR, XCDR1, as rmw_fastrtps/cyclonedds write these types): a 4-byte
+# encapsulation header (0x00 0x01 little endian, 0x00 0x00 big endian), then the payload, in which every
+# primitive is aligned to its size relative to the payload start. A string is a uint32 length that counts
+# its terminating NUL, then the bytes. Any other encapsulation (XCDR2, ...) or a malformed buffer raises
+# CdrError; the node then falls back to rclpy's deserialisation.
+CDR_HEADER = 4
+_TIME = {"<": struct.Struct("<iI"), ">": struct.Struct(">iI")}
+_U32 = {"<": struct.Struct("<I"), ">": struct.Struct(">I")}
+_VEC3 = {"<": struct.Struct("<3d"), ">": struct.Struct(">3d")}
+_ODOM_TWIST_LINEAR = 24 + 32 + 36 * 8  # pose.pose.position .. twist.twist.linear (bytes, all doubles)
+_ODOM_DOUBLES = 3 + 4 + 36 + 3 + 3 + 36  # pose: position, orientation, covariance; twist: linear, angular, cov
+_WRENCH_DOUBLES = 6
+
+
+class CdrError(ValueError):
+    """A serialised message this decoder does not read (unknown encapsulation, truncated, bad string)."""
+
+
+def _endian(data: bytes) -> str:
+    if len(data) < CDR_HEADER or data[0] != 0:
+        raise CdrError("not a plain CDR encapsulation")
+    if data[1] == 1:
+        return "<"
+    if data[1] == 0:
+        return ">"
+    raise CdrError(f"CDR encapsulation 0x{data[0]:02x}{data[1]:02x} not supported")
+
+
+def _cdr_string(data: bytes, offset: int, endian: str) -> tuple[bytes, int]:
+    """``(bytes without the NUL, payload offset after it)`` of the string at payload ``offset``."""
+    offset = (offset + 3) & ~3
+    (length,) = _U32[endian].unpack_from(data, CDR_HEADER + offset)
+    start = CDR_HEADER + offset + 4
+    end = start + length
+    if length == 0 or end > len(data) or data[end - 1] != 0:
+        raise CdrError("malformed CDR string")
+    return data[start : end - 1], offset + 4 + length
+
+
+def decode_odometry(data: bytes) -> tuple[int, int, bytes, bytes, tuple[float, float, float], tuple[float, float, float]]:
+    """``(sec, nanosec, frame_id, child_frame_id, position, linear velocity)`` of a serialised Odometry.
+
+    The frame ids are the raw UTF-8 bytes (compare with ``str.encode()``). Raises CdrError (or
+    struct.error on a truncated buffer) for anything it cannot read exactly.
+    """
+    endian = _endian(data)
+    sec, nanosec = _TIME[endian].unpack_from(data, CDR_HEADER)
+    frame, offset = _cdr_string(data, 8, endian)
+    child, offset = _cdr_string(data, offset, endian)
+    offset = (offset + 7) & ~7
+    if len(data) < CDR_HEADER + offset + 8 * _ODOM_DOUBLES:
+        raise CdrError("truncated Odometry")
+    vec = _VEC3[endian]
+    position = vec.unpack_from(data, CDR_HEADER + offset)
+    velocity = vec.unpack_from(data, CDR_HEADER + offset + _ODOM_TWIST_LINEAR)
+    return sec, nanosec, frame, child, position, velocity
+
+
+def decode_wrench_stamped(data: bytes) -> tuple[int, int, bytes, tuple[float, float, float]]:
+    """``(sec, nanosec, frame_id, force)`` of a serialised WrenchStamped (see :func:`decode_odometry`)."""
+    endian = _endian(data)
+    sec, nanosec = _TIME[endian].unpack_from(data, CDR_HEADER)
+    frame, offset = _cdr_string(data, 8, endian)
+    offset = (offset + 7) & ~7
+    if len(data) < CDR_HEADER + offset + 8 * _WRENCH_DOUBLES:
+        raise CdrError("truncated WrenchStamped")
+    return sec, nanosec, frame, _VEC3[endian].unpack_from(data, CDR_HEADER + offset)
 
 
 def intent_covariance(speed: float, slope: float, covariance: np.ndarray) -> np.ndarray:
@@ -74,9 +147,13 @@ def new_actuation_message() -> JointState:
     return msg
 
 
-def fill_actuation(msg: JointState, reference: ActuationReference, stamp: Time) -> None:
-    """Write ``reference`` into ``msg`` (from :func:`new_actuation_message`) without new arrays."""
-    msg.header.stamp = stamp
+def fill_actuation(msg: JointState, reference: ActuationReference, stamp: Time | None = None) -> None:
+    """Write ``reference`` into ``msg`` (from :func:`new_actuation_message`) without new arrays.
+
+    ``stamp`` None leaves ``msg.header.stamp`` as it is (the node sets its sec/nanosec in place).
+    """
+    if stamp is not None:
+        msg.header.stamp = stamp
     left, right = reference.left, reference.right
     msg.position[0] = left.free_length
     msg.position[1] = right.free_length
@@ -100,6 +177,14 @@ class ActuationGuard:
 
     def problem(self, reference: ActuationReference) -> str | None:
         """Why ``reference`` must not be published, or None if it may."""
+        lo, hi, isfinite = self.low - self.margin, self.high + self.margin, math.isfinite
+        left, right = reference.left, reference.right
+        if (  # the common case, checked without building anything (every com sample once locked)
+            isfinite(left.free_length) and isfinite(left.free_length_rate) and isfinite(left.axial_force)
+            and isfinite(right.free_length) and isfinite(right.free_length_rate) and isfinite(right.axial_force)
+            and lo <= left.free_length <= hi and lo <= right.free_length <= hi
+        ):  # fmt: skip
+            return None
         for side, leg in (("left", reference.left), ("right", reference.right)):
             values = (leg.free_length, leg.free_length_rate, leg.axial_force)
             if not all(math.isfinite(v) for v in values):

@@ -11,7 +11,13 @@ import math
 import pytest
 
 pytest.importorskip("rclpy", reason="rclpy is not installed")
-from dualslip_ros.bench_node_main import run_estimator_benchmark, run_node_benchmark, summary
+from dualslip_ros.bench_node_main import (
+    TARGETS,
+    format_targets,
+    run_estimator_benchmark,
+    run_node_benchmark,
+    summary,
+)
 
 ROS_DOMAIN_ID = 57  # this module's own DDS domain (conftest's 30-60 test band)
 
@@ -24,7 +30,8 @@ NODE_KEYS = (
     "node_first_diagnostics_s", "feeder_rate_achieved_hz", "feeder_cpu_share_pct", "samples_sent_per_stream",
     "node_received_com", "node_cpu_share_pct", "intents_received", "intent_latency_mean_ms",
     "intent_latency_p99_ms", "node_diag_callback_mean_us", "node_callback_mean_us",
-    "node_callback_p99_us", "node_step_callback_mean_us",
+    "node_callback_p99_us", "node_step_callback_mean_us", "intent_node_latency_mean_ms",
+    "intent_node_latency_max_ms", "intent_transport_in_mean_ms",
 )
 
 
@@ -32,6 +39,18 @@ def test_summary_is_mean_p99_max() -> None:
     mean, p99, worst = summary([1.0] * 99 + [101.0])
     assert mean == pytest.approx(2.0) and worst == 101.0 and 1.0 < p99 < 101.0
     assert all(math.isnan(v) for v in summary([]))
+
+
+def test_targets_are_each_stated_with_the_value_and_whether_met() -> None:
+    results = {t.key: t.limit for t in TARGETS}  # exactly at every limit: all met
+    results.update(actuation_lag_first_tenth_ms=0.5, actuation_lag_last_tenth_ms=1.5)
+    lines = format_targets(results).splitlines()[2:]
+    assert len(lines) == len(TARGETS) and all(line.startswith("MET ") for line in lines), lines
+    results["node_cpu_share_pct"] = 31.0
+    del results["intent_node_latency_max_ms"]  # not measured: not met
+    text = format_targets(results)
+    assert "NOT MET  node CPU" in text and "31.000 <= 30" in text
+    assert "NOT MET  intent within 5 ms, node side" in text and "n/a" in text
 
 
 def test_estimator_benchmark_reports_finite_costs() -> None:
