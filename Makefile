@@ -4,7 +4,7 @@ PYTHON ?= python3.11
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 # The ROS wheels do not set AMENT_PREFIX_PATH; ament_index_python needs it to find message packages.
-RUN    := AMENT_PREFIX_PATH=$(abspath $(VENV)) $(BIN)/
+RUN    := PATH=$(abspath $(BIN)):$$PATH AMENT_PREFIX_PATH=$(abspath $(VENV)) $(BIN)/
 PYTEST_ARGS ?=
 
 .PHONY: all venv install test lint demo bench library report bags clean
