@@ -117,11 +117,14 @@ def main(argv: list[str] | None = None) -> int:
     ):
         print(f"  [{'met' if ok else 'NOT MET'}] {text}")
     if not args.skip_node:
-        from .bench_node_main import run_estimator_benchmark, run_node_benchmark
+        from .bench_node_main import format_targets, run_estimator_benchmark, run_node_benchmark
 
-        _table("estimator in-process, 1 kHz walk", run_estimator_benchmark())
-        _table(f"intent_node as a process, 3 x 1 kHz for {args.node_duration:g} s",
-               run_node_benchmark(duration_s=args.node_duration))
+        estimator = run_estimator_benchmark()
+        _table("estimator in-process, 1 kHz walk", estimator)
+        node = run_node_benchmark(duration_s=args.node_duration)
+        _table(f"intent_node as a process, 3 x 1 kHz for {args.node_duration:g} s", node)
+        print()
+        print(format_targets({**estimator, **node}))
     return 0
 
 

@@ -564,6 +564,9 @@ def run(options: DemoOptions, echo: Callable[[str], None]) -> int:
     summary = summarise(collector.rows, truth)
     for line in format_summary(summary, truth, processing_from(collector.diagnostics), collector.actuation):
         echo(line)
+    lost = _input_loss(options.bag, collector.diagnostics)
+    if lost:
+        echo(lost)
     stem = options.bag.stem
     csv = write_csv(collector.rows, options.output_dir / f"demo_{stem}.csv")
     png = plot(collector.rows, truth, options.output_dir / f"demo_{stem}.png",
@@ -571,6 +574,25 @@ def run(options: DemoOptions, echo: Callable[[str], None]) -> int:
     echo(f"table: {csv}")
     echo(f"plot: {png}")
     return status
+
+
+def _input_loss(bag: Path, diagnostics: Sequence[dict[str, str]]) -> str:
+    """A warning when the node received fewer input samples than the bag holds (an overloaded replay:
+    ``--in-process`` at a high ``--rate`` puts 3 x rate x bag-rate messages/s through one process)."""
+    from .rosbag_io import bag_info
+
+    if not diagnostics:
+        return ""
+    try:
+        got = [int(v) for v in diagnostics[-1].get("samples received (com, grf/left, grf/right)", "").split(",")]
+        want = [bag_info(bag).topics[t].message_count for t in INPUT_TOPICS]
+    except (ValueError, KeyError, BagError):
+        return ""
+    if len(got) != 3 or all(g >= w for g, w in zip(got, want, strict=True)):
+        return ""
+    return (f"warning: the node received {', '.join(map(str, got))} of {', '.join(map(str, want))} input samples "
+            "(com, grf/left, grf/right): input was lost, so were steps; try a lower --rate or run without "
+            "--in-process")
 
 
 def build_parser() -> argparse.ArgumentParser:
