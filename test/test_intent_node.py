@@ -2,7 +2,7 @@
 
 Most tests drive the node with :class:`FakeEstimator` (deterministic, known truth) so that they test the node:
 topics, stamps, frames, the actuation guard, staleness, parameters and diagnostics. One test runs the real
-estimator and library on a synthesised walk (skipped with the reason when either is missing).
+estimator and library on a synthesised walk.
 """
 
 from __future__ import annotations
@@ -12,8 +12,6 @@ import json
 import math
 import os
 import pathlib
-import sys
-import types
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
@@ -41,84 +39,7 @@ ROS_DOMAIN_ID = 37
 REPO = pathlib.Path(__file__).resolve().parents[1]
 
 
-# ------------------------------------------------------------------------------------------------ stand-ins
-def _estimator_module() -> types.ModuleType:
-    """The real dualslip_ros.estimator, or (until it exists) a stand-in with the API's dataclasses."""
-    try:
-        import dualslip_ros.estimator as real
-
-        return real
-    except ImportError:
-        pass
-    mod = types.ModuleType("dualslip_ros.estimator")
-
-    from dualslip_ros.scaling import WearerScaling
-
-    @dataclass(frozen=True)
-    class EstimatorConfig:
-        contact_threshold: float = 60.0
-        stale_timeout: float = 0.25
-
-    @dataclass(frozen=True)
-    class IntentEstimate:
-        stamp: float
-        speed: float
-        slope: float
-        covariance: np.ndarray
-        confidence: float
-        steps: int
-        in_library: bool
-        flags: tuple[str, ...]
-
-    @dataclass(frozen=True)
-    class LegActuation:
-        free_length: float
-        free_length_rate: float
-        axial_force: float
-        in_stance: bool
-
-    @dataclass(frozen=True)
-    class ActuationReference:
-        stamp: float
-        left: LegActuation
-        right: LegActuation
-        phase: float
-        next_touchdown_angle: float
-        next_free_length_td: float
-        next_free_length_lo: float
-
-    @dataclass(frozen=True)
-    class EstimatorStatus:
-        state: str
-        steps_seen: int
-        rejected_samples: int
-        resets: int
-        last_problem: str
-        dimensionless_stiffness: float
-        library_dimensionless_stiffness: float
-
-    class IntentEstimator:  # only a placeholder: the tests inject FakeEstimator
-        def __init__(self, *args: object, **kwargs: object) -> None:
-            raise ImportError("dualslip_ros.estimator is not written yet")
-
-    for cls in (
-        WearerScaling,
-        EstimatorConfig,
-        IntentEstimate,
-        LegActuation,
-        ActuationReference,
-        EstimatorStatus,
-        IntentEstimator,
-    ):
-        cls.__module__ = mod.__name__
-        setattr(mod, cls.__name__, cls)
-    mod.STAND_IN = True  # type: ignore[attr-defined]
-    sys.modules[mod.__name__] = mod
-    return mod
-
-
-est = _estimator_module()
-REAL_ESTIMATOR = not getattr(est, "STAND_IN", False)
+import dualslip_ros.estimator as est
 from dualslip_ros import ros_conversions as conv
 from dualslip_ros.intent_node import IntentNode
 
@@ -787,25 +708,17 @@ def test_sim_time_drives_the_stale_check(ros_context: object, executor: object) 
 
 
 # ------------------------------------------------------------------------------------------------ real estimator
-def _real_library_path() -> pathlib.Path | None:
-    """$DUALSLIP_TEST_LIBRARY, else the lead's small library, else the embedded default."""
+def _real_library_path() -> pathlib.Path:
+    """$DUALSLIP_TEST_LIBRARY when set, else the embedded default library."""
     env = os.environ.get("DUALSLIP_TEST_LIBRARY")
-    if env:
-        return pathlib.Path(env)
-    for p in (REPO / "out" / "small_library.npz", REPO / "dualslip_ros" / "data" / "gait_library.npz"):
-        if p.is_file():
-            return p
-    return None
+    return pathlib.Path(env) if env else REPO / "dualslip_ros" / "data" / "gait_library.npz"
 
 
 def test_real_estimator_on_a_synthesised_walk(ros_context: object, executor: object) -> None:
     """The node with the real estimator and library: intent near the truth, sane actuation, diagnostics."""
-    if not REAL_ESTIMATOR:
-        pytest.skip("dualslip_ros.estimator does not exist yet")
     path = _real_library_path()
-    if path is None:
-        pytest.skip("no gait library: neither out/small_library.npz nor dualslip_ros/data/gait_library.npz")
-    walks = pytest.importorskip("walks", reason="test/walks.py (the walk synthesiser helper) is missing")
+    import walks
+
     from dualslip_ros.estimator import IntentEstimator
     from dualslip_ros.library import load_library
 

@@ -32,19 +32,6 @@ REPO = pathlib.Path(__file__).resolve().parents[1]
 START_TIMEOUT = 60.0  # s: first start may compile numba kernels
 
 
-def _estimator_exists() -> bool:
-    try:
-        import dualslip_ros.estimator  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-needs_estimator = pytest.mark.skipif(
-    not _estimator_exists(), reason="dualslip_ros.estimator is not written yet: the node cannot start"
-)
-
-
 def node_env() -> dict[str, str]:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(REPO), *filter(None, [env.get("PYTHONPATH")])])
@@ -64,16 +51,10 @@ def script_command() -> list[str] | None:
 
 
 def library_args() -> list[str]:
-    """``-p library:=...``: $DUALSLIP_TEST_LIBRARY, else the embedded default, else the lead's small library."""
+    """``-p library:=$DUALSLIP_TEST_LIBRARY`` when set, else nothing: the node loads the embedded default."""
     if os.environ.get("DUALSLIP_TEST_LIBRARY"):
         return ["-p", f"library:={os.environ['DUALSLIP_TEST_LIBRARY']}"]
-    default = REPO / "dualslip_ros" / "data" / "gait_library.npz"
-    small = REPO / "out" / "small_library.npz"
-    if default.is_file():
-        return []
-    if small.is_file():
-        return ["-p", f"library:={small}"]
-    pytest.skip("no gait library: neither dualslip_ros/data/gait_library.npz nor out/small_library.npz")
+    return []
 
 
 def run_to_exit(cmd: list[str], timeout: float = START_TIMEOUT) -> subprocess.CompletedProcess[str]:
@@ -90,7 +71,6 @@ def assert_one_clear_line(proc: subprocess.CompletedProcess[str], *needles: str)
 
 
 # ------------------------------------------------------------------------------------------------ refusals
-@needs_estimator
 @pytest.mark.parametrize(
     ("arg", "needles"),
     [
@@ -106,7 +86,6 @@ def test_bad_startup_value_exits_non_zero_with_one_line(arg: str, needles: tuple
     assert_one_clear_line(proc, *needles)
 
 
-@needs_estimator
 def test_installed_script_refuses_out_of_range_mass() -> None:
     cmd = script_command()
     if cmd is None:
@@ -156,8 +135,6 @@ def probe(ros_context: object, executor: object) -> Probe:
 
 @pytest.fixture(params=["module", "script"])
 def running_node(request: pytest.FixtureRequest) -> Iterator[subprocess.Popen[str]]:
-    if not _estimator_exists():
-        pytest.skip("dualslip_ros.estimator is not written yet: the node cannot start")
     cmd = module_command() if request.param == "module" else script_command()
     if cmd is None:
         pytest.skip("intent_node is not on PATH (pip install the package to test the console script)")
