@@ -191,3 +191,24 @@ def test_node_talks_over_dds_and_exits_cleanly_on_sigint(
     assert code == 0, log
     assert "Traceback" not in log, log
     assert "gait library" in log and "body_mass 70 kg" in log  # the clean start logs library and wearer
+
+
+def test_node_exits_cleanly_on_sigterm(probe: Probe, executor: object) -> None:
+    """SIGTERM (``timeout``, systemd, a supervisor) ends the node as Ctrl-C does: exit 0, no traceback."""
+    proc = subprocess.Popen(
+        [*module_command(), "--ros-args", *library_args()],
+        env=node_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        wait_for_diagnostics(executor, probe, proc)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=15)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate(timeout=10)
+    assert proc.returncode == 0, out + err
+    assert "Traceback" not in out + err
