@@ -199,6 +199,7 @@ class IntentEstimator:
         self._steps = 0
         self._estimate: IntentEstimate | None = None
         self._matched: MatchedGait | None = None
+        self._matched_at: tuple[float, float] | None = None  # (speed, slope) not yet interpolated
         self._locked = False
         self._last_step_end: float | None = None
         self._cos, self._sin = 1.0, 0.0
@@ -537,14 +538,10 @@ class IntentEstimator:
         conf = self._confidence(red, cov, in_library)
         est = self._publish(stamp, speed, slope, cov, conf, in_library, flags)
         self._locked = in_library and conf >= cfg.lock_confidence and self._steps >= cfg.lock_steps
-        try:
-            self._matched = MatchedGait.at(
-                self._lib, self._bank.threshold_events, speed, slope, self._sim, self._wearer.leg_stiffness
-            )
-        except Exception as exc:  # noqa: BLE001 - a bad interpolation must only cost the actuation
-            self._matched = None
-            self._locked = False
-            self._problem = f"matched gait unavailable ({exc})"
+        # The matched gait is interpolated when the actuation first asks for it, so that the estimate
+        # is returned (and published) without waiting for it.
+        self._matched = None
+        self._matched_at = (speed, slope)
         self._cos, self._sin = math.cos(slope), math.sin(slope)
         return est
 
@@ -620,14 +617,30 @@ class IntentEstimator:
         self._problem = f"not a walking step ({item.flag}) between {item.start:.3f} and {item.end:.3f} s"
         return self._publish(stamp, speed, slope, cov, 0.0, False, flags)
 
+    def _matched_gait(self) -> MatchedGait | None:
+        """The library's gait at the latest estimate (interpolated once per step, on first use)."""
+        if self._matched is None and self._matched_at is not None:
+            speed, slope = self._matched_at
+            self._matched_at = None
+            try:
+                self._matched = MatchedGait.at(
+                    self._lib, self._bank.threshold_events, speed, slope, self._sim, self._wearer.leg_stiffness
+                )
+            except Exception as exc:  # noqa: BLE001 - a bad interpolation must only cost the actuation
+                self._locked = False
+                self._problem = f"matched gait unavailable ({exc})"
+        return self._matched
+
     # ---- output ------------------------------------------------------------------------------
     def actuation(self, stamp: float) -> ActuationReference | None:
         """Reference actuation of both legs at ``stamp``; None until locked or while a stream is stale."""
         try:
             t = float(stamp)
-            if not math.isfinite(t) or not self._locked or self._matched is None or self.stale_streams(t):
+            if not math.isfinite(t) or not self._locked or self.stale_streams(t):
                 return None
-            gait = self._matched
+            gait = self._matched_gait()
+            if gait is None:
+                return None
             legs: dict[str, LegActuation] = {}
             for side in SIDES:
                 ev = next((e for e in reversed(self._events) if e.side == side), None)

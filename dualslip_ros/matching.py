@@ -38,7 +38,7 @@ _FLOOR = np.array([1e-3, 1e-3, 3e-3, 3e-3, 3e-3, 3e-3])  # model-error floors pe
 _DURATION_FLOOR = 2e-3
 _MS_DEGREE = 7  # single support lasts up to half a second: a cubic misplaces mid-stance by ms
 _MS_GRID = np.linspace(-1.0, 1.0, 161)  # where the fitted velocity is evaluated, on [-1, 1]
-_MS_VANDER = np.vander(_MS_GRID, _MS_DEGREE + 1)
+_MS_BASIS = np.polynomial.chebyshev.chebvander(_MS_GRID, _MS_DEGREE)
 
 
 @dataclass(frozen=True)
@@ -248,38 +248,33 @@ class TemplateBank:
         n = len(cells)
         u = np.full(n, 0.5)
         v = np.full(n, 0.5)
-        # Each cell's iteration is a fixed function of its own (u, v), and most cells reach an exact fixed
-        # point after one or two of the eight iterations (a clipped corner, or a residual linear enough):
-        # those leave the active set, the others go on with the same arithmetic, so the result is
-        # bit-identical to iterating all of them eight times. np.clip never returns -0.0, so equal means
-        # identical here.
-        act = np.arange(n)
-        ua, va = u.copy(), v.copy()
-        aa, ba, ca, da = a, b, c, d
-        dot = np.einsum
+        # r, dr/du = b + d v and dr/dv = c + d u are all linear in the rows (a, b, c, d), so every dot
+        # product of the iteration is a quadratic form of their Gram matrix G: one pass over the features,
+        # then eight Gauss-Newton iterations on the 10 distinct entries of G per cell.
+        rows = np.stack([a, b, c, d], axis=1)  # (n, 4, nf)
+        gram = rows @ rows.transpose(0, 2, 1)
+        g01, g02, g03 = gram[:, 0, 1:].T
+        g11, g12, g13 = gram[:, 1, 1:].T
+        g22, g23 = gram[:, 2, 2:].T
+        g33 = gram[:, 3, 3]
         for _ in range(8):
-            uc, vc = ua[:, None], va[:, None]
-            r = aa + ba * uc + ca * vc + da * (ua * va)[:, None]
-            ju = ba + da * vc
-            jv = ca + da * uc
-            huu = dot("nf,nf->n", ju, ju) + 1e-12
-            hvv = dot("nf,nf->n", jv, jv) + 1e-12
-            huv = dot("nf,nf->n", ju, jv)
-            gu = dot("nf,nf->n", ju, r)
-            gv = dot("nf,nf->n", jv, r)
+            uv = u * v
+            # G p_r, rows 1..3 (p_r = (1, u, v, uv)); then the quadratic forms with p_u = (0, 1, 0, v)
+            # and p_v = (0, 0, 1, u).
+            r1 = g01 + u * g11 + v * g12 + uv * g13
+            r2 = g02 + u * g12 + v * g22 + uv * g23
+            r3 = g03 + u * g13 + v * g23 + uv * g33
+            huu = g11 + v * (2.0 * g13 + v * g33) + 1e-12
+            hvv = g22 + u * (2.0 * g23 + u * g33) + 1e-12
+            huv = g12 + u * g13 + v * g23 + uv * g33
+            gu = r1 + v * r3
+            gv = r2 + u * r3
             det = huu * hvv - huv * huv
             det = np.where(np.abs(det) > 1e-18, det, 1e-18)
-            un = np.clip(ua - (hvv * gu - huv * gv) / det, 0.0, 1.0)
-            vn = np.clip(va - (huu * gv - huv * gu) / det, 0.0, 1.0)
-            u[act], v[act] = un, vn
-            moving = (un != ua) | (vn != va)  # NaN keeps moving, as it would
-            if moving.all():
-                ua, va = un, vn
-                continue
-            act, ua, va = act[moving], un[moving], vn[moving]
-            if act.size == 0:
-                break
-            aa, ba, ca, da = aa[moving], ba[moving], ca[moving], da[moving]
+            # np.minimum/np.maximum, not np.clip: the same values at a fifth of the call overhead
+            un = np.minimum(np.maximum(u - (hvv * gu - huv * gv) / det, 0.0), 1.0)
+            v = np.minimum(np.maximum(v - (huu * gv - huv * gu) / det, 0.0), 1.0)
+            u = un
         r = a + b * u[:, None] + c * v[:, None] + d * (u * v)[:, None]
         cost = np.einsum("nf,nf->n", r, r)
         k = int(np.argmin(cost))
@@ -378,9 +373,12 @@ def _midstance(t: np.ndarray, v: np.ndarray, t0: float, t1: float, slopes: np.nd
         return None
     mid, half = 0.5 * (t0 + t1), 0.5 * (t1 - t0)
     x = (t[sel] - mid) / half
-    coef, *_ = np.linalg.lstsq(np.vander(x, _MS_DEGREE + 1), v[sel], rcond=None)
+    # Least squares by the normal equations in the Chebyshev basis on [-1, 1]: well conditioned at
+    # degree 7 (unlike monomials), and an 8 x 8 solve is a tenth of the cost of an SVD-based lstsq.
+    basis = np.polynomial.chebyshev.chebvander(x, _MS_DEGREE)
+    coef = np.linalg.solve(basis.T @ basis, basis.T @ v[sel])
     xs = _MS_GRID
-    p = _MS_VANDER @ coef  # (161, 2)
+    p = _MS_BASIS @ coef  # (161, 2)
     yd = -np.sin(slopes)[:, None] * p[None, :, 0] + np.cos(slopes)[:, None] * p[None, :, 1]
     down = (yd[:, :-1] > 0) & (yd[:, 1:] <= 0)
     has = down.any(axis=1)
