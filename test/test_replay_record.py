@@ -8,7 +8,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -17,10 +17,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-ROS_DOMAIN_ID = 101  # this module's own DDS domain (the brief's 100-200 band; <= 101 keeps Fast DDS ports sane)
-os.environ["ROS_DOMAIN_ID"] = str(ROS_DOMAIN_ID)
+ROS_DOMAIN_ID = 41  # this module's own DDS domain (conftest's 30-60 test band); fixtures from conftest
 
-import rclpy  # imported after ROS_DOMAIN_ID is set
+import rclpy
 from geometry_msgs.msg import TwistWithCovarianceStamped, WrenchStamped
 from mcap.reader import make_reader
 from nav_msgs.msg import Odometry
@@ -42,28 +41,6 @@ S = 1_000_000_000
 
 
 # ----------------------------------------------------------------------------------------- helpers
-@pytest.fixture
-def context() -> Iterator[Context]:
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=ROS_DOMAIN_ID)
-    try:
-        yield ctx
-    finally:
-        ctx.try_shutdown()
-
-
-@pytest.fixture
-def executor(context: Context) -> Iterator[SingleThreadedExecutor]:
-    ex = SingleThreadedExecutor(context=context)
-    try:
-        yield ex
-    finally:
-        for node in list(ex.get_nodes()):
-            ex.remove_node(node)
-            node.destroy_node()
-        ex.shutdown(timeout_sec=1.0)
-
-
 def make_node(name: str, context: Context, executor: SingleThreadedExecutor) -> Any:
     node = rclpy.create_node(name, context=context)
     executor.add_node(node)
@@ -199,13 +176,13 @@ TYPES = {"/com": Odometry, "/grf/left": WrenchStamped, "/grf/right": WrenchStamp
 
 @pytest.mark.parametrize("rate", [2.0, 0.5])
 def test_replay_in_process_preserves_stamps_and_scales_time(
-    tmp_path: Path, context: Context, executor: SingleThreadedExecutor, rate: float
+    tmp_path: Path, ros_context: Context, executor: SingleThreadedExecutor, rate: float
 ) -> None:
     duration = 1.0 if rate > 1 else 0.3
     messages = walk_messages(duration, 100.0)
     path = write_walk(tmp_path / "walk.mcap", messages)
-    inbox = Inbox(make_node("sink", context, executor), TYPES)
-    player = make_node("player", context, executor)
+    inbox = Inbox(make_node("sink", ros_context, executor), TYPES)
+    player = make_node("player", ros_context, executor)
     spin_until(executor, lambda: player.count_subscribers("/com") > 0, 2.0)
     started = time.monotonic()
     result = replay_bag(player, path, ReplayOptions(rate=rate), executor)
@@ -225,12 +202,12 @@ def test_replay_in_process_preserves_stamps_and_scales_time(
 
 
 def test_replay_offset_topics_remap_and_loop(
-    tmp_path: Path, context: Context, executor: SingleThreadedExecutor
+    tmp_path: Path, ros_context: Context, executor: SingleThreadedExecutor
 ) -> None:
     messages = walk_messages(0.4, 50.0)  # 20 samples per topic at 20 ms
     path = write_walk(tmp_path / "walk.mcap", messages)
-    inbox = Inbox(make_node("sink", context, executor), {"/renamed/com": Odometry, "/grf/left": WrenchStamped})
-    player = make_node("player", context, executor)
+    inbox = Inbox(make_node("sink", ros_context, executor), {"/renamed/com": Odometry, "/grf/left": WrenchStamped})
+    player = make_node("player", ros_context, executor)
     options = ReplayOptions(rate=4.0, start_offset_s=0.2, topics=("/com",), remap={"/com": "/renamed/com"},
                             loop=True, max_passes=2, delay_s=0.3)
     result = replay_bag(player, path, options, executor)
@@ -243,15 +220,15 @@ def test_replay_offset_topics_remap_and_loop(
 
 
 def test_replay_publishes_clock_before_messages(
-    tmp_path: Path, context: Context, executor: SingleThreadedExecutor
+    tmp_path: Path, ros_context: Context, executor: SingleThreadedExecutor
 ) -> None:
     messages = walk_messages(0.5, 20.0)
     path = write_walk(tmp_path / "walk.mcap", messages)
-    sink = make_node("sink", context, executor)
+    sink = make_node("sink", ros_context, executor)
     clocks: list[int] = []
     sink.create_subscription(Clock, "/clock", lambda m: clocks.append(m.clock.sec * S + m.clock.nanosec), 100)
     inbox = Inbox(sink, {"/com": Odometry})
-    player = make_node("player", context, executor)
+    player = make_node("player", ros_context, executor)
     spin_until(executor, lambda: player.count_subscribers("/com") > 0, 2.0)
     replay_bag(player, path, ReplayOptions(clock=True, delay_s=0.2), executor)
     spin_until(executor, lambda: inbox.count("/com") == 10, 2.0)
@@ -263,7 +240,7 @@ def test_replay_publishes_clock_before_messages(
 
 
 def test_damaged_bag_replays_what_is_readable(
-    tmp_path: Path, context: Context, executor: SingleThreadedExecutor
+    tmp_path: Path, ros_context: Context, executor: SingleThreadedExecutor
 ) -> None:
     messages = walk_messages(0.5, 100.0)
     path = write_walk(tmp_path / "walk.mcap", messages, chunk_size=4000)
@@ -271,8 +248,8 @@ def test_damaged_bag_replays_what_is_readable(
     readable: list[Any] = []
     with pytest.raises(BagDamaged):
         readable.extend(read_bag(cut))  # keeps what was read before the damage
-    inbox = Inbox(make_node("sink", context, executor), TYPES)
-    player = make_node("player", context, executor)
+    inbox = Inbox(make_node("sink", ros_context, executor), TYPES)
+    player = make_node("player", ros_context, executor)
     spin_until(executor, lambda: player.count_subscribers("/com") > 0, 2.0)
     result = replay_bag(player, cut, ReplayOptions(rate=10.0), executor)
     assert result.damage is not None and result.damage.messages_read == len(readable) > 0
@@ -281,7 +258,7 @@ def test_damaged_bag_replays_what_is_readable(
 
 
 def test_replay_of_a_bag_written_by_rosbags(
-    tmp_path: Path, context: Context, executor: SingleThreadedExecutor
+    tmp_path: Path, ros_context: Context, executor: SingleThreadedExecutor
 ) -> None:
     store = get_typestore(Stores.ROS2_JAZZY)
     ts = store.types
@@ -297,8 +274,8 @@ def test_replay_of_a_bag_written_by_rosbags(
             )
             writer.write(conn, t, store.serialize_cdr(msg, "geometry_msgs/msg/WrenchStamped"))
     (mcap_file,) = bagdir.glob("*.mcap")
-    inbox = Inbox(make_node("sink", context, executor), {"/grf/right": WrenchStamped})
-    player = make_node("player", context, executor)
+    inbox = Inbox(make_node("sink", ros_context, executor), {"/grf/right": WrenchStamped})
+    player = make_node("player", ros_context, executor)
     spin_until(executor, lambda: player.count_subscribers("/grf/right") > 0, 2.0)
     result = replay_bag(player, mcap_file, ReplayOptions(rate=5.0), executor)
     assert spin_until(executor, lambda: inbox.count("/grf/right") == 15, 2.0)
@@ -309,12 +286,12 @@ def test_replay_of_a_bag_written_by_rosbags(
 
 # ------------------------------------------------------------------------------ in-process record
 def test_record_in_process_writes_what_arrives(
-    tmp_path: Path, context: Context, executor: SingleThreadedExecutor
+    tmp_path: Path, ros_context: Context, executor: SingleThreadedExecutor
 ) -> None:
-    source = make_node("source", context, executor)
+    source = make_node("source", ros_context, executor)
     pub_com = source.create_publisher(Odometry, "/com", 100)
     pub_grf = source.create_publisher(WrenchStamped, "/grf/left", 100)
-    recorder = make_node("recorder", context, executor)
+    recorder = make_node("recorder", ros_context, executor)
     sent: list[Any] = []
 
     def tick() -> None:
@@ -345,11 +322,11 @@ def test_record_in_process_writes_what_arrives(
 
 # ----------------------------------------------------------------------------------- subprocesses
 def test_replay_subprocess_with_clock_delivers_over_dds(
-    tmp_path: Path, context: Context, executor: SingleThreadedExecutor
+    tmp_path: Path, ros_context: Context, executor: SingleThreadedExecutor
 ) -> None:
     messages = walk_messages(0.6, 50.0)
     path = write_walk(tmp_path / "walk.mcap", messages)
-    sink = make_node("sink", context, executor)
+    sink = make_node("sink", ros_context, executor)
     inbox = Inbox(sink, {**TYPES, "/walker/com": Odometry})
     clocks: list[int] = []
     sink.create_subscription(Clock, "/clock", lambda m: clocks.append(m.clock.sec * S + m.clock.nanosec),
@@ -410,12 +387,12 @@ def _feed(executor: SingleThreadedExecutor, node: Any, n: int) -> list[WrenchSta
 
 
 def test_record_subprocess_killed_keeps_flushed_chunks(
-    tmp_path: Path, context: Context, executor: SingleThreadedExecutor
+    tmp_path: Path, ros_context: Context, executor: SingleThreadedExecutor
 ) -> None:
     out = tmp_path / "killed.mcap"
     proc = _start_recorder(out, "--chunk-size", "2000", "--flush-interval", "1000")
     try:
-        sent = _feed(executor, make_node("feeder", context, executor), 200)
+        sent = _feed(executor, make_node("feeder", ros_context, executor), 200)
         # Wait until the recorder's file stops growing: all full chunks are on disk.
         last, stable_since = -1, time.monotonic()
         while time.monotonic() - stable_since < 0.5 and proc.poll() is None:
@@ -440,12 +417,12 @@ def test_record_subprocess_killed_keeps_flushed_chunks(
 
 
 def test_record_subprocess_sigint_finalises_the_bag(
-    tmp_path: Path, context: Context, executor: SingleThreadedExecutor
+    tmp_path: Path, ros_context: Context, executor: SingleThreadedExecutor
 ) -> None:
     out = tmp_path / "stopped.mcap"
     proc = _start_recorder(out)
     try:
-        sent = _feed(executor, make_node("feeder", context, executor), 50)
+        sent = _feed(executor, make_node("feeder", ros_context, executor), 50)
         spin_until(executor, lambda: False, 0.5)
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=8)
