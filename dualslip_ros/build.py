@@ -12,8 +12,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
-import tempfile
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -27,7 +25,7 @@ from . import __version__
 from . import _kernels as K
 from .continuation import LevelGait, SweepPoint, level_gaits, sweep_direction
 from .errors import DualSlipError
-from .library import GaitLibrary, save_library
+from .library import GaitLibrary, atomic_write_npz, save_library
 from .model import PARAM_NAMES, DualSlipModel, GaitParameters, simulate_step, trajectory
 from .optimiser import GaitSolution, OptimiserSettings
 
@@ -84,27 +82,6 @@ class Progress:
         return self.elapsed / finished * (self.total - finished)
 
 
-def atomic_write_npz(path: Path, **arrays: np.ndarray) -> None:
-    """Write an .npz so that ``path`` is either the old file or the complete new one."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    dir_fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(dir_fd)
-    finally:
-        os.close(dir_fd)
-
-
 @dataclass
 class _SpeedCheckpoint:
     """Grid gaits solved so far at one speed (indices into ``BuildSpec.sweep_slopes``)."""
@@ -132,10 +109,10 @@ class _SpeedCheckpoint:
                 pass  # an unreadable checkpoint is recomputed, never trusted
 
     def save(self) -> None:
-        atomic_write_npz(
-            self.path, version=np.array(CHECKPOINT_VERSION), digest=np.array(self.digest),
-            params=self.params, solved=self.solved, done=self.done, limits=self.limits,
-        )
+        atomic_write_npz(self.path, {
+            "version": np.array(CHECKPOINT_VERSION), "digest": np.array(self.digest),
+            "params": self.params, "solved": self.solved, "done": self.done, "limits": self.limits,
+        })
 
     def record(self, index: int, sol: GaitSolution) -> None:
         self.params[index] = sol.params.as_array()

@@ -362,6 +362,30 @@ def check_library(lib: GaitLibrary) -> None:
         fail("template time channel does not end at t_end of events")
 
 
+def atomic_write_npz(path: pathlib.Path, arrays: dict[str, np.ndarray], compressed: bool = False) -> None:
+    """Write an .npz so that ``path`` is either the old file or the complete new one: a temporary file
+    in the same directory, fsync, os.replace, fsync of the directory. Mode 0644, like a plain write
+    (mkstemp's 0600 would hide a library from the user running the node)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        os.fchmod(fd, 0o644)
+        with os.fdopen(fd, "wb") as fh:
+            (np.savez_compressed if compressed else np.savez)(fh, **arrays)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    dir_fd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(dir_fd)
+    finally:
+        os.close(dir_fd)
+
+
 def save_library(library: GaitLibrary, path: str | os.PathLike[str]) -> None:
     """Check and write ``library`` atomically: temp file in the same directory, fsync, os.replace."""
     check_library(library)
@@ -387,17 +411,4 @@ def save_library(library: GaitLibrary, path: str | os.PathLike[str]) -> None:
             arrays[f.name] = np.asarray(v).astype(str)
         else:
             arrays[f.name] = np.asarray(v)
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, dest)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    atomic_write_npz(dest, arrays, compressed=True)

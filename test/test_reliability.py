@@ -38,7 +38,7 @@ from nav_msgs.msg import Odometry
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from test_intent_node import Rig, make_rig, seconds, stamp_of, tiny_library
-from walks import Walk, make_walk, running
+from walks import Walk, feed_samples, make_walk, running
 
 from dualslip_ros.estimator import EstimatorConfig, IntentEstimator
 from dualslip_ros.library import GaitLibrary, load_library, save_library
@@ -62,18 +62,7 @@ def walk(lib: GaitLibrary) -> Walk:
 
 
 def _play(est: IntentEstimator, samples: list) -> tuple[list, list]:
-    estimates, refs = [], []
-    for stamp, stream, vec, vel in samples:
-        if stream == "com":
-            e = est.add_com(stamp, vec, vel)
-            if e is not None:
-                estimates.append(e)
-            r = est.actuation(stamp)
-            if r is not None:
-                refs.append(r)
-        else:
-            est.add_grf(stamp, stream, vec)
-    return estimates, refs
+    return feed_samples(est, samples, actuation=True)
 
 
 def _assert_finite(estimates: list, refs: list) -> None:

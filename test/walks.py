@@ -206,8 +206,13 @@ def standing(duration: float = 6.0, rate: float = 500.0, mass: float = 80.0, see
 
 def feed(estimator: IntentEstimator, walk: Walk, actuation: bool = False) -> tuple[list, list]:
     """Play ``walk`` into ``estimator`` in stamp order; return the estimates and actuation references."""
+    return feed_samples(estimator, walk.samples(), actuation)
+
+
+def feed_samples(estimator: IntentEstimator, samples: list, actuation: bool = False) -> tuple[list, list]:
+    """Play ``(stamp, stream, vec, vel)`` samples in the given order (see :meth:`Walk.samples`)."""
     estimates, refs = [], []
-    for stamp, stream, vec, vel in walk.samples():
+    for stamp, stream, vec, vel in samples:
         if stream == "com":
             est = estimator.add_com(stamp, vec, vel)
             if est is not None:
