@@ -13,6 +13,7 @@ is exact at the grid points and continuous everywhere inside the feasible region
 
 from __future__ import annotations
 
+import functools
 import importlib.resources
 import json
 import math
@@ -117,7 +118,7 @@ class GaitLibrary:
         )
 
     # ---- feasible region ---------------------------------------------------------------------
-    @property
+    @functools.cached_property  # a frozen library: computed once (the estimator asks every step)
     def speed_range(self) -> tuple[float, float]:
         """Lowest and highest speed (m/s) with at least one feasible gait."""
         rows = np.nonzero(self.feasible.any(axis=1))[0]
@@ -131,25 +132,26 @@ class GaitLibrary:
         Per row the interval is the lowest and highest feasible grid slope (the grid cells the
         estimator can match); ``speed`` is clamped to :attr:`speed_range`.
         """
-        lo_row, hi_row = self._row_slope_extremes()
-        ok = np.isfinite(lo_row)
-        s = float(np.clip(speed, *self.speed_range))
-        return float(np.interp(s, self.speeds[ok], lo_row[ok])), float(np.interp(s, self.speeds[ok], hi_row[ok]))
+        speeds, lo_row, hi_row = self._row_slope_extremes
+        lo, hi = self.speed_range
+        s = min(max(float(speed), lo), hi)
+        return float(np.interp(s, speeds, lo_row)), float(np.interp(s, speeds, hi_row))
 
-    def _row_slope_extremes(self) -> tuple[np.ndarray, np.ndarray]:
+    @functools.cached_property
+    def _row_slope_extremes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The speeds of the rows with a feasible gait and their lowest and highest feasible slope."""
         big = np.where(self.feasible, self.slopes[None, :], np.inf)
         small = np.where(self.feasible, self.slopes[None, :], -np.inf)
         lo, hi = big.min(axis=1), small.max(axis=1)
         none = ~self.feasible.any(axis=1)
-        lo[none] = np.nan
-        hi[none] = np.nan
-        return lo, hi
+        return self.speeds[~none], lo[~none], hi[~none]
 
     def clamp(self, speed: float, slope: float) -> tuple[float, float, bool]:
         """``(speed, slope)`` clamped into the feasible region and whether anything was clamped."""
-        s = float(np.clip(speed, *self.speed_range))
+        lo, hi = self.speed_range
+        s = min(max(float(speed), lo), hi)
         lo, hi = self.slope_range(s)
-        t = float(np.clip(slope, lo, hi))
+        t = min(max(float(slope), lo), hi)
         return s, t, bool(s != speed or t != slope)
 
     # ---- interpolation between grid cells ----------------------------------------------------
