@@ -9,7 +9,8 @@ per-call overhead takes for the same few thousand small operations:
   bin edges, the bin means of the CoM velocity and both GRFs from their trapezoidal running
   integrals, rotated into each candidate's ground frame, and the sensor-noise variance of each
   feature;
-* :func:`chi2_grid`: ``sum_f (z_jf - h_ijf)^2 / (s_jf^2 + m_f^2)`` over the whole grid;
+* :func:`chi2_grid`: ``sum_f (z_jf - h_ijf)^2 / (s_jf^2 + m_f^2)`` over the whole grid, and
+  :func:`best_node`, its minimum with the estimator's prior added;
 * :func:`solve_cells`: Gauss-Newton on the bilinear residual ``r(u, v) = a + b u + c v + d u v`` of
   several grid cells, through the Gram matrix of ``(a, b, c, d)``.
 
@@ -190,35 +191,44 @@ def observe(
     fa: np.ndarray,
     tb: np.ndarray,
     fb: np.ndarray,
-    events: np.ndarray,
+    lo_b_prev: float,
+    td_b: float,
+    lo_a: float,
+    td_a_next: float,
     sin_s: np.ndarray,
     cos_s: np.ndarray,
     bins: int,
-    units: np.ndarray,
-    noise: np.ndarray,
-    z: np.ndarray,
-    var: np.ndarray,
-    ms: np.ndarray,
-    mean_v: np.ndarray,
-) -> bool:
-    """Features ``z`` (nt, nf), their sensor variance ``var``, mid-stances ``ms`` (nt, 2) and mean CoM velocity.
+    speed_unit: float,
+    weight: float,
+    time_unit: float,
+    velocity_noise: float,
+    grf_noise: float,
+    event_time_noise: float,
+) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(ok, z, var, ms, mean_v)``: features (nt, nf), their sensor variance, mid-stances (nt, 2), mean velocity.
 
-    ``events`` = (lo_b_prev, td_b, lo_a, td_a_next); ``units`` = (speed, weight, time) of the wearer;
-    ``noise`` = (velocity, GRF / body weight, event time) standard deviations. Per candidate slope
-    ``j`` the phases are cut at ``ms_a, td_b, lo_a, ms_b`` into ``bins`` equal bins each; a bin's mean
-    is the difference of the running integral at its edges over its width, the variance of a bin
-    mean is the sample variance over the samples in the bin (at least one), and each event time
-    contributes twice its jitter variance to a duration. False when a mid-stance cannot be found.
+    The events are the step's ``lo_b_prev, td_b, lo_a, td_a_next``; units and noise are the wearer's
+    (speed, weight, time) and the assumed standard deviations (velocity, GRF / body weight, event time).
+    Per candidate slope ``j`` the phases are cut at ``ms_a, td_b, lo_a, ms_b`` into ``bins`` equal bins
+    each; a bin's mean is the difference of the running integral at its edges over its width, the
+    variance of a bin mean is the sample variance over the samples in the bin (at least one), and each
+    event time contributes twice its jitter variance to a duration. ``ok`` is False (the arrays
+    unfilled) when a mid-stance cannot be found. ``mean_v`` is the world CoM velocity averaged from
+    ``ms_a`` to ``ms_b``.
     """
-    lo_b_prev, td_b, lo_a, td_a_next = events[0], events[1], events[2], events[3]
     nt = sin_s.size
+    nbins = 3 * bins
+    nf = N_CHANNELS * nbins + 3
+    z = np.empty((nt, nf))
+    var = np.empty((nt, nf))
+    ms = np.empty((nt, 2))
+    mean_v = np.empty((nt, 2))
     ms_a = np.empty(nt)
     ms_b = np.empty(nt)
     if not midstance(ct, cv, lo_b_prev, td_b, sin_s, cos_s, ms_a):
-        return False
+        return False, z, var, ms, mean_v
     if not midstance(ct, cv, lo_a, td_a_next, sin_s, cos_s, ms_b):
-        return False
-    speed_unit, weight, time_unit = units[0], units[1], units[2]
+        return False, z, var, ms, mean_v
     inv_speed, inv_weight = 1.0 / speed_unit, 1.0 / weight
     cum_v = cumulative(ct, cv)
     cum_a = cumulative(ta, fa)
@@ -227,10 +237,9 @@ def observe(
     rate_a = (ta.size - 1) / max(ta[ta.size - 1] - ta[0], 1e-9)
     rate_b = (tb.size - 1) / max(tb[tb.size - 1] - tb[0], 1e-9)
     rate_g = min(rate_a, rate_b)
-    v_var0 = (noise[0] / speed_unit) ** 2
-    f_var0 = noise[1] ** 2
-    t_var = 2.0 * (noise[2] / time_unit) ** 2
-    nbins = 3 * bins
+    v_var0 = (velocity_noise / speed_unit) ** 2
+    f_var0 = grf_noise**2
+    t_var = 2.0 * (event_time_noise / time_unit) ** 2
     edges = np.empty(nbins + 1)
     sums = np.empty((6, nbins + 1))
     hints = np.zeros((3, nbins + 1), dtype=np.int64)
@@ -282,14 +291,18 @@ def observe(
         kb = hint_ms[1] = _locate(ct, mb, hint_ms[1])
         for col in range(2):
             mean_v[j, col] = (_integral(mb, ct, cv, cum_v, kb, col) - _integral(ma, ct, cv, cum_v, ka, col)) / span
-    return True
+    return True, z, var, ms, mean_v
 
 
 @njit(cache=True, fastmath={"reassoc", "contract"})  # reassociation lets the sum vectorise; no nnan/ninf
 def chi2_grid(
     z: np.ndarray, var: np.ndarray, model_var: np.ndarray, features: np.ndarray, feasible: np.ndarray
 ) -> np.ndarray:
-    """``chi2`` (ns, nt) of the observation against every cell; inf where infeasible or not finite."""
+    """``chi2`` (ns, nt) of the observation against every cell; inf where infeasible or not finite.
+
+    ``features`` may be float32 (half the memory traffic of the largest array of a step; its rounding,
+    1e-7 of a feature, is far below the noise); the sums are accumulated in float64.
+    """
     ns, nt, nf = features.shape
     inv = np.empty((nt, nf))
     for j in range(nt):
@@ -303,10 +316,36 @@ def chi2_grid(
                 continue
             acc = 0.0
             for f in range(nf):
-                r = z[j, f] - features[i, j, f]
+                r = z[j, f] - np.float64(features[i, j, f])
                 acc += r * r * inv[j, f]
             out[i, j] = acc if math.isfinite(acc) else math.inf
     return out
+
+
+@njit(cache=True)
+def best_node(
+    chi2: np.ndarray, speeds: np.ndarray, slopes: np.ndarray, prior: np.ndarray, gate: float
+) -> tuple[int, int]:
+    """The grid node minimising ``chi2 + min(d^2, gate)``, first in row-major order on ties; (-1, -1) if
+    every ``chi2`` is infinite.
+
+    ``d^2 = (x - mu)^T P^-1 (x - mu)`` with ``prior = (mu_speed, mu_slope, P^-1_00, P^-1_01, P^-1_11)``;
+    an empty ``prior`` means no prior (the first step).
+    """
+    ns, nt = chi2.shape
+    best_i, best_j, best = -1, -1, math.inf
+    for i in range(ns):
+        ds = speeds[i] - prior[0] if prior.size else 0.0
+        for j in range(nt):
+            c = chi2[i, j]
+            if not c < math.inf:
+                continue
+            if prior.size:
+                dt = slopes[j] - prior[1]
+                c += min(prior[2] * ds * ds + 2.0 * prior[3] * ds * dt + prior[4] * dt * dt, gate)
+            if c < best:
+                best_i, best_j, best = i, j, c
+    return best_i, best_j
 
 
 @njit(cache=True)
@@ -385,6 +424,36 @@ def solve_cells(
     return best_k, best_cost, best_u, best_v, info
 
 
+@njit(cache=True)
+def solve_near(
+    z: np.ndarray,
+    var: np.ndarray,
+    model_var: np.ndarray,
+    features: np.ndarray,
+    cell_ok: np.ndarray,
+    i: int,
+    j: int,
+) -> tuple[int, int, int, int, float, float, float, np.ndarray]:
+    """:func:`solve_cells` on the usable cells (``cell_ok``, by lower corner) of two speed rows and eight
+    slope columns around node ``(i, j)``; returns ``(i0, i1, j0, j1, cost, u, v, J^T J)`` of the best,
+    ``i0 = -1`` when there is no usable cell there."""
+    ns, nt = features.shape[0], features.shape[1]
+    ia, ib = max(i - 2, 0), min(i + 2, max(ns - 1, 1))
+    ja, jb = max(j - 4, 0), min(j + 4, max(nt - 1, 1))
+    cells = np.empty(((ib - ia) * (jb - ja), 4), dtype=np.int64)
+    n = 0
+    for i0 in range(ia, ib):
+        for j0 in range(ja, jb):
+            if cell_ok[i0, j0]:
+                cells[n, 0], cells[n, 1] = i0, min(i0 + 1, ns - 1)
+                cells[n, 2], cells[n, 3] = j0, min(j0 + 1, nt - 1)
+                n += 1
+    if n == 0:
+        return -1, -1, -1, -1, math.inf, 0.5, 0.5, np.zeros((2, 2))
+    k, cost, u, v, info = solve_cells(z, var, model_var, features, cells[:n])
+    return cells[k, 0], cells[k, 1], cells[k, 2], cells[k, 3], cost, u, v, info
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel for the types matching uses, on a toy step.
 
@@ -396,12 +465,12 @@ def warm_up() -> None:
     slopes = np.zeros(2)
     bins, nt = 2, 2
     nf = N_CHANNELS * 3 * bins + 3
-    z, var = np.zeros((nt, nf)), np.zeros((nt, nf))
-    ms, mean_v = np.zeros((nt, 2)), np.zeros((nt, 2))
-    observe(
-        t, v, t, v, t, v, np.array([0.05, 0.3, 0.6, 0.95]), np.sin(slopes), np.cos(slopes), bins,
-        np.ones(3), np.full(3, 0.01), z, var, ms, mean_v,
-    )  # fmt: skip
+    _, z, var, _, _ = observe(
+        t, v, t, v, t, v, 0.05, 0.3, 0.6, 0.95, np.sin(slopes), np.cos(slopes), bins, 1.0, 1.0, 1.0, 0.01, 0.01, 0.01
+    )
     features = np.zeros((2, nt, nf))
-    chi2_grid(z, var + 1.0, np.ones(nf), features, np.ones((2, nt), dtype=np.bool_))
+    chi2 = chi2_grid(z, var + 1.0, np.ones(nf), features.astype(np.float32), np.ones((2, nt), dtype=np.bool_))
+    for prior in (np.zeros(0), np.ones(5)):
+        best_node(chi2, np.arange(2.0), np.arange(2.0), prior, 16.0)
     solve_cells(z, var + 1.0, np.ones(nf), features, np.array([[0, 1, 0, 1]], dtype=np.int64))
+    solve_near(z, var + 1.0, np.ones(nf), features, np.ones((1, 1), dtype=np.bool_), 0, 0)

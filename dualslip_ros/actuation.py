@@ -106,7 +106,9 @@ class MatchedGait:
         st = np.concatenate([t[n1:] - t_td, t[: n1 + n2] + (t_end - t_td)])
         sl = np.concatenate([lb[n1:], la[: n1 + n2]])
         ok = np.isfinite(sl)
-        st, sl = st[ok], sl[ok]
+        # The two halves meet at t_end - t_td, where interpolated knots can cross by rounding (1e-8 s):
+        # np.interp and _interp need the knots non-decreasing.
+        st, sl = np.maximum.accumulate(st[ok]), sl[ok]
         free = lib.params[..., [3, 4, 6]][lib.feasible]
         bounds = (float(np.min(free)) * sim.length, float(np.max(free)) * sim.length)
         return cls(

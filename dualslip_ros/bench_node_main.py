@@ -26,6 +26,7 @@ Two measurements, each returning a flat ``{name_with_unit: value}`` dict (NaN wh
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import os
 import pathlib
@@ -191,6 +192,9 @@ def feed(walk_path: pathlib.Path, out_path: pathlib.Path, domain_id: int, frame:
     from geometry_msgs.msg import WrenchStamped
     from nav_msgs.msg import Odometry
     from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.serialization import serialize_message
+
+    from .ros_conversions import set_stamp
 
     data = np.load(walk_path)
     offsets = data["offset_ns"].tolist()
@@ -211,11 +215,29 @@ def feed(walk_path: pathlib.Path, out_path: pathlib.Path, domain_id: int, frame:
                 return 3
             time.sleep(0.05)
         time.sleep(0.3)  # let the matches settle both ways before the first sample
+        # Serialised once, before the clock starts: a sensor driver does not pay for Python message objects,
+        # and the feeder's CPU would otherwise compete with the node on two cores. Per sample only the
+        # stamp is written into the bytes.
         com, grf_l, grf_r = Odometry(), WrenchStamped(), WrenchStamped()
         com.header.frame_id = com.child_frame_id = grf_l.header.frame_id = grf_r.header.frame_id = frame
         p, v, fl, fr = com.pose.pose.position, com.twist.twist.linear, grf_l.wrench.force, grf_r.wrench.force
         n = len(offsets)
+        raw: list[tuple[bytearray, bytearray, bytearray]] = []
+        for i in range(n):
+            fl.x, fl.y, fl.z = left[i]
+            fr.x, fr.y, fr.z = right[i]
+            p.x, p.y, p.z = pos[i]
+            v.x, v.y, v.z = vel[i]
+            raw.append(tuple(bytearray(serialize_message(m)) for m in (grf_l, grf_r, com)))  # type: ignore[misc]
+        if any(b[:2] != b"\x00\x01" for b in raw[0]):
+            print("feeder: rclpy did not write little-endian CDR", file=sys.stderr)
+            return 4
         stamps, published, late = [0] * n, [0] * n, [0] * n
+        # The loop makes no reference cycles: without the collector, a full pass over the 3 n buffers
+        # cannot hold up a sample by tens of ms.
+        gc.collect()
+        gc.freeze()
+        gc.disable()
         now_ns = time.time_ns
         base = now_ns() + 50_000_000
         i = 0
@@ -228,19 +250,17 @@ def feed(walk_path: pathlib.Path, out_path: pathlib.Path, domain_id: int, frame:
             while i < n and base + offsets[i] <= now:
                 stamp = base + offsets[i]
                 sec, nsec = divmod(stamp, 1_000_000_000)
-                for h in (grf_l.header.stamp, grf_r.header.stamp, com.header.stamp):
-                    h.sec, h.nanosec = sec, nsec
-                fl.x, fl.y, fl.z = left[i]
-                fr.x, fr.y, fr.z = right[i]
-                p.x, p.y, p.z = pos[i]
-                v.x, v.y, v.z = vel[i]
-                pub_l.publish(grf_l)
-                pub_r.publish(grf_r)
+                b_l, b_r, b_com = raw[i]
+                for b in raw[i]:
+                    set_stamp(b, sec, nsec)
+                pub_l.publish(bytes(b_l))
+                pub_r.publish(bytes(b_r))
                 published[i] = now_ns()  # the com sample is the one an intent or actuation is stamped with
-                pub_com.publish(com)
+                pub_com.publish(bytes(b_com))
                 stamps[i], late[i] = stamp, published[i] - stamp
                 i += 1
         end = now_ns()
+        gc.enable()
         np.savez(
             out_path,
             com_stamp_ns=np.array(stamps, np.int64),
@@ -285,21 +305,25 @@ class Listener:
         self.actuation: list[tuple[int, int]] = []
         self.diagnostics: list[tuple[int, dict[str, str]]] = []  # (stamp ns, key/values)
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        # Raw subscriptions that read only the stamp: this process stands in for the exoskeleton's
+        # controller, and converting 1000 JointStates a second to Python objects would make it the
+        # busiest process on the machine, delaying its own receive times (what the latency is).
         self.node.create_subscription(
-            TwistWithCovarianceStamped, "intent", self._stamped(self.intent), reliable
+            TwistWithCovarianceStamped, "intent", self._stamped(self.intent), reliable, raw=True
         )
         # best effort: a listener that falls behind must drop, not slow the node down
         self.node.create_subscription(
-            JointState, "actuation", self._stamped(self.actuation), qos_profile_sensor_data
+            JointState, "actuation", self._stamped(self.actuation), qos_profile_sensor_data, raw=True
         )
         self.node.create_subscription(DiagnosticArray, "diagnostics", self._on_diag, reliable)
 
     @staticmethod
-    def _stamped(store: list[tuple[int, int]]) -> Callable[[object], None]:
-        def record(msg: object) -> None:
+    def _stamped(store: list[tuple[int, int]]) -> Callable[[bytes], None]:
+        from .ros_conversions import stamp_ns
+
+        def record(data: bytes) -> None:
             now = time.time_ns()
-            s = msg.header.stamp  # type: ignore[attr-defined]
-            store.append((s.sec * 1_000_000_000 + s.nanosec, now))
+            store.append((stamp_ns(data), now))
 
         return record
 
@@ -456,9 +480,8 @@ def run_node_benchmark(
     Raises DualSlipError when the node does not start or the feeder fails; always stops both processes.
     """
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
 
-    from .intent_node import TIMING_ENV
+    from .intent_node import TIMING_ENV, make_executor
 
     if not (duration_s > 0 and 10.0 <= rate_hz <= 10000.0):
         raise DualSlipError(
@@ -475,7 +498,7 @@ def run_node_benchmark(
     node_proc = feeder = None
     context = rclpy.context.Context()
     rclpy.init(context=context, domain_id=domain_id)
-    executor = SingleThreadedExecutor(context=context)
+    executor = make_executor(context)  # the node's own choice: the events executor where there is one
     listener = Listener(context)
     executor.add_node(listener.node)
     cpu_node: list[tuple[int, float]] = []
@@ -594,13 +617,14 @@ def _node_results(
     published = dict(zip(timing[:, 0].tolist(), timing[:, 2].tolist()))
     out = [(r - published[st]) * 1e-6 for st, r in intent[steady].tolist() if st in published]
     out_mean, _, out_max = summary(out)
-    late_mean, late_p99, _ = summary(fed.late_ns * 1e-6)
+    late_mean, late_p99, late_max = summary(fed.late_ns * 1e-6)
     return {
         "node_first_diagnostics_s": startup_s,
         "feeder_rate_target_hz": rate_hz,
         "feeder_rate_achieved_hz": fed.sent_per_stream / elapsed_s,
         "feeder_lateness_mean_ms": late_mean,
         "feeder_lateness_p99_ms": late_p99,
+        "feeder_lateness_max_ms": late_max,  # a feeder stall sends a burst: the node's queue must hold it
         "feeder_cpu_share_pct": 100.0 * cpu_share(cpu_feeder, measured_from, fed.end_ns),
         "samples_sent_per_stream": float(fed.sent_per_stream),
         "node_received_com": received[0],

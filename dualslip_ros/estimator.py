@@ -192,6 +192,7 @@ class IntentEstimator:
         self._com_ref: tuple[float, float, float, float, float] | None = None  # last accepted (t, px, pz, vx, vz)
         self._com_jump: tuple[float, float, float, float, float] | None = None  # last sample rejected as a jump
         self._events: list[GaitEvent] = []
+        self._event_summary: tuple[dict[str, GaitEvent | None], float] | None = None  # see _latest_events
         self._pending: list[StepWindow | _NonWalk] = []
         self._flight_since: float | None = None
         self._mean: np.ndarray | None = None
@@ -295,18 +296,23 @@ class IntentEstimator:
         passed its stamp (at most one sample of delay when the streams are in step), or once it is
         ``stale_timeout`` older than the newest GRF sample (a dead stream is not waited for).
         """
-        queues = self._contact_queue
-        lasts = [self._last["grf/" + s] for s in SIDES]
-        seen = [x for x in lasts if x is not None]
-        if not seen:
+        left, right = self._contact_queue["left"], self._contact_queue["right"]
+        t_left, t_right = self._last["grf/left"], self._last["grf/right"]
+        if t_left is None and t_right is None:
             return
-        mark = max(min(x if x is not None else -math.inf for x in lasts), max(seen) - self._cfg.stale_timeout)
-        while True:
-            ready = [s for s in SIDES if queues[s] and queues[s][0][0] <= mark]
-            if not ready:
+        if t_left is None or t_right is None:  # one stream not seen yet: only the stale rule releases
+            mark = (t_right if t_left is None else t_left) - self._cfg.stale_timeout
+        else:
+            mark = max(min(t_left, t_right), max(t_left, t_right) - self._cfg.stale_timeout)
+        while True:  # the older ready head first (left on a tie)
+            left_ready = bool(left) and left[0][0] <= mark
+            if left_ready and not (right and right[0][0] < left[0][0]):
+                side, queue = "left", left
+            elif right and right[0][0] <= mark:
+                side, queue = "right", right
+            else:
                 return
-            side = min(ready, key=lambda s: queues[s][0][0])
-            t, f_n = queues[side].popleft()
+            t, f_n = queue.popleft()
             event = self._detector[side].update(t, f_n)
             if event is not None:
                 self._on_event(event)
@@ -314,6 +320,7 @@ class IntentEstimator:
     def _restart_segmentation(self, why: str) -> None:
         self._problem = f"gait events restarted: {why}"
         self._events.clear()
+        self._event_summary = None
         self._pending.clear()
         self._flight_since = None
         for d in self._detector.values():
@@ -411,11 +418,13 @@ class IntentEstimator:
             if prev.side == ev.side and prev.kind == LIFTOFF and ev.time - prev.time < self._cfg.min_swing_time:
                 # A dip of the normal GRF in mid-stance (fast gaits), not a swing: undo the lift-off.
                 self._events.pop()
+                self._event_summary = None
                 if self._flight_since == prev.time:
                     self._flight_since = None
                 return
         self._events.append(ev)
         del self._events[:-8]
+        self._event_summary = None
         other = self._detector["right" if ev.side == "left" else "left"]
         if ev.kind == LIFTOFF and other.known and not other.in_contact:
             self._flight_since = ev.time
@@ -461,12 +470,11 @@ class IntentEstimator:
             self._problem = f"step ending {win.td_a_next:.3f} s skipped: too few samples in it"
             return None
         chi2 = self._bank.chi2(obs)
-        if not np.isfinite(chi2).any():
+        node = self._bank.best_node(chi2, self._prior(), self._cfg.change_gate)
+        if node is None:
             self._problem = "step skipped: no library gait could be compared"
             return None
-        cost = chi2 + self._prior_grid()
-        node = np.unravel_index(int(np.argmin(cost)), cost.shape)
-        meas = self._bank.refine(obs, (int(node[0]), int(node[1])), chi2)
+        meas = self._bank.refine(obs, node, chi2)
         if not (math.isfinite(meas.speed) and math.isfinite(meas.slope) and np.all(np.isfinite(meas.information))):
             self._problem = "step skipped: the match gave no finite estimate"
             return None
@@ -474,36 +482,29 @@ class IntentEstimator:
         self._last_step_end = win.td_a_next
         return self._update(stamp, meas, obs)
 
-    def _prior_grid(self) -> np.ndarray:
-        """``min(d^2, gate)`` of each grid node from the predicted intent: a Gaussian plus a jump floor."""
+    def _prior(self) -> tuple[float, float, tuple[tuple[float, float], tuple[float, float]]] | None:
+        """The predicted intent and the inverse of its covariance ``P + Q`` (None before the first step).
+
+        Each grid node is then charged ``min(d^2, gate)``: a Gaussian prior with a floor for a jump.
+        """
         if self._mean is None:
-            return 0.0 * self._bank.feasible
-        p = self._cov + self._q
-        inv = np.linalg.inv(p)
-        ds = self._lib.speeds[:, None] - self._mean[0]
-        dt = self._lib.slopes[None, :] - self._mean[1]
-        d2 = inv[0, 0] * ds * ds + 2 * inv[0, 1] * ds * dt + inv[1, 1] * dt * dt
-        return np.minimum(d2, self._cfg.change_gate)
+            return None
+        a, b, d = _sym_inv(*_sym(self._cov + self._q))
+        return float(self._mean[0]), float(self._mean[1]), ((a, b), (b, d))
 
     def _update(self, stamp: float, meas: Measurement, obs: object) -> IntentEstimate:
         cfg = self._cfg
         red = meas.chi2 / max(meas.dof, 1)
-        info = meas.information + 1e-12 * np.eye(2)
-        r = np.linalg.inv(info) * max(1.0, red) + self._floor
-        m = np.array([meas.speed, meas.slope])
-        if self._mean is None:
-            self._mean, self._cov = m, r
-        else:
-            pp = self._cov + self._q
-            s = pp + r
-            d = m - self._mean
-            if float(d @ np.linalg.solve(s, d)) > cfg.change_gate:
-                self._mean, self._cov = m, r
-            else:
-                k = pp @ np.linalg.inv(s)
-                self._mean = self._mean + k @ d
-                cov = (np.eye(2) - k) @ pp
-                self._cov = 0.5 * (cov + cov.T)
+        # The 2 x 2 algebra in floats (a symmetric matrix as (a, b, d) = [[a, b], [b, d]]): numpy's calls
+        # would cost more than the arithmetic.
+        scale = max(1.0, red)
+        ja, jb, jd = _sym(meas.information)
+        ia, ib, id_ = _sym_inv(ja + 1e-12, jb, jd + 1e-12)
+        fa, _, fd = _sym(self._floor)
+        r = (ia * scale + fa, ib * scale, id_ * scale + fd)
+        if self._mean is None or not self._kalman(meas.speed, meas.slope, r, cfg.change_gate):
+            self._mean = np.array([meas.speed, meas.slope])
+            self._cov = np.array([[r[0], r[1]], [r[1], r[2]]])
         self._steps += 1
         flags: list[str] = []
         # Kinematics that need no model: the step's mean CoM velocity lies along the ground.
@@ -544,6 +545,29 @@ class IntentEstimator:
         self._matched_at = (speed, slope)
         self._cos, self._sin = math.cos(slope), math.sin(slope)
         return est
+
+    def _kalman(self, speed: float, slope: float, r: tuple[float, float, float], gate: float) -> bool:
+        """Kalman update of the intent by the measurement ``(speed, slope)`` with covariance ``r``.
+
+        ``P^- = P + Q``, ``S = P^- + R``, ``K = P^- S^-1``, ``x = x^- + K (m - x^-)``, ``P = (I - K) P^-``
+        (symmetrised). Returns False, changing nothing, when ``(m - x^-)^T S^-1 (m - x^-) > gate``: a change
+        of intent, which the caller answers by restarting from the measurement.
+        """
+        pa, pb, pd = _sym(self._cov + self._q)
+        sa, sb, sd = _sym_inv(pa + r[0], pb + r[1], pd + r[2])
+        d0, d1 = speed - float(self._mean[0]), slope - float(self._mean[1])  # type: ignore[index]
+        if d0 * (sa * d0 + sb * d1) + d1 * (sb * d0 + sd * d1) > gate:
+            return False
+        k00, k01 = pa * sa + pb * sb, pa * sb + pb * sd
+        k10, k11 = pb * sa + pd * sb, pb * sb + pd * sd
+        self._mean = np.array([float(self._mean[0]) + k00 * d0 + k01 * d1, float(self._mean[1]) + k10 * d0 + k11 * d1])  # type: ignore[index]
+        c00 = (1.0 - k00) * pa - k01 * pb
+        c01 = (1.0 - k00) * pb - k01 * pd
+        c10 = -k10 * pa + (1.0 - k11) * pb
+        c11 = -k10 * pb + (1.0 - k11) * pd
+        off = 0.5 * (c01 + c10)
+        self._cov = np.array([[c00, off], [off, c11]])
+        return True
 
     def _kinematics(self, mean_velocity: np.ndarray) -> tuple[float, float]:
         """Model-free speed (library units, negative when walking backwards) and slope (rad).
@@ -631,6 +655,15 @@ class IntentEstimator:
                 self._problem = f"matched gait unavailable ({exc})"
         return self._matched
 
+    def _latest_events(self) -> tuple[dict[str, GaitEvent | None], float]:
+        """Each leg's latest contact event and the latest touchdown time (-inf if none), cached until the
+        events change: the actuation asks for them at every com sample."""
+        if self._event_summary is None:
+            latest = {side: next((e for e in reversed(self._events) if e.side == side), None) for side in SIDES}
+            last_td = max((e.time for e in self._events if e.kind == TOUCHDOWN), default=-math.inf)
+            self._event_summary = (latest, last_td)
+        return self._event_summary
+
     # ---- output ------------------------------------------------------------------------------
     def actuation(self, stamp: float) -> ActuationReference | None:
         """Reference actuation of both legs at ``stamp``; None until locked or while a stream is stale."""
@@ -641,9 +674,10 @@ class IntentEstimator:
             gait = self._matched_gait()
             if gait is None:
                 return None
+            latest, last_td = self._latest_events()
             legs: dict[str, LegActuation] = {}
             for side in SIDES:
-                ev = next((e for e in reversed(self._events) if e.side == side), None)
+                ev = latest[side]
                 det = self._detector[side]
                 if ev is None or not det.known:
                     return None
@@ -653,7 +687,6 @@ class IntentEstimator:
                     legs[side] = gait.swing_leg(t - ev.time)
                 else:
                     return None
-            last_td = max((e.time for e in self._events if e.kind == TOUCHDOWN), default=-math.inf)
             if not math.isfinite(last_td):
                 return None
             ref = ActuationReference(
@@ -672,10 +705,25 @@ class IntentEstimator:
 
 
 def _finite_reference(ref: ActuationReference) -> bool:
-    values = [ref.phase, ref.next_touchdown_angle, ref.next_free_length_td, ref.next_free_length_lo]
-    for leg in (ref.left, ref.right):
-        values += [leg.free_length, leg.free_length_rate, leg.axial_force]
-    return all(math.isfinite(v) for v in values)
+    """All numbers of ``ref`` finite: their sum is (NaN and +-inf propagate; only a sum beyond 1e308 of
+    finite values would also be refused, and such a reference is absurd anyway)."""
+    left, right = ref.left, ref.right
+    return math.isfinite(
+        ref.phase + ref.next_touchdown_angle + ref.next_free_length_td + ref.next_free_length_lo
+        + left.free_length + left.free_length_rate + left.axial_force
+        + right.free_length + right.free_length_rate + right.axial_force
+    )
+
+
+def _sym(m: np.ndarray) -> tuple[float, float, float]:
+    """``(a, b, d)`` of a symmetric 2 x 2 matrix ``[[a, b], [b, d]]`` (b: the mean of the off-diagonals)."""
+    return float(m[0, 0]), 0.5 * (float(m[0, 1]) + float(m[1, 0])), float(m[1, 1])
+
+
+def _sym_inv(a: float, b: float, d: float) -> tuple[float, float, float]:
+    """Inverse of the symmetric 2 x 2 ``[[a, b], [b, d]]`` as ``(a, b, d)``; ZeroDivisionError if singular."""
+    det = a * d - b * b
+    return d / det, -b / det, a / det
 
 
 def _spacing(grid: np.ndarray) -> float:

@@ -63,7 +63,7 @@ STAMP_JUMP_BACK_S = 0.5
 TIMING_ENV = "DUALSLIP_INTENT_TIMING"
 """Benchmark hook: when set, the node records the node-side latency of each intent and main() saves it
 there at exit (text, one ``stamp_ns entry_ns published_ns`` line per intent, CLOCK_REALTIME)."""
-INPUT_QUEUE_DEPTH = 200  # samples per input topic the subscriber queues (qos_profile_sensor_data keeps 5)
+INPUT_QUEUE_DEPTH = 1000  # samples per input topic queued (sensor-data QoS keeps 5): a 1 s burst at 1 kHz
 
 EstimatorFactory = Callable[[GaitLibrary, WearerScaling, EstimatorConfig], IntentEstimator]
 
@@ -144,7 +144,7 @@ class IntentNode(Node):
         self._pub_actuation = self.create_publisher(JointState, "actuation", 10)
         self._pub_preview = self.create_publisher(JointTrajectory, "actuation/preview", 10)
         self._pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
-        self._actuation_msg = conv.new_actuation_message()
+        self._actuation_encoder = conv.ActuationEncoder()  # published as CDR bytes, see ActuationEncoder
         # Sensor-data QoS (best effort, volatile) with a deeper queue than its 5: at 1 kHz a step's
         # estimate takes a few ms, and a queue of 5 would drop the samples that arrive meanwhile.
         sensor_qos = QoSProfile(**{**_qos_fields(qos_profile_sensor_data), "depth": INPUT_QUEUE_DEPTH})
@@ -287,10 +287,7 @@ class IntentNode(Node):
             if reference is not None:
                 problem = self._guard.problem(reference)
                 if problem is None:
-                    msg = self._actuation_msg
-                    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
-                    conv.fill_actuation(msg, reference)
-                    self._pub_actuation.publish(msg)
+                    self._pub_actuation.publish(self._actuation_encoder.encode(sec, nanosec, reference))
                 else:
                     self._counters["dropped_actuation"] += 1
                     self._warn_throttled("actuation", lambda: f"actuation dropped: {problem}")
@@ -578,7 +575,7 @@ def main(args: list[str] | None = None) -> int:
         rclpy.try_shutdown()
         return 2
     try:
-        executor = _make_executor()
+        executor = make_executor()
         executor.add_node(node)
         # Everything built so far (library, template bank, rclpy) lives as long as the node: keep it out
         # of the cyclic garbage collector, whose full passes would otherwise stall a step by milliseconds.
@@ -606,14 +603,15 @@ def _qos_fields(profile: QoSProfile) -> dict[str, object]:
     return {"history": profile.history, "reliability": profile.reliability, "durability": profile.durability}
 
 
-def _make_executor() -> Executor:
+def make_executor(context: Context | None = None) -> Executor:
     """The events executor where this rclpy has it (a C++ event queue: about half the CPU per message
-    of the wait-set executor at 3 x 1 kHz), else the single-threaded one."""
+    of the wait-set executor at 3 x 1 kHz), else the single-threaded one. Drive it with spin_once in a
+    loop (see main), not spin()."""
     try:
         from rclpy.experimental import EventsExecutor
     except ImportError:
-        return SingleThreadedExecutor()
-    return EventsExecutor()
+        return SingleThreadedExecutor(context=context)
+    return EventsExecutor(context=context)
 
 
 if __name__ == "__main__":

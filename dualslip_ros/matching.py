@@ -107,6 +107,7 @@ class TemplateBank:
             self.features[i, j, :-3] = _bin_means(t, sig, edges).reshape(-1)
             self.features[i, j, -3:] = np.array([tau_td, tau_lo - tau_td, t_end - tau_lo]) / tunit
         self.model_var = self._model_variance()
+        self._features32 = self.features.astype(np.float32)  # what chi2() reads, see chi2_grid
         # Per step constants, computed once: the candidate slopes' sines and cosines and the cells of
         # refine() that are usable (all four corners feasible), indexed by their lower corner.
         self._cos_slopes = np.ascontiguousarray(np.cos(lib.slopes), dtype=np.float64)
@@ -152,16 +153,11 @@ class TemplateBank:
             return None
         if ct[0] > win.lo_b_prev or ct[-1] < win.td_a_next:
             return None
-        nt = self._sin_slopes.size
-        z = np.empty((nt, self.nf))
-        var = np.empty((nt, self.nf))
-        ms = np.empty((nt, 2))
-        mean_v = np.empty((nt, 2))
-        ok = _kernels.observe(
+        ok, z, var, ms, mean_v = _kernels.observe(
             _c(ct), _c(cv), _c(grf_a[0]), _c(grf_a[1]), _c(grf_b[0]), _c(grf_b[1]),
-            np.array([win.lo_b_prev, win.td_b, win.lo_a, win.td_a_next]), self._sin_slopes, self._cos_slopes,
-            self.bins, np.array([wearer.speed_unit, wearer.weight, wearer.time_unit]),
-            np.array([noise.velocity_noise, noise.grf_noise, noise.event_time_noise]), z, var, ms, mean_v,
+            win.lo_b_prev, win.td_b, win.lo_a, win.td_a_next, self._sin_slopes, self._cos_slopes, self.bins,
+            wearer.speed_unit, wearer.weight, wearer.time_unit,
+            noise.velocity_noise, noise.grf_noise, noise.event_time_noise,
         )  # fmt: skip
         if not ok:
             return None
@@ -170,7 +166,19 @@ class TemplateBank:
     # ---- the likelihood over the grid ------------------------------------------------------
     def chi2(self, obs: Observation) -> np.ndarray:
         """``chi2`` (ns, nt) of the observation against every cell; inf where infeasible."""
-        return _kernels.chi2_grid(obs.z, obs.var, self.model_var, self.features, self.feasible)
+        return _kernels.chi2_grid(obs.z, obs.var, self.model_var, self._features32, self.feasible)
+
+    def best_node(self, chi2_grid: np.ndarray, prior: tuple[float, float, np.ndarray] | None, gate: float) -> tuple[int, int] | None:
+        """The node minimising ``chi2 + min(d^2, gate)``, ``d^2`` the Mahalanobis distance from the prior
+        ``(speed, slope, P^-1)`` (library units); None if no gait could be compared."""
+        speeds, slopes = self.lib.speeds, self.lib.slopes
+        if prior is None:
+            packed = np.zeros(0)
+        else:
+            inv = prior[2]
+            packed = np.array([prior[0], prior[1], inv[0][0], inv[0][1], inv[1][1]], dtype=np.float64)
+        i, j = _kernels.best_node(chi2_grid, _c(speeds), _c(slopes), packed, float(gate))
+        return None if i < 0 else (int(i), int(j))
 
     def refine(self, obs: Observation, node: tuple[int, int], chi2_grid: np.ndarray) -> Measurement:
         """Continuous minimum of ``chi2`` over the bilinear features in the cells near ``node``.
@@ -180,32 +188,20 @@ class TemplateBank:
         from the cell that holds the continuous minimum.
         """
         lib = self.lib
-        ns, nt = lib.shape
         i, j = node
-        ia, ja = max(i - 2, 0), max(j - 4, 0)
-        ok_i, ok_j = np.nonzero(self._cell_ok[ia : min(i + 2, max(ns - 1, 1)), ja : min(j + 4, max(nt - 1, 1))])
-        i0s, j0s = ok_i + ia, ok_j + ja
-        if i0s.size == 0:
+        i0, i1, j0, j1, cost, u, v, jtj = _kernels.solve_near(
+            obs.z, obs.var, self.model_var, self.features, self._cell_ok, i, j
+        )
+        if i0 < 0:
             # No fully feasible cell near the node: the node itself, curvature from the spacing.
             d = np.array([_spacing(lib.speeds), _spacing(lib.slopes)])
             info = np.diag(1.0 / d**2)
             return Measurement(float(lib.speeds[i]), float(lib.slopes[j]), info, float(chi2_grid[i, j]), self.nf - 2, node)
-        cells = np.stack([i0s, np.minimum(i0s + 1, ns - 1), j0s, np.minimum(j0s + 1, nt - 1)], axis=1).astype(np.int64)
-        cost, speed, slope, info = self._solve_cells(obs, cells)
-        return Measurement(speed, slope, info, cost, self.nf - 2, node)
-
-    def _solve_cells(self, obs: Observation, cells: np.ndarray) -> tuple[float, float, float, np.ndarray]:
-        """Gauss-Newton on the bilinear residual in every cell (:func:`dualslip_ros._match_kernels.solve_cells`);
-        the best cell wins. Returns its cost, speed, slope and the Fisher information in (speed, slope)."""
-        k, cost, u, v, jtj = _kernels.solve_cells(obs.z, obs.var, self.model_var, self.features, cells)
-        i0, i1, j0, j1 = (int(x) for x in cells[k])
-        speeds, slopes = self.lib.speeds, self.lib.slopes
-        ds = float(speeds[i1] - speeds[i0]) or 1.0
-        dt = float(slopes[j1] - slopes[j0]) or 1.0
-        info = jtj / np.outer([ds, dt], [ds, dt])
-        speed = float(speeds[i0] + u * (speeds[i1] - speeds[i0]))
-        slope = float(slopes[j0] + v * (slopes[j1] - slopes[j0]))
-        return float(cost), speed, slope, info
+        s0, s1 = float(lib.speeds[i0]), float(lib.speeds[i1])
+        t0, t1 = float(lib.slopes[j0]), float(lib.slopes[j1])
+        ds, dt = (s1 - s0) or 1.0, (t1 - t0) or 1.0  # J^T J is per unit u, v of the cell
+        info = np.array([[jtj[0, 0] / (ds * ds), jtj[0, 1] / (ds * dt)], [jtj[1, 0] / (ds * dt), jtj[1, 1] / (dt * dt)]])
+        return Measurement(s0 + u * (s1 - s0), t0 + v * (t1 - t0), info, float(cost), self.nf - 2, node)
 
 
 def _spacing(grid: np.ndarray) -> float:

@@ -19,7 +19,6 @@ import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistWithCovarianceStamped
-from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from .scaling import Similarity
@@ -50,6 +49,7 @@ CDR_HEADER = 4
 _TIME = {"<": struct.Struct("<iI"), ">": struct.Struct(">iI")}
 _U32 = {"<": struct.Struct("<I"), ">": struct.Struct(">I")}
 _VEC3 = {"<": struct.Struct("<3d"), ">": struct.Struct(">3d")}
+_PAIR = struct.Struct("<2d")
 _ODOM_TWIST_LINEAR = 24 + 32 + 36 * 8  # pose.pose.position .. twist.twist.linear (bytes, all doubles)
 _ODOM_DOUBLES = 3 + 4 + 36 + 3 + 3 + 36  # pose: position, orientation, covariance; twist: linear, angular, cov
 _WRENCH_DOUBLES = 6
@@ -110,6 +110,17 @@ def decode_wrench_stamped(data: bytes) -> tuple[int, int, bytes, tuple[float, fl
     return sec, nanosec, frame, _VEC3[endian].unpack_from(data, CDR_HEADER + offset)
 
 
+def stamp_ns(data: bytes) -> int:
+    """The header stamp (ns) of any serialised message that starts with a ``std_msgs/Header``."""
+    sec, nanosec = _TIME[_endian(data)].unpack_from(data, CDR_HEADER)
+    return sec * 1_000_000_000 + nanosec
+
+
+def set_stamp(buffer: bytearray, sec: int, nanosec: int) -> None:
+    """Write the header stamp of a serialised little-endian message that starts with a Header, in place."""
+    _TIME["<"].pack_into(buffer, CDR_HEADER, sec, nanosec)
+
+
 def intent_covariance(speed: float, slope: float, covariance: np.ndarray) -> np.ndarray:
     """Row-major 6x6 twist covariance from the estimator's 2x2 covariance over (speed, slope).
 
@@ -137,30 +148,51 @@ def intent_message(estimate: IntentEstimate, frame_id: str, stamp: Time) -> Twis
     return msg
 
 
-def new_actuation_message() -> JointState:
-    """A JointState for ``actuation`` whose arrays are allocated once and then filled in place."""
-    msg = JointState()
-    msg.name = list(JOINT_NAMES)
-    msg.position = [0.0, 0.0]
-    msg.velocity = [0.0, 0.0]
-    msg.effort = [0.0, 0.0]
-    return msg
+class ActuationEncoder:
+    """Serialises the ``actuation`` JointState to CDR directly (little endian, what rclpy publishes raw).
 
-
-def fill_actuation(msg: JointState, reference: ActuationReference, stamp: Time | None = None) -> None:
-    """Write ``reference`` into ``msg`` (from :func:`new_actuation_message`) without new arrays.
-
-    ``stamp`` None leaves ``msg.header.stamp`` as it is (the node sets its sec/nanosec in place).
+    The message is the same every time except its stamp and six doubles, so the bytes are laid out once
+    (header with ``frame_id``, the joint names, three 2-element double sequences) and each sample only
+    packs those into place: a third of the cost of rclpy converting a JointState object, at every
+    ``com`` sample. Alignment as in :func:`decode_odometry`; padding bytes are zero.
     """
-    if stamp is not None:
-        msg.header.stamp = stamp
-    left, right = reference.left, reference.right
-    msg.position[0] = left.free_length
-    msg.position[1] = right.free_length
-    msg.velocity[0] = left.free_length_rate
-    msg.velocity[1] = right.free_length_rate
-    msg.effort[0] = left.axial_force
-    msg.effort[1] = right.axial_force
+
+    def __init__(self, frame_id: str = "", names: Sequence[str] = JOINT_NAMES) -> None:
+        if len(names) != 2:
+            raise ValueError(f"actuation has two joints, got {len(names)} names")
+        payload = bytearray(8)  # header.stamp (sec, nanosec), packed per message
+
+        def align(n: int) -> None:
+            payload.extend(bytes(-len(payload) % n))
+
+        def string(text: str) -> None:
+            data = text.encode() + b"\x00"
+            align(4)
+            payload.extend(_U32["<"].pack(len(data)) + data)
+
+        string(frame_id)
+        align(4)
+        payload.extend(_U32["<"].pack(len(names)))
+        for name in names:
+            string(name)
+        offsets = []
+        for _ in range(3):  # position, velocity, effort
+            align(4)
+            payload.extend(_U32["<"].pack(2))
+            align(8)
+            offsets.append(CDR_HEADER + len(payload))
+            payload.extend(bytes(16))
+        self._buffer = bytearray(b"\x00\x01\x00\x00") + payload
+        self._position, self._velocity, self._effort = offsets
+
+    def encode(self, sec: int, nanosec: int, reference: ActuationReference) -> bytes:
+        """The serialised message of ``reference`` stamped ``sec``/``nanosec``."""
+        buf, left, right = self._buffer, reference.left, reference.right
+        _TIME["<"].pack_into(buf, CDR_HEADER, sec, nanosec)
+        _PAIR.pack_into(buf, self._position, left.free_length, right.free_length)
+        _PAIR.pack_into(buf, self._velocity, left.free_length_rate, right.free_length_rate)
+        _PAIR.pack_into(buf, self._effort, left.axial_force, right.axial_force)
+        return bytes(buf)
 
 
 @dataclass(frozen=True)

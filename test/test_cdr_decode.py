@@ -129,3 +129,49 @@ def test_node_raw_callbacks_feed_the_estimator_and_count_undecodable_samples(ros
         assert dict(node.diagnostics_content()[2])["rejected wrong frame"] == "1"
     finally:
         node.destroy_node()
+
+
+def _reference(values: list[float]) -> object:
+    from dualslip_ros.actuation import ActuationReference, LegActuation
+
+    left = LegActuation(values[0], values[1], values[2], True)
+    right = LegActuation(values[3], values[4], values[5], False)
+    return ActuationReference(0.0, left, right, 0.25, 0.3, 1.0, 0.98)
+
+
+@pytest.mark.parametrize("frame", FRAMES)
+@pytest.mark.parametrize("names", [conv.JOINT_NAMES, ("l", "right_leg_actuator")])
+def test_actuation_encoder_writes_what_rclpy_reads(frame: str, names: tuple[str, str]) -> None:
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+
+    encoder = conv.ActuationEncoder(frame, names)
+    for sec, nsec, values in [
+        (1_700_000_000, 5, [0.91, -0.12, 812.5, 1.02, 0.0, 0.0]),
+        (-2, 999_999_999, [1.0 / 3.0, 2.5e-9, -0.0, 7e300, -1.5, 1e-300]),
+    ]:
+        data = encoder.encode(sec, nsec, _reference(values))
+        msg = deserialize_message(data, JointState)
+        assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (sec, nsec, frame)
+        assert list(msg.name) == list(names)
+        assert list(msg.position) == [values[0], values[3]]
+        assert list(msg.velocity) == [values[1], values[4]]
+        assert list(msg.effort) == [values[2], values[5]]
+        # and byte for byte what rclpy writes, apart from its padding (which it leaves uninitialised)
+        assert len(data) == len(serialize_message(msg))
+
+
+def test_actuation_encoder_is_read_by_rosbags_too() -> None:
+    rosbags = pytest.importorskip("rosbags.typesys", reason="rosbags is not installed")
+    store = rosbags.get_typestore(rosbags.Stores.ROS2_JAZZY)
+    data = conv.ActuationEncoder().encode(12, 34, _reference([0.9, 0.1, 500.0, 1.0, -0.2, 0.0]))
+    msg = store.deserialize_cdr(data, "sensor_msgs/msg/JointState")
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (12, 34)
+    assert list(msg.name) == list(conv.JOINT_NAMES)
+    assert msg.position.tolist() == [0.9, 1.0] and msg.velocity.tolist() == [0.1, -0.2]
+    assert msg.effort.tolist() == [500.0, 0.0]
+
+
+def test_actuation_encoder_needs_two_joint_names() -> None:
+    with pytest.raises(ValueError, match="two joints"):
+        conv.ActuationEncoder("", ("only_one",))

@@ -86,10 +86,10 @@ def test_observe_features_are_rotated_bin_means_with_their_variances(seed: int) 
     slopes = SLOPES[::8]
     bins, nt = 4, slopes.size
     nf = K.N_CHANNELS * 3 * bins + 3
-    z, var, ms, mean_v = np.zeros((nt, nf)), np.zeros((nt, nf)), np.zeros((nt, 2)), np.zeros((nt, 2))
     units = np.array([3.1, 686.7, 0.32])  # speed, weight, time units of a wearer
     noise = np.array([0.02, 0.02, 0.004])
-    assert K.observe(ct, cv, ta, fa, tb, fb, events, np.sin(slopes), np.cos(slopes), bins, units, noise, z, var, ms, mean_v)
+    ok, z, var, ms, mean_v = K.observe(ct, cv, ta, fa, tb, fb, *events, np.sin(slopes), np.cos(slopes), bins, *units, *noise)
+    assert ok and z.shape == var.shape == (nt, nf)
     lo_b_prev, td_b, lo_a, td_a_next = events
     ms_a = np.minimum(_midstance_reference(ct, cv, lo_b_prev, td_b)[::8], td_b - 1e-4)
     ms_b = np.maximum(_midstance_reference(ct, cv, lo_a, td_a_next)[::8], lo_a + 1e-4)
@@ -190,3 +190,18 @@ def test_solve_cells_picks_the_best_cell_and_is_no_worse_than_a_grid_search(seed
     ju, jv = (r_at(e, 0.0) - r_at(-e, 0.0)) / (2 * e), (r_at(0.0, e) - r_at(0.0, -e)) / (2 * e)
     jac = np.stack([ju, jv], axis=1)
     np.testing.assert_allclose(info, jac.T @ jac, rtol=1e-6)
+
+
+def test_solve_near_searches_the_usable_cells_around_the_node() -> None:
+    rng = np.random.default_rng(11)
+    z, var, mv, h = _cell_problem(rng, ns=6, nt=12)
+    cell_ok = np.ones((5, 11), dtype=np.bool_)
+    cell_ok[2, 5] = False  # a cell with an infeasible corner is never tried
+    i0, i1, j0, j1, cost, u, v, info = K.solve_near(z, var, mv, h, cell_ok, 3, 6)
+    window = [(a, a + 1, b, b + 1) for a in range(1, 5) for b in range(2, 10) if cell_ok[a, b]]
+    k, best, bu, bv, binfo = K.solve_cells(z, var, mv, h, np.array(window, dtype=np.int64))
+    assert (i0, i1, j0, j1) == window[k] != (2, 3, 5, 6)
+    assert (cost, u, v) == (best, bu, bv)
+    np.testing.assert_array_equal(info, binfo)
+    none_ok = np.zeros_like(cell_ok)
+    assert K.solve_near(z, var, mv, h, none_ok, 3, 6)[0] == -1
