@@ -504,6 +504,11 @@ def run_node_benchmark(
     cpu_node: list[tuple[int, float]] = []
     cpu_feeder: list[tuple[int, float]] = []
     cpu_self: list[tuple[int, float]] = []
+    # This process is the consumer whose receive times are the latencies: its lists of (stamp, time) tuples
+    # would otherwise trigger full collections of its large heap (tens of ms) in the middle of the run.
+    gc.collect()
+    gc.freeze()
+    gc.disable()
     try:
         spawn_ns = time.time_ns()
         with open(node_log, "wb") as log:
@@ -551,6 +556,8 @@ def run_node_benchmark(
             raise DualSlipError(f"no diagnostics from the node during the run:\n{_tail(node_log)}")
         startup_s = (listener.diagnostics[0][0] - spawn_ns) * 1e-9
     finally:
+        gc.enable()
+        gc.unfreeze()
         _stop(feeder)
         _stop(node_proc)  # SIGINT: the node writes timing_path on its way out
         node_timing = load_intent_timing(timing_path)
