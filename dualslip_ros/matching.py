@@ -25,6 +25,7 @@ information ``J^T J`` gives the measurement covariance.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -168,9 +169,12 @@ class TemplateBank:
         """``chi2`` (ns, nt) of the observation against every cell; inf where infeasible."""
         return _kernels.chi2_grid(obs.z, obs.var, self.model_var, self._features32, self.feasible)
 
-    def best_node(self, chi2_grid: np.ndarray, prior: tuple[float, float, np.ndarray] | None, gate: float) -> tuple[int, int] | None:
+    def best_node(
+        self, chi2_grid: np.ndarray, prior: tuple[float, float, Sequence[Sequence[float]]] | None, gate: float
+    ) -> tuple[int, int] | None:
         """The node minimising ``chi2 + min(d^2, gate)``, ``d^2`` the Mahalanobis distance from the prior
-        ``(speed, slope, P^-1)`` (library units); None if no gait could be compared."""
+        ``(speed, slope, P^-1)`` (library units, ``P^-1`` a symmetric 2 x 2); None if no gait could be
+        compared."""
         speeds, slopes = self.lib.speeds, self.lib.slopes
         if prior is None:
             packed = np.zeros(0)
