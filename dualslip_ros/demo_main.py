@@ -483,7 +483,9 @@ def _run_processes(options: DemoOptions, context: Any, collector: _Collector, ec
     node_cmd = executable("intent_node")
     if options.library:
         node_cmd += ["--ros-args", "-p", f"library:={options.library}"]
-    replay_cmd = [*executable("replay"), str(options.bag), "--rate", f"{options.rate:g}", "--delay", "1.0"]
+    # The node's subscriptions must be matched before the first sample, or the start of the walk is lost.
+    replay_cmd = [*executable("replay"), str(options.bag), "--rate", f"{options.rate:g}", "--delay", "0.5",
+                  "--wait-for", *INPUT_TOPICS, "--wait-timeout", f"{options.start_timeout:g}"]  # fmt: skip
     children: list[subprocess.Popen[bytes]] = []
     logs: list[IO[bytes]] = []
     try:

@@ -82,6 +82,8 @@ class ReplayOptions:
     max_passes: int | None = None  # with loop: stop after this many passes (None: until shutdown)
     start_offset_s: float = 0.0
     delay_s: float = 0.0
+    wait_for: tuple[str, ...] = ()  # topics (bag names) that must have a matched subscriber before playing
+    wait_timeout_s: float = 10.0  # how long to wait for them; then play anyway, with a warning
     topics: tuple[str, ...] | None = None
     remap: Mapping[str, str] = field(default_factory=dict)
     qos_reliability: str | None = None  # None: as the bag's publishers offered
@@ -93,6 +95,8 @@ class ReplayOptions:
             raise ParameterError(f"max_passes must be >= 1, got {self.max_passes}")
         if self.delay_s < 0.0:
             raise ParameterError(f"delay must be >= 0 s, got {self.delay_s}")
+        if not self.wait_timeout_s >= 0.0:
+            raise ParameterError(f"wait timeout must be >= 0 s, got {self.wait_timeout_s}")
         if self.qos_reliability not in (None, "reliable", "best_effort"):
             raise ParameterError(f"qos reliability must be reliable or best_effort, got {self.qos_reliability!r}")
         ReplaySchedule(0, self.rate, round(self.start_offset_s * NS_PER_S))  # validates rate and offset
@@ -177,6 +181,21 @@ class _Player:
             self._node.destroy_publisher(pub)
         return acked
 
+    def wait_for_subscribers(self, topics: Sequence[str], timeout_s: float) -> list[str]:
+        """Wait until each of ``topics`` (bag names) has a matched subscriber, at most ``timeout_s``;
+        returns those that still have none. A subscriber that exists but is not yet matched (DDS discovery
+        still running) misses every message published before the match."""
+        names = [_normalise_topic(t) for t in topics]
+        unknown = sorted(set(names) - set(self._publishers))
+        if unknown:
+            raise BagError(f"--wait-for names topic(s) {', '.join(unknown)} that are not replayed from {self._path}")
+        deadline = self._now() + round(timeout_s * NS_PER_S)
+        while True:
+            waiting = [n for n in names if self._publishers[n].get_subscription_count() == 0]
+            if not waiting or self._now() >= deadline:
+                return waiting
+            self.wait_until(min(self._now() + 20_000_000, deadline), None)
+
     @property
     def topic_names(self) -> list[str]:
         return [t.name for t in self._topics]
@@ -242,6 +261,12 @@ def replay_bag(
     info = bag_info(path)
     player = _Player(node, path, info, options, executor, clock_ns)
     offset_ns = round(options.start_offset_s * NS_PER_S)
+    if options.wait_for:
+        waiting = player.wait_for_subscribers(options.wait_for, options.wait_timeout_s)
+        if waiting:
+            node.get_logger().warning(
+                f"no subscriber matched {', '.join(waiting)} within {options.wait_timeout_s:g} s: playing anyway"
+            )
     if options.delay_s > 0.0:  # lets DDS discovery match the new publishers before the first message
         player.wait_until(clock_ns() + round(options.delay_s * NS_PER_S), None)
     schedule = ReplaySchedule(info.start_ns, options.rate, offset_ns, clock_ns())
@@ -306,6 +331,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--loop", action="store_true", help="start over when the bag ends")
     parser.add_argument("--start-offset", type=float, default=0.0, metavar="S", help="skip the first S seconds")
     parser.add_argument("--delay", type=float, default=0.0, metavar="S", help="wait S seconds before playing")
+    parser.add_argument(
+        "--wait-for", nargs="+", default=[], metavar="TOPIC",
+        help="before playing, wait until each TOPIC has a matched subscriber (see --wait-timeout)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--wait-timeout", type=float, default=10.0, metavar="S", help="longest --wait-for wait (default 10 s)"
+    )
     parser.add_argument("--topics", nargs="+", metavar="TOPIC", help="replay only these topics")
     parser.add_argument("--remap", nargs="+", default=[], metavar="FROM:=TO", help="publish FROM as TO")
     parser.add_argument(
@@ -321,7 +353,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         options = ReplayOptions(
             rate=args.rate, clock=args.clock, clock_hz=args.clock_hz, loop=args.loop,
-            start_offset_s=args.start_offset, delay_s=args.delay,
+            start_offset_s=args.start_offset, delay_s=args.delay, wait_for=tuple(args.wait_for),
+            wait_timeout_s=args.wait_timeout,
             topics=tuple(args.topics) if args.topics else None, remap=_parse_remaps(args.remap),
             qos_reliability=args.qos_reliability,
         )

@@ -30,7 +30,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
 
-from dualslip_ros.errors import BagDamaged, ParameterError
+from dualslip_ros.errors import BagDamaged, BagError, ParameterError
 from dualslip_ros.record import RecordOptions, record_topics
 from dualslip_ros.replay import ReplayOptions, ReplaySchedule, replay_bag, split_ros_args
 from dualslip_ros.rosbag_io import BagWriter, bag_info, read_bag
@@ -199,6 +199,27 @@ def test_replay_in_process_preserves_stamps_and_scales_time(
     stamps = np.array([stamp_ns(m) for _, m in inbox.got["/com"]]) / S
     slope = np.polyfit(stamps - stamps[0], arrivals - arrivals[0], 1)[0]
     assert slope == pytest.approx(1.0 / rate, rel=0.05), "wall seconds per bag second = 1 / rate"
+
+
+def test_replay_waits_for_a_matched_subscriber_before_the_first_message(
+    tmp_path: Path, ros_context: Context, executor: SingleThreadedExecutor
+) -> None:
+    messages = walk_messages(0.2, 50.0)
+    path = write_walk(tmp_path / "walk.mcap", messages)
+    player = make_node("player", ros_context, executor)
+    # No subscriber on /com: the wait lasts the timeout, then everything is played anyway.
+    started = time.monotonic()
+    result = replay_bag(player, path, ReplayOptions(rate=4.0, wait_for=("/com",), wait_timeout_s=0.5), executor)
+    assert time.monotonic() - started >= 0.5 and result.published == len(messages)
+    # With one: no message is published before the match, so the subscriber gets every one of them.
+    inbox = Inbox(make_node("sink", ros_context, executor), TYPES)
+    result = replay_bag(player, path, ReplayOptions(rate=4.0, wait_for=("com", "/grf/left"), wait_timeout_s=5.0),
+                        executor)  # fmt: skip
+    assert spin_until(executor, lambda: sum(map(inbox.count, TYPES)) == len(messages), 3.0)
+    with pytest.raises(BagError, match="not replayed"):
+        replay_bag(player, path, ReplayOptions(wait_for=("/elsewhere",)), executor)
+    with pytest.raises(ParameterError, match="wait timeout"):
+        ReplayOptions(wait_timeout_s=-1.0)
 
 
 def test_replay_offset_topics_remap_and_loop(
