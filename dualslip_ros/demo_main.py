@@ -414,6 +414,40 @@ def _spin_for(executor: Any, seconds: float) -> None:
         executor.spin_once(timeout_sec=min(0.05, max(deadline - time.monotonic(), 0.0)))
 
 
+def _spin_until_all_counted(executor: Any, collector: _Collector, bag: Path, timeout_s: float = 2.5) -> None:
+    """Spin until the node's diagnostics count every input sample of ``bag`` as received, at most
+    ``timeout_s`` (a little over two diagnostics periods): a fixed wait could stop one message short of
+    the report that counts the last samples."""
+    want = _bag_input_counts(bag)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        got = _received_counts(collector.diagnostics)
+        if want is not None and got is not None and all(g >= w for g, w in zip(got, want, strict=True)):
+            break
+        executor.spin_once(timeout_sec=0.05)
+    _spin_for(executor, 0.1)  # whatever the node published with that report
+
+
+def _bag_input_counts(bag: Path) -> list[int] | None:
+    from .rosbag_io import bag_info
+
+    try:
+        return [bag_info(bag).topics[t].message_count for t in INPUT_TOPICS]
+    except (KeyError, BagError):
+        return None
+
+
+def _received_counts(diagnostics: Sequence[dict[str, str]]) -> list[int] | None:
+    """The (com, grf/left, grf/right) sample counts of the node's latest diagnostics, if it gave them."""
+    if not diagnostics:
+        return None
+    try:
+        got = [int(v) for v in diagnostics[-1].get("samples received (com, grf/left, grf/right)", "").split(",")]
+    except ValueError:
+        return None
+    return got if len(got) == 3 else None
+
+
 def _run_in_process(options: DemoOptions, context: Any, collector: _Collector, echo: Callable[[str], None]) -> None:
     """Node, player and listener on one executor; the replay spins it between messages."""
     import rclpy
@@ -438,7 +472,7 @@ def _run_in_process(options: DemoOptions, context: Any, collector: _Collector, e
     try:
         result = replay_bag(player, options.bag, ReplayOptions(rate=options.rate, delay_s=0.3), executor)
         echo("walk ended: the node now reports its inputs silent and withholds actuation, as it should")
-        _spin_for(executor, 0.5)  # the last step's estimate and a diagnostics message
+        _spin_until_all_counted(executor, collector, options.bag)  # the last estimate and diagnostics
         if result.damage is not None:
             print(f"demo: warning: {result.damage}", file=sys.stderr)
     finally:
@@ -512,7 +546,7 @@ def _run_processes(options: DemoOptions, context: Any, collector: _Collector, ec
                 raise DemoFailure(f"intent_node exited with status {node_proc.returncode} during the replay:\n"
                                   f"{_tail(node_log)}")
             executor.spin_once(timeout_sec=0.05)
-        _spin_for(executor, 1.0)  # messages still in flight, the last diagnostics
+        _spin_until_all_counted(executor, collector, options.bag)  # messages in flight, the last diagnostics
         if replay_proc.returncode != 0:
             raise DemoFailure(f"replay exited with status {replay_proc.returncode}:\n{_tail(replay_log)}")
     finally:
@@ -581,16 +615,8 @@ def run(options: DemoOptions, echo: Callable[[str], None]) -> int:
 def _input_loss(bag: Path, diagnostics: Sequence[dict[str, str]]) -> str:
     """A warning when the node received fewer input samples than the bag holds (an overloaded replay:
     ``--in-process`` at a high ``--rate`` puts 3 x rate x bag-rate messages/s through one process)."""
-    from .rosbag_io import bag_info
-
-    if not diagnostics:
-        return ""
-    try:
-        got = [int(v) for v in diagnostics[-1].get("samples received (com, grf/left, grf/right)", "").split(",")]
-        want = [bag_info(bag).topics[t].message_count for t in INPUT_TOPICS]
-    except (ValueError, KeyError, BagError):
-        return ""
-    if len(got) != 3 or all(g >= w for g, w in zip(got, want, strict=True)):
+    got, want = _received_counts(diagnostics), _bag_input_counts(bag)
+    if got is None or want is None or all(g >= w for g, w in zip(got, want, strict=True)):
         return ""
     return (f"warning: the node received {', '.join(map(str, got))} of {', '.join(map(str, want))} input samples "
             "(com, grf/left, grf/right): input was lost, so were steps; try a lower --rate or run without "
