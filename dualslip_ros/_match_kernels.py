@@ -23,6 +23,7 @@ Inputs must be C-contiguous float64 (the wrappers there make them so), matching 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 from numba import njit
@@ -33,7 +34,21 @@ N_CHANNELS = 6
 _EPS = 1e-4  # s: mid-stance is kept this far inside its single-support phase
 
 
-@njit(cache=True)
+def _compiled(**options: object) -> Callable[[Callable[..., object]], Callable[..., object]]:
+    """``njit`` with numba's on-disk cache where there is a writable place for it (beside this file, or
+    the user's cache directory), else without: a read-only install run by a user without a home then
+    compiles at every start (about 4 s) instead of failing to import."""
+
+    def wrap(function: Callable[..., object]) -> Callable[..., object]:
+        try:
+            return njit(cache=True, **options)(function)
+        except RuntimeError:  # numba: "cannot cache function ...: no locator available for file ..."
+            return njit(**options)(function)
+
+    return wrap
+
+
+@_compiled()
 def _count_below(t: np.ndarray, x: float, inclusive: bool) -> int:
     """Number of ``t`` below ``x`` (``<= x`` when inclusive): np.searchsorted left / right."""
     lo, hi = 0, t.size
@@ -46,7 +61,7 @@ def _count_below(t: np.ndarray, x: float, inclusive: bool) -> int:
     return lo
 
 
-@njit(cache=True)
+@_compiled()
 def _locate(t: np.ndarray, x: float, hint: int) -> int:
     """``i`` with ``t[i] <= x < t[i + 1]``, clipped to ``[0, t.size - 2]``, searched from ``hint``.
 
@@ -62,7 +77,7 @@ def _locate(t: np.ndarray, x: float, hint: int) -> int:
     return i
 
 
-@njit(cache=True)
+@_compiled()
 def _integral(x: float, t: np.ndarray, v: np.ndarray, cum: np.ndarray, i: int, col: int) -> float:
     """The running integral ``cum`` (of :func:`cumulative`) at ``x``, given ``i = _locate(t, x, ...)``.
 
@@ -76,7 +91,7 @@ def _integral(x: float, t: np.ndarray, v: np.ndarray, cum: np.ndarray, i: int, c
     return cum[i, col] + (x - t[i]) * 0.5 * (v[i, col] + v[i + 1, col])
 
 
-@njit(cache=True)
+@_compiled()
 def cumulative(t: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Trapezoidal running integral of each column of ``v`` (n, k) over ``t``, zero at ``t[0]``."""
     n, k = v.shape
@@ -88,7 +103,7 @@ def cumulative(t: np.ndarray, v: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@_compiled()
 def _chebyshev(x: float, out: np.ndarray) -> None:
     """``T_0(x) .. T_MS_DEGREE(x)`` by the three-term recurrence."""
     out[0] = 1.0
@@ -97,7 +112,7 @@ def _chebyshev(x: float, out: np.ndarray) -> None:
         out[d] = 2.0 * x * out[d - 1] - out[d - 2]
 
 
-@njit(cache=True)
+@_compiled()
 def midstance(
     t: np.ndarray, v: np.ndarray, t0: float, t1: float, sin_s: np.ndarray, cos_s: np.ndarray, out: np.ndarray
 ) -> bool:
@@ -183,7 +198,7 @@ def midstance(
     return True
 
 
-@njit(cache=True)
+@_compiled()
 def observe(
     ct: np.ndarray,
     cv: np.ndarray,
@@ -294,7 +309,7 @@ def observe(
     return True, z, var, ms, mean_v
 
 
-@njit(cache=True, fastmath={"reassoc", "contract"})  # reassociation lets the sum vectorise; no nnan/ninf
+@_compiled(fastmath={"reassoc", "contract"})  # reassociation lets the sum vectorise; no nnan/ninf
 def chi2_grid(
     z: np.ndarray, var: np.ndarray, model_var: np.ndarray, features: np.ndarray, feasible: np.ndarray
 ) -> np.ndarray:
@@ -322,7 +337,7 @@ def chi2_grid(
     return out
 
 
-@njit(cache=True)
+@_compiled()
 def best_node(
     chi2: np.ndarray, speeds: np.ndarray, slopes: np.ndarray, prior: np.ndarray, gate: float
 ) -> tuple[int, int]:
@@ -348,7 +363,7 @@ def best_node(
     return best_i, best_j
 
 
-@njit(cache=True)
+@_compiled()
 def solve_cells(
     z: np.ndarray, var: np.ndarray, model_var: np.ndarray, features: np.ndarray, cells: np.ndarray
 ) -> tuple[int, float, float, float, np.ndarray]:
@@ -424,7 +439,7 @@ def solve_cells(
     return best_k, best_cost, best_u, best_v, info
 
 
-@njit(cache=True)
+@_compiled()
 def solve_near(
     z: np.ndarray,
     var: np.ndarray,

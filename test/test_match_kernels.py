@@ -205,3 +205,21 @@ def test_solve_near_searches_the_usable_cells_around_the_node() -> None:
     np.testing.assert_array_equal(info, binfo)
     none_ok = np.zeros_like(cell_ok)
     assert K.solve_near(z, var, mv, h, none_ok, 3, 6)[0] == -1
+
+
+def test_kernels_compile_without_a_cache_where_numba_has_nowhere_to_write_one(monkeypatch: pytest.MonkeyPatch) -> None:
+    calls: list[dict[str, object]] = []
+
+    def fake_njit(**options: object) -> object:
+        calls.append(options)
+        if options.get("cache"):
+            raise RuntimeError("cannot cache function 'f': no locator available for file 'f.py'")
+        return lambda function: function
+
+    monkeypatch.setattr(K, "njit", fake_njit)
+
+    def f(x: float) -> float:
+        return 2.0 * x
+
+    assert K._compiled(fastmath=True)(f)(3.0) == 6.0
+    assert calls == [{"cache": True, "fastmath": True}, {"fastmath": True}]
