@@ -555,12 +555,13 @@ class IntentEstimator:
         """
         pa, pb, pd = _sym(self._cov + self._q)
         sa, sb, sd = _sym_inv(pa + r[0], pb + r[1], pd + r[2])
-        d0, d1 = speed - float(self._mean[0]), slope - float(self._mean[1])  # type: ignore[index]
+        m0, m1 = float(self._mean[0]), float(self._mean[1])  # type: ignore[index]
+        d0, d1 = speed - m0, slope - m1
         if d0 * (sa * d0 + sb * d1) + d1 * (sb * d0 + sd * d1) > gate:
             return False
         k00, k01 = pa * sa + pb * sb, pa * sb + pb * sd
         k10, k11 = pb * sa + pd * sb, pb * sb + pd * sd
-        self._mean = np.array([float(self._mean[0]) + k00 * d0 + k01 * d1, float(self._mean[1]) + k10 * d0 + k11 * d1])  # type: ignore[index]
+        self._mean = np.array([m0 + k00 * d0 + k01 * d1, m1 + k10 * d0 + k11 * d1])
         c00 = (1.0 - k00) * pa - k01 * pb
         c01 = (1.0 - k00) * pb - k01 * pd
         c10 = -k10 * pa + (1.0 - k11) * pb
