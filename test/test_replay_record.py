@@ -197,7 +197,11 @@ def test_replay_in_process_preserves_stamps_and_scales_time(
     assert span - 0.02 <= elapsed <= span + 0.25
     arrivals = np.array([a for a, _ in inbox.got["/com"]])
     stamps = np.array([stamp_ns(m) for _, m in inbox.got["/com"]]) / S
-    slope = np.polyfit(stamps - stamps[0], arrivals - arrivals[0], 1)[0]
+    # Pacing as the median wall/bag ratio over quarter-bag baselines: the subscriber shares the player's
+    # executor, so a few of its callbacks can run late in a burst (a least-squares slope measured 0.63
+    # instead of 0.5 on one loaded run) without the messages having been published off schedule.
+    k = len(stamps) // 4
+    slope = float(np.median((arrivals[k:] - arrivals[:-k]) / (stamps[k:] - stamps[:-k])))
     assert slope == pytest.approx(1.0 / rate, rel=0.05), "wall seconds per bag second = 1 / rate"
 
 
