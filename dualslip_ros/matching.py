@@ -113,6 +113,7 @@ class TemplateBank:
         # refine() that are usable (all four corners feasible), indexed by their lower corner.
         self._cos_slopes = np.ascontiguousarray(np.cos(lib.slopes), dtype=np.float64)
         self._sin_slopes = np.ascontiguousarray(np.sin(lib.slopes), dtype=np.float64)
+        self._speeds, self._slopes = _c(lib.speeds), _c(lib.slopes)  # best_node's grid, every step
         self._cell_ok = np.zeros((max(ns - 1, 1), max(nt - 1, 1)), dtype=bool)
         for i0 in range(self._cell_ok.shape[0]):
             for j0 in range(self._cell_ok.shape[1]):
@@ -175,13 +176,12 @@ class TemplateBank:
         """The node minimising ``chi2 + min(d^2, gate)``, ``d^2`` the Mahalanobis distance from the prior
         ``(speed, slope, P^-1)`` (library units, ``P^-1`` a symmetric 2 x 2); None if no gait could be
         compared."""
-        speeds, slopes = self.lib.speeds, self.lib.slopes
         if prior is None:
             packed = np.zeros(0)
         else:
             inv = prior[2]
             packed = np.array([prior[0], prior[1], inv[0][0], inv[0][1], inv[1][1]], dtype=np.float64)
-        i, j = _kernels.best_node(chi2_grid, _c(speeds), _c(slopes), packed, float(gate))
+        i, j = _kernels.best_node(chi2_grid, self._speeds, self._slopes, packed, float(gate))
         return None if i < 0 else (int(i), int(j))
 
     def refine(self, obs: Observation, node: tuple[int, int], chi2_grid: np.ndarray) -> Measurement:
