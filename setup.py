@@ -35,14 +35,14 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            f"intent_node = {PACKAGE}.intent_node:main",
-            f"build_library = {PACKAGE}.build_cli:main",
-            f"report = {PACKAGE}.report_cli:main",
-            f"synth_walk = {PACKAGE}.synth_cli:main",
-            f"replay = {PACKAGE}.replay:main",
-            f"record = {PACKAGE}.record:main",
-            f"demo = {PACKAGE}.demo_main:main",
-            f"bench = {PACKAGE}.bench_main:main",
+            f"intent_node = {PACKAGE}.node.intent_node:main",
+            f"build_library = {PACKAGE}.tools.build_cli:main",
+            f"report = {PACKAGE}.tools.report_cli:main",
+            f"synth_walk = {PACKAGE}.tools.synth_cli:main",
+            f"replay = {PACKAGE}.bags.replay:main",
+            f"record = {PACKAGE}.bags.record:main",
+            f"demo = {PACKAGE}.tools.demo:main",
+            f"bench = {PACKAGE}.tools.bench:main",
         ],
     },
 )

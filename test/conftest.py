@@ -1,11 +1,13 @@
 """Shared rclpy fixtures: one rclpy.Context per test, an executor on it, and spin-until helpers.
 
-A test module picks its DDS domain with a module-level ``ROS_DOMAIN_ID = <30..60>`` so that modules run
-by parallel engineers (or pytest-xdist) do not hear each other; the default is 42.
+A test module picks its DDS domain with a module-level ``ROS_DOMAIN_ID = test_domain(<30..60>)`` so that
+its modules do not hear each other. ``DUALSLIP_TEST_DOMAIN_OFFSET`` (default 0) shifts the whole band, so
+that several checkouts can run their suites on one machine at once.
 """
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING, Any
@@ -16,7 +18,24 @@ if TYPE_CHECKING:  # rclpy is imported lazily so that ROS-free tests run without
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
 
-DEFAULT_DOMAIN_ID = 42
+BAND = (30, 60)
+
+
+def domain_offset() -> int:
+    """The shift of the test band, from ``DUALSLIP_TEST_DOMAIN_OFFSET`` (0 to 160)."""
+    offset = int(os.environ.get("DUALSLIP_TEST_DOMAIN_OFFSET", "0"))
+    assert 0 <= offset <= 160, f"DUALSLIP_TEST_DOMAIN_OFFSET {offset} outside 0-160 (DDS domains end at 232)"
+    return offset
+
+
+def test_domain(base: int) -> int:
+    """The DDS domain of a test module whose own number in the 30-60 band is ``base``."""
+    assert BAND[0] <= base <= BAND[1], f"ROS_DOMAIN_ID {base} outside the {BAND[0]}-{BAND[1]} test band"
+    return base + domain_offset()
+
+
+test_domain.__test__ = False  # type: ignore[attr-defined]  # a helper, not a test for pytest to collect
+DEFAULT_DOMAIN_ID = test_domain(42)
 
 
 def _rclpy() -> Any:
@@ -24,10 +43,8 @@ def _rclpy() -> Any:
 
 
 def domain_id_of(request: pytest.FixtureRequest) -> int:
-    """The module's ROS_DOMAIN_ID (30..60), or the default."""
-    domain = int(getattr(request.module, "ROS_DOMAIN_ID", DEFAULT_DOMAIN_ID))
-    assert 30 <= domain <= 60, f"ROS_DOMAIN_ID {domain} outside the 30-60 band reserved for tests"
-    return domain
+    """The module's ROS_DOMAIN_ID (made by :func:`test_domain`), or the default."""
+    return int(getattr(request.module, "ROS_DOMAIN_ID", DEFAULT_DOMAIN_ID))
 
 
 @pytest.fixture

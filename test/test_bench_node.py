@@ -1,4 +1,4 @@
-"""Smoke test of the benchmark (dualslip_ros.bench_node_main): both halves run briefly and report numbers.
+"""Smoke test of the benchmark (dualslip_ros.tools.bench_node): both halves run briefly and report numbers.
 
 Benchmarks are not timed tests: nothing here asserts a performance target, only that every measurement
 comes back, with the keys the ``bench`` command prints, as a finite number.
@@ -11,7 +11,9 @@ import math
 import pytest
 
 pytest.importorskip("rclpy", reason="rclpy is not installed")
-from dualslip_ros.bench_node_main import (
+from conftest import test_domain
+
+from dualslip_ros.tools.bench_node import (
     TARGETS,
     format_targets,
     run_estimator_benchmark,
@@ -19,7 +21,7 @@ from dualslip_ros.bench_node_main import (
     summary,
 )
 
-ROS_DOMAIN_ID = 57  # this module's own DDS domain (conftest's 30-60 test band)
+ROS_DOMAIN_ID = test_domain(57)  # this module's own DDS domain (conftest's 30-60 test band)
 
 ESTIMATOR_KEYS = (
     "library_load_s", "sample_cost_mean_us", "sample_cost_p99_us", "step_cost_mean_us", "step_cost_max_us",

@@ -13,16 +13,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dualslip_ros.build import BuildSpec, build_library
-from dualslip_ros.build_cli import main as build_main
-from dualslip_ros.library import load_library
+from dualslip_ros.library.build import BuildSpec, build_library
+from dualslip_ros.library.gait_library import load_library
+from dualslip_ros.tools.build_cli import main as build_main
 
 SUBGRID = BuildSpec(speeds=(1.25, 1.3), slopes_deg=tuple(np.round(np.arange(-1.0, 1.01, 0.25), 10)))
 
 
 def _cli(out: Path) -> list[str]:
     # About 3.5 s of work here (0.7 s of it interpreter start and JIT-cache load).
-    return [sys.executable, "-m", "dualslip_ros.build_cli", "--speeds", "1.0:1.3:0.05", "--slopes",
+    return [sys.executable, "-m", "dualslip_ros.tools.build_cli", "--speeds", "1.0:1.3:0.05", "--slopes",
             "-4:4:0.25", "--output", str(out), "--quiet"]
 
 

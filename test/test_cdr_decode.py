@@ -9,11 +9,12 @@ import struct
 import pytest
 
 pytest.importorskip("rclpy", reason="rclpy is not installed")
+from conftest import test_domain
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
 
-from dualslip_ros import ros_conversions as conv
+from dualslip_ros.node import conversions as conv
 
 FRAMES = ["", "o", "od", "odo", "odom", "world", "map_frame", "a/b/c/d/e", "\u00e9t\u00e9"]
 
@@ -92,11 +93,11 @@ def test_malformed_buffers_are_refused(mangle) -> None:
 
 
 # ---- the node's raw callbacks: the same samples as from message objects, and undecodable ones counted
-ROS_DOMAIN_ID = 58  # this module's own DDS domain (conftest's 30-60 test band)
+ROS_DOMAIN_ID = test_domain(58)  # this module's own DDS domain (conftest's 30-60 test band)
 
 
 def test_message_and_raw_paths_read_the_same_fields() -> None:
-    from dualslip_ros.intent_node import _odometry_fields, _wrench_fields
+    from dualslip_ros.node.intent_node import _odometry_fields, _wrench_fields
 
     for frame in FRAMES:
         odom, wrench = _odometry(frame, "base"), _wrench(frame)
@@ -105,7 +106,7 @@ def test_message_and_raw_paths_read_the_same_fields() -> None:
 
 
 def test_node_raw_callbacks_feed_the_estimator_and_count_undecodable_samples(ros_context) -> None:
-    from dualslip_ros.intent_node import IntentNode
+    from dualslip_ros.node.intent_node import IntentNode
 
     node = IntentNode(context=ros_context)
     try:
@@ -132,7 +133,7 @@ def test_node_raw_callbacks_feed_the_estimator_and_count_undecodable_samples(ros
 
 
 def _reference(values: list[float]) -> object:
-    from dualslip_ros.actuation import ActuationReference, LegActuation
+    from dualslip_ros.estimator.actuation import ActuationReference, LegActuation
 
     left = LegActuation(values[0], values[1], values[2], True)
     right = LegActuation(values[3], values[4], values[5], False)

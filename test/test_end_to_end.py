@@ -42,14 +42,21 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy", reason="rclpy is not installed (source ROS 2 Jazzy or use the venv)")
 
-from conftest import spin_for, spin_until
+from conftest import spin_for, spin_until, test_domain
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistWithCovarianceStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 
-from dualslip_ros.demo_main import (
+from dualslip_ros.bags.replay import ReplayOptions, ReplaySchedule, _Player, replay_bag
+from dualslip_ros.bags.rosbag_io import BagWriter, bag_info, read_bag
+from dualslip_ros.errors import BagDamaged
+from dualslip_ros.estimator.scaling import WearerScaling
+from dualslip_ros.library.gait_library import load_library
+from dualslip_ros.node.conversions import actuation_guard
+from dualslip_ros.node.intent_node import IntentNode
+from dualslip_ros.tools.demo import (
     FIRST_STEP_GUESS_S,
     StepRow,
     Summary,
@@ -58,15 +65,8 @@ from dualslip_ros.demo_main import (
     load_truth,
     summarise,
 )
-from dualslip_ros.errors import BagDamaged
-from dualslip_ros.intent_node import IntentNode
-from dualslip_ros.library import load_library
-from dualslip_ros.replay import ReplayOptions, ReplaySchedule, _Player, replay_bag
-from dualslip_ros.ros_conversions import actuation_guard
-from dualslip_ros.rosbag_io import BagWriter, bag_info, read_bag
-from dualslip_ros.scaling import WearerScaling
 
-ROS_DOMAIN_ID = 52
+ROS_DOMAIN_ID = test_domain(52)
 
 REPO = Path(__file__).resolve().parents[1]
 BAGS = sorted((REPO / "bags").glob("*.mcap"))
@@ -511,7 +511,7 @@ def test_node_and_replay_as_two_processes(ros_context: Any, executor: Any, tmp_p
     procs: list[subprocess.Popen[str]] = []
     logs = [node_log.open("w"), replay_log.open("w")]
     try:
-        node = subprocess.Popen([sys.executable, "-m", "dualslip_ros.intent_node"], env=_env(),
+        node = subprocess.Popen([sys.executable, "-m", "dualslip_ros.node.intent_node"], env=_env(),
                                 stdout=logs[0], stderr=subprocess.STDOUT, text=True)
         procs.append(node)
         up: Callable[[], bool] = lambda: all(listener.count_publishers(t) > 0 for t in Outputs.TOPICS)
@@ -520,7 +520,7 @@ def test_node_and_replay_as_two_processes(ros_context: Any, executor: Any, tmp_p
         )
         spin_for(executor, 0.5)  # the listener's subscriptions matched on the node's side too
         replay = subprocess.Popen(
-            [sys.executable, "-m", "dualslip_ros.replay", str(PROCESS_BAG), "--rate", "4", "--delay", "2.5"],
+            [sys.executable, "-m", "dualslip_ros.bags.replay", str(PROCESS_BAG), "--rate", "4", "--delay", "2.5"],
             env=_env(), stdout=logs[1], stderr=subprocess.STDOUT, text=True,
         )
         procs.append(replay)

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from walks import TemplateFn, Walk, feed, make_walk, optimiser_templates
 
-from dualslip_ros.estimator import IntentEstimate, IntentEstimator, WearerScaling
-from dualslip_ros.library import GaitLibrary, load_library
-from dualslip_ros.scaling import Similarity
+from dualslip_ros.estimator.intent_estimator import IntentEstimate, IntentEstimator, WearerScaling
+from dualslip_ros.estimator.scaling import Similarity
+from dualslip_ros.library.gait_library import GaitLibrary, load_library
 
 DEG = math.pi / 180.0
 # The 2-sigma ellipse read strictly: Mahalanobis radius 2 (a calibrated 2-D Gaussian puts 86.5 % inside;

@@ -18,9 +18,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from walks import Walk, feed, make_walk, mirrored, rotated, running, standing
 
-from dualslip_ros.estimator import EstimatorConfig, IntentEstimate, IntentEstimator
-from dualslip_ros.library import GaitLibrary, load_library
-from dualslip_ros.scaling import Similarity
+from dualslip_ros.estimator.intent_estimator import EstimatorConfig, IntentEstimate, IntentEstimator
+from dualslip_ros.estimator.scaling import Similarity
+from dualslip_ros.library.gait_library import GaitLibrary, load_library
 
 DEG = math.pi / 180.0
 

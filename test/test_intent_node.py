@@ -20,7 +20,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy", reason="rclpy is not installed")
 from builtin_interfaces.msg import Time
-from conftest import spin_for, spin_until
+from conftest import spin_for, spin_until, test_domain
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistWithCovarianceStamped, WrenchStamped
 from nav_msgs.msg import Odometry
@@ -32,16 +32,16 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from dualslip_ros.errors import ParameterError
-from dualslip_ros.library import GaitLibrary, save_library
-from dualslip_ros.model import PARAM_NAMES
+from dualslip_ros.library.gait_library import GaitLibrary, save_library
+from dualslip_ros.model.dual_slip import PARAM_NAMES
 
-ROS_DOMAIN_ID = 37
+ROS_DOMAIN_ID = test_domain(37)
 REPO = pathlib.Path(__file__).resolve().parents[1]
 
 
-import dualslip_ros.estimator as est
-from dualslip_ros import ros_conversions as conv
-from dualslip_ros.intent_node import IntentNode
+import dualslip_ros.estimator.intent_estimator as est
+from dualslip_ros.node import conversions as conv
+from dualslip_ros.node.intent_node import IntentNode
 
 STEP_TIME = 0.5  # s, the fake walk's step period
 TRUE_SPEED, TRUE_SLOPE = 1.25, math.radians(4.0)
@@ -644,7 +644,7 @@ def test_out_of_range_parameters_are_refused_with_the_range(rig: Rig) -> None:
 
 
 def test_runtime_library_change_is_refused_when_the_file_is_bad(rig: Rig, tmp_path: pathlib.Path) -> None:
-    from dualslip_ros.library import load_library
+    from dualslip_ros.library.gait_library import load_library
 
     rig.node._load = load_library  # the real loader for this test
     bad = tmp_path / "broken.npz"
@@ -719,8 +719,8 @@ def test_real_estimator_on_a_synthesised_walk(ros_context: object, executor: obj
     path = _real_library_path()
     import walks
 
-    from dualslip_ros.estimator import IntentEstimator
-    from dualslip_ros.library import load_library
+    from dualslip_ros.estimator.intent_estimator import IntentEstimator
+    from dualslip_ros.library.gait_library import load_library
 
     lib = load_library(path)
     # the feasible cell nearest the middle of the feasible region, walked for 12 steps at 250 Hz

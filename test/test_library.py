@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from dualslip_ros.errors import LibraryError
-from dualslip_ros.library import GaitLibrary, default_library_path, load_library, save_library
+from dualslip_ros.library.gait_library import GaitLibrary, default_library_path, load_library, save_library
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from dualslip_ros import _match_kernels as K
+from dualslip_ros.estimator import _match_kernels as K
 
 SLOPES = np.radians(np.linspace(-10.0, 10.0, 81))
 

@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dualslip_ros import baseline
 from dualslip_ros.errors import StepFailure
-from dualslip_ros.model import (
+from dualslip_ros.model import baseline
+from dualslip_ros.model.dual_slip import (
     DualSlipModel,
     GaitParameters,
     StepStatus,

@@ -2,7 +2,7 @@
 
 The CPU load at 3 x 1 kHz is measured by the benchmark (``make bench``), not here: it is not a timed test.
 
-Runs ``python -m dualslip_ros.intent_node`` with PYTHONPATH pointing at the work tree and, when it is on PATH,
+Runs ``python -m dualslip_ros.node.intent_node`` with PYTHONPATH pointing at the work tree and, when it is on PATH,
 the installed ``intent_node`` console script. Talks to it over DDS on this module's domain.
 """
 
@@ -20,14 +20,14 @@ from collections.abc import Iterator
 import pytest
 
 rclpy = pytest.importorskip("rclpy", reason="rclpy is not installed")
-from conftest import spin_until
+from conftest import spin_until, test_domain
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-ROS_DOMAIN_ID = 38
+ROS_DOMAIN_ID = test_domain(38)
 REPO = pathlib.Path(__file__).resolve().parents[1]
 START_TIMEOUT = 60.0  # s: first start may compile numba kernels
 
@@ -42,7 +42,7 @@ def node_env() -> dict[str, str]:
 
 
 def module_command() -> list[str]:
-    return [sys.executable, "-m", "dualslip_ros.intent_node"]
+    return [sys.executable, "-m", "dualslip_ros.node.intent_node"]
 
 
 def script_command() -> list[str] | None:

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from dualslip_ros import baseline
 from dualslip_ros.errors import GaitNotFound
-from dualslip_ros.model import DualSlipModel, GaitParameters
-from dualslip_ros.optimiser import OptimiserSettings, passive_seed, solve_gait
+from dualslip_ros.model import baseline
+from dualslip_ros.model.dual_slip import DualSlipModel, GaitParameters
+from dualslip_ros.model.optimiser import OptimiserSettings, passive_seed, solve_gait
 
 MODEL = DualSlipModel()
 

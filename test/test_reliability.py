@@ -32,7 +32,7 @@ import numpy as np
 import pytest
 
 rclpy = pytest.importorskip("rclpy", reason="rclpy is not installed")
-from conftest import spin_for, spin_until
+from conftest import spin_for, spin_until, test_domain
 from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rclpy.parameter import Parameter
@@ -40,10 +40,10 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from test_intent_node import Rig, make_rig, seconds, stamp_of, tiny_library
 from walks import Walk, feed_samples, make_walk, running
 
-from dualslip_ros.estimator import EstimatorConfig, IntentEstimator
-from dualslip_ros.library import GaitLibrary, load_library, save_library
+from dualslip_ros.estimator.intent_estimator import EstimatorConfig, IntentEstimator
+from dualslip_ros.library.gait_library import GaitLibrary, load_library, save_library
 
-ROS_DOMAIN_ID = 55
+ROS_DOMAIN_ID = test_domain(55)
 REPO = pathlib.Path(__file__).resolve().parents[1]
 DEG = math.pi / 180.0
 SPEED, SLOPE = 1.25, 2.0 * DEG
@@ -485,7 +485,7 @@ def bad_library_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tupl
     procs = {}
     for kind in ("truncated", "wrong_version", "hand_edited"):
         path, needle = _bad_library(kind, tmp)
-        cmd = [sys.executable, "-m", "dualslip_ros.intent_node", "--ros-args", "-p", f"library:={path}"]
+        cmd = [sys.executable, "-m", "dualslip_ros.node.intent_node", "--ros-args", "-p", f"library:={path}"]
         procs[kind] = (path, needle, subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE,
                                                       stderr=subprocess.PIPE, text=True))
     out = {}
@@ -533,7 +533,7 @@ def _exit_code(main: object, argv: list[str]) -> int:
     ],
 )
 def test_synth_walk_bad_arguments_exit_2(argv: list[str], message: str, tmp_path: pathlib.Path, capsys) -> None:
-    from dualslip_ros.synth_cli import main
+    from dualslip_ros.tools.synth_cli import main
 
     out = tmp_path / "w.mcap"
     assert _exit_code(main, [*argv, "--output", str(out)]) == 2
@@ -554,7 +554,7 @@ def test_synth_walk_bad_arguments_exit_2(argv: list[str], message: str, tmp_path
     ],
 )
 def test_replay_bad_arguments_exit_2(argv: list[str], message: str, tmp_path: pathlib.Path, capsys) -> None:
-    from dualslip_ros.replay import main
+    from dualslip_ros.bags.replay import main
 
     bag = [] if not argv else [str(tmp_path / "walk.mcap")]
     assert _exit_code(main, [*bag, *argv]) == 2
@@ -572,7 +572,7 @@ def test_replay_bad_arguments_exit_2(argv: list[str], message: str, tmp_path: pa
     ],
 )
 def test_report_bad_arguments_exit_2(argv: list[str], message: str, tmp_path: pathlib.Path, capsys) -> None:
-    from dualslip_ros.report_cli import main
+    from dualslip_ros.tools.report_cli import main
 
     argv = [str(tmp_path / "r") if a == "OUT" else a for a in argv]
     assert _exit_code(main, argv) == 2

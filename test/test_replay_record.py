@@ -14,13 +14,11 @@ from typing import Any
 
 import numpy as np
 import pytest
+import rclpy
+from conftest import test_domain
+from geometry_msgs.msg import TwistWithCovarianceStamped, WrenchStamped
 from hypothesis import given
 from hypothesis import strategies as st
-
-ROS_DOMAIN_ID = 41  # this module's own DDS domain (conftest's 30-60 test band); fixtures from conftest
-
-import rclpy
-from geometry_msgs.msg import TwistWithCovarianceStamped, WrenchStamped
 from mcap.reader import make_reader
 from nav_msgs.msg import Odometry
 from rclpy.context import Context
@@ -30,10 +28,12 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
 
+from dualslip_ros.bags.record import RecordOptions, record_topics
+from dualslip_ros.bags.replay import ReplayOptions, ReplaySchedule, replay_bag, split_ros_args
+from dualslip_ros.bags.rosbag_io import BagWriter, bag_info, read_bag
 from dualslip_ros.errors import BagDamaged, BagError, ParameterError
-from dualslip_ros.record import RecordOptions, record_topics
-from dualslip_ros.replay import ReplayOptions, ReplaySchedule, replay_bag, split_ros_args
-from dualslip_ros.rosbag_io import BagWriter, bag_info, read_bag
+
+ROS_DOMAIN_ID = test_domain(41)  # this module's own DDS domain (conftest's 30-60 test band); fixtures from conftest
 
 REPO = Path(__file__).resolve().parents[1]
 T0_NS = 1_700_000_000_000_000_000
@@ -342,7 +342,7 @@ def test_record_in_process_writes_what_arrives(
     info = bag_info(out)
     assert info.damage is None and info.topics["/com"].type_name == "nav_msgs/msg/Odometry"
     assert info.topics["/com"].offered_qos_profiles[0]["reliability"] == "reliable"
-    assert info.metadata["dualslip_ros"]["generator"] == "dualslip_ros.record"
+    assert info.metadata["dualslip_ros"]["generator"] == "dualslip_ros.bags.record"
 
 
 # ----------------------------------------------------------------------------------- subprocesses
@@ -357,7 +357,7 @@ def test_replay_subprocess_with_clock_delivers_over_dds(
     sink.create_subscription(Clock, "/clock", lambda m: clocks.append(m.clock.sec * S + m.clock.nanosec),
                              QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "dualslip_ros.replay", str(path), "--clock", "--rate", "2", "--delay", "1.5",
+        [sys.executable, "-m", "dualslip_ros.bags.replay", str(path), "--clock", "--rate", "2", "--delay", "1.5",
          "--remap", "/com:=/walker/com", "--ros-args", "-r", "__node:=test_player"],
         env=subprocess_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
@@ -380,7 +380,7 @@ def test_replay_subprocess_damaged_bag_exits_1(tmp_path: Path) -> None:
     path = write_walk(tmp_path / "walk.mcap", walk_messages(0.2, 100.0), chunk_size=2000)
     cut = cut_inside_last_chunk(path, tmp_path / "cut.mcap")
     proc = subprocess.run(
-        [sys.executable, "-m", "dualslip_ros.replay", str(cut), "--rate", "20"],
+        [sys.executable, "-m", "dualslip_ros.bags.replay", str(cut), "--rate", "20"],
         env=subprocess_env(), capture_output=True, text=True, timeout=20, check=False,
     )
     assert proc.returncode == 1
@@ -390,7 +390,7 @@ def test_replay_subprocess_damaged_bag_exits_1(tmp_path: Path) -> None:
 
 def _start_recorder(out: Path, *extra: str) -> subprocess.Popen[str]:
     return subprocess.Popen(
-        [sys.executable, "-m", "dualslip_ros.record", "--output", str(out), "/grf/left", *extra],
+        [sys.executable, "-m", "dualslip_ros.bags.record", "--output", str(out), "/grf/left", *extra],
         env=subprocess_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
 
@@ -438,7 +438,7 @@ def test_record_subprocess_killed_keeps_flushed_chunks(
     assert len(sent) - per_chunk <= len(got) < len(sent), "at most the last chunk is lost"
     assert got == sent[: len(got)], "what survives is exactly the first messages, intact"
     assert caught.value.messages_read == len(got)
-    assert bag_info(out).metadata["dualslip_ros"]["generator"] == "dualslip_ros.record"
+    assert bag_info(out).metadata["dualslip_ros"]["generator"] == "dualslip_ros.bags.record"
 
 
 def test_record_subprocess_sigint_finalises_the_bag(
@@ -465,7 +465,7 @@ def test_record_subprocess_sigint_finalises_the_bag(
 def test_replay_subprocess_ctrl_c_stops_cleanly(tmp_path: Path) -> None:
     path = write_walk(tmp_path / "walk.mcap", walk_messages(0.5, 20.0))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "dualslip_ros.replay", str(path), "--loop", "--clock"],
+        [sys.executable, "-m", "dualslip_ros.bags.replay", str(path), "--loop", "--clock"],
         env=subprocess_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     try:

@@ -11,16 +11,16 @@ import pathlib
 import numpy as np
 import pytest
 
-from dualslip_ros import report, report_cli
 from dualslip_ros.errors import ParameterError
-from dualslip_ros.library import load_library
-from dualslip_ros.model import PARAM_NAMES
+from dualslip_ros.library.gait_library import load_library
+from dualslip_ros.model.dual_slip import PARAM_NAMES
+from dualslip_ros.tools import report, report_cli
 
 CHANNELS = ("t", "x", "y", "xdot", "ydot", "force_a_x", "force_a_y", "force_b_x", "force_b_y",
             "free_length_a", "free_length_b", "length_a", "length_b")
 PHASES = (40, 30, 40)
 REFERENCE = pathlib.Path("/work/shared/reference/paper_regression_tables.csv")
-PACKAGED = pathlib.Path(report.__file__).parent / "data" / "paper_tables.csv"
+PACKAGED = pathlib.Path(report.__file__).parents[1] / "data" / "paper_tables.csv"
 
 # Known laws in slope (deg), per speed v: value = rate(v) * deg + offset(v).
 LAWS = {

@@ -20,8 +20,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from dualslip_ros.errors import BagDamaged, BagError
-from dualslip_ros.rosbag_io import (
+from dualslip_ros.bags.rosbag_io import (
     DEFINITION_DELIMITER,
     BagWriter,
     bag_info,
@@ -30,6 +29,7 @@ from dualslip_ros.rosbag_io import (
     read_bag,
     type_name_of,
 )
+from dualslip_ros.errors import BagDamaged, BagError
 
 TOPICS = {
     "/com": "nav_msgs/msg/Odometry",

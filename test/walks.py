@@ -15,9 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dualslip_ros.estimator import IntentEstimator
-from dualslip_ros.library import GaitLibrary
-from dualslip_ros.scaling import Similarity
+from dualslip_ros.estimator.intent_estimator import IntentEstimator
+from dualslip_ros.estimator.scaling import Similarity
+from dualslip_ros.library.gait_library import GaitLibrary
 
 TemplateFn = Callable[[float, float], np.ndarray]
 
@@ -227,14 +227,14 @@ def feed_samples(estimator: IntentEstimator, samples: list, actuation: bool = Fa
 
 
 def optimiser_templates(lib: GaitLibrary) -> TemplateFn:
-    """Templates of gaits solved at the exact condition by ``dualslip_ros.optimiser`` (off-grid truth).
+    """Templates of gaits solved at the exact condition by ``dualslip_ros.model.optimiser`` (off-grid truth).
 
     Seeded with the library's interpolated parameters; falls back to the interpolated template if
     the optimiser is missing or finds no gait.
     """
     try:
-        from dualslip_ros.model import DualSlipModel, GaitParameters, trajectory
-        from dualslip_ros.optimiser import solve_gait
+        from dualslip_ros.model.dual_slip import DualSlipModel, GaitParameters, trajectory
+        from dualslip_ros.model.optimiser import solve_gait
     except ImportError:
         return lib.interpolate_template
     model = DualSlipModel(lib.mass, lib.stiffness, lib.gravity, lib.nominal_length)

@@ -1,0 +1,260 @@
+"""Comparing one observed step with every gait of the library (the measurement of the estimator).
+
+Features (all dimensionless, see :mod:`dualslip_ros.estimator.scaling`): the step is cut into its three
+phases (SS_A, DS, SS_B, Fig. 2) at the observed gait events and each phase into ``nb`` equal bins;
+per bin the time averages of the CoM velocity ``(xdot, ydot) / sqrt(g L)`` and of both legs' GRF
+``(F_x, F_y) / (m g)`` in the ground frame, plus the three phase durations ``/ sqrt(L / g)``.
+
+The ground frame depends on the slope, so the observation is built once per candidate slope
+``theta_j`` of the grid: world vectors are rotated by ``R(-theta_j)``
+(``x_g = x cos + z sin``, ``y_g = -x sin + z cos``), and mid-stance, where the ground-normal CoM
+velocity ``ydot_g`` crosses zero downwards (the start and end of the paper's step), is found per
+candidate on a polynomial fit of the world velocity over each single-support phase. The library side
+is cut at the instants where the template's normal leg force crosses the same contact thresholds
+as the detector (not at the model's exact TD/LO), so detection delays cancel.
+
+Likelihood: ``chi2_ij = sum_f (z_jf - h_ijf)^2 / (s_noise_jf^2 + s_model_f^2)`` with the sensor
+noise of a bin average (``sigma^2 / samples in the bin``) and a model-error term estimated from
+the library itself: the RMS second difference of each feature between neighbouring grid cells
+over sqrt(6), which is what linear interpolation between cells cannot follow (curvature and
+solver jitter). The continuous estimate minimises ``chi2`` over the bilinear interpolation of the
+features in the cells around the best grid node (Gauss-Newton on two unknowns); its Fisher
+information ``J^T J`` gives the measurement covariance.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from dualslip_ros.estimator import _match_kernels as _kernels
+from dualslip_ros.estimator.gait_events import StepWindow
+from dualslip_ros.estimator.scaling import WearerScaling
+from dualslip_ros.library.gait_library import GaitLibrary
+
+N_CHANNELS = 6  # xdot, ydot, force_a_x, force_a_y, force_b_x, force_b_y
+_FLOOR = np.array([1e-3, 1e-3, 3e-3, 3e-3, 3e-3, 3e-3])  # model-error floors per channel (dimensionless)
+_DURATION_FLOOR = 2e-3
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    """Sensor noise the likelihood assumes (white, per sample)."""
+
+    grf_noise: float = 0.02  # std of each GRF component, fraction of body weight
+    velocity_noise: float = 0.02  # std of each CoM velocity component, m/s
+    event_time_noise: float = 0.004  # std of a detected gait-event time, s
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One observed step, per candidate slope ``j`` of the grid."""
+
+    z: np.ndarray  # (nt, nf) features
+    var: np.ndarray  # (nt, nf) sensor-noise variance of each feature
+    ms_a: np.ndarray  # (nt,) mid-stance of leg A (s)
+    ms_b: np.ndarray  # (nt,) mid-stance of leg B (s)
+    mean_velocity: np.ndarray  # (nt, 2) world (vx, vz) averaged from ms_a to ms_b (m/s)
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """The continuous best match of one step (library units: m/s of the library, rad)."""
+
+    speed: float
+    slope: float
+    information: np.ndarray  # (2, 2) Fisher information of (speed, slope)
+    chi2: float
+    dof: int
+    node: tuple[int, int]
+
+
+class TemplateBank:
+    """The library's step features, computed once for the wearer's contact thresholds."""
+
+    def __init__(
+        self, lib: GaitLibrary, threshold_on_bw: float, threshold_off_bw: float, bins: int, model_error_scale: float = 1.0
+    ) -> None:
+        self.lib = lib
+        self.model_error_scale = float(model_error_scale)
+        self.bins = int(bins)
+        ns, nt = lib.shape
+        nf = N_CHANNELS * 3 * self.bins + 3
+        self.nf = nf
+        self.feasible = lib.feasible.copy()
+        self.features = np.full((ns, nt, nf), np.nan)
+        # Template instants where the detector would see TD of B and LO of A (library seconds).
+        self.threshold_events = np.full((ns, nt, 2), np.nan)
+        ch = [lib.channel(c) for c in ("t", "xdot", "ydot", "force_a_x", "force_a_y", "force_b_x", "force_b_y")]
+        n1, n2, _ = (int(v) for v in lib.template_phase_samples)
+        weight = lib.mass * lib.gravity
+        vunit = math.sqrt(lib.gravity * lib.nominal_length)
+        tunit = math.sqrt(lib.nominal_length / lib.gravity)
+        scale = np.array([vunit, vunit, weight, weight, weight, weight])[:, None]
+        u = np.linspace(0.0, 1.0, self.bins + 1)
+        for i, j in zip(*np.nonzero(self.feasible)):
+            tm = lib.templates[i, j].astype(float)
+            t = tm[ch[0]]
+            sig = tm[ch[1:]] / scale
+            t_end = float(lib.events[i, j, 2])
+            tau_td = _first_rise(t, sig[5], threshold_on_bw, n1, n1 + n2 + 1)
+            tau_lo = _last_fall(t, sig[3], threshold_off_bw, n1 + n2 - 1)
+            tau_lo = max(tau_lo, tau_td + 1e-4)
+            self.threshold_events[i, j] = (tau_td, tau_lo)
+            edges = np.concatenate([tau_td * u, tau_td + (tau_lo - tau_td) * u[1:], tau_lo + (t_end - tau_lo) * u[1:]])
+            self.features[i, j, :-3] = _bin_means(t, sig, edges).reshape(-1)
+            self.features[i, j, -3:] = np.array([tau_td, tau_lo - tau_td, t_end - tau_lo]) / tunit
+        self.model_var = self._model_variance()
+        self._features32 = self.features.astype(np.float32)  # what chi2() reads, see chi2_grid
+        # Per step constants, computed once: the candidate slopes' sines and cosines and the cells of
+        # refine() that are usable (all four corners feasible), indexed by their lower corner.
+        self._cos_slopes = np.ascontiguousarray(np.cos(lib.slopes), dtype=np.float64)
+        self._sin_slopes = np.ascontiguousarray(np.sin(lib.slopes), dtype=np.float64)
+        self._speeds, self._slopes = _c(lib.speeds), _c(lib.slopes)  # best_node's grid, every step
+        self._cell_ok = np.zeros((max(ns - 1, 1), max(nt - 1, 1)), dtype=bool)
+        for i0 in range(self._cell_ok.shape[0]):
+            for j0 in range(self._cell_ok.shape[1]):
+                i1, j1 = min(i0 + 1, ns - 1), min(j0 + 1, nt - 1)
+                self._cell_ok[i0, j0] = bool(self.feasible[[i0, i1, i0, i1], [j0, j0, j1, j1]].all())
+        _kernels.warm_up()  # compile now, not in the first step
+
+    def _model_variance(self) -> np.ndarray:
+        h = self.features
+        parts = []
+        for axis in (0, 1):
+            if h.shape[axis] < 3:
+                continue
+            a = np.moveaxis(h, axis, 0)
+            d2 = a[2:] - 2 * a[1:-1] + a[:-2]
+            ok = np.isfinite(d2)
+            cnt = ok.sum(axis=(0, 1))
+            parts.append(np.where(cnt > 0, np.nansum(np.where(ok, d2 * d2, 0.0), axis=(0, 1)) / np.maximum(cnt, 1), 0.0))
+        var = self.model_error_scale**2 * (sum(parts) / 6.0 if parts else np.zeros(self.nf))
+        floor = np.concatenate([np.repeat(_FLOOR, 3 * self.bins), np.full(3, _DURATION_FLOOR)])
+        return var + floor**2
+
+    # ---- the observation -------------------------------------------------------------------
+    def observe(
+        self,
+        win: StepWindow,
+        com: tuple[np.ndarray, np.ndarray],
+        grf_a: tuple[np.ndarray, np.ndarray],
+        grf_b: tuple[np.ndarray, np.ndarray],
+        wearer: WearerScaling,
+        noise: NoiseModel,
+    ) -> Observation | None:
+        """Features of the step in ``win`` for every candidate slope; None if the data are too thin.
+
+        The work is one call of :func:`dualslip_ros.estimator._match_kernels.observe` (see there for the maths).
+        """
+        ct, cv = com
+        if ct.size < 12 or grf_a[0].size < 6 or grf_b[0].size < 6:
+            return None
+        if ct[0] > win.lo_b_prev or ct[-1] < win.td_a_next:
+            return None
+        ok, z, var, ms, mean_v = _kernels.observe(
+            _c(ct), _c(cv), _c(grf_a[0]), _c(grf_a[1]), _c(grf_b[0]), _c(grf_b[1]),
+            win.lo_b_prev, win.td_b, win.lo_a, win.td_a_next, self._sin_slopes, self._cos_slopes, self.bins,
+            wearer.speed_unit, wearer.weight, wearer.time_unit,
+            noise.velocity_noise, noise.grf_noise, noise.event_time_noise,
+        )  # fmt: skip
+        if not ok:
+            return None
+        return Observation(z=z, var=var, ms_a=ms[:, 0], ms_b=ms[:, 1], mean_velocity=mean_v)
+
+    # ---- the likelihood over the grid ------------------------------------------------------
+    def chi2(self, obs: Observation) -> np.ndarray:
+        """``chi2`` (ns, nt) of the observation against every cell; inf where infeasible."""
+        return _kernels.chi2_grid(obs.z, obs.var, self.model_var, self._features32, self.feasible)
+
+    def best_node(
+        self, chi2_grid: np.ndarray, prior: tuple[float, float, Sequence[Sequence[float]]] | None, gate: float
+    ) -> tuple[int, int] | None:
+        """The node minimising ``chi2 + min(d^2, gate)``, ``d^2`` the Mahalanobis distance from the prior
+        ``(speed, slope, P^-1)`` (library units, ``P^-1`` a symmetric 2 x 2); None if no gait could be
+        compared."""
+        if prior is None:
+            packed = np.zeros(0)
+        else:
+            inv = prior[2]
+            packed = np.array([prior[0], prior[1], inv[0][0], inv[0][1], inv[1][1]], dtype=np.float64)
+        i, j = _kernels.best_node(chi2_grid, self._speeds, self._slopes, packed, float(gate))
+        return None if i < 0 else (int(i), int(j))
+
+    def refine(self, obs: Observation, node: tuple[int, int], chi2_grid: np.ndarray) -> Measurement:
+        """Continuous minimum of ``chi2`` over the bilinear features in the cells near ``node``.
+
+        The cells searched span two speed rows and eight slope columns around the node: speed and
+        slope are correlated in the features, so the best grid node can sit a few slope cells away
+        from the cell that holds the continuous minimum.
+        """
+        lib = self.lib
+        i, j = node
+        i0, i1, j0, j1, cost, u, v, jtj = _kernels.solve_near(
+            obs.z, obs.var, self.model_var, self.features, self._cell_ok, i, j
+        )
+        if i0 < 0:
+            # No fully feasible cell near the node: the node itself, curvature from the spacing.
+            d = np.array([_spacing(lib.speeds), _spacing(lib.slopes)])
+            info = np.diag(1.0 / d**2)
+            return Measurement(float(lib.speeds[i]), float(lib.slopes[j]), info, float(chi2_grid[i, j]), self.nf - 2, node)
+        s0, s1 = float(lib.speeds[i0]), float(lib.speeds[i1])
+        t0, t1 = float(lib.slopes[j0]), float(lib.slopes[j1])
+        ds, dt = (s1 - s0) or 1.0, (t1 - t0) or 1.0  # J^T J is per unit u, v of the cell
+        info = np.array([[jtj[0, 0] / (ds * ds), jtj[0, 1] / (ds * dt)], [jtj[1, 0] / (ds * dt), jtj[1, 1] / (dt * dt)]])
+        return Measurement(s0 + u * (s1 - s0), t0 + v * (t1 - t0), info, float(cost), self.nf - 2, node)
+
+
+def _spacing(grid: np.ndarray) -> float:
+    return float(np.min(np.diff(grid))) if grid.size > 1 else 1.0
+
+
+def _cumulative(t: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Trapezoidal running integral of each column of ``v`` (n, k) over ``t``."""
+    out = np.zeros_like(v, dtype=float)
+    out[1:] = np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t)[:, None], axis=0)
+    return out
+
+
+def _bin_means(t: np.ndarray, sig: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Time averages of each row of ``sig`` (k, n) over the bins between ``edges`` (nb+1,); returns (k, nb).
+
+    Zero-width sample intervals (a repeated instant, as at the template's phase boundaries) add
+    nothing, so a jump in the signal is integrated exactly.
+    """
+    cum = _cumulative(t, sig.T)
+    width = np.maximum(np.diff(edges), 1e-12)
+    return np.stack([np.diff(np.interp(edges, t, cum[:, k])) / width for k in range(sig.shape[0])])
+
+
+def _first_rise(t: np.ndarray, f: np.ndarray, level: float, start: int, stop: int) -> float:
+    """First instant in samples ``[start, stop)`` where ``f`` reaches ``level`` (interpolated)."""
+    seg = f[start:stop]
+    above = np.nonzero(seg >= level)[0]
+    if above.size == 0:
+        return float(t[min(stop, t.size) - 1])
+    k = start + int(above[0])
+    if k == start or f[k] == f[k - 1]:
+        return float(t[k])
+    x = (level - f[k - 1]) / (f[k] - f[k - 1])
+    return float(t[k - 1] + x * (t[k] - t[k - 1]))
+
+
+def _last_fall(t: np.ndarray, f: np.ndarray, level: float, last: int) -> float:
+    """Last instant up to sample ``last`` where ``f`` is still at ``level`` (interpolated)."""
+    above = np.nonzero(f[: last + 1] >= level)[0]
+    if above.size == 0:
+        return float(t[0])
+    k = int(above[-1])
+    if k == last or f[k + 1] == f[k]:
+        return float(t[k])
+    x = (f[k] - level) / (f[k] - f[k + 1])
+    return float(t[k] + x * (t[k + 1] - t[k]))
+
+
+def _c(a: np.ndarray) -> np.ndarray:
+    """``a`` as C-contiguous float64 (the kernels are compiled for that layout); no copy when it already is."""
+    return np.ascontiguousarray(a, dtype=np.float64)

@@ -1,0 +1,618 @@
+"""``intent_node``: the ROS 2 shell around :class:`~dualslip_ros.estimator.intent_estimator.IntentEstimator`.
+
+It subscribes to ``com`` (nav_msgs/Odometry) and ``grf/left``, ``grf/right`` (geometry_msgs/WrenchStamped)
+with the sensor-data QoS, feeds the samples by their header stamps to the estimator and publishes
+
+* ``intent`` (TwistWithCovarianceStamped): ``(v cos theta, 0, v sin theta)`` with the covariance of
+  :func:`~dualslip_ros.node.conversions.intent_covariance`, once per completed step;
+* ``actuation`` (JointState): the matched gait's free length, its rate (the paper's beta, Eqs 4, 9) and the
+  axial leg force of both legs, for every ``com`` sample once locked, never while an input is stale;
+* ``actuation/preview`` (JointTrajectory): the next step's free-length schedule, once per step;
+* ``diagnostics`` (DiagnosticArray): estimate, health and callback cost, every ``diagnostics_period``.
+
+The node holds no model maths: the estimator, library and message conversions live in their own modules.
+doc/node.md is the user documentation (topics, parameters, safety and failure behaviour).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import gc
+import math
+import os
+import struct
+import sys
+import time
+from collections.abc import Callable, Sequence
+
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import TwistWithCovarianceStamped, WrenchStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.context import Context
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from dualslip_ros.errors import DualSlipError, LibraryError, ParameterError
+from dualslip_ros.estimator.intent_estimator import EstimatorConfig, IntentEstimator, WearerScaling
+from dualslip_ros.library.gait_library import GaitLibrary, load_library
+from dualslip_ros.node import conversions as conv
+from dualslip_ros.node.params import (
+    NODE_PARAMETERS,
+    NodeSettings,
+    check_parameter,
+    check_parameters,
+    descriptor,
+    settings_from,
+)
+
+STREAMS: tuple[str, str, str] = ("com", "grf/left", "grf/right")
+COM, GRF_LEFT, GRF_RIGHT = 0, 1, 2
+STIFFNESS_TOLERANCE = 0.25
+"""Diagnostics WARN when the wearer's k L / (m g) differs from the library's by more than this fraction
+(the estimator's ``EstimatorConfig.stiffness_tolerance`` when it has one)."""
+WARN_THROTTLE_S = 5.0
+STAMP_JUMP_BACK_S = 0.5
+TIMING_ENV = "DUALSLIP_INTENT_TIMING"
+"""Benchmark hook: when set, the node records the node-side latency of each intent and main() saves it
+there at exit (text, one ``stamp_ns entry_ns published_ns`` line per intent, CLOCK_REALTIME)."""
+INPUT_QUEUE_DEPTH = 1000  # samples per input topic queued (sensor-data QoS keeps 5): a 1 s burst at 1 kHz
+
+EstimatorFactory = Callable[[GaitLibrary, WearerScaling, EstimatorConfig], IntentEstimator]
+
+
+class StreamMonitor:
+    """Arrival-based staleness of the input streams, on the node clock (ROS time under use_sim_time).
+
+    The callbacks only count arrivals; :meth:`tick` (a timer) turns "count unchanged for longer than the
+    timeout" into stale. This catches a stream that stops completely, which header stamps cannot show.
+    """
+
+    def __init__(self, timeout: float) -> None:
+        self.timeout = timeout
+        self.count = [0, 0, 0]
+        self.stale = [False, False, False]
+        self.any_stale = False
+        self._seen = [0, 0, 0]
+        self._last_change = [0.0, 0.0, 0.0]
+
+    def tick(self, now: float) -> list[int]:
+        """Update from the counts; returns the streams that just became stale."""
+        became: list[int] = []
+        for k in range(3):
+            if (
+                self.count[k] != self._seen[k] or now < self._last_change[k]
+            ):  # new data, or the clock went back
+                self._seen[k] = self.count[k]
+                self._last_change[k] = now
+            elif self.count[k] and not self.stale[k] and now - self._last_change[k] > self.timeout:
+                self.stale[k] = True
+                became.append(k)
+        self.any_stale = any(self.stale)
+        return became
+
+    def arrived(self, k: int) -> bool:
+        """Count one sample on stream ``k``; True if that ends a stale spell."""
+        self.count[k] += 1
+        if self.stale[k]:
+            self.stale[k] = False
+            self.any_stale = any(self.stale)
+            return True
+        return False
+
+    def waiting(self) -> list[str]:
+        return [STREAMS[k] for k in range(3) if self.count[k] == 0]
+
+
+class IntentNode(Node):
+    """The intent node. ``library_loader``/``estimator_factory`` exist so tests can substitute stand-ins."""
+
+    def __init__(
+        self,
+        *,
+        context: Context | None = None,
+        parameter_overrides: list[Parameter] | None = None,
+        library_loader: Callable[[str], GaitLibrary] = load_library,
+        estimator_factory: EstimatorFactory = IntentEstimator,
+    ) -> None:
+        super().__init__("intent_node", context=context, parameter_overrides=parameter_overrides)
+        self._load = library_loader
+        self._make_estimator = estimator_factory
+        self._settings = self._declare_parameters()
+        self._library = self._load(self._settings.library)
+        self._pending_libraries: dict[str, GaitLibrary] = {}
+        self._stamp_now = math.nan
+        self._counters = {"wrong_frame": 0, "dropped_actuation": 0, "internal_errors": 0}
+        self._counters_reported = dict(self._counters)  # values at the last diagnostics message
+        self._last_warn: dict[str, float] = {}
+        self._cb_ns_sum = self._cb_ns_max = self._cb_count = 0
+        self._cb_total_count = 0
+        self._last_resets = 0
+        # (stamp, callback entry, intent published) in CLOCK_REALTIME ns per intent, kept only when the
+        # benchmark asks for them (TIMING_ENV names the file main() writes them to at exit).
+        self._intent_timing: list[tuple[int, int, int]] | None = [] if os.environ.get(TIMING_ENV) else None
+        self._build_estimator()
+
+        self._pub_intent = self.create_publisher(TwistWithCovarianceStamped, "intent", 10)
+        self._pub_actuation = self.create_publisher(JointState, "actuation", 10)
+        self._pub_preview = self.create_publisher(JointTrajectory, "actuation/preview", 10)
+        self._pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+        self._actuation_encoder = conv.ActuationEncoder()  # published as CDR bytes, see ActuationEncoder
+        # Sensor-data QoS (best effort, volatile) with a deeper queue than its 5: at 1 kHz a step's
+        # estimate takes a few ms, and a queue of 5 would drop the samples that arrive meanwhile.
+        sensor_qos = QoSProfile(**{**_qos_fields(qos_profile_sensor_data), "depth": INPUT_QUEUE_DEPTH})
+        self.create_subscription(Odometry, "com", self._on_com_raw, sensor_qos, raw=True)
+        self.create_subscription(
+            WrenchStamped, "grf/left", lambda d: self._on_grf_raw(d, GRF_LEFT, "left"), sensor_qos, raw=True
+        )
+        self.create_subscription(
+            WrenchStamped, "grf/right", lambda d: self._on_grf_raw(d, GRF_RIGHT, "right"), sensor_qos, raw=True
+        )
+        self._monitor = StreamMonitor(self._settings.stale_timeout)
+        self._stale_timer = self.create_timer(self._settings.stale_timeout / 4.0, self._on_stale_tick)
+        self._diag_timer = self.create_timer(self._settings.diagnostics_period, self.publish_diagnostics)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self._log_configuration()
+
+    @property
+    def samples_received(self) -> tuple[int, int, int]:
+        """Samples that arrived on (com, grf/left, grf/right), accepted or not."""
+        return tuple(self._monitor.count)  # type: ignore[return-value]
+
+    @property
+    def settings(self) -> NodeSettings:
+        return self._settings
+
+    @property
+    def estimator(self) -> IntentEstimator:
+        return self._estimator
+
+    # ----------------------------------------------------------------------------------------- setup
+    def _declare_parameters(self) -> NodeSettings:
+        """Declare every parameter with its descriptor; an out-of-range override raises ParameterError.
+
+        The override is first read without type or range checks so the refusal can name the range in our
+        words (rclpy's own refusal is an exception tuple), then the parameter is declared for real.
+        """
+        values: dict[str, object] = {}
+        for spec in NODE_PARAMETERS:
+            raw = self.declare_parameter(
+                spec.name, spec.default, ParameterDescriptor(dynamic_typing=True)
+            ).value
+            problem = check_parameter(spec, raw)
+            if problem is not None:
+                raise ParameterError(problem)
+            self.undeclare_parameter(spec.name)
+            values[spec.name] = self.declare_parameter(
+                spec.name, raw, descriptor(spec), ignore_override=True
+            ).value
+        return settings_from(values)
+
+    def _wearer(self) -> WearerScaling:
+        s = self._settings
+        return WearerScaling(body_mass=s.body_mass, leg_length=s.leg_length, leg_stiffness=s.leg_stiffness)
+
+    def _build_estimator(self) -> None:
+        s = self._settings
+        config = dataclasses.replace(
+            EstimatorConfig(), contact_threshold=s.contact_threshold, stale_timeout=s.stale_timeout
+        )
+        wearer = self._wearer()
+        self._config = config
+        self._estimator = self._make_estimator(self._library, wearer, config)
+        self._guard = conv.actuation_guard(self._library, wearer)
+        self._last_resets = self._estimator.status.resets
+        self._frame = s.world_frame
+        self._frame_bytes = self._frame.encode()
+
+    def _log_configuration(self) -> None:
+        s, status = self._settings, self._estimator.status
+        log = self.get_logger()
+        log.info(f"gait library: {self._library.describe()}")
+        log.info(
+            f"wearer: body_mass {s.body_mass:g} kg, leg_length {s.leg_length:g} m, leg_stiffness "
+            f"{s.leg_stiffness:g} N/m; k L/(m g) = {status.dimensionless_stiffness:.3g} "
+            f"(library {status.library_dimensionless_stiffness:.3g}); lengths and times scale with "
+            f"leg_length/{self._library.nominal_length:g} m; actuation lengths kept in "
+            f"[{self._guard.low:.3f}, {self._guard.high:.3f}] m"
+        )
+        if self._stiffness_mismatch():
+            log.warning(self._stiffness_text())
+        log.info(
+            f"inputs com, grf/left, grf/right in frame '{s.world_frame}' (sensor-data QoS, depth {INPUT_QUEUE_DEPTH}, header stamps); "
+            f"outputs intent, actuation{', actuation/preview' if s.publish_preview else ''}, diagnostics; "
+            f"contact_threshold {s.contact_threshold:g} N, stale_timeout {s.stale_timeout:g} s"
+        )
+
+    # ----------------------------------------------------------------------------------------- inputs
+    # The subscriptions are raw: the callbacks read the serialised messages with the small exact decoders
+    # of ros_conversions (rclpy's conversion to message objects was a quarter of the node's CPU at
+    # 3 x 1 kHz) and fall back to rclpy's deserialisation for an encoding those do not read.
+    # ``_on_com``/``_on_grf`` take message objects (same processing) for callers that have them.
+    def _on_com_raw(self, data: bytes) -> None:
+        t0 = time.perf_counter_ns()
+        try:
+            fields = conv.decode_odometry(data)
+        except (conv.CdrError, struct.error):
+            try:
+                fields = _odometry_fields(deserialize_message(data, Odometry))
+            except Exception as exc:  # noqa: BLE001 - an undecodable sample is dropped, counted, logged
+                self._undecodable(COM, exc, t0)
+                return
+        self._com(t0, *fields)
+
+    def _on_grf_raw(self, data: bytes, k: int, side: str) -> None:
+        t0 = time.perf_counter_ns()
+        try:
+            fields = conv.decode_wrench_stamped(data)
+        except (conv.CdrError, struct.error):
+            try:
+                fields = _wrench_fields(deserialize_message(data, WrenchStamped))
+            except Exception as exc:  # noqa: BLE001 - see _on_com_raw
+                self._undecodable(k, exc, t0)
+                return
+        self._grf(t0, k, side, *fields)
+
+    def _on_com(self, msg: Odometry) -> None:
+        self._com(time.perf_counter_ns(), *_odometry_fields(msg))
+
+    def _on_grf(self, msg: WrenchStamped, k: int, side: str) -> None:
+        self._grf(time.perf_counter_ns(), k, side, *_wrench_fields(msg))
+
+    def _com(
+        self, t0: int, sec: int, nanosec: int, frame: bytes, child: bytes,
+        position: tuple[float, float, float], velocity: tuple[float, float, float],
+    ) -> None:  # fmt: skip
+        try:
+            if self._monitor.arrived(COM):
+                self._log_recovered(COM)
+            if frame != self._frame_bytes or (child and child != self._frame_bytes):
+                self._reject_frame("com", _text(frame if frame != self._frame_bytes else child))
+                return
+            stamp = sec + nanosec * 1e-9
+            self._note_stamp(stamp)
+            estimate = self._estimator.add_com(stamp, position, velocity)
+            if estimate is not None:  # the intent first: it is the latency-critical output of a step
+                self._pub_intent.publish(conv.intent_message(estimate, self._frame, Time(sec=sec, nanosec=nanosec)))
+                self._intent_published(t0, sec, nanosec)
+            reference = None if self._monitor.any_stale else self._estimator.actuation(stamp)
+            if reference is not None:
+                problem = self._guard.problem(reference)
+                if problem is None:
+                    self._pub_actuation.publish(self._actuation_encoder.encode(sec, nanosec, reference))
+                else:
+                    self._counters["dropped_actuation"] += 1
+                    self._warn_throttled("actuation", lambda: f"actuation dropped: {problem}")
+            if estimate is not None:
+                self._publish_preview(estimate, reference, Time(sec=sec, nanosec=nanosec))
+        except Exception as exc:  # noqa: BLE001 - a bug must not kill diagnostics; actuation stops instead
+            self._internal_error(exc)
+        finally:
+            self._account(t0)
+
+    def _grf(
+        self, t0: int, k: int, side: str, sec: int, nanosec: int, frame: bytes, force: tuple[float, float, float]
+    ) -> None:
+        try:
+            if self._monitor.arrived(k):
+                self._log_recovered(k)
+            if frame != self._frame_bytes:
+                self._reject_frame(STREAMS[k], _text(frame))
+                return
+            stamp = sec + nanosec * 1e-9
+            self._note_stamp(stamp)
+            self._estimator.add_grf(stamp, side, force)
+        except Exception as exc:  # noqa: BLE001 - see _com
+            self._internal_error(exc)
+        finally:
+            self._account(t0)
+
+    def _undecodable(self, k: int, exc: Exception, t0: int) -> None:
+        if self._monitor.arrived(k):
+            self._log_recovered(k)
+        self._internal_error(exc)
+        self._account(t0)
+
+    def _intent_published(self, t0: int, sec: int, nanosec: int) -> None:
+        """Node-side latency of an intent: callback entry of the completing sample to after the publish."""
+        if self._intent_timing is not None:
+            done = time.perf_counter_ns()
+            wall = time.time_ns()
+            self._intent_timing.append(
+                (sec * 1_000_000_000 + nanosec, wall - (done - t0), wall)
+            )
+
+    def _note_stamp(self, stamp: float) -> None:
+        """Latest input stamp: the estimator's notion of "now"; follows a backwards jump (bag --loop)."""
+        if not stamp <= self._stamp_now or stamp < self._stamp_now - STAMP_JUMP_BACK_S:
+            self._stamp_now = stamp
+
+    def _account(self, t0: int) -> None:
+        dt = time.perf_counter_ns() - t0
+        self._cb_ns_sum += dt
+        self._cb_count += 1
+        self._cb_ns_max = max(self._cb_ns_max, dt)
+
+    # ----------------------------------------------------------------------------------------- outputs
+    def _publish_preview(self, estimate: object, reference: object, stamp: Time) -> None:
+        if not self._settings.publish_preview or reference is None:
+            return
+        left, right = reference.left.in_stance, reference.right.in_stance  # type: ignore[attr-defined]
+        if left == right:
+            return  # double support or flight at the step boundary: no single stance leg to preview from
+        preview = conv.step_preview(self._library, self._wearer(), estimate.speed, estimate.slope)  # type: ignore[attr-defined]
+        if preview is not None:
+            self._pub_preview.publish(conv.preview_message(preview, "left" if left else "right", stamp))  # type: ignore[arg-type]
+
+    def _on_stale_tick(self) -> None:
+        now = self.get_clock().now().nanoseconds * 1e-9
+        became = self._monitor.tick(now)
+        for k in became:
+            self.get_logger().error(
+                f"input {STREAMS[k]} silent for more than stale_timeout {self._monitor.timeout:g} s: "
+                "actuation withheld until it returns"
+            )
+        status = self._estimator.status
+        if status.resets != self._last_resets:
+            self._last_resets = status.resets
+            self.get_logger().warning(f"estimator reset: {status.last_problem or 'no reason given'}")
+        if became:
+            self.publish_diagnostics()
+
+    def _log_recovered(self, k: int) -> None:
+        self.get_logger().info(f"input {STREAMS[k]} is back")
+
+    def publish_diagnostics(self) -> None:
+        """Publish the ``diagnostics`` message now (the timer calls it every diagnostics_period)."""
+        level, message, values = self.diagnostics_content()
+        stamp = self.get_clock().now().to_msg()
+        self._counters_reported = dict(self._counters)
+        self._pub_diag.publish(
+            conv.diagnostic_array(stamp, f"{self.get_name()}: intent estimate", level, message, values)
+        )
+        self._cb_ns_sum = self._cb_ns_max = self._cb_count = 0
+
+    def diagnostics_content(self) -> tuple[bytes, str, list[tuple[str, str]]]:
+        """Level, summary and key/values of the current state (levels per doc/node.md)."""
+        status, estimate = self._estimator.status, self._estimator.estimate
+        stale = [STREAMS[k] for k in range(3) if self._monitor.stale[k]]
+        if math.isfinite(self._stamp_now):
+            stale += [s for s in self._estimator.stale_streams(self._stamp_now) if s not in stale]
+        recent = {k: v - self._counters_reported[k] for k, v in self._counters.items()}  # since last message
+        errors, warns = [], []
+        if stale:
+            errors.append(f"stale input {', '.join(stale)}: actuation withheld")
+        if recent["internal_errors"]:
+            errors.append(f"{recent['internal_errors']} samples dropped by internal errors (see log)")
+        waiting = self._monitor.waiting()
+        if waiting:
+            warns.append(f"waiting for {', '.join(waiting)}")
+        if status.state != "locked" and not stale:
+            warns.append(f"estimator {status.state}, actuation not yet published")
+        if recent["wrong_frame"]:
+            warns.append(f"{recent['wrong_frame']} samples rejected: frame_id must be '{self._frame}'")
+        if recent["dropped_actuation"]:
+            warns.append(
+                f"{recent['dropped_actuation']} actuation references dropped (non-finite or out of range)"
+            )
+        if self._stiffness_mismatch():
+            warns.append(self._stiffness_text())
+        if estimate is not None and not estimate.in_library:
+            warns.append(f"walk outside the library ({', '.join(estimate.flags) or 'clamped'})")
+        if errors:
+            level, message = DiagnosticStatus.ERROR, "; ".join(errors + warns)
+        elif warns:
+            level, message = DiagnosticStatus.WARN, "; ".join(warns)
+        else:
+            level, message = DiagnosticStatus.OK, "locked, estimating"
+        n = self._cb_count
+        values = [
+            ("state", status.state),
+            ("speed [m/s]", _fmt(estimate.speed if estimate else math.nan, 3)),
+            ("slope [deg]", _fmt(math.degrees(estimate.slope) if estimate else math.nan, 2)),
+            ("speed std [m/s]", _fmt(_std(estimate, 0), 3)),
+            ("slope std [deg]", _fmt(math.degrees(_std(estimate, 1)), 2)),
+            ("confidence", _fmt(estimate.confidence if estimate else math.nan, 2)),
+            ("in library", str(bool(estimate.in_library)) if estimate else "n/a"),
+            ("flags", ", ".join(estimate.flags) if estimate else ""),
+            ("steps seen", str(status.steps_seen)),
+            ("estimator resets", str(status.resets)),
+            ("library", self._library.describe()),
+            ("samples received (com, grf/left, grf/right)", ", ".join(str(c) for c in self._monitor.count)),
+            ("rejected samples", str(status.rejected_samples)),
+            ("rejected wrong frame", str(self._counters["wrong_frame"])),
+            ("dropped actuation", str(self._counters["dropped_actuation"])),
+            ("internal errors", str(self._counters["internal_errors"])),
+            ("stale streams", ", ".join(stale)),
+            ("callback mean [us]", _fmt(self._cb_ns_sum / n / 1e3 if n else math.nan, 1)),
+            ("callback max [us]", _fmt(self._cb_ns_max / 1e3 if n else math.nan, 1)),
+            ("callbacks in period", str(n)),
+            ("dimensionless stiffness (wearer)", _fmt(status.dimensionless_stiffness, 3)),
+            ("dimensionless stiffness (library)", _fmt(status.library_dimensionless_stiffness, 3)),
+            ("world frame", self._frame),
+            ("last problem", status.last_problem),
+        ]
+        return level, message, values
+
+    # ----------------------------------------------------------------------------------------- problems
+    def _reject_frame(self, stream: str, got: str) -> None:
+        self._counters["wrong_frame"] += 1
+        self._warn_throttled(
+            f"frame:{stream}",
+            lambda: f"{stream}: rejected a sample in frame '{got}'; expected world_frame '{self._frame}'",
+        )
+
+    def _internal_error(self, exc: Exception) -> None:
+        self._counters["internal_errors"] += 1
+        self._warn_throttled(
+            "internal", lambda: f"internal error, sample dropped: {type(exc).__name__}: {exc}"
+        )
+
+    def _warn_throttled(self, key: str, text: Callable[[], str]) -> None:
+        """Log ``text()`` at most every WARN_THROTTLE_S per key (the text is only built when logged)."""
+        now = time.monotonic()
+        if now - self._last_warn.get(key, -math.inf) >= WARN_THROTTLE_S:
+            self._last_warn[key] = now
+            self.get_logger().warning(text())
+
+    def _stiffness_mismatch(self) -> bool:
+        st = self._estimator.status
+        if not st.library_dimensionless_stiffness > 0.0:
+            return False
+        tolerance = getattr(self._config, "stiffness_tolerance", STIFFNESS_TOLERANCE)
+        return abs(st.dimensionless_stiffness / st.library_dimensionless_stiffness - 1.0) > tolerance
+
+    def _stiffness_text(self) -> str:
+        st = self._estimator.status
+        return (
+            f"wearer's dimensionless stiffness k L/(m g) = {st.dimensionless_stiffness:.3g} is far from the "
+            f"library's {st.library_dimensionless_stiffness:.3g}: the gaits may not match"
+        )
+
+    # ----------------------------------------------------------------------------------------- parameters
+    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        problem = check_parameters(parameters)
+        if problem is not None:
+            return SetParametersResult(successful=False, reason=problem)
+        for param in parameters:
+            if param.name == "library" and param.value != self._settings.library:
+                try:
+                    self._pending_libraries = {param.value: self._load(param.value)}
+                except (LibraryError, OSError) as exc:
+                    return SetParametersResult(successful=False, reason=f"library not changed: {exc}")
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters: Sequence[Parameter]) -> None:
+        names = {p.name for p in parameters}
+        if not names & {spec.name for spec in NODE_PARAMETERS}:
+            return
+        values = {spec.name: self.get_parameter(spec.name).value for spec in NODE_PARAMETERS}
+        old, self._settings = self._settings, settings_from(values)
+        if self._settings.library != old.library:
+            self._library = self._pending_libraries.pop(self._settings.library)
+        self._pending_libraries = {}
+        self._frame = self._settings.world_frame
+        self._frame_bytes = self._frame.encode()
+        if self._settings.stale_timeout != old.stale_timeout:
+            self._monitor.timeout = self._settings.stale_timeout
+            self.destroy_timer(self._stale_timer)
+            self._stale_timer = self.create_timer(self._settings.stale_timeout / 4.0, self._on_stale_tick)
+        if self._settings.diagnostics_period != old.diagnostics_period:
+            self.destroy_timer(self._diag_timer)
+            self._diag_timer = self.create_timer(self._settings.diagnostics_period, self.publish_diagnostics)
+        estimator_fields = (
+            "library",
+            "body_mass",
+            "leg_length",
+            "leg_stiffness",
+            "contact_threshold",
+            "stale_timeout",
+        )
+        changed = [f for f in estimator_fields if getattr(old, f) != getattr(self._settings, f)]
+        if changed:
+            self._build_estimator()
+            self.get_logger().warning(f"parameters {', '.join(changed)} changed: estimator restarted")
+            self._log_configuration()
+
+
+def _odometry_fields(
+    msg: Odometry,
+) -> tuple[int, int, bytes, bytes, tuple[float, float, float], tuple[float, float, float]]:
+    """What the node reads of an Odometry, as :func:`~dualslip_ros.node.conversions.decode_odometry`."""
+    h, p, v = msg.header, msg.pose.pose.position, msg.twist.twist.linear
+    return (
+        h.stamp.sec, h.stamp.nanosec, h.frame_id.encode(), msg.child_frame_id.encode(),
+        (p.x, p.y, p.z), (v.x, v.y, v.z),
+    )  # fmt: skip
+
+
+def _wrench_fields(msg: WrenchStamped) -> tuple[int, int, bytes, tuple[float, float, float]]:
+    """What the node reads of a WrenchStamped, as :func:`~dualslip_ros.node.conversions.decode_wrench_stamped`."""
+    h, f = msg.header, msg.wrench.force
+    return h.stamp.sec, h.stamp.nanosec, h.frame_id.encode(), (f.x, f.y, f.z)
+
+
+def _text(frame: bytes) -> str:
+    return frame.decode("utf-8", errors="replace")
+
+
+def save_intent_timing(node: IntentNode, path: str) -> None:
+    """Write the node's recorded intent timing (see :data:`TIMING_ENV`) to ``path``."""
+    rows = node._intent_timing or []
+    with open(path, "w", encoding="ascii") as out:
+        out.writelines(f"{s} {a} {b}\n" for s, a, b in rows)
+
+
+def _std(estimate: object, index: int) -> float:
+    if estimate is None:
+        return math.nan
+    return math.sqrt(max(float(estimate.covariance[index][index]), 0.0))  # type: ignore[attr-defined]
+
+
+def _fmt(value: float, digits: int) -> str:
+    return f"{value:.{digits}f}" if math.isfinite(value) else "n/a"
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point: spin until Ctrl-C or shutdown and return 0; a bad setting returns 2 after one line."""
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # noqa: BLE001 - malformed --ros-args: one line, not a traceback
+        print(f"intent_node: cannot start: {exc}", file=sys.stderr)
+        return 2
+    try:
+        node = IntentNode()
+    except (DualSlipError, OSError) as exc:
+        print(f"intent_node: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        executor = make_executor()
+        executor.add_node(node)
+        # Everything built so far (library, template bank, rclpy) lives as long as the node: keep it out
+        # of the cyclic garbage collector, whose full passes would otherwise stall a step by milliseconds.
+        gc.collect()
+        gc.freeze()
+        # spin_once in a loop, not spin(): the events executor's spin() blocks inside C++ and starves
+        # the node's timers (diagnostics, stale check) of the GIL.
+        while node.context.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        timing_path = os.environ.get(TIMING_ENV)
+        if timing_path:
+            try:
+                save_intent_timing(node, timing_path)
+            except OSError as exc:
+                print(f"intent_node: cannot write {timing_path}: {exc}", file=sys.stderr)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def _qos_fields(profile: QoSProfile) -> dict[str, object]:
+    return {"history": profile.history, "reliability": profile.reliability, "durability": profile.durability}
+
+
+def make_executor(context: Context | None = None) -> Executor:
+    """The events executor where this rclpy has it (a C++ event queue: about half the CPU per message
+    of the wait-set executor at 3 x 1 kHz), else the single-threaded one. Drive it with spin_once in a
+    loop (see main), not spin()."""
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        return SingleThreadedExecutor(context=context)
+    return EventsExecutor(context=context)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,143 @@
+"""The intent node's ROS parameters: one table of names, defaults, units and ranges.
+
+Every parameter is declared from :data:`NODE_PARAMETERS` with a ``ParameterDescriptor`` (description,
+unit in the description, ``FloatingPointRange`` for numbers) and validated a second time by
+:func:`check_parameter`, so that an out-of-range value is refused with a message that states the range
+whether it comes from ``--ros-args -p`` at startup or from a ``set_parameters`` request at run time.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
+from rclpy.parameter import Parameter
+
+from dualslip_ros.errors import ParameterError
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One node parameter. ``low``/``high`` (inclusive) apply to float parameters only."""
+
+    name: str
+    default: float | str | bool
+    description: str
+    unit: str = ""
+    low: float = -math.inf
+    high: float = math.inf
+
+    @property
+    def is_float(self) -> bool:
+        return isinstance(self.default, float)
+
+    def range_text(self) -> str:
+        """The allowed range as users read it, e.g. ``[20.0, 250.0] kg``."""
+        unit = f" {self.unit}" if self.unit else ""
+        return f"[{self.low:g}, {self.high:g}]{unit}"
+
+
+NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("library", "", "gait library .npz file; empty = the library embedded in the package"),
+    ParameterSpec("body_mass", 80.0, "wearer's body mass", "kg", 20.0, 250.0),
+    ParameterSpec("leg_length", 1.0, "wearer's leg length (hip joint to ground, standing)", "m", 0.4, 1.5),
+    ParameterSpec("leg_stiffness", 20000.0, "wearer's leg spring stiffness", "N/m", 1000.0, 200000.0),
+    ParameterSpec("world_frame", "odom", "frame_id the inputs must carry and the intent is published in"),
+    ParameterSpec(
+        "contact_threshold",
+        60.0,
+        "GRF normal to the ground above which a foot is in contact",
+        "N",
+        1.0,
+        1000.0,
+    ),
+    ParameterSpec(
+        "stale_timeout",
+        0.25,
+        "an input stream silent for longer than this withholds actuation",
+        "s",
+        0.01,
+        5.0,
+    ),
+    ParameterSpec("diagnostics_period", 1.0, "period of the diagnostics message", "s", 0.1, 10.0),
+    ParameterSpec("publish_preview", True, "publish actuation/preview (next step's free-length schedule)"),
+)
+"""All parameters of ``intent_node`` in declaration order (doc/node.md has the same table)."""
+
+SPECS_BY_NAME: dict[str, ParameterSpec] = {spec.name: spec for spec in NODE_PARAMETERS}
+
+
+def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
+    """The ROS descriptor of ``spec``: type, description with unit and range, float range if any."""
+    text = spec.description
+    if spec.is_float:
+        text = f"{text}; {spec.range_text()}"
+        rng = FloatingPointRange(from_value=spec.low, to_value=spec.high, step=0.0)
+        return ParameterDescriptor(
+            name=spec.name, type=ParameterType.PARAMETER_DOUBLE, description=text, floating_point_range=[rng]
+        )
+    kind = ParameterType.PARAMETER_BOOL if isinstance(spec.default, bool) else ParameterType.PARAMETER_STRING
+    return ParameterDescriptor(name=spec.name, type=kind, description=text)
+
+
+def check_parameter(spec: ParameterSpec, value: object) -> str | None:
+    """Why ``value`` is not acceptable for ``spec`` (one line naming the range), or None if it is."""
+    if spec.is_float:
+        if isinstance(value, bool) or not isinstance(value, float):
+            hint = f" (write {value}.0)" if isinstance(value, int) and not isinstance(value, bool) else ""
+            return f"parameter {spec.name} must be a floating-point number{hint}, got {value!r}"
+        if not (math.isfinite(value) and spec.low <= value <= spec.high):
+            return f"parameter {spec.name} = {value!r} is out of range {spec.range_text()}"
+        return None
+    if isinstance(spec.default, bool):
+        return (
+            None if isinstance(value, bool) else f"parameter {spec.name} must be true or false, got {value!r}"
+        )
+    if not isinstance(value, str):
+        return f"parameter {spec.name} must be a string, got {value!r}"
+    if spec.name == "world_frame" and (not value or value.startswith("/") or any(c.isspace() for c in value)):
+        return (
+            f"parameter world_frame must be a non-empty frame id without '/' prefix or spaces, got {value!r}"
+        )
+    return None
+
+
+def check_parameters(parameters: list[Parameter]) -> str | None:
+    """The first problem among ``parameters`` (ours only; others such as use_sim_time pass), or None."""
+    for param in parameters:
+        spec = SPECS_BY_NAME.get(param.name)
+        if spec is not None:
+            problem = check_parameter(spec, param.value)
+            if problem is not None:
+                return problem
+    return None
+
+
+@dataclass(frozen=True)
+class NodeSettings:
+    """The node's parameter values, validated (build with :func:`settings_from`)."""
+
+    library: str
+    body_mass: float
+    leg_length: float
+    leg_stiffness: float
+    world_frame: str
+    contact_threshold: float
+    stale_timeout: float
+    diagnostics_period: float
+    publish_preview: bool
+
+
+def settings_from(values: dict[str, object]) -> NodeSettings:
+    """Validated settings from parameter values by name; raises ParameterError naming the range."""
+    for name, value in values.items():
+        spec = SPECS_BY_NAME.get(name)
+        if spec is not None:
+            problem = check_parameter(spec, value)
+            if problem is not None:
+                raise ParameterError(problem)
+    missing = [spec.name for spec in NODE_PARAMETERS if spec.name not in values]
+    if missing:
+        raise ParameterError(f"parameters missing: {', '.join(missing)}")
+    return NodeSettings(**{spec.name: values[spec.name] for spec in NODE_PARAMETERS})  # type: ignore[arg-type]

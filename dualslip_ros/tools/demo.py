@@ -1,0 +1,671 @@
+"""``demo``: the intent node on the embedded gait library, fed a shipped walk, its estimate against truth.
+
+By default the real ``intent_node`` executable and ``replay`` run as two child processes and this
+process only listens (``intent``, ``actuation``, ``diagnostics``), as on a robot; ``--in-process`` puts
+the node, the player and the listener on one executor instead. The domain is ``ROS_DOMAIN_ID`` (or ROS's
+default), shared with the children through the environment.
+
+While the walk plays, one table row per estimate: the truth of the step the estimate measured (the bag's
+``/truth/intent`` midway between this estimate's stamp and the previous one's: an estimate is published
+when a step completes and describes that step), the estimate and its 2-sigma half width. The speed ``v`` and slope ``theta`` come back
+from the intent twist ``(vx, vz) = v (cos theta, sin theta)`` as ``v = hypot(vx, vz)``,
+``theta = atan2(vz, vx)``, and their covariance as ``J^-1 B J^-T`` from the twist's (x, z) covariance
+block ``B`` with ``J = [[cos theta, -v sin theta], [sin theta, v cos theta]]`` (the inverse of
+:func:`dualslip_ros.node.conversions.intent_covariance`).
+
+Afterwards: the root mean square errors from the third estimate on (the estimator needs about three steps;
+``lock_steps``), the share of those estimates whose truth lies within 2 sigma, how many steps the estimate
+needed to follow a change of the truth (within 1 deg and 0.05 m/s), the node's callback cost from its
+diagnostics, and a PNG of estimate (with 2-sigma band) and truth over time.
+
+Exit status: 0 = estimates arrived; 1 = the node did not start, the replay failed or no estimate arrived;
+2 = bad arguments; 130 = interrupted (Ctrl-C / SIGTERM; children are stopped, what arrived is summarised).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from dualslip_ros.errors import BagError, DualSlipError
+
+PACKAGE = "dualslip_ros"
+DEFAULT_BAG = "slope_step_0to6deg_1.30mps.mcap"
+INPUT_TOPICS: tuple[str, str, str] = ("/com", "/grf/left", "/grf/right")
+TRUTH_TOPIC = "/truth/intent"
+SETTLE_ESTIMATES = 3  # RMSE and coverage from the third estimate on
+FIRST_STEP_GUESS_S = 0.5  # s: the first estimate has no predecessor; a step of a walk lasts about this
+FOLLOW_SLOPE_DEG = 1.0  # a change is followed once the error stays below these (the issue's targets)
+FOLLOW_SPEED = 0.05
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+class DemoFailure(DualSlipError):
+    """The demo could not run to an estimate (node did not start, replay failed, nothing arrived)."""
+
+
+# ------------------------------------------------------------------------------------------ maths
+@dataclass(frozen=True)
+class IntentSample:
+    """One ``intent`` message as speed (m/s along the ground) and slope (rad) with standard deviations."""
+
+    stamp: float
+    speed: float
+    slope: float
+    speed_std: float
+    slope_std: float
+
+
+def intent_from_twist(stamp: float, vx: float, vz: float, covariance: Sequence[float]) -> IntentSample:
+    """Invert ``(vx, vz) = v (cos theta, sin theta)`` and propagate the (x, z) covariance block back
+    (module docstring): ``C = J^-1 B J^-T``, ``J^-1 = [[cos, sin], [-sin / v, cos / v]]``."""
+    speed = math.hypot(vx, vz)
+    slope = math.atan2(vz, vx)
+    cov = np.asarray(covariance, dtype=np.float64).reshape(6, 6)
+    block = cov[np.ix_((0, 2), (0, 2))]
+    c, s = math.cos(slope), math.sin(slope)
+    inv = np.array([[c, s], [-s / speed, c / speed]]) if speed > 0.0 else np.full((2, 2), np.nan)
+    back = inv @ block @ inv.T
+    return IntentSample(
+        stamp, speed, slope, math.sqrt(max(float(back[0, 0]), 0.0)), math.sqrt(max(float(back[1, 1]), 0.0))
+    )
+
+
+@dataclass(frozen=True)
+class Truth:
+    """The bag's ground truth as a piecewise-constant signal (each value holds until the next sample)."""
+
+    stamps: np.ndarray  # s, increasing
+    speed: np.ndarray  # m/s
+    slope: np.ndarray  # rad
+
+    def at(self, stamp: float) -> tuple[float, float]:
+        """(speed, slope) of the latest truth sample at or before ``stamp`` (the first one before it)."""
+        i = max(int(np.searchsorted(self.stamps, stamp, side="right")) - 1, 0)
+        return float(self.speed[i]), float(self.slope[i])
+
+    def change_times(self) -> np.ndarray:
+        """Stamps at which the true speed or slope changes."""
+        changed = (np.abs(np.diff(self.speed)) > 1e-9) | (np.abs(np.diff(self.slope)) > 1e-9)
+        return self.stamps[1:][changed]
+
+
+def load_truth(path: Path) -> Truth:
+    """``/truth/intent`` of a bag (speed = norm, slope = atan2(z, x)); BagError if it has none."""
+    from dualslip_ros.bags.rosbag_io import (
+        read_bag,  # rclpy's CDR: imported with the ROS side, not at module import
+    )
+
+    rows = []
+    for item in read_bag(path, [TRUTH_TOPIC]):
+        stamp = item.msg.header.stamp
+        lin = item.msg.twist.twist.linear
+        rows.append((stamp.sec + stamp.nanosec * 1e-9, math.hypot(lin.x, lin.z), math.atan2(lin.z, lin.x)))
+    if not rows:
+        raise BagError(f"{path} has no {TRUTH_TOPIC}: the demo needs a synthesised walk with its ground truth")
+    rows.sort()
+    data = np.array(rows)
+    return Truth(data[:, 0], data[:, 1], data[:, 2])
+
+
+@dataclass(frozen=True)
+class StepRow:
+    """One row of the table: the n-th estimate against the truth of the step it measured."""
+
+    step: int
+    estimate: IntentSample
+    true_speed: float
+    true_slope: float
+    window_start: float  # s: the previous estimate's stamp (the step measured lies in between)
+
+    @property
+    def speed_error(self) -> float:
+        return self.estimate.speed - self.true_speed
+
+    @property
+    def slope_error(self) -> float:
+        return self.estimate.slope - self.true_slope
+
+
+@dataclass(frozen=True)
+class Summary:
+    """Accuracy of the estimates from the ``settle``-th on (errors in m/s and deg)."""
+
+    estimates: int
+    settled: int
+    rmse_speed: float
+    rmse_slope_deg: float
+    coverage_speed: float  # share of settled estimates with |error| <= 2 sigma
+    coverage_slope: float
+    follow_steps: tuple[int | None, ...]  # per change of truth: estimates until the error stays small
+    straddling: int  # settled estimates that are the first after a change of truth (their step straddles it)
+    rmse_speed_steady: float  # the same without those
+    rmse_slope_steady_deg: float
+
+
+def summarise(rows: Sequence[StepRow], truth: Truth, settle: int = SETTLE_ESTIMATES) -> Summary:
+    """RMSE and 2-sigma coverage over ``rows[settle - 1:]``, and for each change of the truth the number
+    of estimates after it until the error stays within FOLLOW_SLOPE_DEG and FOLLOW_SPEED (None: never)."""
+    late = list(rows[settle - 1 :])
+    firsts = {r.step for r in rows for t in truth.change_times() if r.window_start < t <= r.estimate.stamp}
+    steady = [r for r in late if r.step not in firsts]
+    dv = np.array([r.speed_error for r in late])
+    dth = np.array([r.slope_error for r in late])
+    sv = np.array([r.estimate.speed_std for r in late])
+    sth = np.array([r.estimate.slope_std for r in late])
+    nan = math.nan
+    follow: list[int | None] = []
+    for t_change in truth.change_times():
+        after = [r for r in rows if r.estimate.stamp > t_change]
+        good = [abs(r.speed_error) < FOLLOW_SPEED and abs(math.degrees(r.slope_error)) < FOLLOW_SLOPE_DEG
+                for r in after]
+        bad = [k for k, ok in enumerate(good) if not ok]
+        follow.append(None if not after or (bad and bad[-1] == len(after) - 1) else (bad[-1] + 2 if bad else 1))
+    return Summary(
+        estimates=len(rows),
+        settled=len(late),
+        rmse_speed=float(np.sqrt(np.mean(dv**2))) if late else nan,
+        rmse_slope_deg=math.degrees(float(np.sqrt(np.mean(dth**2)))) if late else nan,
+        coverage_speed=float(np.mean(np.abs(dv) <= 2.0 * sv)) if late else nan,
+        coverage_slope=float(np.mean(np.abs(dth) <= 2.0 * sth)) if late else nan,
+        follow_steps=tuple(follow),
+        straddling=len(late) - len(steady),
+        rmse_speed_steady=_rms([r.speed_error for r in steady]),
+        rmse_slope_steady_deg=math.degrees(_rms([r.slope_error for r in steady])),
+    )
+
+
+def _rms(values: Sequence[float]) -> float:
+    return float(np.sqrt(np.mean(np.square(values)))) if len(values) else math.nan
+
+
+@dataclass(frozen=True)
+class Processing:
+    """The node's callback cost as its diagnostics report it (None where not reported)."""
+
+    mean_us: float | None
+    max_us: float | None
+    callbacks: int
+
+
+def processing_from(diagnostics: Sequence[dict[str, str]]) -> Processing:
+    """Combine the per-period ``callback mean/max [us]`` and ``callbacks in period`` values."""
+    total = weight = 0.0
+    worst: float | None = None
+    count = 0
+    for values in diagnostics:
+        try:
+            n = int(values.get("callbacks in period", "0"))
+            mean = float(values.get("callback mean [us]", "nan"))
+            peak = float(values.get("callback max [us]", "nan"))
+        except ValueError:
+            continue
+        if n > 0 and math.isfinite(mean):
+            total += mean * n
+            weight += n
+            count += n
+        if math.isfinite(peak):
+            worst = peak if worst is None else max(worst, peak)
+    return Processing(total / weight if weight else None, worst, count)
+
+
+# ------------------------------------------------------------------------------------------ output
+HEADER = (
+    f"{'step':>4} {'time [s]':>9} | {'v true':>7} {'v est':>7} {'±2σ':>6} [m/s] | "
+    f"{'θ true':>7} {'θ est':>7} {'±2σ':>6} [deg]"
+)
+
+
+def format_row(row: StepRow) -> str:
+    e = row.estimate
+    return (
+        f"{row.step:>4} {e.stamp:>9.3f} | {row.true_speed:>7.3f} {e.speed:>7.3f} {2 * e.speed_std:>6.3f}       | "
+        f"{math.degrees(row.true_slope):>7.2f} {math.degrees(e.slope):>7.2f} {math.degrees(2 * e.slope_std):>6.2f}"
+    )
+
+
+def format_summary(summary: Summary, truth: Truth, processing: Processing, actuation_messages: int) -> list[str]:
+    def pct(x: float) -> str:
+        return f"{100 * x:.0f} %" if math.isfinite(x) else "n/a"
+
+    lines = [
+        f"estimates: {summary.estimates}; actuation messages: {actuation_messages}",
+        (f"RMSE from estimate {SETTLE_ESTIMATES} on ({summary.settled} estimates): "
+         f"speed {summary.rmse_speed:.4f} m/s, slope {summary.rmse_slope_deg:.3f} deg"),
+        (f"  without the {summary.straddling} estimate(s) whose step straddles a change of truth: speed "
+         f"{summary.rmse_speed_steady:.4f} m/s, slope {summary.rmse_slope_steady_deg:.3f} deg"),
+        (f"2-sigma coverage (from estimate {SETTLE_ESTIMATES} on): speed {pct(summary.coverage_speed)}, "
+         f"slope {pct(summary.coverage_slope)}"),
+    ]
+    changes = list(zip(truth.change_times(), summary.follow_steps, strict=True))
+    if len(changes) > 3:  # a ramp: the truth changes every step; only its end says something
+        lines.append(f"{len(changes)} changes of truth (a ramp); the last one:")
+        changes = changes[-1:]
+    for t_change, steps in changes:
+        to = truth.at(float(t_change))
+        text = "not followed" if steps is None else f"followed within {steps} estimate(s)"
+        lines.append(
+            f"change of truth at {t_change:.3f} s (to {to[0]:.3f} m/s, {math.degrees(to[1]):.2f} deg): {text} "
+            f"(error < {FOLLOW_SLOPE_DEG:g} deg and {FOLLOW_SPEED:g} m/s)"
+        )
+    if processing.mean_us is None and processing.max_us is None:
+        lines.append("node processing: no diagnostics received")
+    else:
+        lines.append(
+            f"node processing (diagnostics): callback mean {processing.mean_us or math.nan:.0f} us, "
+            f"max {processing.max_us or math.nan:.0f} us (a step's matching is in the max) over "
+            f"{processing.callbacks} callbacks"
+        )
+    return lines
+
+
+def plot(rows: Sequence[StepRow], truth: Truth, path: Path, title: str) -> Path:
+    """Speed and slope (deg) against time: the estimate with its 2-sigma band, and the truth."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.array([r.estimate.stamp for r in rows])
+    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(9, 6), constrained_layout=True)
+    panels = (
+        ("speed [m/s]", truth.speed, [r.estimate.speed for r in rows], [r.estimate.speed_std for r in rows]),
+        ("slope [deg]", np.degrees(truth.slope), [math.degrees(r.estimate.slope) for r in rows],
+         [math.degrees(r.estimate.slope_std) for r in rows]),
+    )
+    for ax, (label, true, est, std) in zip(axes, panels, strict=True):
+        est_a, std_a = np.array(est), np.array(std)
+        ax.plot(truth.stamps, true, color="black", drawstyle="steps-post", label="truth")
+        if len(rows):
+            ax.fill_between(t, est_a - 2 * std_a, est_a + 2 * std_a, step="post", alpha=0.3, color="tab:blue",
+                            label="estimate ± 2σ")
+            ax.plot(t, est_a, "o", color="tab:blue", drawstyle="steps-post", linestyle="-", label="estimate")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="best")
+    axes[0].set_title(title)
+    axes[1].set_xlabel("bag time [s]")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_csv(rows: Sequence[StepRow], path: Path) -> Path:
+    lines = ["step,stamp_s,true_speed_mps,est_speed_mps,speed_std_mps,true_slope_deg,est_slope_deg,slope_std_deg"]
+    for r in rows:
+        e = r.estimate
+        lines.append(
+            f"{r.step},{e.stamp:.6f},{r.true_speed:.6f},{e.speed:.6f},{e.speed_std:.6f},"
+            f"{math.degrees(r.true_slope):.6f},{math.degrees(e.slope):.6f},{math.degrees(e.slope_std):.6f}"
+        )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+# ------------------------------------------------------------------------------------------ finding things
+def bag_directories() -> list[Path]:
+    """Where shipped walks live: the ament share directory (needs AMENT_PREFIX_PATH), the install prefix's
+    share directory (a pip/venv install), then the source tree's ``bags/``."""
+    places: list[Path] = []
+    if os.environ.get("AMENT_PREFIX_PATH"):
+        try:
+            from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+            places.append(Path(get_package_share_directory(PACKAGE)) / "bags")
+        except (ImportError, PackageNotFoundError, ValueError, OSError):
+            pass
+    places.append(Path(sys.prefix) / "share" / PACKAGE / "bags")
+    places.append(Path(__file__).resolve().parents[2] / "bags")
+    return places
+
+
+def default_bag() -> Path:
+    for place in bag_directories():
+        if (place / DEFAULT_BAG).is_file():
+            return place / DEFAULT_BAG
+    looked = ", ".join(str(p) for p in bag_directories())
+    raise DemoFailure(f"shipped walk {DEFAULT_BAG} not found (looked in {looked}); pass --bag FILE.mcap")
+
+
+def executable(name: str) -> list[str]:
+    """Command for one of our console scripts: the colcon layout (``<prefix>/lib/dualslip_ros/<name>``),
+    the venv/pip one (``<sys.prefix>/bin/<name>``), else ``python -m`` on the importable package."""
+    candidates: list[Path] = []
+    if os.environ.get("AMENT_PREFIX_PATH"):
+        try:
+            from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+            candidates.append(Path(get_package_prefix(PACKAGE)) / "lib" / PACKAGE / name)
+        except (ImportError, PackageNotFoundError, ValueError, OSError):
+            pass
+    candidates.append(Path(sys.prefix) / "bin" / name)
+    for path in candidates:
+        if path.is_file() and os.access(path, os.X_OK):
+            return [str(path)]
+    return [sys.executable, "-m", f"{PACKAGE}.{name}"]
+
+
+# ------------------------------------------------------------------------------------------ ROS side
+@dataclass(frozen=True)
+class DemoOptions:
+    bag: Path
+    rate: float
+    output_dir: Path
+    in_process: bool
+    library: str
+    start_timeout: float
+
+
+class _Collector:
+    """What the listener heard: rows as they come (printed at once), diagnostics, actuation count."""
+
+    def __init__(self, truth: Truth, echo: Callable[[str], None]) -> None:
+        self.truth = truth
+        self.rows: list[StepRow] = []
+        self.diagnostics: list[dict[str, str]] = []
+        self.actuation = 0
+        self._echo = echo
+
+    def on_intent(self, msg: Any) -> None:
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        lin = msg.twist.twist.linear
+        sample = intent_from_twist(stamp, lin.x, lin.z, msg.twist.covariance)
+        start = self.rows[-1].estimate.stamp if self.rows else stamp - FIRST_STEP_GUESS_S
+        speed, slope = self.truth.at(0.5 * (start + stamp))
+        row = StepRow(len(self.rows) + 1, sample, speed, slope, start)
+        self.rows.append(row)
+        self._echo(format_row(row))
+
+    def on_actuation(self, msg: Any) -> None:
+        self.actuation += 1
+
+    def on_diagnostics(self, msg: Any) -> None:
+        for status in msg.status:
+            self.diagnostics.append({kv.key: kv.value for kv in status.values})
+
+
+def _listen(node: Any, collector: _Collector) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import TwistWithCovarianceStamped
+    from rclpy.qos import QoSProfile
+    from sensor_msgs.msg import JointState
+
+    qos = QoSProfile(depth=100)  # reliable, volatile: matches the node's publishers
+    node.create_subscription(TwistWithCovarianceStamped, "intent", collector.on_intent, qos)
+    node.create_subscription(JointState, "actuation", collector.on_actuation, qos)
+    node.create_subscription(DiagnosticArray, "diagnostics", collector.on_diagnostics, qos)
+
+
+def _spin_for(executor: Any, seconds: float) -> None:
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=min(0.05, max(deadline - time.monotonic(), 0.0)))
+
+
+def _spin_until_all_counted(executor: Any, collector: _Collector, bag: Path, timeout_s: float = 2.5) -> None:
+    """Spin until the node's diagnostics count every input sample of ``bag`` as received, at most
+    ``timeout_s`` (a little over two diagnostics periods): a fixed wait could stop one message short of
+    the report that counts the last samples."""
+    want = _bag_input_counts(bag)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        got = _received_counts(collector.diagnostics)
+        if want is not None and got is not None and all(g >= w for g, w in zip(got, want, strict=True)):
+            break
+        executor.spin_once(timeout_sec=0.05)
+    _spin_for(executor, 0.1)  # whatever the node published with that report
+
+
+def _bag_input_counts(bag: Path) -> list[int] | None:
+    from dualslip_ros.bags.rosbag_io import bag_info
+
+    try:
+        return [bag_info(bag).topics[t].message_count for t in INPUT_TOPICS]
+    except (KeyError, BagError):
+        return None
+
+
+def _received_counts(diagnostics: Sequence[dict[str, str]]) -> list[int] | None:
+    """The (com, grf/left, grf/right) sample counts of the node's latest diagnostics, if it gave them."""
+    if not diagnostics:
+        return None
+    try:
+        got = [int(v) for v in diagnostics[-1].get("samples received (com, grf/left, grf/right)", "").split(",")]
+    except ValueError:
+        return None
+    return got if len(got) == 3 else None
+
+
+def _run_in_process(options: DemoOptions, context: Any, collector: _Collector, echo: Callable[[str], None]) -> None:
+    """Node, player and listener on one executor; the replay spins it between messages."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from dualslip_ros.bags.replay import ReplayOptions, replay_bag
+    from dualslip_ros.node.intent_node import IntentNode
+
+    overrides = [Parameter("library", value=options.library)] if options.library else None
+    try:
+        node = IntentNode(context=context, parameter_overrides=overrides)
+    except (DualSlipError, OSError) as exc:
+        raise DemoFailure(f"intent_node did not start: {exc}") from None
+    player = rclpy.create_node("demo_replay", context=context)
+    listener = rclpy.create_node("demo_listener", context=context)
+    _listen(listener, collector)
+    executor = SingleThreadedExecutor(context=context)
+    for n in (node, player, listener):
+        executor.add_node(n)
+    echo(HEADER)
+    try:
+        result = replay_bag(player, options.bag, ReplayOptions(rate=options.rate, delay_s=0.3), executor)
+        echo("walk ended: the node now reports its inputs silent and withholds actuation, as it should")
+        _spin_until_all_counted(executor, collector, options.bag)  # the last estimate and diagnostics
+        if result.damage is not None:
+            print(f"demo: warning: {result.damage}", file=sys.stderr)
+    finally:
+        for n in (node, player, listener):
+            executor.remove_node(n)
+            n.destroy_node()
+        executor.shutdown(timeout_sec=1.0)
+
+
+def _tail(path: Path, lines: int = 8) -> str:
+    try:
+        text = path.read_text(encoding="utf-8", errors="replace").strip().splitlines()
+    except OSError:
+        return ""
+    return "\n".join("    " + line for line in text[-lines:])
+
+
+def _stop(process: subprocess.Popen[bytes], timeout: float = 5.0) -> int | None:
+    """SIGINT (a node's clean shutdown), then SIGKILL if it does not end within ``timeout``."""
+    if process.poll() is None:
+        with contextlib.suppress(ProcessLookupError):
+            process.send_signal(signal.SIGINT)
+        try:
+            process.wait(timeout)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait(timeout)
+    return process.returncode
+
+
+def _run_processes(options: DemoOptions, context: Any, collector: _Collector, echo: Callable[[str], None]) -> None:
+    """``intent_node`` and ``replay`` as child processes (logs in the output directory); we listen."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    listener = rclpy.create_node("demo_listener", context=context)
+    _listen(listener, collector)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(listener)
+    options.output_dir.mkdir(parents=True, exist_ok=True)
+    node_log, replay_log = options.output_dir / "intent_node.log", options.output_dir / "replay.log"
+    node_cmd = executable("intent_node")
+    if options.library:
+        node_cmd += ["--ros-args", "-p", f"library:={options.library}"]
+    # The node's subscriptions must be matched before the first sample, or the start of the walk is lost.
+    replay_cmd = [*executable("replay"), str(options.bag), "--rate", f"{options.rate:g}", "--delay", "0.5",
+                  "--wait-for", *INPUT_TOPICS, "--wait-timeout", f"{options.start_timeout:g}"]  # fmt: skip
+    children: list[subprocess.Popen[bytes]] = []
+    logs: list[IO[bytes]] = []
+    try:
+        echo(f"starting: {' '.join(node_cmd)}  (log: {node_log})")
+        logs.append(node_log.open("wb"))
+        children.append(subprocess.Popen(node_cmd, stdout=logs[-1], stderr=subprocess.STDOUT))
+        node_proc = children[-1]
+        deadline = time.monotonic() + options.start_timeout
+        while listener.count_publishers("/intent") == 0:
+            if node_proc.poll() is not None:
+                raise DemoFailure(f"intent_node exited with status {node_proc.returncode} before it started:\n"
+                                  f"{_tail(node_log)}")
+            if time.monotonic() > deadline:
+                raise DemoFailure(f"intent_node did not appear on the ROS graph within {options.start_timeout:g} s "
+                                  f"(domain {context.get_domain_id()}); its log:\n{_tail(node_log)}")
+            executor.spin_once(timeout_sec=0.1)
+        echo(f"starting: {' '.join(replay_cmd)}  (log: {replay_log})")
+        echo(HEADER)
+        logs.append(replay_log.open("wb"))
+        children.append(subprocess.Popen(replay_cmd, stdout=logs[-1], stderr=subprocess.STDOUT))
+        replay_proc = children[-1]
+        while replay_proc.poll() is None:
+            if node_proc.poll() is not None:
+                raise DemoFailure(f"intent_node exited with status {node_proc.returncode} during the replay:\n"
+                                  f"{_tail(node_log)}")
+            executor.spin_once(timeout_sec=0.05)
+        _spin_until_all_counted(executor, collector, options.bag)  # messages in flight, the last diagnostics
+        if replay_proc.returncode != 0:
+            raise DemoFailure(f"replay exited with status {replay_proc.returncode}:\n{_tail(replay_log)}")
+    finally:
+        for child in reversed(children):
+            _stop(child)
+        for log in logs:
+            log.close()
+        executor.remove_node(listener)
+        listener.destroy_node()
+        executor.shutdown(timeout_sec=1.0)
+
+
+def _raise_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def run(options: DemoOptions, echo: Callable[[str], None]) -> int:
+    """Run the demo; returns the exit status (module docstring)."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
+
+    truth = load_truth(options.bag)
+    collector = _Collector(truth, echo)
+    # No rclpy signal handlers: Ctrl-C is a KeyboardInterrupt here, so the children get stopped and
+    # what arrived is still summarised.
+    rclpy.init(args=["demo"], signal_handler_options=SignalHandlerOptions.NO)
+    context = rclpy.get_default_context()
+    mode = "one process, one executor" if options.in_process else "intent_node and replay as child processes"
+    echo(f"demo: {options.bag} at rate {options.rate:g} ({mode}), ROS domain {context.get_domain_id()}")
+    status = EXIT_OK
+    try:
+        if options.in_process:
+            _run_in_process(options, context, collector, echo)
+        else:
+            _run_processes(options, context, collector, echo)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        echo("demo: interrupted")
+        status = EXIT_INTERRUPTED
+    except DemoFailure as exc:
+        print(f"demo: {exc}", file=sys.stderr)
+        status = EXIT_FAILED
+    finally:
+        rclpy.try_shutdown()
+    if not collector.rows:
+        if status == EXIT_OK:
+            print("demo: no estimate arrived on /intent: the node heard no walk it could segment into steps "
+                  "(check the logs in the output directory)", file=sys.stderr)
+            status = EXIT_FAILED
+        return status
+    summary = summarise(collector.rows, truth)
+    for line in format_summary(summary, truth, processing_from(collector.diagnostics), collector.actuation):
+        echo(line)
+    lost = _input_loss(options.bag, collector.diagnostics)
+    if lost:
+        echo(lost)
+    stem = options.bag.stem
+    csv = write_csv(collector.rows, options.output_dir / f"demo_{stem}.csv")
+    png = plot(collector.rows, truth, options.output_dir / f"demo_{stem}.png",
+               f"{options.bag.name} (synthetic walk): estimate vs truth")
+    echo(f"table: {csv}")
+    echo(f"plot: {png}")
+    return status
+
+
+def _input_loss(bag: Path, diagnostics: Sequence[dict[str, str]]) -> str:
+    """A warning when the node received fewer input samples than the bag holds (an overloaded replay:
+    ``--in-process`` at a high ``--rate`` puts 3 x rate x bag-rate messages/s through one process)."""
+    got, want = _received_counts(diagnostics), _bag_input_counts(bag)
+    if got is None or want is None or all(g >= w for g, w in zip(got, want, strict=True)):
+        return ""
+    return (f"warning: the node received {', '.join(map(str, got))} of {', '.join(map(str, want))} input samples "
+            "(com, grf/left, grf/right): input was lost, so were steps; try a lower --rate or run without "
+            "--in-process")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="demo",
+        description="Replay a shipped walk into the intent node and compare its estimate with the truth.",
+    )
+    parser.add_argument("--bag", type=Path, default=None, help=f"walk to replay (default: the shipped {DEFAULT_BAG})")
+    parser.add_argument("--rate", type=float, default=1.0, help="replay speed factor (default 1.0 = real time)")
+    parser.add_argument("--output-dir", type=Path, default=Path("out/demo"), help="plot, table, logs (out/demo)")
+    parser.add_argument("--in-process", action="store_true",
+                        help="node, replay and listener in this process on one executor")
+    parser.add_argument("--library", default="", help="gait library .npz for the node (default: embedded)")
+    parser.add_argument("--start-timeout", type=float, default=60.0, metavar="S",
+                        help="how long to wait for intent_node to come up (default 60 s)")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point: parse, run, report. See the module docstring for the exit status."""
+    args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
+    try:
+        if not args.rate > 0.0 or not math.isfinite(args.rate):
+            raise DemoFailure(f"--rate must be a positive number, got {args.rate}")
+        bag = args.bag if args.bag is not None else default_bag()
+        if not bag.is_file():
+            raise DemoFailure(f"--bag {bag}: no such file")
+    except DemoFailure as exc:
+        print(f"demo: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    options = DemoOptions(bag, args.rate, args.output_dir, args.in_process, args.library, args.start_timeout)
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        return run(options, lambda line: print(line, flush=True))
+    except KeyboardInterrupt:  # before the ROS side was up, or while plotting
+        print("demo: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BagError as exc:
+        print(f"demo: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
