@@ -34,5 +34,31 @@ class BagDamaged(BagError):
         self.messages_read = messages_read
 
 
-class ParameterError(DualSlipError):
-    """A user-supplied parameter or CLI argument is out of range or malformed."""
+class BagRecordDamage(BagError):
+    """Raised inside the bag reader's record walk at the first damaged byte ``offset``.
+
+    The public readers turn it into :class:`BagDamaged` (file name, offset and messages read).
+    """
+
+    def __init__(self, offset: int, reason: str) -> None:
+        super().__init__(reason)
+        self.offset = offset
+        self.reason = reason
+
+
+class ParameterError(DualSlipError, ValueError):
+    """A user-supplied parameter, setting or CLI argument is out of range or malformed.
+
+    Also a :class:`ValueError`, so callers that catch ``ValueError`` for bad arguments keep working.
+    """
+
+
+class CdrError(DualSlipError, ValueError):
+    """A serialised message the node's CDR decoder does not read (unknown encapsulation, truncated).
+
+    The node then falls back to rclpy's own deserialisation.
+    """
+
+
+class DemoFailure(DualSlipError):
+    """The demo could not run to an estimate (node did not start, replay failed, nothing arrived)."""

@@ -10,16 +10,11 @@ import math
 
 import pytest
 
-pytest.importorskip("rclpy", reason="rclpy is not installed")
-from conftest import test_domain
+from dualslip_ros.tools.bench_estimator import run_estimator_benchmark
+from dualslip_ros.tools.bench_node import run_node_benchmark
+from dualslip_ros.tools.bench_report import TARGETS, format_targets, summary
 
-from dualslip_ros.tools.bench_node import (
-    TARGETS,
-    format_targets,
-    run_estimator_benchmark,
-    run_node_benchmark,
-    summary,
-)
+from conftest import test_domain
 
 ROS_DOMAIN_ID = test_domain(57)  # this module's own DDS domain (conftest's 30-60 test band)
 

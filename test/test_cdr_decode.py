@@ -7,14 +7,15 @@ from __future__ import annotations
 import struct
 
 import pytest
-
-pytest.importorskip("rclpy", reason="rclpy is not installed")
-from conftest import test_domain
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
+from rosbags.typesys import Stores, get_typestore
 
+from dualslip_ros.errors import CdrError, ParameterError
 from dualslip_ros.node import conversions as conv
+
+from conftest import test_domain
 
 FRAMES = ["", "o", "od", "odo", "odom", "world", "map_frame", "a/b/c/d/e", "\u00e9t\u00e9"]
 
@@ -88,7 +89,7 @@ def test_malformed_buffers_are_refused(mangle) -> None:
         (serialize_message(_odometry("odom", "odom")), conv.decode_odometry),
         (serialize_message(_wrench("odom")), conv.decode_wrench_stamped),
     ):
-        with pytest.raises((conv.CdrError, struct.error)):
+        with pytest.raises((CdrError, struct.error)):
             decode(mangle(data))
 
 
@@ -97,12 +98,11 @@ ROS_DOMAIN_ID = test_domain(58)  # this module's own DDS domain (conftest's 30-6
 
 
 def test_message_and_raw_paths_read_the_same_fields() -> None:
-    from dualslip_ros.node.intent_node import _odometry_fields, _wrench_fields
 
     for frame in FRAMES:
         odom, wrench = _odometry(frame, "base"), _wrench(frame)
-        assert _odometry_fields(odom) == conv.decode_odometry(serialize_message(odom))
-        assert _wrench_fields(wrench) == conv.decode_wrench_stamped(serialize_message(wrench))
+        assert conv.odometry_fields(odom) == conv.decode_odometry(serialize_message(odom))
+        assert conv.wrench_fields(wrench) == conv.decode_wrench_stamped(serialize_message(wrench))
 
 
 def test_node_raw_callbacks_feed_the_estimator_and_count_undecodable_samples(ros_context) -> None:
@@ -163,8 +163,7 @@ def test_actuation_encoder_writes_what_rclpy_reads(frame: str, names: tuple[str,
 
 
 def test_actuation_encoder_is_read_by_rosbags_too() -> None:
-    rosbags = pytest.importorskip("rosbags.typesys", reason="rosbags is not installed")
-    store = rosbags.get_typestore(rosbags.Stores.ROS2_JAZZY)
+    store = get_typestore(Stores.ROS2_JAZZY)
     data = conv.ActuationEncoder().encode(12, 34, _reference([0.9, 0.1, 500.0, 1.0, -0.2, 0.0]))
     msg = store.deserialize_cdr(data, "sensor_msgs/msg/JointState")
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (12, 34)
@@ -174,5 +173,5 @@ def test_actuation_encoder_is_read_by_rosbags_too() -> None:
 
 
 def test_actuation_encoder_needs_two_joint_names() -> None:
-    with pytest.raises(ValueError, match="two joints"):
+    with pytest.raises(ParameterError, match="two joints"):
         conv.ActuationEncoder("", ("only_one",))

@@ -14,35 +14,28 @@ bag replayed up to the damage. One rclpy Context per test (fixtures of conftest.
 
 The in-process replay uses ``_Player`` directly: it starts only once DDS matched the player's publishers
 with the node's subscriptions (``replay_bag``'s ``delay_s`` is a guess, and a late match loses the first
-samples of a best-effort topic), and it sleeps while a thread spins the node, instead of spinning the
-node's executor itself. With ``replay_bag(..., executor)`` at x2 to x4 the player fell behind on this
-machine and then published without spinning. One GRF stream then lagged the other by more than 100 ms or
-overflowed its queue, and the estimator lost most steps. A ROS-free check fed the bag in file order with
-only grf/right held back: a lag of 50 ms left level_1.30mps at 18 estimates, 100 ms cut it to 6. The test first asserts that the
-node received every input sample, so a machine that is too slow for the rate shows up as lost input, not
-as an estimator failure. ``replay_bag`` itself is used for the corrupt bag.
+samples of a best-effort topic), and it sleeps while a thread spins the node, so that the player never
+publishes a burst that lets one GRF stream lag the other (the estimator pairs the streams by stamp). The
+test first asserts that the node received every input sample, so a machine that is too slow for the rate
+shows up as lost input, not as an estimator failure. ``replay_bag`` itself is used for the corrupt bag.
 """
 
 from __future__ import annotations
 
 import math
-import os
 import signal
 import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 import pytest
-
-rclpy = pytest.importorskip("rclpy", reason="rclpy is not installed (source ROS 2 Jazzy or use the venv)")
-
-from conftest import spin_for, spin_until, test_domain
+import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistWithCovarianceStamped, WrenchStamped
 from nav_msgs.msg import Odometry
@@ -56,7 +49,7 @@ from dualslip_ros.estimator.scaling import WearerScaling
 from dualslip_ros.library.gait_library import load_library
 from dualslip_ros.node.conversions import actuation_guard
 from dualslip_ros.node.intent_node import IntentNode
-from dualslip_ros.tools.demo import (
+from dualslip_ros.tools.demo_summary import (
     FIRST_STEP_GUESS_S,
     StepRow,
     Summary,
@@ -65,6 +58,9 @@ from dualslip_ros.tools.demo import (
     load_truth,
     summarise,
 )
+from dualslip_ros.tools.processes import child_env, stop
+
+from conftest import spin_for, spin_until, test_domain
 
 ROS_DOMAIN_ID = test_domain(52)
 
@@ -487,21 +483,6 @@ def load_truth_prefix(bag: Path) -> Truth:
 PROCESS_BAG = REPO / "bags" / "decline_6deg_1.50mps.mcap"
 
 
-def _env() -> dict[str, str]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-    env["ROS_DOMAIN_ID"] = str(ROS_DOMAIN_ID)
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
-
-
-def _wait(proc: subprocess.Popen[str], timeout: float) -> int | None:
-    try:
-        return proc.wait(timeout)
-    except subprocess.TimeoutExpired:
-        return None
-
-
 def test_node_and_replay_as_two_processes(ros_context: Any, executor: Any, tmp_path: Path) -> None:
     listener = rclpy.create_node("e2e_listener", context=ros_context)
     outputs = Outputs()
@@ -511,31 +492,30 @@ def test_node_and_replay_as_two_processes(ros_context: Any, executor: Any, tmp_p
     procs: list[subprocess.Popen[str]] = []
     logs = [node_log.open("w"), replay_log.open("w")]
     try:
-        node = subprocess.Popen([sys.executable, "-m", "dualslip_ros.node.intent_node"], env=_env(),
+        node = subprocess.Popen([sys.executable, "-m", "dualslip_ros.node.intent_node"], env=child_env(ROS_DOMAIN_ID),
                                 stdout=logs[0], stderr=subprocess.STDOUT, text=True)
         procs.append(node)
-        up: Callable[[], bool] = lambda: all(listener.count_publishers(t) > 0 for t in Outputs.TOPICS)
+        def up() -> bool:
+            return all(listener.count_publishers(t) > 0 for t in Outputs.TOPICS)
+
         assert spin_until(executor, lambda: up() or node.poll() is not None, timeout=20.0) and up(), (
             f"intent_node did not come up:\n{node_log.read_text()}"
         )
         spin_for(executor, 0.5)  # the listener's subscriptions matched on the node's side too
         replay = subprocess.Popen(
             [sys.executable, "-m", "dualslip_ros.bags.replay", str(PROCESS_BAG), "--rate", "4", "--delay", "2.5"],
-            env=_env(), stdout=logs[1], stderr=subprocess.STDOUT, text=True,
+            env=child_env(ROS_DOMAIN_ID), stdout=logs[1], stderr=subprocess.STDOUT, text=True,
         )
         procs.append(replay)
         assert spin_until(executor, lambda: replay.poll() is not None or node.poll() is not None, timeout=30.0)
         spin_for(executor, 1.0)  # in flight, the last diagnostics
         assert node.poll() is None, f"intent_node died during the replay:\n{node_log.read_text()}"
         assert replay.returncode == 0, f"replay exited {replay.returncode}:\n{replay_log.read_text()}"
-        node.send_signal(signal.SIGINT)
-        code = _wait(node, 10.0)
+        code = stop(node, 10.0)
         assert code == 0, f"intent_node exited {code} on SIGINT:\n{node_log.read_text()}"
     finally:
         for proc in procs:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait(5)
+            stop(proc, 5.0, signal.SIGKILL)
         for log in logs:
             log.close()
     for log_path in (node_log, replay_log):

@@ -12,11 +12,12 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
-from walks import TemplateFn, Walk, feed, make_walk, optimiser_templates
 
 from dualslip_ros.estimator.intent_estimator import IntentEstimate, IntentEstimator, WearerScaling
 from dualslip_ros.estimator.scaling import Similarity
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
+
+from walks import TemplateFn, Walk, feed, make_walk, optimiser_templates
 
 DEG = math.pi / 180.0
 # The 2-sigma ellipse read strictly: Mahalanobis radius 2 (a calibrated 2-D Gaussian puts 86.5 % inside;
@@ -73,7 +74,7 @@ def test_off_grid_truth_is_not_an_interpolated_template(lib: GaitLibrary, solved
     """The off-grid walks come from solved gaits (otherwise the test below would be the on-grid one)."""
     v, th = OFF_GRID[0]
     diff = np.nanmax(np.abs(solved(v, th) - lib.interpolate_template(v, th)))
-    assert 0.0 < diff
+    assert diff > 0.0
     assert not any(np.isclose(v, lib.speeds)) and not any(np.isclose(th, lib.slopes))
 
 

@@ -16,11 +16,12 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from walks import Walk, feed, make_walk, mirrored, rotated, running, standing
 
 from dualslip_ros.estimator.intent_estimator import EstimatorConfig, IntentEstimate, IntentEstimator
 from dualslip_ros.estimator.scaling import Similarity
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
+
+from walks import Walk, feed, make_walk, mirrored, rotated, running, standing
 
 DEG = math.pi / 180.0
 

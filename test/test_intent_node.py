@@ -17,10 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
-
-rclpy = pytest.importorskip("rclpy", reason="rclpy is not installed")
 from builtin_interfaces.msg import Time
-from conftest import spin_for, spin_until, test_domain
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistWithCovarianceStamped, WrenchStamped
 from nav_msgs.msg import Odometry
@@ -31,17 +28,17 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+import dualslip_ros.estimator.intent_estimator as est
 from dualslip_ros.errors import ParameterError
 from dualslip_ros.library.gait_library import GaitLibrary, save_library
 from dualslip_ros.model.dual_slip import PARAM_NAMES
+from dualslip_ros.node import conversions as conv
+from dualslip_ros.node.intent_node import IntentNode
+
+from conftest import spin_for, spin_until, test_domain
 
 ROS_DOMAIN_ID = test_domain(37)
 REPO = pathlib.Path(__file__).resolve().parents[1]
-
-
-import dualslip_ros.estimator.intent_estimator as est
-from dualslip_ros.node import conversions as conv
-from dualslip_ros.node.intent_node import IntentNode
 
 STEP_TIME = 0.5  # s, the fake walk's step period
 TRUE_SPEED, TRUE_SLOPE = 1.25, math.radians(4.0)
@@ -717,10 +714,10 @@ def _real_library_path() -> pathlib.Path:
 def test_real_estimator_on_a_synthesised_walk(ros_context: object, executor: object) -> None:
     """The node with the real estimator and library: intent near the truth, sane actuation, diagnostics."""
     path = _real_library_path()
-    import walks
-
     from dualslip_ros.estimator.intent_estimator import IntentEstimator
     from dualslip_ros.library.gait_library import load_library
+
+    import walks
 
     lib = load_library(path)
     # the feasible cell nearest the middle of the feasible region, walked for 12 steps at 250 Hz

@@ -18,27 +18,19 @@ import sys
 from collections.abc import Iterator
 
 import pytest
-
-rclpy = pytest.importorskip("rclpy", reason="rclpy is not installed")
-from conftest import spin_until, test_domain
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+from dualslip_ros.tools.processes import child_env
+
+from conftest import spin_until, test_domain
+
 ROS_DOMAIN_ID = test_domain(38)
 REPO = pathlib.Path(__file__).resolve().parents[1]
 START_TIMEOUT = 60.0  # s: first start may compile numba kernels
-
-
-def node_env() -> dict[str, str]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(REPO), *filter(None, [env.get("PYTHONPATH")])])
-    env["ROS_DOMAIN_ID"] = str(ROS_DOMAIN_ID)
-    env["PYTHONUNBUFFERED"] = "1"
-    env["RCUTILS_COLORIZED_OUTPUT"] = "0"
-    return env
 
 
 def module_command() -> list[str]:
@@ -58,7 +50,7 @@ def library_args() -> list[str]:
 
 
 def run_to_exit(cmd: list[str], timeout: float = START_TIMEOUT) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(cmd, env=node_env(), capture_output=True, text=True, timeout=timeout, check=False)
+    return subprocess.run(cmd, env=child_env(ROS_DOMAIN_ID), capture_output=True, text=True, timeout=timeout, check=False)
 
 
 def assert_one_clear_line(proc: subprocess.CompletedProcess[str], *needles: str) -> None:
@@ -140,7 +132,7 @@ def running_node(request: pytest.FixtureRequest) -> Iterator[subprocess.Popen[st
         pytest.skip("intent_node is not on PATH (pip install the package to test the console script)")
     proc = subprocess.Popen(
         [*cmd, "--ros-args", *library_args(), "-p", "body_mass:=70.0"],
-        env=node_env(),
+        env=child_env(ROS_DOMAIN_ID),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -197,7 +189,7 @@ def test_node_exits_cleanly_on_sigterm(probe: Probe, executor: object) -> None:
     """SIGTERM (``timeout``, systemd, a supervisor) ends the node as Ctrl-C does: exit 0, no traceback."""
     proc = subprocess.Popen(
         [*module_command(), "--ros-args", *library_args()],
-        env=node_env(),
+        env=child_env(ROS_DOMAIN_ID),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

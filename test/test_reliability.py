@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import pathlib
 import subprocess
 import sys
@@ -30,18 +29,18 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-
-rclpy = pytest.importorskip("rclpy", reason="rclpy is not installed")
-from conftest import spin_for, spin_until, test_domain
 from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from test_intent_node import Rig, make_rig, seconds, stamp_of, tiny_library
-from walks import Walk, feed_samples, make_walk, running
 
 from dualslip_ros.estimator.intent_estimator import EstimatorConfig, IntentEstimator
 from dualslip_ros.library.gait_library import GaitLibrary, load_library, save_library
+from dualslip_ros.tools.processes import child_env
+
+from conftest import spin_for, spin_until, test_domain
+from walks import Walk, feed_samples, make_walk, running
 
 ROS_DOMAIN_ID = test_domain(55)
 REPO = pathlib.Path(__file__).resolve().parents[1]
@@ -478,10 +477,7 @@ def _bad_library(kind: str, tmp: pathlib.Path) -> tuple[pathlib.Path, str]:
 def bad_library_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[pathlib.Path, str, object]]:
     """Start the three refusing nodes in parallel (each pays the interpreter and import start-up)."""
     tmp = tmp_path_factory.mktemp("libs")
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(REPO), *filter(None, [env.get("PYTHONPATH")])])
-    env["ROS_DOMAIN_ID"] = str(ROS_DOMAIN_ID)
-    env["RCUTILS_COLORIZED_OUTPUT"] = "0"
+    env = child_env(ROS_DOMAIN_ID)
     procs = {}
     for kind in ("truncated", "wrong_version", "hand_edited"):
         path, needle = _bad_library(kind, tmp)

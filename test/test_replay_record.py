@@ -3,7 +3,6 @@ per test), and the CLIs as subprocesses over DDS (replay with --clock; record ki
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -15,7 +14,6 @@ from typing import Any
 import numpy as np
 import pytest
 import rclpy
-from conftest import test_domain
 from geometry_msgs.msg import TwistWithCovarianceStamped, WrenchStamped
 from hypothesis import given
 from hypothesis import strategies as st
@@ -32,6 +30,9 @@ from dualslip_ros.bags.record import RecordOptions, record_topics
 from dualslip_ros.bags.replay import ReplayOptions, ReplaySchedule, replay_bag, split_ros_args
 from dualslip_ros.bags.rosbag_io import BagWriter, bag_info, read_bag
 from dualslip_ros.errors import BagDamaged, BagError, ParameterError
+from dualslip_ros.tools.processes import child_env
+
+from conftest import test_domain
 
 ROS_DOMAIN_ID = test_domain(41)  # this module's own DDS domain (conftest's 30-60 test band); fixtures from conftest
 
@@ -109,14 +110,6 @@ def cut_inside_last_chunk(path: Path, out: Path) -> Path:
     last = max(summary.chunk_indexes, key=lambda i: i.chunk_start_offset)
     out.write_bytes(path.read_bytes()[: last.chunk_start_offset + last.chunk_length // 2])
     return out
-
-
-def subprocess_env() -> dict[str, str]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-    env["ROS_DOMAIN_ID"] = str(ROS_DOMAIN_ID)
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
 
 
 # --------------------------------------------------------------------------------- schedule (no ROS)
@@ -359,7 +352,7 @@ def test_replay_subprocess_with_clock_delivers_over_dds(
     proc = subprocess.Popen(
         [sys.executable, "-m", "dualslip_ros.bags.replay", str(path), "--clock", "--rate", "2", "--delay", "1.5",
          "--remap", "/com:=/walker/com", "--ros-args", "-r", "__node:=test_player"],
-        env=subprocess_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env=child_env(ROS_DOMAIN_ID), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     try:
         spin_until(executor, lambda: proc.poll() is not None, 9.0)
@@ -381,7 +374,7 @@ def test_replay_subprocess_damaged_bag_exits_1(tmp_path: Path) -> None:
     cut = cut_inside_last_chunk(path, tmp_path / "cut.mcap")
     proc = subprocess.run(
         [sys.executable, "-m", "dualslip_ros.bags.replay", str(cut), "--rate", "20"],
-        env=subprocess_env(), capture_output=True, text=True, timeout=20, check=False,
+        env=child_env(ROS_DOMAIN_ID), capture_output=True, text=True, timeout=20, check=False,
     )
     assert proc.returncode == 1
     assert "damaged at byte offset" in proc.stderr and str(cut) in proc.stderr
@@ -391,7 +384,7 @@ def test_replay_subprocess_damaged_bag_exits_1(tmp_path: Path) -> None:
 def _start_recorder(out: Path, *extra: str) -> subprocess.Popen[str]:
     return subprocess.Popen(
         [sys.executable, "-m", "dualslip_ros.bags.record", "--output", str(out), "/grf/left", *extra],
-        env=subprocess_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env=child_env(ROS_DOMAIN_ID), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
 
 
@@ -466,7 +459,7 @@ def test_replay_subprocess_ctrl_c_stops_cleanly(tmp_path: Path) -> None:
     path = write_walk(tmp_path / "walk.mcap", walk_messages(0.5, 20.0))
     proc = subprocess.Popen(
         [sys.executable, "-m", "dualslip_ros.bags.replay", str(path), "--loop", "--clock"],
-        env=subprocess_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env=child_env(ROS_DOMAIN_ID), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     try:
         time.sleep(2.0)  # started and looping

@@ -88,7 +88,7 @@ class Recorder:
         self._writer = writer
         self._options = options
         self._subscriptions: dict[str, Any] = {}
-        self._counts: dict[str, int] = {t: 0 for t in options.topics}
+        self._counts: dict[str, int] = dict.fromkeys(options.topics, 0)
         self._discover()
         self._discovery_timer = node.create_timer(options.discovery_period_s, self._discover)
         self._flush_timer = node.create_timer(options.flush_interval_s, self._writer.flush)

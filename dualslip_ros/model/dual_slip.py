@@ -29,7 +29,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from dualslip_ros.errors import StepFailure
+from dualslip_ros.errors import ParameterError, StepFailure
 from dualslip_ros.model import _kernels as K
 
 PARAM_NAMES: tuple[str, ...] = (
@@ -98,7 +98,7 @@ class DualSlipModel:
         for f in fields(self):
             value = getattr(self, f.name)
             if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"DualSlipModel.{f.name} must be a positive finite number, got {value!r}")
+                raise ParameterError(f"DualSlipModel.{f.name} must be a positive finite number, got {value!r}")
 
     def consts(self, slope: float) -> np.ndarray:
         """The kernel's constant vector for ground slope ``slope`` (rad)."""
@@ -133,7 +133,7 @@ class GaitParameters:
     def from_array(cls, values: np.ndarray | list[float]) -> GaitParameters:
         arr = np.asarray(values, dtype=float).reshape(-1)
         if arr.size != len(PARAM_NAMES):
-            raise ValueError(f"expected {len(PARAM_NAMES)} gait parameters, got {arr.size}")
+            raise ParameterError(f"expected {len(PARAM_NAMES)} gait parameters, got {arr.size}")
         return cls(*(float(v) for v in arr))
 
     @classmethod
@@ -225,7 +225,7 @@ def trajectory(
     arr = gait.as_array() if isinstance(gait, GaitParameters) else np.asarray(gait, dtype=float)
     n = np.asarray(samples_per_phase, dtype=np.int64)
     if np.any(n < 2):
-        raise ValueError("samples_per_phase needs at least 2 samples in every phase")
+        raise ParameterError("samples_per_phase needs at least 2 samples in every phase")
     s = K.dense_states(
         arr, model.consts(slope), step.t_td, step.t_lo, step.t_end, step.step_length, n, model.step_size
     )

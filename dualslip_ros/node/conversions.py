@@ -18,9 +18,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import TwistWithCovarianceStamped
+from geometry_msgs.msg import TwistWithCovarianceStamped, WrenchStamped
+from nav_msgs.msg import Odometry
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from dualslip_ros.errors import CdrError, ParameterError
 from dualslip_ros.estimator.scaling import Similarity
 
 if TYPE_CHECKING:  # types only: the estimator and library modules stay free of rclpy and vice versa
@@ -55,10 +57,6 @@ _ODOM_DOUBLES = 3 + 4 + 36 + 3 + 3 + 36  # pose: position, orientation, covarian
 _WRENCH_DOUBLES = 6
 
 
-class CdrError(ValueError):
-    """A serialised message this decoder does not read (unknown encapsulation, truncated, bad string)."""
-
-
 def _endian(data: bytes) -> str:
     if len(data) < CDR_HEADER or data[0] != 0:
         raise CdrError("not a plain CDR encapsulation")
@@ -80,7 +78,9 @@ def _cdr_string(data: bytes, offset: int, endian: str) -> tuple[bytes, int]:
     return data[start : end - 1], offset + 4 + length
 
 
-def decode_odometry(data: bytes) -> tuple[int, int, bytes, bytes, tuple[float, float, float], tuple[float, float, float]]:
+def decode_odometry(
+    data: bytes,
+) -> tuple[int, int, bytes, bytes, tuple[float, float, float], tuple[float, float, float]]:
     """``(sec, nanosec, frame_id, child_frame_id, position, linear velocity)`` of a serialised Odometry.
 
     The frame ids are the raw UTF-8 bytes (compare with ``str.encode()``). Raises CdrError (or
@@ -108,6 +108,23 @@ def decode_wrench_stamped(data: bytes) -> tuple[int, int, bytes, tuple[float, fl
     if len(data) < CDR_HEADER + offset + 8 * _WRENCH_DOUBLES:
         raise CdrError("truncated WrenchStamped")
     return sec, nanosec, frame, _VEC3[endian].unpack_from(data, CDR_HEADER + offset)
+
+
+def odometry_fields(
+    msg: Odometry,
+) -> tuple[int, int, bytes, bytes, tuple[float, float, float], tuple[float, float, float]]:
+    """What the node reads of an Odometry object, as :func:`decode_odometry` returns it."""
+    h, p, v = msg.header, msg.pose.pose.position, msg.twist.twist.linear
+    return (
+        h.stamp.sec, h.stamp.nanosec, h.frame_id.encode(), msg.child_frame_id.encode(),
+        (p.x, p.y, p.z), (v.x, v.y, v.z),
+    )  # fmt: skip
+
+
+def wrench_fields(msg: WrenchStamped) -> tuple[int, int, bytes, tuple[float, float, float]]:
+    """What the node reads of a WrenchStamped object, as :func:`decode_wrench_stamped` returns it."""
+    h, f = msg.header, msg.wrench.force
+    return h.stamp.sec, h.stamp.nanosec, h.frame_id.encode(), (f.x, f.y, f.z)
 
 
 def stamp_ns(data: bytes) -> int:
@@ -159,7 +176,7 @@ class ActuationEncoder:
 
     def __init__(self, frame_id: str = "", names: Sequence[str] = JOINT_NAMES) -> None:
         if len(names) != 2:
-            raise ValueError(f"actuation has two joints, got {len(names)} names")
+            raise ParameterError(f"actuation has two joints, got {len(names)} names")
         payload = bytearray(8)  # header.stamp (sec, nanosec), packed per message
 
         def align(n: int) -> None:

@@ -19,7 +19,6 @@ from __future__ import annotations
 import dataclasses
 import gc
 import math
-import os
 import struct
 import sys
 import time
@@ -27,7 +26,7 @@ from collections.abc import Callable, Sequence
 
 import rclpy
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistWithCovarianceStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -40,10 +39,23 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from dualslip_ros.errors import DualSlipError, LibraryError, ParameterError
-from dualslip_ros.estimator.intent_estimator import EstimatorConfig, IntentEstimator, WearerScaling
+from dualslip_ros.errors import CdrError, DualSlipError, LibraryError, ParameterError
+from dualslip_ros.estimator.intent_estimator import (
+    STREAMS,
+    ActuationReference,
+    EstimatorConfig,
+    IntentEstimate,
+    IntentEstimator,
+    WearerScaling,
+)
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
 from dualslip_ros.node import conversions as conv
+from dualslip_ros.node.diagnostics import (
+    DiagnosticsInput,
+    diagnostics_content,
+    stiffness_mismatch,
+    stiffness_text,
+)
 from dualslip_ros.node.params import (
     NODE_PARAMETERS,
     NodeSettings,
@@ -52,67 +64,23 @@ from dualslip_ros.node.params import (
     descriptor,
     settings_from,
 )
+from dualslip_ros.node.stream_monitor import COM, GRF_LEFT, GRF_RIGHT, StreamMonitor
 
-STREAMS: tuple[str, str, str] = ("com", "grf/left", "grf/right")
-COM, GRF_LEFT, GRF_RIGHT = 0, 1, 2
-STIFFNESS_TOLERANCE = 0.25
-"""Diagnostics WARN when the wearer's k L / (m g) differs from the library's by more than this fraction
-(the estimator's ``EstimatorConfig.stiffness_tolerance`` when it has one)."""
 WARN_THROTTLE_S = 5.0
-STAMP_JUMP_BACK_S = 0.5
-TIMING_ENV = "DUALSLIP_INTENT_TIMING"
-"""Benchmark hook: when set, the node records the node-side latency of each intent and main() saves it
-there at exit (text, one ``stamp_ns entry_ns published_ns`` line per intent, CLOCK_REALTIME)."""
 INPUT_QUEUE_DEPTH = 1000  # samples per input topic queued (sensor-data QoS keeps 5): a 1 s burst at 1 kHz
 
 EstimatorFactory = Callable[[GaitLibrary, WearerScaling, EstimatorConfig], IntentEstimator]
-
-
-class StreamMonitor:
-    """Arrival-based staleness of the input streams, on the node clock (ROS time under use_sim_time).
-
-    The callbacks only count arrivals; :meth:`tick` (a timer) turns "count unchanged for longer than the
-    timeout" into stale. This catches a stream that stops completely, which header stamps cannot show.
-    """
-
-    def __init__(self, timeout: float) -> None:
-        self.timeout = timeout
-        self.count = [0, 0, 0]
-        self.stale = [False, False, False]
-        self.any_stale = False
-        self._seen = [0, 0, 0]
-        self._last_change = [0.0, 0.0, 0.0]
-
-    def tick(self, now: float) -> list[int]:
-        """Update from the counts; returns the streams that just became stale."""
-        became: list[int] = []
-        for k in range(3):
-            if (
-                self.count[k] != self._seen[k] or now < self._last_change[k]
-            ):  # new data, or the clock went back
-                self._seen[k] = self.count[k]
-                self._last_change[k] = now
-            elif self.count[k] and not self.stale[k] and now - self._last_change[k] > self.timeout:
-                self.stale[k] = True
-                became.append(k)
-        self.any_stale = any(self.stale)
-        return became
-
-    def arrived(self, k: int) -> bool:
-        """Count one sample on stream ``k``; True if that ends a stale spell."""
-        self.count[k] += 1
-        if self.stale[k]:
-            self.stale[k] = False
-            self.any_stale = any(self.stale)
-            return True
-        return False
-
-    def waiting(self) -> list[str]:
-        return [STREAMS[k] for k in range(3) if self.count[k] == 0]
+IntentHook = Callable[[int, int], None]
+"""Called after each ``intent`` publish with the stamp (ns) of the sample that completed the step and the
+``time.perf_counter_ns()`` at the entry of that sample's callback (the benchmark's latency probe)."""
 
 
 class IntentNode(Node):
-    """The intent node. ``library_loader``/``estimator_factory`` exist so tests can substitute stand-ins."""
+    """The intent node.
+
+    ``library_loader``/``estimator_factory`` exist so tests can substitute stand-ins; ``on_intent`` (see
+    :data:`IntentHook`) lets a benchmark time each intent without the node knowing about it.
+    """
 
     def __init__(
         self,
@@ -121,6 +89,7 @@ class IntentNode(Node):
         parameter_overrides: list[Parameter] | None = None,
         library_loader: Callable[[str], GaitLibrary] = load_library,
         estimator_factory: EstimatorFactory = IntentEstimator,
+        on_intent: IntentHook | None = None,
     ) -> None:
         super().__init__("intent_node", context=context, parameter_overrides=parameter_overrides)
         self._load = library_loader
@@ -135,9 +104,7 @@ class IntentNode(Node):
         self._cb_ns_sum = self._cb_ns_max = self._cb_count = 0
         self._cb_total_count = 0
         self._last_resets = 0
-        # (stamp, callback entry, intent published) in CLOCK_REALTIME ns per intent, kept only when the
-        # benchmark asks for them (TIMING_ENV names the file main() writes them to at exit).
-        self._intent_timing: list[tuple[int, int, int]] | None = [] if os.environ.get(TIMING_ENV) else None
+        self._on_intent = on_intent
         self._build_estimator()
 
         self._pub_intent = self.create_publisher(TwistWithCovarianceStamped, "intent", 10)
@@ -165,7 +132,7 @@ class IntentNode(Node):
     @property
     def samples_received(self) -> tuple[int, int, int]:
         """Samples that arrived on (com, grf/left, grf/right), accepted or not."""
-        return tuple(self._monitor.count)  # type: ignore[return-value]
+        return self._monitor.received()
 
     @property
     def settings(self) -> NodeSettings:
@@ -227,23 +194,23 @@ class IntentNode(Node):
         if self._stiffness_mismatch():
             log.warning(self._stiffness_text())
         log.info(
-            f"inputs com, grf/left, grf/right in frame '{s.world_frame}' (sensor-data QoS, depth {INPUT_QUEUE_DEPTH}, header stamps); "
+            f"inputs com, grf/left, grf/right in frame '{s.world_frame}' (sensor-data QoS, depth "
+            f"{INPUT_QUEUE_DEPTH}, header stamps); "
             f"outputs intent, actuation{', actuation/preview' if s.publish_preview else ''}, diagnostics; "
             f"contact_threshold {s.contact_threshold:g} N, stale_timeout {s.stale_timeout:g} s"
         )
 
     # ----------------------------------------------------------------------------------------- inputs
     # The subscriptions are raw: the callbacks read the serialised messages with the small exact decoders
-    # of ros_conversions (rclpy's conversion to message objects was a quarter of the node's CPU at
+    # of conversions (rclpy's conversion to message objects costs a quarter of the node's CPU at
     # 3 x 1 kHz) and fall back to rclpy's deserialisation for an encoding those do not read.
-    # ``_on_com``/``_on_grf`` take message objects (same processing) for callers that have them.
     def _on_com_raw(self, data: bytes) -> None:
         t0 = time.perf_counter_ns()
         try:
             fields = conv.decode_odometry(data)
-        except (conv.CdrError, struct.error):
+        except (CdrError, struct.error):
             try:
-                fields = _odometry_fields(deserialize_message(data, Odometry))
+                fields = conv.odometry_fields(deserialize_message(data, Odometry))
             except Exception as exc:  # noqa: BLE001 - an undecodable sample is dropped, counted, logged
                 self._undecodable(COM, exc, t0)
                 return
@@ -253,19 +220,13 @@ class IntentNode(Node):
         t0 = time.perf_counter_ns()
         try:
             fields = conv.decode_wrench_stamped(data)
-        except (conv.CdrError, struct.error):
+        except (CdrError, struct.error):
             try:
-                fields = _wrench_fields(deserialize_message(data, WrenchStamped))
+                fields = conv.wrench_fields(deserialize_message(data, WrenchStamped))
             except Exception as exc:  # noqa: BLE001 - see _on_com_raw
                 self._undecodable(k, exc, t0)
                 return
         self._grf(t0, k, side, *fields)
-
-    def _on_com(self, msg: Odometry) -> None:
-        self._com(time.perf_counter_ns(), *_odometry_fields(msg))
-
-    def _on_grf(self, msg: WrenchStamped, k: int, side: str) -> None:
-        self._grf(time.perf_counter_ns(), k, side, *_wrench_fields(msg))
 
     def _com(
         self, t0: int, sec: int, nanosec: int, frame: bytes, child: bytes,
@@ -281,8 +242,10 @@ class IntentNode(Node):
             self._note_stamp(stamp)
             estimate = self._estimator.add_com(stamp, position, velocity)
             if estimate is not None:  # the intent first: it is the latency-critical output of a step
-                self._pub_intent.publish(conv.intent_message(estimate, self._frame, Time(sec=sec, nanosec=nanosec)))
-                self._intent_published(t0, sec, nanosec)
+                stamp_msg = Time(sec=sec, nanosec=nanosec)
+                self._pub_intent.publish(conv.intent_message(estimate, self._frame, stamp_msg))
+                if self._on_intent is not None:
+                    self._on_intent(sec * 1_000_000_000 + nanosec, t0)
             reference = None if self._monitor.any_stale else self._estimator.actuation(stamp)
             if reference is not None:
                 problem = self._guard.problem(reference)
@@ -299,8 +262,9 @@ class IntentNode(Node):
             self._account(t0)
 
     def _grf(
-        self, t0: int, k: int, side: str, sec: int, nanosec: int, frame: bytes, force: tuple[float, float, float]
-    ) -> None:
+        self, t0: int, k: int, side: str, sec: int, nanosec: int, frame: bytes,
+        force: tuple[float, float, float],
+    ) -> None:  # fmt: skip
         try:
             if self._monitor.arrived(k):
                 self._log_recovered(k)
@@ -321,18 +285,10 @@ class IntentNode(Node):
         self._internal_error(exc)
         self._account(t0)
 
-    def _intent_published(self, t0: int, sec: int, nanosec: int) -> None:
-        """Node-side latency of an intent: callback entry of the completing sample to after the publish."""
-        if self._intent_timing is not None:
-            done = time.perf_counter_ns()
-            wall = time.time_ns()
-            self._intent_timing.append(
-                (sec * 1_000_000_000 + nanosec, wall - (done - t0), wall)
-            )
-
     def _note_stamp(self, stamp: float) -> None:
-        """Latest input stamp: the estimator's notion of "now"; follows a backwards jump (bag --loop)."""
-        if not stamp <= self._stamp_now or stamp < self._stamp_now - STAMP_JUMP_BACK_S:
+        """Latest input stamp: the estimator's notion of "now"; follows a jump back by more than the
+        estimator's ``backwards_reset`` (bag --loop), as the estimator itself does."""
+        if not stamp <= self._stamp_now or stamp < self._stamp_now - self._config.backwards_reset:
             self._stamp_now = stamp
 
     def _account(self, t0: int) -> None:
@@ -342,15 +298,17 @@ class IntentNode(Node):
         self._cb_ns_max = max(self._cb_ns_max, dt)
 
     # ----------------------------------------------------------------------------------------- outputs
-    def _publish_preview(self, estimate: object, reference: object, stamp: Time) -> None:
+    def _publish_preview(
+        self, estimate: IntentEstimate, reference: ActuationReference | None, stamp: Time
+    ) -> None:
         if not self._settings.publish_preview or reference is None:
             return
-        left, right = reference.left.in_stance, reference.right.in_stance  # type: ignore[attr-defined]
+        left, right = reference.left.in_stance, reference.right.in_stance
         if left == right:
             return  # double support or flight at the step boundary: no single stance leg to preview from
-        preview = conv.step_preview(self._library, self._wearer(), estimate.speed, estimate.slope)  # type: ignore[attr-defined]
+        preview = conv.step_preview(self._library, self._wearer(), estimate.speed, estimate.slope)
         if preview is not None:
-            self._pub_preview.publish(conv.preview_message(preview, "left" if left else "right", stamp))  # type: ignore[arg-type]
+            self._pub_preview.publish(conv.preview_message(preview, "left" if left else "right", stamp))
 
     def _on_stale_tick(self) -> None:
         now = self.get_clock().now().nanoseconds * 1e-9
@@ -381,66 +339,25 @@ class IntentNode(Node):
         self._cb_ns_sum = self._cb_ns_max = self._cb_count = 0
 
     def diagnostics_content(self) -> tuple[bytes, str, list[tuple[str, str]]]:
-        """Level, summary and key/values of the current state (levels per doc/node.md)."""
-        status, estimate = self._estimator.status, self._estimator.estimate
-        stale = [STREAMS[k] for k in range(3) if self._monitor.stale[k]]
+        """Level, summary and key/values of the current state (:func:`~.diagnostics.diagnostics_content`)."""
+        stale = self._monitor.stale_names()
         if math.isfinite(self._stamp_now):
             stale += [s for s in self._estimator.stale_streams(self._stamp_now) if s not in stale]
-        recent = {k: v - self._counters_reported[k] for k, v in self._counters.items()}  # since last message
-        errors, warns = [], []
-        if stale:
-            errors.append(f"stale input {', '.join(stale)}: actuation withheld")
-        if recent["internal_errors"]:
-            errors.append(f"{recent['internal_errors']} samples dropped by internal errors (see log)")
-        waiting = self._monitor.waiting()
-        if waiting:
-            warns.append(f"waiting for {', '.join(waiting)}")
-        if status.state != "locked" and not stale:
-            warns.append(f"estimator {status.state}, actuation not yet published")
-        if recent["wrong_frame"]:
-            warns.append(f"{recent['wrong_frame']} samples rejected: frame_id must be '{self._frame}'")
-        if recent["dropped_actuation"]:
-            warns.append(
-                f"{recent['dropped_actuation']} actuation references dropped (non-finite or out of range)"
+        return diagnostics_content(
+            DiagnosticsInput(
+                status=self._estimator.status,
+                estimate=self._estimator.estimate,
+                stale=stale,
+                waiting=self._monitor.waiting(),
+                received=self._monitor.received(),
+                counters=dict(self._counters),
+                recent={k: v - self._counters_reported[k] for k, v in self._counters.items()},
+                callback_ns=(self._cb_ns_sum, self._cb_ns_max, self._cb_count),
+                library=self._library.describe(),
+                frame=self._frame,
+                stiffness_tolerance=self._config.stiffness_tolerance,
             )
-        if self._stiffness_mismatch():
-            warns.append(self._stiffness_text())
-        if estimate is not None and not estimate.in_library:
-            warns.append(f"walk outside the library ({', '.join(estimate.flags) or 'clamped'})")
-        if errors:
-            level, message = DiagnosticStatus.ERROR, "; ".join(errors + warns)
-        elif warns:
-            level, message = DiagnosticStatus.WARN, "; ".join(warns)
-        else:
-            level, message = DiagnosticStatus.OK, "locked, estimating"
-        n = self._cb_count
-        values = [
-            ("state", status.state),
-            ("speed [m/s]", _fmt(estimate.speed if estimate else math.nan, 3)),
-            ("slope [deg]", _fmt(math.degrees(estimate.slope) if estimate else math.nan, 2)),
-            ("speed std [m/s]", _fmt(_std(estimate, 0), 3)),
-            ("slope std [deg]", _fmt(math.degrees(_std(estimate, 1)), 2)),
-            ("confidence", _fmt(estimate.confidence if estimate else math.nan, 2)),
-            ("in library", str(bool(estimate.in_library)) if estimate else "n/a"),
-            ("flags", ", ".join(estimate.flags) if estimate else ""),
-            ("steps seen", str(status.steps_seen)),
-            ("estimator resets", str(status.resets)),
-            ("library", self._library.describe()),
-            ("samples received (com, grf/left, grf/right)", ", ".join(str(c) for c in self._monitor.count)),
-            ("rejected samples", str(status.rejected_samples)),
-            ("rejected wrong frame", str(self._counters["wrong_frame"])),
-            ("dropped actuation", str(self._counters["dropped_actuation"])),
-            ("internal errors", str(self._counters["internal_errors"])),
-            ("stale streams", ", ".join(stale)),
-            ("callback mean [us]", _fmt(self._cb_ns_sum / n / 1e3 if n else math.nan, 1)),
-            ("callback max [us]", _fmt(self._cb_ns_max / 1e3 if n else math.nan, 1)),
-            ("callbacks in period", str(n)),
-            ("dimensionless stiffness (wearer)", _fmt(status.dimensionless_stiffness, 3)),
-            ("dimensionless stiffness (library)", _fmt(status.library_dimensionless_stiffness, 3)),
-            ("world frame", self._frame),
-            ("last problem", status.last_problem),
-        ]
-        return level, message, values
+        )
 
     # ----------------------------------------------------------------------------------------- problems
     def _reject_frame(self, stream: str, got: str) -> None:
@@ -464,18 +381,10 @@ class IntentNode(Node):
             self.get_logger().warning(text())
 
     def _stiffness_mismatch(self) -> bool:
-        st = self._estimator.status
-        if not st.library_dimensionless_stiffness > 0.0:
-            return False
-        tolerance = getattr(self._config, "stiffness_tolerance", STIFFNESS_TOLERANCE)
-        return abs(st.dimensionless_stiffness / st.library_dimensionless_stiffness - 1.0) > tolerance
+        return stiffness_mismatch(self._estimator.status, self._config.stiffness_tolerance)
 
     def _stiffness_text(self) -> str:
-        st = self._estimator.status
-        return (
-            f"wearer's dimensionless stiffness k L/(m g) = {st.dimensionless_stiffness:.3g} is far from the "
-            f"library's {st.library_dimensionless_stiffness:.3g}: the gaits may not match"
-        )
+        return stiffness_text(self._estimator.status)
 
     # ----------------------------------------------------------------------------------------- parameters
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
@@ -523,53 +432,24 @@ class IntentNode(Node):
             self._log_configuration()
 
 
-def _odometry_fields(
-    msg: Odometry,
-) -> tuple[int, int, bytes, bytes, tuple[float, float, float], tuple[float, float, float]]:
-    """What the node reads of an Odometry, as :func:`~dualslip_ros.node.conversions.decode_odometry`."""
-    h, p, v = msg.header, msg.pose.pose.position, msg.twist.twist.linear
-    return (
-        h.stamp.sec, h.stamp.nanosec, h.frame_id.encode(), msg.child_frame_id.encode(),
-        (p.x, p.y, p.z), (v.x, v.y, v.z),
-    )  # fmt: skip
-
-
-def _wrench_fields(msg: WrenchStamped) -> tuple[int, int, bytes, tuple[float, float, float]]:
-    """What the node reads of a WrenchStamped, as :func:`~dualslip_ros.node.conversions.decode_wrench_stamped`."""
-    h, f = msg.header, msg.wrench.force
-    return h.stamp.sec, h.stamp.nanosec, h.frame_id.encode(), (f.x, f.y, f.z)
-
-
 def _text(frame: bytes) -> str:
     return frame.decode("utf-8", errors="replace")
 
 
-def save_intent_timing(node: IntentNode, path: str) -> None:
-    """Write the node's recorded intent timing (see :data:`TIMING_ENV`) to ``path``."""
-    rows = node._intent_timing or []
-    with open(path, "w", encoding="ascii") as out:
-        out.writelines(f"{s} {a} {b}\n" for s, a, b in rows)
-
-
-def _std(estimate: object, index: int) -> float:
-    if estimate is None:
-        return math.nan
-    return math.sqrt(max(float(estimate.covariance[index][index]), 0.0))  # type: ignore[attr-defined]
-
-
-def _fmt(value: float, digits: int) -> str:
-    return f"{value:.{digits}f}" if math.isfinite(value) else "n/a"
-
-
 def main(args: list[str] | None = None) -> int:
     """Entry point: spin until Ctrl-C or shutdown and return 0; a bad setting returns 2 after one line."""
+    return run(IntentNode, args)
+
+
+def run(make_node: Callable[[], IntentNode], args: list[str] | None = None) -> int:
+    """Initialise rclpy with ``args``, build the node with ``make_node()`` and spin it (see :func:`main`)."""
     try:
         rclpy.init(args=args)
     except Exception as exc:  # noqa: BLE001 - malformed --ros-args: one line, not a traceback
         print(f"intent_node: cannot start: {exc}", file=sys.stderr)
         return 2
     try:
-        node = IntentNode()
+        node = make_node()
     except (DualSlipError, OSError) as exc:
         print(f"intent_node: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
@@ -588,12 +468,6 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        timing_path = os.environ.get(TIMING_ENV)
-        if timing_path:
-            try:
-                save_intent_timing(node, timing_path)
-            except OSError as exc:
-                print(f"intent_node: cannot write {timing_path}: {exc}", file=sys.stderr)
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -5,13 +5,8 @@ process only listens (``intent``, ``actuation``, ``diagnostics``), as on a robot
 the node, the player and the listener on one executor instead. The domain is ``ROS_DOMAIN_ID`` (or ROS's
 default), shared with the children through the environment.
 
-While the walk plays, one table row per estimate: the truth of the step the estimate measured (the bag's
-``/truth/intent`` midway between this estimate's stamp and the previous one's: an estimate is published
-when a step completes and describes that step), the estimate and its 2-sigma half width. The speed ``v`` and slope ``theta`` come back
-from the intent twist ``(vx, vz) = v (cos theta, sin theta)`` as ``v = hypot(vx, vz)``,
-``theta = atan2(vz, vx)``, and their covariance as ``J^-1 B J^-T`` from the twist's (x, z) covariance
-block ``B`` with ``J = [[cos theta, -v sin theta], [sin theta, v cos theta]]`` (the inverse of
-:func:`dualslip_ros.node.conversions.intent_covariance`).
+While the walk plays, one table row per estimate: the truth of the step the estimate measured, the
+estimate and its 2-sigma half width (:mod:`dualslip_ros.tools.demo_summary` says how both are read).
 
 Afterwards: the root mean square errors from the third estimate on (the estimator needs about three steps;
 ``lock_steps``), the share of those estimates whose truth lies within 2 sigma, how many steps the estimate
@@ -25,7 +20,6 @@ Exit status: 0 = estimates arrived; 1 = the node did not start, the replay faile
 from __future__ import annotations
 
 import argparse
-import contextlib
 import math
 import os
 import signal
@@ -37,283 +31,30 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
-import numpy as np
-
-from dualslip_ros.errors import BagError, DualSlipError
+from dualslip_ros.errors import BagError, DemoFailure, DualSlipError
+from dualslip_ros.tools.demo_summary import (
+    FIRST_STEP_GUESS_S,
+    HEADER,
+    StepRow,
+    Truth,
+    format_row,
+    format_summary,
+    intent_from_twist,
+    load_truth,
+    plot,
+    processing_from,
+    summarise,
+    write_csv,
+)
+from dualslip_ros.tools.processes import stop, tail
 
 PACKAGE = "dualslip_ros"
 DEFAULT_BAG = "slope_step_0to6deg_1.30mps.mcap"
 INPUT_TOPICS: tuple[str, str, str] = ("/com", "/grf/left", "/grf/right")
-TRUTH_TOPIC = "/truth/intent"
-SETTLE_ESTIMATES = 3  # RMSE and coverage from the third estimate on
-FIRST_STEP_GUESS_S = 0.5  # s: the first estimate has no predecessor; a step of a walk lasts about this
-FOLLOW_SLOPE_DEG = 1.0  # a change is followed once the error stays below these (the issue's targets)
-FOLLOW_SPEED = 0.05
+MODULES = {"intent_node": "node.intent_node", "replay": "bags.replay"}
+"""Module of each console script the demo starts, for ``python -m`` when no script is installed."""
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
-
-class DemoFailure(DualSlipError):
-    """The demo could not run to an estimate (node did not start, replay failed, nothing arrived)."""
-
-
-# ------------------------------------------------------------------------------------------ maths
-@dataclass(frozen=True)
-class IntentSample:
-    """One ``intent`` message as speed (m/s along the ground) and slope (rad) with standard deviations."""
-
-    stamp: float
-    speed: float
-    slope: float
-    speed_std: float
-    slope_std: float
-
-
-def intent_from_twist(stamp: float, vx: float, vz: float, covariance: Sequence[float]) -> IntentSample:
-    """Invert ``(vx, vz) = v (cos theta, sin theta)`` and propagate the (x, z) covariance block back
-    (module docstring): ``C = J^-1 B J^-T``, ``J^-1 = [[cos, sin], [-sin / v, cos / v]]``."""
-    speed = math.hypot(vx, vz)
-    slope = math.atan2(vz, vx)
-    cov = np.asarray(covariance, dtype=np.float64).reshape(6, 6)
-    block = cov[np.ix_((0, 2), (0, 2))]
-    c, s = math.cos(slope), math.sin(slope)
-    inv = np.array([[c, s], [-s / speed, c / speed]]) if speed > 0.0 else np.full((2, 2), np.nan)
-    back = inv @ block @ inv.T
-    return IntentSample(
-        stamp, speed, slope, math.sqrt(max(float(back[0, 0]), 0.0)), math.sqrt(max(float(back[1, 1]), 0.0))
-    )
-
-
-@dataclass(frozen=True)
-class Truth:
-    """The bag's ground truth as a piecewise-constant signal (each value holds until the next sample)."""
-
-    stamps: np.ndarray  # s, increasing
-    speed: np.ndarray  # m/s
-    slope: np.ndarray  # rad
-
-    def at(self, stamp: float) -> tuple[float, float]:
-        """(speed, slope) of the latest truth sample at or before ``stamp`` (the first one before it)."""
-        i = max(int(np.searchsorted(self.stamps, stamp, side="right")) - 1, 0)
-        return float(self.speed[i]), float(self.slope[i])
-
-    def change_times(self) -> np.ndarray:
-        """Stamps at which the true speed or slope changes."""
-        changed = (np.abs(np.diff(self.speed)) > 1e-9) | (np.abs(np.diff(self.slope)) > 1e-9)
-        return self.stamps[1:][changed]
-
-
-def load_truth(path: Path) -> Truth:
-    """``/truth/intent`` of a bag (speed = norm, slope = atan2(z, x)); BagError if it has none."""
-    from dualslip_ros.bags.rosbag_io import (
-        read_bag,  # rclpy's CDR: imported with the ROS side, not at module import
-    )
-
-    rows = []
-    for item in read_bag(path, [TRUTH_TOPIC]):
-        stamp = item.msg.header.stamp
-        lin = item.msg.twist.twist.linear
-        rows.append((stamp.sec + stamp.nanosec * 1e-9, math.hypot(lin.x, lin.z), math.atan2(lin.z, lin.x)))
-    if not rows:
-        raise BagError(f"{path} has no {TRUTH_TOPIC}: the demo needs a synthesised walk with its ground truth")
-    rows.sort()
-    data = np.array(rows)
-    return Truth(data[:, 0], data[:, 1], data[:, 2])
-
-
-@dataclass(frozen=True)
-class StepRow:
-    """One row of the table: the n-th estimate against the truth of the step it measured."""
-
-    step: int
-    estimate: IntentSample
-    true_speed: float
-    true_slope: float
-    window_start: float  # s: the previous estimate's stamp (the step measured lies in between)
-
-    @property
-    def speed_error(self) -> float:
-        return self.estimate.speed - self.true_speed
-
-    @property
-    def slope_error(self) -> float:
-        return self.estimate.slope - self.true_slope
-
-
-@dataclass(frozen=True)
-class Summary:
-    """Accuracy of the estimates from the ``settle``-th on (errors in m/s and deg)."""
-
-    estimates: int
-    settled: int
-    rmse_speed: float
-    rmse_slope_deg: float
-    coverage_speed: float  # share of settled estimates with |error| <= 2 sigma
-    coverage_slope: float
-    follow_steps: tuple[int | None, ...]  # per change of truth: estimates until the error stays small
-    straddling: int  # settled estimates that are the first after a change of truth (their step straddles it)
-    rmse_speed_steady: float  # the same without those
-    rmse_slope_steady_deg: float
-
-
-def summarise(rows: Sequence[StepRow], truth: Truth, settle: int = SETTLE_ESTIMATES) -> Summary:
-    """RMSE and 2-sigma coverage over ``rows[settle - 1:]``, and for each change of the truth the number
-    of estimates after it until the error stays within FOLLOW_SLOPE_DEG and FOLLOW_SPEED (None: never)."""
-    late = list(rows[settle - 1 :])
-    firsts = {r.step for r in rows for t in truth.change_times() if r.window_start < t <= r.estimate.stamp}
-    steady = [r for r in late if r.step not in firsts]
-    dv = np.array([r.speed_error for r in late])
-    dth = np.array([r.slope_error for r in late])
-    sv = np.array([r.estimate.speed_std for r in late])
-    sth = np.array([r.estimate.slope_std for r in late])
-    nan = math.nan
-    follow: list[int | None] = []
-    for t_change in truth.change_times():
-        after = [r for r in rows if r.estimate.stamp > t_change]
-        good = [abs(r.speed_error) < FOLLOW_SPEED and abs(math.degrees(r.slope_error)) < FOLLOW_SLOPE_DEG
-                for r in after]
-        bad = [k for k, ok in enumerate(good) if not ok]
-        follow.append(None if not after or (bad and bad[-1] == len(after) - 1) else (bad[-1] + 2 if bad else 1))
-    return Summary(
-        estimates=len(rows),
-        settled=len(late),
-        rmse_speed=float(np.sqrt(np.mean(dv**2))) if late else nan,
-        rmse_slope_deg=math.degrees(float(np.sqrt(np.mean(dth**2)))) if late else nan,
-        coverage_speed=float(np.mean(np.abs(dv) <= 2.0 * sv)) if late else nan,
-        coverage_slope=float(np.mean(np.abs(dth) <= 2.0 * sth)) if late else nan,
-        follow_steps=tuple(follow),
-        straddling=len(late) - len(steady),
-        rmse_speed_steady=_rms([r.speed_error for r in steady]),
-        rmse_slope_steady_deg=math.degrees(_rms([r.slope_error for r in steady])),
-    )
-
-
-def _rms(values: Sequence[float]) -> float:
-    return float(np.sqrt(np.mean(np.square(values)))) if len(values) else math.nan
-
-
-@dataclass(frozen=True)
-class Processing:
-    """The node's callback cost as its diagnostics report it (None where not reported)."""
-
-    mean_us: float | None
-    max_us: float | None
-    callbacks: int
-
-
-def processing_from(diagnostics: Sequence[dict[str, str]]) -> Processing:
-    """Combine the per-period ``callback mean/max [us]`` and ``callbacks in period`` values."""
-    total = weight = 0.0
-    worst: float | None = None
-    count = 0
-    for values in diagnostics:
-        try:
-            n = int(values.get("callbacks in period", "0"))
-            mean = float(values.get("callback mean [us]", "nan"))
-            peak = float(values.get("callback max [us]", "nan"))
-        except ValueError:
-            continue
-        if n > 0 and math.isfinite(mean):
-            total += mean * n
-            weight += n
-            count += n
-        if math.isfinite(peak):
-            worst = peak if worst is None else max(worst, peak)
-    return Processing(total / weight if weight else None, worst, count)
-
-
-# ------------------------------------------------------------------------------------------ output
-HEADER = (
-    f"{'step':>4} {'time [s]':>9} | {'v true':>7} {'v est':>7} {'±2σ':>6} [m/s] | "
-    f"{'θ true':>7} {'θ est':>7} {'±2σ':>6} [deg]"
-)
-
-
-def format_row(row: StepRow) -> str:
-    e = row.estimate
-    return (
-        f"{row.step:>4} {e.stamp:>9.3f} | {row.true_speed:>7.3f} {e.speed:>7.3f} {2 * e.speed_std:>6.3f}       | "
-        f"{math.degrees(row.true_slope):>7.2f} {math.degrees(e.slope):>7.2f} {math.degrees(2 * e.slope_std):>6.2f}"
-    )
-
-
-def format_summary(summary: Summary, truth: Truth, processing: Processing, actuation_messages: int) -> list[str]:
-    def pct(x: float) -> str:
-        return f"{100 * x:.0f} %" if math.isfinite(x) else "n/a"
-
-    lines = [
-        f"estimates: {summary.estimates}; actuation messages: {actuation_messages}",
-        (f"RMSE from estimate {SETTLE_ESTIMATES} on ({summary.settled} estimates): "
-         f"speed {summary.rmse_speed:.4f} m/s, slope {summary.rmse_slope_deg:.3f} deg"),
-        (f"  without the {summary.straddling} estimate(s) whose step straddles a change of truth: speed "
-         f"{summary.rmse_speed_steady:.4f} m/s, slope {summary.rmse_slope_steady_deg:.3f} deg"),
-        (f"2-sigma coverage (from estimate {SETTLE_ESTIMATES} on): speed {pct(summary.coverage_speed)}, "
-         f"slope {pct(summary.coverage_slope)}"),
-    ]
-    changes = list(zip(truth.change_times(), summary.follow_steps, strict=True))
-    if len(changes) > 3:  # a ramp: the truth changes every step; only its end says something
-        lines.append(f"{len(changes)} changes of truth (a ramp); the last one:")
-        changes = changes[-1:]
-    for t_change, steps in changes:
-        to = truth.at(float(t_change))
-        text = "not followed" if steps is None else f"followed within {steps} estimate(s)"
-        lines.append(
-            f"change of truth at {t_change:.3f} s (to {to[0]:.3f} m/s, {math.degrees(to[1]):.2f} deg): {text} "
-            f"(error < {FOLLOW_SLOPE_DEG:g} deg and {FOLLOW_SPEED:g} m/s)"
-        )
-    if processing.mean_us is None and processing.max_us is None:
-        lines.append("node processing: no diagnostics received")
-    else:
-        lines.append(
-            f"node processing (diagnostics): callback mean {processing.mean_us or math.nan:.0f} us, "
-            f"max {processing.max_us or math.nan:.0f} us (a step's matching is in the max) over "
-            f"{processing.callbacks} callbacks"
-        )
-    return lines
-
-
-def plot(rows: Sequence[StepRow], truth: Truth, path: Path, title: str) -> Path:
-    """Speed and slope (deg) against time: the estimate with its 2-sigma band, and the truth."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    t = np.array([r.estimate.stamp for r in rows])
-    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(9, 6), constrained_layout=True)
-    panels = (
-        ("speed [m/s]", truth.speed, [r.estimate.speed for r in rows], [r.estimate.speed_std for r in rows]),
-        ("slope [deg]", np.degrees(truth.slope), [math.degrees(r.estimate.slope) for r in rows],
-         [math.degrees(r.estimate.slope_std) for r in rows]),
-    )
-    for ax, (label, true, est, std) in zip(axes, panels, strict=True):
-        est_a, std_a = np.array(est), np.array(std)
-        ax.plot(truth.stamps, true, color="black", drawstyle="steps-post", label="truth")
-        if len(rows):
-            ax.fill_between(t, est_a - 2 * std_a, est_a + 2 * std_a, step="post", alpha=0.3, color="tab:blue",
-                            label="estimate ± 2σ")
-            ax.plot(t, est_a, "o", color="tab:blue", drawstyle="steps-post", linestyle="-", label="estimate")
-        ax.set_ylabel(label)
-        ax.grid(True, alpha=0.3)
-    axes[0].legend(loc="best")
-    axes[0].set_title(title)
-    axes[1].set_xlabel("bag time [s]")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
-
-
-def write_csv(rows: Sequence[StepRow], path: Path) -> Path:
-    lines = ["step,stamp_s,true_speed_mps,est_speed_mps,speed_std_mps,true_slope_deg,est_slope_deg,slope_std_deg"]
-    for r in rows:
-        e = r.estimate
-        lines.append(
-            f"{r.step},{e.stamp:.6f},{r.true_speed:.6f},{e.speed:.6f},{e.speed_std:.6f},"
-            f"{math.degrees(r.true_slope):.6f},{math.degrees(e.slope):.6f},{math.degrees(e.slope_std):.6f}"
-        )
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return path
 
 
 # ------------------------------------------------------------------------------------------ finding things
@@ -356,7 +97,7 @@ def executable(name: str) -> list[str]:
     for path in candidates:
         if path.is_file() and os.access(path, os.X_OK):
             return [str(path)]
-    return [sys.executable, "-m", f"{PACKAGE}.{name}"]
+    return [sys.executable, "-m", f"{PACKAGE}.{MODULES.get(name, name)}"]
 
 
 # ------------------------------------------------------------------------------------------ ROS side
@@ -484,27 +225,6 @@ def _run_in_process(options: DemoOptions, context: Any, collector: _Collector, e
         executor.shutdown(timeout_sec=1.0)
 
 
-def _tail(path: Path, lines: int = 8) -> str:
-    try:
-        text = path.read_text(encoding="utf-8", errors="replace").strip().splitlines()
-    except OSError:
-        return ""
-    return "\n".join("    " + line for line in text[-lines:])
-
-
-def _stop(process: subprocess.Popen[bytes], timeout: float = 5.0) -> int | None:
-    """SIGINT (a node's clean shutdown), then SIGKILL if it does not end within ``timeout``."""
-    if process.poll() is None:
-        with contextlib.suppress(ProcessLookupError):
-            process.send_signal(signal.SIGINT)
-        try:
-            process.wait(timeout)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait(timeout)
-    return process.returncode
-
-
 def _run_processes(options: DemoOptions, context: Any, collector: _Collector, echo: Callable[[str], None]) -> None:
     """``intent_node`` and ``replay`` as child processes (logs in the output directory); we listen."""
     import rclpy
@@ -533,10 +253,10 @@ def _run_processes(options: DemoOptions, context: Any, collector: _Collector, ec
         while listener.count_publishers("/intent") == 0:
             if node_proc.poll() is not None:
                 raise DemoFailure(f"intent_node exited with status {node_proc.returncode} before it started:\n"
-                                  f"{_tail(node_log)}")
+                                  f"{tail(node_log)}")
             if time.monotonic() > deadline:
                 raise DemoFailure(f"intent_node did not appear on the ROS graph within {options.start_timeout:g} s "
-                                  f"(domain {context.get_domain_id()}); its log:\n{_tail(node_log)}")
+                                  f"(domain {context.get_domain_id()}); its log:\n{tail(node_log)}")
             executor.spin_once(timeout_sec=0.1)
         echo(f"starting: {' '.join(replay_cmd)}  (log: {replay_log})")
         echo(HEADER)
@@ -546,14 +266,14 @@ def _run_processes(options: DemoOptions, context: Any, collector: _Collector, ec
         while replay_proc.poll() is None:
             if node_proc.poll() is not None:
                 raise DemoFailure(f"intent_node exited with status {node_proc.returncode} during the replay:\n"
-                                  f"{_tail(node_log)}")
+                                  f"{tail(node_log)}")
             executor.spin_once(timeout_sec=0.05)
         _spin_until_all_counted(executor, collector, options.bag)  # messages in flight, the last diagnostics
         if replay_proc.returncode != 0:
-            raise DemoFailure(f"replay exited with status {replay_proc.returncode}:\n{_tail(replay_log)}")
+            raise DemoFailure(f"replay exited with status {replay_proc.returncode}:\n{tail(replay_log)}")
     finally:
         for child in reversed(children):
-            _stop(child)
+            stop(child)
         for log in logs:
             log.close()
         executor.remove_node(listener)

@@ -1,0 +1,122 @@
+"""The content of the node's ``diagnostics`` status: a pure function of what the node counted.
+
+:func:`diagnostics_content` turns a :class:`DiagnosticsInput` (the estimator's status and estimate, the
+streams' health and the node's counters) into ``(level, message, key/values)``; the node only builds the
+message and publishes it. Levels (doc/node.md): ERROR for a stale input or an internal error in the period
+(actuation withheld), WARN for anything that is not "locked, estimating", else OK.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+from dualslip_ros.estimator.intent_estimator import EstimatorStatus, IntentEstimate
+
+OK, WARN, ERROR = b"\x00", b"\x01", b"\x02"
+"""``diagnostic_msgs/DiagnosticStatus`` levels (its byte constants OK, WARN, ERROR)."""
+
+
+@dataclass(frozen=True)
+class DiagnosticsInput:
+    """Everything one diagnostics message reports.
+
+    ``counters`` are the node's totals since start (``wrong_frame``, ``dropped_actuation``,
+    ``internal_errors``); ``recent`` the same counters since the previous message. ``callback_ns`` is
+    ``(sum, max, count)`` of the input callbacks' durations over the period.
+    """
+
+    status: EstimatorStatus
+    estimate: IntentEstimate | None
+    stale: Sequence[str]
+    waiting: Sequence[str]
+    received: Sequence[int]
+    counters: Mapping[str, int]
+    recent: Mapping[str, int]
+    callback_ns: tuple[int, int, int]
+    library: str
+    frame: str
+    stiffness_tolerance: float
+
+
+def stiffness_mismatch(status: EstimatorStatus, tolerance: float) -> bool:
+    """Whether the wearer's ``k L / (m g)`` differs from the library's by more than ``tolerance`` (relative)."""
+    if not status.library_dimensionless_stiffness > 0.0:
+        return False
+    return abs(status.dimensionless_stiffness / status.library_dimensionless_stiffness - 1.0) > tolerance
+
+
+def stiffness_text(status: EstimatorStatus) -> str:
+    """The warning for :func:`stiffness_mismatch` (start log and diagnostics)."""
+    return (
+        f"wearer's dimensionless stiffness k L/(m g) = {status.dimensionless_stiffness:.3g} is far from the "
+        f"library's {status.library_dimensionless_stiffness:.3g}: the gaits may not match"
+    )
+
+
+def diagnostics_content(d: DiagnosticsInput) -> tuple[bytes, str, list[tuple[str, str]]]:
+    """Level, summary and key/values of the node's state (module docstring for the levels)."""
+    status, estimate, recent = d.status, d.estimate, d.recent
+    errors: list[str] = []
+    warns: list[str] = []
+    if d.stale:
+        errors.append(f"stale input {', '.join(d.stale)}: actuation withheld")
+    if recent["internal_errors"]:
+        errors.append(f"{recent['internal_errors']} samples dropped by internal errors (see log)")
+    if d.waiting:
+        warns.append(f"waiting for {', '.join(d.waiting)}")
+    if status.state != "locked" and not d.stale:
+        warns.append(f"estimator {status.state}, actuation not yet published")
+    if recent["wrong_frame"]:
+        warns.append(f"{recent['wrong_frame']} samples rejected: frame_id must be '{d.frame}'")
+    if recent["dropped_actuation"]:
+        warns.append(f"{recent['dropped_actuation']} actuation references dropped (non-finite or out of range)")
+    if stiffness_mismatch(status, d.stiffness_tolerance):
+        warns.append(stiffness_text(status))
+    if estimate is not None and not estimate.in_library:
+        warns.append(f"walk outside the library ({', '.join(estimate.flags) or 'clamped'})")
+    if errors:
+        level, message = ERROR, "; ".join(errors + warns)
+    elif warns:
+        level, message = WARN, "; ".join(warns)
+    else:
+        level, message = OK, "locked, estimating"
+    cb_sum, cb_max, n = d.callback_ns
+    values = [
+        ("state", status.state),
+        ("speed [m/s]", _fmt(estimate.speed if estimate else math.nan, 3)),
+        ("slope [deg]", _fmt(math.degrees(estimate.slope) if estimate else math.nan, 2)),
+        ("speed std [m/s]", _fmt(_std(estimate, 0), 3)),
+        ("slope std [deg]", _fmt(math.degrees(_std(estimate, 1)), 2)),
+        ("confidence", _fmt(estimate.confidence if estimate else math.nan, 2)),
+        ("in library", str(bool(estimate.in_library)) if estimate else "n/a"),
+        ("flags", ", ".join(estimate.flags) if estimate else ""),
+        ("steps seen", str(status.steps_seen)),
+        ("estimator resets", str(status.resets)),
+        ("library", d.library),
+        ("samples received (com, grf/left, grf/right)", ", ".join(str(c) for c in d.received)),
+        ("rejected samples", str(status.rejected_samples)),
+        ("rejected wrong frame", str(d.counters["wrong_frame"])),
+        ("dropped actuation", str(d.counters["dropped_actuation"])),
+        ("internal errors", str(d.counters["internal_errors"])),
+        ("stale streams", ", ".join(d.stale)),
+        ("callback mean [us]", _fmt(cb_sum / n / 1e3 if n else math.nan, 1)),
+        ("callback max [us]", _fmt(cb_max / 1e3 if n else math.nan, 1)),
+        ("callbacks in period", str(n)),
+        ("dimensionless stiffness (wearer)", _fmt(status.dimensionless_stiffness, 3)),
+        ("dimensionless stiffness (library)", _fmt(status.library_dimensionless_stiffness, 3)),
+        ("world frame", d.frame),
+        ("last problem", status.last_problem),
+    ]
+    return level, message, values
+
+
+def _std(estimate: IntentEstimate | None, index: int) -> float:
+    if estimate is None:
+        return math.nan
+    return math.sqrt(max(float(estimate.covariance[index][index]), 0.0))
+
+
+def _fmt(value: float, digits: int) -> str:
+    return f"{value:.{digits}f}" if math.isfinite(value) else "n/a"
