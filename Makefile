@@ -26,12 +26,18 @@ install: $(VENV)/.deps
 
 venv: install
 
-test: install
-	$(RUN)ruff check --line-length 110 dualslip_ros test
-	$(RUN)pytest test -q -p no:cacheprovider $(PYTEST_ARGS)
+# ruff reads ruff.toml, mypy reads mypy.ini; the layer rules and the error-class rule are AST tests.
+LINT_TESTS := test/test_layers.py test/test_errors.py
+
+# DUALSLIP_FAIL_ON_SKIP: every test dependency is installed here, so a skipped test is a failure
+# (test/conftest.py).
+test: lint
+	DUALSLIP_FAIL_ON_SKIP=1 $(RUN)pytest test -q -p no:cacheprovider $(PYTEST_ARGS)
 
 lint: install
-	$(RUN)ruff check --line-length 110 dualslip_ros test
+	$(RUN)ruff check dualslip_ros test
+	$(RUN)mypy
+	DUALSLIP_FAIL_ON_SKIP=1 $(RUN)pytest $(LINT_TESTS) -q -p no:cacheprovider
 
 # The main job: the node on the embedded library, fed a shipped walk, estimates against truth.
 demo: install
@@ -40,7 +46,7 @@ demo: install
 bench: install
 	$(RUN)bench
 
-# Rebuild the shipped default library (about 10 s with two cores).
+# Rebuild the shipped default library (`make bench` prints how long the full grid takes).
 library: install
 	$(RUN)build_library --speeds 1.0:1.6:0.05 --slopes -10:10:0.25 --jobs 2 \
 		--output dualslip_ros/data/gait_library.npz

@@ -25,7 +25,7 @@ setup(
     install_requires=["numpy>=1.24", "scipy>=1.10", "numba>=0.58", "mcap>=1.6", "PyYAML>=5", "matplotlib>=3.6"],
     extras_require={
         "ros": ROS_WHEELS,
-        "test": ["pytest>=7", "hypothesis>=6", "rosbags>=0.11", "ruff>=0.4"],
+        "test": ["pytest>=7", "hypothesis>=6", "rosbags>=0.11", "ruff>=0.4", "mypy>=1.8"],
     },
     zip_safe=False,
     maintainer="dualslip_ros maintainers",

@@ -3,6 +3,10 @@
 A test module picks its DDS domain with a module-level ``ROS_DOMAIN_ID = test_domain(<30..60>)`` so that
 its modules do not hear each other. ``DUALSLIP_TEST_DOMAIN_OFFSET`` (default 0) shifts the whole band, so
 that several checkouts can run their suites on one machine at once.
+
+With ``DUALSLIP_FAIL_ON_SKIP=1`` (``make test`` sets it; CI has every test dependency) a skipped test fails
+the session, so a missing dependency cannot turn half the suite into green skips. Expected failures
+(``xfail``) are not skips.
 """
 
 from __future__ import annotations
@@ -38,8 +42,41 @@ test_domain.__test__ = False  # type: ignore[attr-defined]  # a helper, not a te
 DEFAULT_DOMAIN_ID = test_domain(42)
 
 
+FAIL_ON_SKIP_ENV = "DUALSLIP_FAIL_ON_SKIP"
+_skipped: list[str] = []
+
+
 def _rclpy() -> Any:
-    return pytest.importorskip("rclpy", reason="rclpy is not installed (source ROS 2 Jazzy or use the venv)")
+    import rclpy  # here, not at the top: the ROS-free test modules load this conftest too
+
+    return rclpy
+
+
+def pytest_runtest_logreport(report: pytest.TestReport) -> None:
+    if report.skipped and not hasattr(report, "wasxfail"):
+        _skipped.append(f"{report.nodeid}: {_skip_reason(report)}")
+
+
+def pytest_collectreport(report: pytest.CollectReport) -> None:
+    if report.skipped:
+        _skipped.append(f"{report.nodeid}: {_skip_reason(report)}")
+
+
+def _skip_reason(report: pytest.TestReport | pytest.CollectReport) -> str:
+    longrepr = report.longrepr
+    return str(longrepr[2]) if isinstance(longrepr, tuple) and len(longrepr) == 3 else str(longrepr)
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    if _skipped and os.environ.get(FAIL_ON_SKIP_ENV) == "1" and exitstatus == pytest.ExitCode.OK:
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
+
+def pytest_terminal_summary(terminalreporter: Any) -> None:
+    if _skipped and os.environ.get(FAIL_ON_SKIP_ENV) == "1":
+        terminalreporter.section(f"{len(_skipped)} skipped test(s): a failure with {FAIL_ON_SKIP_ENV}=1")
+        for line in _skipped:
+            terminalreporter.line(line)
 
 
 def domain_id_of(request: pytest.FixtureRequest) -> int:

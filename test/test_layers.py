@@ -19,10 +19,10 @@ ROS_MODULES = ("rclpy", "rosidl_runtime_py", "builtin_interfaces", "std_msgs", "
                "sensor_msgs", "diagnostic_msgs", "trajectory_msgs", "rosgraph_msgs", "ament_index_python")
 
 
-def imported_modules(path: Path) -> set[str]:
-    """Absolute names of every module ``path`` imports, relative imports resolved against the package."""
+def imported_modules(path: Path, root: Path = PACKAGE) -> set[str]:
+    """Absolute names of every module ``path`` imports, relative imports resolved against package ``root``."""
     tree = ast.parse(path.read_text(), filename=str(path))
-    package = ".".join(path.relative_to(PACKAGE.parent).with_suffix("").parts[:-1])
+    package = ".".join(path.relative_to(root.parent).with_suffix("").parts[:-1])
     names: set[str] = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
@@ -41,26 +41,36 @@ def layer_of(module: str) -> str | None:
     return parts[1] if len(parts) > 1 and parts[0] == "dualslip_ros" and parts[1] in LAYERS else None
 
 
+def upward_imports(layer: str, root: Path = PACKAGE) -> list[str]:
+    """``file imports module`` for every import of ``layer``'s modules from a layer above it."""
+    allowed = set(LAYERS[: LAYERS.index(layer) + 1])
+    return [
+        f"{path.relative_to(root)} imports {module}"
+        for path in sorted((root / layer).rglob("*.py"))
+        for module in sorted(imported_modules(path, root))
+        if (target := layer_of(module)) is not None and target not in allowed
+    ]
+
+
+def ros_imports(layer: str, root: Path = PACKAGE) -> list[str]:
+    """``file imports module`` for every ROS module that ``layer``'s modules import."""
+    return [
+        f"{path.relative_to(root)} imports {module}"
+        for path in sorted((root / layer).rglob("*.py"))
+        for module in sorted(imported_modules(path, root))
+        if module.split(".")[0] in ROS_MODULES
+    ]
+
+
 @pytest.mark.parametrize("layer", LAYERS)
 def test_layer_imports_only_downwards(layer: str) -> None:
-    allowed = set(LAYERS[: LAYERS.index(layer) + 1])
-    bad = []
-    for path in sorted((PACKAGE / layer).rglob("*.py")):
-        for module in imported_modules(path):
-            target = layer_of(module)
-            if target is not None and target not in allowed:
-                bad.append(f"{path.relative_to(PACKAGE)} imports {module}")
+    bad = upward_imports(layer)
     assert not bad, "\n".join(bad)
 
 
 @pytest.mark.parametrize("layer", ROS_FREE)
 def test_science_imports_no_ros(layer: str) -> None:
-    bad = [
-        f"{path.relative_to(PACKAGE)} imports {module}"
-        for path in sorted((PACKAGE / layer).rglob("*.py"))
-        for module in imported_modules(path)
-        if module.split(".")[0] in ROS_MODULES
-    ]
+    bad = ros_imports(layer)
     assert not bad, "\n".join(bad)
 
 
@@ -69,23 +79,20 @@ def test_every_module_is_in_a_layer() -> None:
     assert not loose, f"modules outside the layers: {loose}"
 
 
-def test_the_checker_sees_a_violation(tmp_path: Path) -> None:
-    """The reader resolves relative imports, so ``from ..node import x`` inside model/ would be caught."""
-    fake = PACKAGE / "model" / "dual_slip.py"
-    names = imported_modules(fake)
-    assert "dualslip_ros.model._kernels" in names or "dualslip_ros.model" in names
-    probe = tmp_path / "probe.py"
-    probe.write_text("import rclpy\nfrom dualslip_ros.node.intent_node import IntentNode\n")
-    assert {"rclpy", "dualslip_ros.node.intent_node"} <= imported_modules_at(probe)
-
-
-def imported_modules_at(path: Path) -> set[str]:
-    """:func:`imported_modules` for a file outside the package (absolute imports only)."""
-    tree = ast.parse(path.read_text())
-    out: set[str] = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            out.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
-            out.add(node.module)
-    return out
+def test_the_checks_catch_violations(tmp_path: Path) -> None:
+    """The same checks on a fake package whose model imports upwards (relative, lazy) and imports rclpy."""
+    root = tmp_path / "dualslip_ros"
+    for layer in LAYERS:
+        (root / layer).mkdir(parents=True)
+        (root / layer / "__init__.py").write_text("")
+    (root / "model" / "probe.py").write_text(
+        "from . import sibling\n"
+        "def lazy():\n"
+        "    import rclpy\n"
+        "    from ..node.intent_node import IntentNode\n"
+        "    from ..errors import ParameterError\n"
+    )
+    (root / "tools" / "top.py").write_text("from ..model import probe\nfrom dualslip_ros.node import x\n")
+    assert upward_imports("model", root) == ["model/probe.py imports dualslip_ros.node.intent_node"]
+    assert ros_imports("model", root) == ["model/probe.py imports rclpy"]
+    assert upward_imports("tools", root) == []  # the top layer may import every layer, and errors

@@ -142,8 +142,10 @@ class Recorder:
             self._writer.write_serialized(topic, data, log_ns, int(source) or log_ns)
             self._counts[topic] += 1
 
+        # The ignore below: rclpy annotates the callback as one-argument, but Subscription also takes
+        # (message, MessageInfo) callbacks, which is how the source timestamp is read.
         self._subscriptions[topic] = self._node.create_subscription(
-            message_class(type_name), topic, on_message, qos, raw=True
+            message_class(type_name), topic, on_message, qos, raw=True  # type: ignore[arg-type]
         )
         self._node.get_logger().info(f"recording {topic} ({type_name})")
 

@@ -116,12 +116,8 @@ class IntentNode(Node):
         # estimate takes a few ms, and a queue of 5 would drop the samples that arrive meanwhile.
         sensor_qos = QoSProfile(**{**_qos_fields(qos_profile_sensor_data), "depth": INPUT_QUEUE_DEPTH})
         self.create_subscription(Odometry, "com", self._on_com_raw, sensor_qos, raw=True)
-        self.create_subscription(
-            WrenchStamped, "grf/left", lambda d: self._on_grf_raw(d, GRF_LEFT, "left"), sensor_qos, raw=True
-        )
-        self.create_subscription(
-            WrenchStamped, "grf/right", lambda d: self._on_grf_raw(d, GRF_RIGHT, "right"), sensor_qos, raw=True
-        )
+        self.create_subscription(WrenchStamped, "grf/left", self._on_left_raw, sensor_qos, raw=True)
+        self.create_subscription(WrenchStamped, "grf/right", self._on_right_raw, sensor_qos, raw=True)
         self._monitor = StreamMonitor(self._settings.stale_timeout)
         self._stale_timer = self.create_timer(self._settings.stale_timeout / 4.0, self._on_stale_tick)
         self._diag_timer = self.create_timer(self._settings.diagnostics_period, self.publish_diagnostics)
@@ -215,6 +211,12 @@ class IntentNode(Node):
                 self._undecodable(COM, exc, t0)
                 return
         self._com(t0, *fields)
+
+    def _on_left_raw(self, data: bytes) -> None:
+        self._on_grf_raw(data, GRF_LEFT, "left")
+
+    def _on_right_raw(self, data: bytes) -> None:
+        self._on_grf_raw(data, GRF_RIGHT, "right")
 
     def _on_grf_raw(self, data: bytes, k: int, side: str) -> None:
         t0 = time.perf_counter_ns()

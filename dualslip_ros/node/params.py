@@ -140,4 +140,6 @@ def settings_from(values: dict[str, object]) -> NodeSettings:
     missing = [spec.name for spec in NODE_PARAMETERS if spec.name not in values]
     if missing:
         raise ParameterError(f"parameters missing: {', '.join(missing)}")
+    # The ignore: ``values`` is dict[str, object]; check_parameter above has checked each value's type
+    # against its spec, which mypy cannot follow through the table.
     return NodeSettings(**{spec.name: values[spec.name] for spec in NODE_PARAMETERS})  # type: ignore[arg-type]

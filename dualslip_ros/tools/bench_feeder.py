@@ -43,10 +43,10 @@ def save_walk(walk: SynthesisedWalk, rate_hz: float, duration_s: float, path: pa
         path,
         offset_ns=offsets,
         pos=walk.com_position[:n],
-        vel=walk.com_velocity[:n],  # type: ignore[attr-defined]
+        vel=walk.com_velocity[:n],
         left=walk.grf_left[:n],
         right=walk.grf_right[:n],
-    )  # type: ignore[attr-defined]
+    )
 
 
 def feed(walk_path: pathlib.Path, out_path: pathlib.Path, domain_id: int, frame: str = "odom") -> int:
@@ -95,7 +95,8 @@ def feed(walk_path: pathlib.Path, out_path: pathlib.Path, domain_id: int, frame:
             fr.x, fr.y, fr.z = right[i]
             p.x, p.y, p.z = pos[i]
             v.x, v.y, v.z = vel[i]
-            raw.append(tuple(bytearray(serialize_message(m)) for m in (grf_l, grf_r, com)))  # type: ignore[misc]
+            raw.append((bytearray(serialize_message(grf_l)), bytearray(serialize_message(grf_r)),
+                        bytearray(serialize_message(com))))
         if any(b[:2] != b"\x00\x01" for b in raw[0]):
             print("feeder: rclpy did not write little-endian CDR", file=sys.stderr)
             return 4

@@ -21,10 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
+from dualslip_ros.errors import GaitNotFound
 from dualslip_ros.library.build import BuildSpec, build_library
 from dualslip_ros.model import _kernels as K
 from dualslip_ros.model import baseline
-from dualslip_ros.model.dual_slip import DualSlipModel, simulate_step
+from dualslip_ros.model.dual_slip import DualSlipModel, GaitParameters, simulate_step
 from dualslip_ros.model.optimiser import passive_seed, solve_gait
 from dualslip_ros.tools.bench_report import format_table
 
@@ -32,7 +33,7 @@ from dualslip_ros.tools.bench_report import format_table
 def optimiser_comparison(speed: float = 1.3, n_gaits: int = 6) -> dict[str, float]:
     """Continue ``n_gaits`` slopes of 0.25 deg from the level gait with both implementations."""
     model = DualSlipModel()
-    level = solve_gait(model, speed, 0.0, passive_seed(model, speed).params)
+    level = solve_gait(model, speed, 0.0, _passive_params(model, speed))
     fast_seed = slow_seed = level.params
     fast_t = slow_t = 0.0
     worst_diff = worst_res = 0.0
@@ -85,10 +86,17 @@ def full_grid(jobs: int = 2) -> dict[str, float]:
             "feasible": float(lib.feasible.sum()), "core_s_per_gait": wall * jobs / lib.feasible.size}
 
 
+def _passive_params(model: DualSlipModel, speed: float) -> GaitParameters:
+    seed = passive_seed(model, speed)
+    if seed.params is None:
+        raise GaitNotFound(f"no passive gait to start the benchmark from at {speed} m/s: {seed.problem}")
+    return seed.params
+
+
 def run_library_benchmark(n_gaits: int = 6, jobs: int = 2) -> dict[str, float]:
     """:func:`optimiser_comparison` and :func:`full_grid` in one dict (``grid_*`` keys for the grid)."""
     # Compile (or load the cached kernels) before anything is timed.
-    simulate_step(DualSlipModel(), passive_seed(DualSlipModel(), 1.3).params, 0.0)
+    simulate_step(DualSlipModel(), _passive_params(DualSlipModel(), 1.3), 0.0)
     opt = optimiser_comparison(n_gaits=n_gaits)
     grid = full_grid(jobs)
     out = {f"optimiser_{k}": v for k, v in opt.items()}

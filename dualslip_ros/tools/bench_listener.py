@@ -10,18 +10,21 @@ import math
 import time
 from collections.abc import Callable
 
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistWithCovarianceStamped
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+
+from dualslip_ros.node.conversions import stamp_ns
+
 
 # ------------------------------------------------------------------------------------------------ listener
 class Listener:
     """Receive times of intent/actuation (by stamp) and the diagnostics key/values, in this process."""
 
-    def __init__(self, context: object) -> None:
-        from diagnostic_msgs.msg import DiagnosticArray
-        from geometry_msgs.msg import TwistWithCovarianceStamped
-        from rclpy.node import Node
-        from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-        from sensor_msgs.msg import JointState
-
+    def __init__(self, context: Context) -> None:
         self.node = Node("bench_listener", context=context)
         self.intent: list[tuple[int, int]] = []  # (stamp ns, receive ns)
         self.actuation: list[tuple[int, int]] = []
@@ -41,18 +44,16 @@ class Listener:
 
     @staticmethod
     def _stamped(store: list[tuple[int, int]]) -> Callable[[bytes], None]:
-        from dualslip_ros.node.conversions import stamp_ns
-
         def record(data: bytes) -> None:
             now = time.time_ns()
             store.append((stamp_ns(data), now))
 
         return record
 
-    def _on_diag(self, msg: object) -> None:
-        s = msg.header.stamp  # type: ignore[attr-defined]
+    def _on_diag(self, msg: DiagnosticArray) -> None:
+        s = msg.header.stamp
         stamp = s.sec * 1_000_000_000 + s.nanosec  # the node's clock when it wrote them, not when they came
-        for status in msg.status:  # type: ignore[attr-defined]
+        for status in msg.status:
             if "intent" in status.name:
                 self.diagnostics.append((stamp, {kv.key: kv.value for kv in status.values}))
 
