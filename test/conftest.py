@@ -115,7 +115,7 @@ def executor(ros_context: Context) -> Iterator[SingleThreadedExecutor]:
 def spin_until(
     executor: SingleThreadedExecutor, condition: Callable[[], bool], timeout: float = 5.0, step: float = 0.01
 ) -> bool:
-    """Spin ``executor`` until ``condition()`` holds or ``timeout`` s of wall time pass; returns the condition."""
+    """Spin ``executor`` until ``condition()`` holds or ``timeout`` s of wall time pass; returns it."""
     deadline = time.monotonic() + timeout
     while not condition():
         if time.monotonic() > deadline:

@@ -19,16 +19,32 @@ from conftest import test_domain
 ROS_DOMAIN_ID = test_domain(57)  # this module's own DDS domain (conftest's 30-60 test band)
 
 ESTIMATOR_KEYS = (
-    "library_load_s", "sample_cost_mean_us", "sample_cost_p99_us", "step_cost_mean_us", "step_cost_max_us",
-    "actuation_cost_mean_us", "estimator_cpu_share_pct",
+    "library_load_s",
+    "sample_cost_mean_us",
+    "sample_cost_p99_us",
+    "step_cost_mean_us",
+    "step_cost_max_us",
+    "actuation_cost_mean_us",
+    "estimator_cpu_share_pct",
 )
 # Measured in any run that reaches the node; the actuation keys need a locked estimator and may be NaN here.
 NODE_KEYS = (
-    "node_first_diagnostics_s", "feeder_rate_achieved_hz", "feeder_cpu_share_pct", "samples_sent_per_stream",
-    "node_received_com", "node_cpu_share_pct", "intents_received", "intent_latency_mean_ms",
-    "intent_latency_p99_ms", "node_diag_callback_mean_us", "node_callback_mean_us",
-    "node_callback_p99_us", "node_step_callback_mean_us", "intent_node_latency_mean_ms",
-    "intent_node_latency_max_ms", "intent_transport_in_mean_ms",
+    "node_first_diagnostics_s",
+    "feeder_rate_achieved_hz",
+    "feeder_cpu_share_pct",
+    "samples_sent_per_stream",
+    "node_received_com",
+    "node_cpu_share_pct",
+    "intents_received",
+    "intent_latency_mean_ms",
+    "intent_latency_p99_ms",
+    "node_diag_callback_mean_us",
+    "node_callback_mean_us",
+    "node_callback_p99_us",
+    "node_step_callback_mean_us",
+    "intent_node_latency_mean_ms",
+    "intent_node_latency_max_ms",
+    "intent_transport_in_mean_ms",
 )
 
 

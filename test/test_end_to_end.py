@@ -103,7 +103,11 @@ class Outputs:
     actuation: list[JointState] = field(default_factory=list)
     diagnostics: list[DiagnosticArray] = field(default_factory=list)
 
-    TOPICS: ClassVar[dict[str, str]] = {"/intent": "intent", "/actuation": "actuation", "/diagnostics": "diagnostics"}
+    TOPICS: ClassVar[dict[str, str]] = {
+        "/intent": "intent",
+        "/actuation": "actuation",
+        "/diagnostics": "diagnostics",
+    }
 
     def listen(self, node: Any) -> None:
         qos = QoSProfile(depth=1000)  # reliable, volatile: matches the node's publishers
@@ -144,31 +148,47 @@ def describe(summary: Summary) -> str:
     return (
         f"{summary.estimates} estimates; RMSE speed {summary.rmse_speed:.4f} m/s, slope "
         f"{summary.rmse_slope_deg:.3f} deg; steady ({summary.straddling} straddling left out) speed "
-        f"{summary.rmse_speed_steady:.4f} m/s, slope {summary.rmse_slope_steady_deg:.3f} deg; 2-sigma coverage "
-        f"speed {summary.coverage_speed:.0%}, slope {summary.coverage_slope:.0%}; follow {summary.follow_steps}"
+        f"{summary.rmse_speed_steady:.4f} m/s, slope {summary.rmse_slope_steady_deg:.3f} deg; "
+        f"2-sigma coverage speed {summary.coverage_speed:.0%}, slope {summary.coverage_slope:.0%}; "
+        f"follow {summary.follow_steps}"
     )
 
 
-def assert_intent_targets(name: str, intents: Sequence[TwistWithCovarianceStamped], truth: Truth,
-                          expected_steps: int, node: IntentNode | None = None) -> Summary:
+def assert_intent_targets(
+    name: str,
+    intents: Sequence[TwistWithCovarianceStamped],
+    truth: Truth,
+    expected_steps: int,
+    node: IntentNode | None = None,
+) -> Summary:
     rows = rows_of(intents, truth)
     summary = summarise(rows, truth)
     text = describe(summary)
     if node is not None:  # what the node's estimator saw, for a failure's message
         st = node.estimator.status
-        text += (f"; node: samples {node.samples_received}, steps seen {st.steps_seen}, resets {st.resets}, "
-                 f"rejected {st.rejected_samples}, last problem {st.last_problem!r}")
+        text += (
+            f"; node: samples {node.samples_received}, steps seen {st.steps_seen}, resets {st.resets}, "
+            f"rejected {st.rejected_samples}, last problem {st.last_problem!r}"
+        )
     print(f"\n{name}: {text}")
     # Not an issue target: estimates must keep coming (the interface: at least once per step once locked).
-    assert len(intents) >= expected_steps // 2, f"{name}: too few estimates for {expected_steps} steps ({text})"
+    assert len(intents) >= expected_steps // 2, (
+        f"{name}: too few estimates for {expected_steps} steps ({text})"
+    )
     stamps = [r.estimate.stamp for r in rows]
-    assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps), f"{name}: estimate stamps must increase"
+    assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps), (
+        f"{name}: estimate stamps must increase"
+    )
     assert all(math.isfinite(r.estimate.speed) and math.isfinite(r.estimate.slope) for r in rows)
     changes = len(truth.change_times())
     speed_rmse = summary.rmse_speed_steady if changes else summary.rmse_speed
     slope_rmse = summary.rmse_slope_steady_deg if changes else summary.rmse_slope_deg
-    assert speed_rmse <= MAX_RMSE_SPEED, f"{name}: speed RMSE {speed_rmse:.4f} m/s > {MAX_RMSE_SPEED} ({text})"
-    assert slope_rmse <= MAX_RMSE_SLOPE_DEG, f"{name}: slope RMSE {slope_rmse:.3f} deg > {MAX_RMSE_SLOPE_DEG} ({text})"
+    assert speed_rmse <= MAX_RMSE_SPEED, (
+        f"{name}: speed RMSE {speed_rmse:.4f} m/s > {MAX_RMSE_SPEED} ({text})"
+    )
+    assert slope_rmse <= MAX_RMSE_SLOPE_DEG, (
+        f"{name}: slope RMSE {slope_rmse:.3f} deg > {MAX_RMSE_SLOPE_DEG} ({text})"
+    )
     for t_change, steps in zip(truth.change_times(), summary.follow_steps, strict=True):
         assert steps is not None and steps <= MAX_FOLLOW_ESTIMATES, (
             f"{name}: change of truth at {t_change:.3f} s followed after {steps} estimates ({text})"
@@ -178,8 +198,12 @@ def assert_intent_targets(name: str, intents: Sequence[TwistWithCovarianceStampe
     return summary
 
 
-def assert_actuation(name: str, actuation: Sequence[JointState], intents: Sequence[TwistWithCovarianceStamped],
-                     node_settings: Any) -> None:
+def assert_actuation(
+    name: str,
+    actuation: Sequence[JointState],
+    intents: Sequence[TwistWithCovarianceStamped],
+    node_settings: Any,
+) -> None:
     assert len(actuation) > 100, f"{name}: only {len(actuation)} actuation messages"
     for msg in actuation:
         assert list(msg.name) == ["left_leg", "right_leg"]
@@ -188,20 +212,26 @@ def assert_actuation(name: str, actuation: Sequence[JointState], intents: Sequen
     vel = np.array([m.velocity for m in actuation])
     eff = np.array([m.effort for m in actuation])
     assert np.isfinite(pos).all() and np.isfinite(vel).all() and np.isfinite(eff).all(), f"{name}: NaN/inf"
-    wearer = WearerScaling(body_mass=node_settings.body_mass, leg_length=node_settings.leg_length,
-                           leg_stiffness=node_settings.leg_stiffness)
+    wearer = WearerScaling(
+        body_mass=node_settings.body_mass,
+        leg_length=node_settings.leg_length,
+        leg_stiffness=node_settings.leg_stiffness,
+    )
     guard = actuation_guard(load_library(""), wearer)
     assert guard.low < guard.high
     lo, hi = guard.low - guard.margin, guard.high + guard.margin
     assert (pos >= lo).all() and (pos <= hi).all(), (
-        f"{name}: free lengths [{pos.min():.4f}, {pos.max():.4f}] m outside the library's [{lo:.4f}, {hi:.4f}] m"
+        f"{name}: free lengths [{pos.min():.4f}, {pos.max():.4f}] m outside the library's "
+        f"[{lo:.4f}, {hi:.4f}] m"
     )
     t = np.array([stamp_ns(m) for m in actuation]) / NS
     assert (np.diff(t) > 0).all(), f"{name}: actuation stamps must increase"
     # Pairs of consecutive samples where the leg stays in one phase (its rate is unchanged) and no new
     # estimate (which may switch the matched gait) falls in between.
     estimates = np.array([stamp_ns(m) for m in intents]) / NS
-    between = np.searchsorted(estimates, t[1:], side="left") != np.searchsorted(estimates, t[:-1], side="left")
+    between = np.searchsorted(estimates, t[1:], side="left") != np.searchsorted(
+        estimates, t[:-1], side="left"
+    )
     dt = np.diff(t)
     checked = 0
     for leg in (0, 1):
@@ -215,9 +245,11 @@ def assert_actuation(name: str, actuation: Sequence[JointState], intents: Sequen
             f"intervals (worst {np.abs(fd - ref).max():.4f} m/s)"
         )
         checked += int(use.sum())
-        print(f"{name}: actuation leg {leg}: {use.sum()} one-phase intervals, worst |d/dt - velocity| "
-              f"{np.abs(fd - ref).max():.5f} m/s, |velocity| up to {np.abs(ref).max():.3f} m/s; free length "
-              f"{pos[:, leg].min():.4f}..{pos[:, leg].max():.4f} m in [{lo:.4f}, {hi:.4f}]")
+        print(
+            f"{name}: actuation leg {leg}: {use.sum()} one-phase intervals, worst |d/dt - velocity| "
+            f"{np.abs(fd - ref).max():.5f} m/s, |velocity| up to {np.abs(ref).max():.3f} m/s; free length "
+            f"{pos[:, leg].min():.4f}..{pos[:, leg].max():.4f} m in [{lo:.4f}, {hi:.4f}]"
+        )
     assert checked > 0.5 * len(actuation), f"{name}: only {checked} one-phase intervals to check"
     assert (np.abs(vel) > 1e-6).any(), f"{name}: the free length never moves"
 
@@ -302,15 +334,19 @@ def input_counts(bag: Path, upto: int | None = None) -> tuple[int, int, int]:
 
 def lost_or_foreign(got: tuple[int, ...], want: tuple[int, ...], rate: float) -> str:
     """Why the node's input counts differ from the bag's, for an assertion message."""
-    why = (f"more than the bag holds: another publisher on ROS domain {ROS_DOMAIN_ID} (a parallel run of "
-           "this module?)" if any(g > w for g, w in zip(got, want, strict=True))
-           else f"the replay lost input (machine too slow for rate {rate:g}?)")
+    why = (
+        f"more than the bag holds: another publisher on ROS domain {ROS_DOMAIN_ID} (a parallel run of "
+        "this module?)"
+        if any(g > w for g, w in zip(got, want, strict=True))
+        else f"the replay lost input (machine too slow for rate {rate:g}?)"
+    )
     return f"the node received {got} of {want} (com, grf/left, grf/right) samples: {why}"
 
 
 def assert_received(got: tuple[int, ...], want: tuple[int, ...], rate: float) -> None:
     """Every input sample reached the node, but for the odd one best effort drops on a loaded machine
-    (more than MAX_LOST_FRACTION of a stream is a lost walk; more than the bag holds is a foreign publisher)."""
+    (more than MAX_LOST_FRACTION of a stream is a lost walk; more than the bag holds is a foreign
+    publisher)."""
     ok = all(w * (1.0 - MAX_LOST_FRACTION) <= g <= w for g, w in zip(got, want, strict=True))
     assert ok, lost_or_foreign(got, want, rate)
 
@@ -340,7 +376,9 @@ def test_shipped_walk_end_to_end(bag: Path, ros_context: Any, executor: Any, tmp
 ROSBAGS_BAG = REPO / "bags" / "decline_6deg_1.50mps.mcap"  # the shortest walk
 
 
-def test_bag_written_by_rosbags_replays_into_the_node(ros_context: Any, executor: Any, tmp_path: Path) -> None:
+def test_bag_written_by_rosbags_replays_into_the_node(
+    ros_context: Any, executor: Any, tmp_path: Path
+) -> None:
     from rosbags.highlevel import AnyReader
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
@@ -373,8 +411,9 @@ def test_bag_written_by_rosbags_replays_into_the_node(ros_context: Any, executor
     want = tuple(info.topics[t].message_count for t in INPUTS)
     assert_received(run.node.samples_received, want, rate_for(ROSBAGS_BAG))
     recorded = run.outputs.record(tmp_path / "outputs.mcap")
-    assert_intent_targets("rosbags-written " + ROSBAGS_BAG.stem, recorded.intent, truth, expected_steps(ROSBAGS_BAG),
-                          run.node)
+    assert_intent_targets(
+        "rosbags-written " + ROSBAGS_BAG.stem, recorded.intent, truth, expected_steps(ROSBAGS_BAG), run.node
+    )
     assert_actuation("rosbags-written", recorded.actuation, recorded.intent, run.node.settings)
     assert_diagnostics("rosbags-written", recorded.diagnostics)
 
@@ -436,7 +475,9 @@ def test_damaged_shipped_bag_replays_up_to_the_damage(
         for _ in read_bag(bad):
             readable += 1
     text = str(caught.value)
-    assert str(bad) in text and "damaged at byte offset" in text and "messages before the damage" in text, text
+    assert str(bad) in text and "damaged at byte offset" in text and "messages before the damage" in text, (
+        text
+    )
     assert 0 < readable == caught.value.messages_read < bag_info(DAMAGE_BAG).message_count
     assert bag_info(bad).damage is not None
     if kind == "corrupt":  # the public replay_bag: what it publishes up to the damage, heard reliably
@@ -445,13 +486,19 @@ def test_damaged_shipped_bag_replays_up_to_the_damage(
         sink = rclpy.create_node("e2e_sink", context=ros_context)
         executor.add_node(sink)
         heard: list[int] = []
-        for topic, cls in (("/com", Odometry), ("/grf/left", WrenchStamped), ("/grf/right", WrenchStamped),
-                           (TRUTH, TwistWithCovarianceStamped)):
+        for topic, cls in (
+            ("/com", Odometry),
+            ("/grf/left", WrenchStamped),
+            ("/grf/right", WrenchStamped),
+            (TRUTH, TwistWithCovarianceStamped),
+        ):
             sink.create_subscription(cls, topic, lambda m: heard.append(stamp_ns(m)), QoSProfile(depth=10000))
         result = replay_bag(player, bad, ReplayOptions(rate=20.0, delay_s=1.0), executor)
         assert result.damage is not None and result.published == readable
         assert str(bad) in str(result.damage)
-        assert spin_until(executor, lambda: len(heard) == readable, timeout=5.0), f"{len(heard)} of {readable}"
+        assert spin_until(executor, lambda: len(heard) == readable, timeout=5.0), (
+            f"{len(heard)} of {readable}"
+        )
         return
     run = replay_into_node(bad, ros_context, executor, rate_for(DAMAGE_BAG))  # the walk into the node
     assert run.damage is not None and run.published == readable
@@ -464,8 +511,12 @@ def test_damaged_shipped_bag_replays_up_to_the_damage(
     rows = rows_of(outputs.intent, truth)
     summary = summarise(rows, truth)
     print(f"\n{kind} {DAMAGE_BAG.stem}: {describe(summary)}")
-    assert summary.rmse_speed <= MAX_RMSE_SPEED and summary.rmse_slope_deg <= MAX_RMSE_SLOPE_DEG, describe(summary)
-    assert summary.coverage_speed >= MIN_COVERAGE and summary.coverage_slope >= MIN_COVERAGE, describe(summary)
+    assert summary.rmse_speed <= MAX_RMSE_SPEED and summary.rmse_slope_deg <= MAX_RMSE_SLOPE_DEG, describe(
+        summary
+    )
+    assert summary.coverage_speed >= MIN_COVERAGE and summary.coverage_slope >= MIN_COVERAGE, describe(
+        summary
+    )
 
 
 def load_truth_prefix(bag: Path) -> Truth:
@@ -492,9 +543,15 @@ def test_node_and_replay_as_two_processes(ros_context: Any, executor: Any, tmp_p
     procs: list[subprocess.Popen[str]] = []
     logs = [node_log.open("w"), replay_log.open("w")]
     try:
-        node = subprocess.Popen([sys.executable, "-m", "dualslip_ros.node.intent_node"], env=child_env(ROS_DOMAIN_ID),
-                                stdout=logs[0], stderr=subprocess.STDOUT, text=True)
+        node = subprocess.Popen(
+            [sys.executable, "-m", "dualslip_ros.node.intent_node"],
+            env=child_env(ROS_DOMAIN_ID),
+            stdout=logs[0],
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
         procs.append(node)
+
         def up() -> bool:
             return all(listener.count_publishers(t) > 0 for t in Outputs.TOPICS)
 
@@ -503,11 +560,25 @@ def test_node_and_replay_as_two_processes(ros_context: Any, executor: Any, tmp_p
         )
         spin_for(executor, 0.5)  # the listener's subscriptions matched on the node's side too
         replay = subprocess.Popen(
-            [sys.executable, "-m", "dualslip_ros.bags.replay", str(PROCESS_BAG), "--rate", "4", "--delay", "2.5"],
-            env=child_env(ROS_DOMAIN_ID), stdout=logs[1], stderr=subprocess.STDOUT, text=True,
+            [
+                sys.executable,
+                "-m",
+                "dualslip_ros.bags.replay",
+                str(PROCESS_BAG),
+                "--rate",
+                "4",
+                "--delay",
+                "2.5",
+            ],
+            env=child_env(ROS_DOMAIN_ID),
+            stdout=logs[1],
+            stderr=subprocess.STDOUT,
+            text=True,
         )
         procs.append(replay)
-        assert spin_until(executor, lambda: replay.poll() is not None or node.poll() is not None, timeout=30.0)
+        assert spin_until(
+            executor, lambda: replay.poll() is not None or node.poll() is not None, timeout=30.0
+        )
         spin_for(executor, 1.0)  # in flight, the last diagnostics
         assert node.poll() is None, f"intent_node died during the replay:\n{node_log.read_text()}"
         assert replay.returncode == 0, f"replay exited {replay.returncode}:\n{replay_log.read_text()}"
@@ -521,7 +592,9 @@ def test_node_and_replay_as_two_processes(ros_context: Any, executor: Any, tmp_p
     for log_path in (node_log, replay_log):
         assert "Traceback" not in log_path.read_text(), log_path.read_text()
     recorded = outputs.record(tmp_path / "outputs.mcap")
-    last = {kv.key: kv.value for kv in recorded.diagnostics[-1].status[0].values} if recorded.diagnostics else {}
+    last = (
+        {kv.key: kv.value for kv in recorded.diagnostics[-1].status[0].values} if recorded.diagnostics else {}
+    )
     print("\nlast diagnostics of the node process:", last)
     name = f"two processes {PROCESS_BAG.stem} (node's last diagnostics: {last})"
     assert_intent_targets(name, recorded.intent, load_truth(PROCESS_BAG), expected_steps(PROCESS_BAG))

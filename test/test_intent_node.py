@@ -1,4 +1,4 @@
-"""The intent node in-process: a rclpy.Context per test, the node plus a feeder and a listener on one executor.
+"""The intent node in-process: a rclpy.Context per test, node, feeder and listener on one executor.
 
 Most tests drive the node with :class:`FakeEstimator` (deterministic, known truth) so that they test the node:
 topics, stamps, frames, the actuation guard, staleness, parameters and diagnostics. One test runs the real
@@ -47,9 +47,10 @@ TRUE_SPEED, TRUE_SLOPE = 1.25, math.radians(4.0)
 class FakeEstimator:
     """A deterministic stand-in for IntentEstimator with the same public API.
 
-    Every ``samples_per_step`` accepted com samples it "completes a step" with speed = mean com x-velocity over
-    the step and slope = ``slope``; it locks after two steps. Actuation is a smooth free-length wave with its
-    exact time derivative; streams whose last stamp is older than stale_timeout make it return None.
+    Every ``samples_per_step`` accepted com samples it "completes a step" with speed = mean com
+    x-velocity over the step and slope = ``slope``; it locks after two steps. Actuation is a smooth
+    free-length wave with its exact time derivative; streams whose last stamp is older than stale_timeout
+    make it return None.
     """
 
     def __init__(
@@ -407,7 +408,7 @@ def walk_times(start: float, duration: float) -> np.ndarray:
     return start + np.arange(round(duration * RATE)) / RATE
 
 
-# ------------------------------------------------------------------------------------------------ pure helpers
+# ----------------------------------------------------------------------------------------------- pure helpers
 def test_intent_covariance_is_the_jacobian_transform_of_speed_slope() -> None:
     speed, slope = 1.3, math.radians(-6.0)
     cov = np.array([[0.02**2, 3e-5], [3e-5, 0.01**2]])
@@ -704,7 +705,7 @@ def test_sim_time_drives_the_stale_check(ros_context: object, executor: object) 
     assert abs(seconds(rig.feeder.diagnostics[-1].header.stamp) - 20.45) < 0.06  # stamped in sim time
 
 
-# ------------------------------------------------------------------------------------------------ real estimator
+# --------------------------------------------------------------------------------------------- real estimator
 def _real_library_path() -> pathlib.Path:
     """$DUALSLIP_TEST_LIBRARY when set, else the embedded default library."""
     env = os.environ.get("DUALSLIP_TEST_LIBRARY")

@@ -15,8 +15,19 @@ PACKAGE = Path(__file__).resolve().parents[1] / "dualslip_ros"
 # Each layer may import the layers listed before it (and itself); errors is open to all.
 LAYERS = ("model", "library", "estimator", "bags", "node", "tools")
 ROS_FREE = ("model", "library", "estimator")
-ROS_MODULES = ("rclpy", "rosidl_runtime_py", "builtin_interfaces", "std_msgs", "geometry_msgs", "nav_msgs",
-               "sensor_msgs", "diagnostic_msgs", "trajectory_msgs", "rosgraph_msgs", "ament_index_python")
+ROS_MODULES = (
+    "rclpy",
+    "rosidl_runtime_py",
+    "builtin_interfaces",
+    "std_msgs",
+    "geometry_msgs",
+    "nav_msgs",
+    "sensor_msgs",
+    "diagnostic_msgs",
+    "trajectory_msgs",
+    "rosgraph_msgs",
+    "ament_index_python",
+)
 
 
 def imported_modules(path: Path, root: Path = PACKAGE) -> set[str]:

@@ -83,8 +83,9 @@ def test_level_passive_gait_is_symmetric() -> None:
     y_mirror = np.interp(t_mirror[::-1], traj.t, traj.position[:, 1])[::-1]
     assert np.max(np.abs(step.step_length - x_mirror - traj.position[:, 0])) < 2e-4
     assert np.max(np.abs(y_mirror - traj.position[:, 1])) < 2e-4
-    assert np.allclose(traj.force_a[:, 1] + traj.force_b[:, 1], (traj.force_a[:, 1] + traj.force_b[:, 1])[::-1],
-                       atol=5.0)  # normal GRF is symmetric in time (N; grid interpolation error)
+    assert np.allclose(
+        traj.force_a[:, 1] + traj.force_b[:, 1], (traj.force_a[:, 1] + traj.force_b[:, 1])[::-1], atol=5.0
+    )  # normal GRF is symmetric in time (N; grid interpolation error)
 
 
 def test_fast_simulation_matches_solve_ivp_baseline() -> None:
@@ -111,7 +112,11 @@ def _gait(**changes: float) -> np.ndarray:
     [
         ({"y_i": 0.85}, 3.0, StepStatus.TOUCHDOWN_AT_START),  # starts below the touchdown height
         ({"length_lo": 0.95}, 3.0, StepStatus.FLIGHT),  # leg A passes its lift-off length before touchdown
-        ({"xdot_i": 0.0, "touchdown_angle": math.radians(30.0)}, 3.0, StepStatus.NO_TOUCHDOWN),  # bounces on A
+        (
+            {"xdot_i": 0.0, "touchdown_angle": math.radians(30.0)},
+            3.0,
+            StepStatus.NO_TOUCHDOWN,
+        ),  # bounces on A
         ({}, 0.30, StepStatus.NO_LIFTOFF),  # t_TD = 0.27 s, t_LO = 0.33 s
         ({}, 0.45, StepStatus.NO_MIDSTANCE),  # t_END = 0.55 s
         ({"beta_b": -1.5}, 3.0, StepStatus.FELL),  # leg B shortens until the mass hits the ground
@@ -119,7 +124,9 @@ def _gait(**changes: float) -> np.ndarray:
     ],
     ids=["touchdown-at-start", "flight", "no-touchdown", "no-liftoff", "no-midstance", "fell", "nan"],
 )
-def test_failed_steps_are_reported_not_raised(changes: dict[str, float], t_max: float, status: StepStatus) -> None:
+def test_failed_steps_are_reported_not_raised(
+    changes: dict[str, float], t_max: float, status: StepStatus
+) -> None:
     step = simulate_step(DualSlipModel(t_max=t_max), _gait(**changes), 0.0)
     assert step.status is status, step.status.reason
     assert not step.ok

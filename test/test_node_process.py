@@ -2,8 +2,9 @@
 
 The CPU load at 3 x 1 kHz is measured by the benchmark (``make bench``), not here: it is not a timed test.
 
-Runs ``python -m dualslip_ros.node.intent_node`` with PYTHONPATH pointing at the work tree and, when it is on PATH,
-the installed ``intent_node`` console script. Talks to it over DDS on this module's domain.
+Runs ``python -m dualslip_ros.node.intent_node`` with PYTHONPATH pointing at the installed package and,
+when it is on PATH, the installed ``intent_node`` console script. Talks to it over DDS on this module's
+domain.
 """
 
 from __future__ import annotations
@@ -50,7 +51,9 @@ def library_args() -> list[str]:
 
 
 def run_to_exit(cmd: list[str], timeout: float = START_TIMEOUT) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(cmd, env=child_env(ROS_DOMAIN_ID), capture_output=True, text=True, timeout=timeout, check=False)
+    return subprocess.run(
+        cmd, env=child_env(ROS_DOMAIN_ID), capture_output=True, text=True, timeout=timeout, check=False
+    )
 
 
 def assert_one_clear_line(proc: subprocess.CompletedProcess[str], *needles: str) -> None:
@@ -86,7 +89,7 @@ def test_installed_script_refuses_out_of_range_mass() -> None:
     assert_one_clear_line(proc, "body_mass", "[20, 250] kg")
 
 
-# ------------------------------------------------------------------------------------------------ running node
+# ----------------------------------------------------------------------------------------------- running node
 class Probe(Node):
     """Publishes com/grf like a bag player and records the node's diagnostics."""
 

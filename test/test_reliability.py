@@ -1,13 +1,13 @@
-"""Reliability (issue 6): the cases the other modules did not cover yet, each a test that fails without the behaviour.
+"""Reliability: the cases the other modules do not cover, each a test that fails without the behaviour.
 
-Covered elsewhere: the estimator's hypothesis tests, out-of-library walks and stamp order/looped bags/far-future
-stamps in the estimator (test_estimator_robustness), library-file checks (test_library), a missing library at
-start-up (test_node_process), build resumption and build_library's argument errors (test_build), the recorder
-killed with SIGKILL (test_replay_record), the node's stale/frame/reset handling with a fake estimator
-(test_intent_node). Here:
+Covered elsewhere: the estimator's hypothesis tests, out-of-library walks and stamp order/looped
+bags/far-future stamps in the estimator (test_estimator_robustness), library-file checks (test_library), a
+missing library at start-up (test_node_process), build resumption and build_library's argument errors
+(test_build), the recorder killed with SIGKILL (test_replay_record), the node's stale/frame/reset handling
+with a fake estimator (test_intent_node). Here:
 
-* node inputs: NaN, inf, 1e9 N, a pulling (negative) normal force and a CoM 10 m underground in every x/z field,
-  through the ROS messages into the real estimator (y is ignored by the interface: harmless there); the
+* node inputs: NaN, inf, 1e9 N, a pulling (negative) normal force and a CoM 10 m underground in every x/z
+  field, through the ROS messages into the real estimator (y is ignored by the interface: harmless there); the
   wrong-frame warning is throttled and names the frame;
 * the node with the real estimator: a looped bag resets and says so; one GRF stream dying and the CoM stalling
   stop the actuation within stale_timeout, diagnostics ERROR with the reason, automatic recovery;
@@ -78,12 +78,14 @@ def _assert_tracks(estimates: list, speed_tol: float = 0.02, slope_tol_deg: floa
     assert len(estimates) >= 4, f"only {len(estimates)} estimates"
     last = estimates[-3:]
     assert all(abs(e.speed - SPEED) < speed_tol for e in last), [e.speed for e in last]
-    assert all(abs(e.slope - SLOPE) < slope_tol_deg * DEG for e in last), [math.degrees(e.slope) for e in last]
+    assert all(abs(e.slope - SLOPE) < slope_tol_deg * DEG for e in last), [
+        math.degrees(e.slope) for e in last
+    ]
 
 
-# ------------------------------------------------------------------------------------------- estimator: values
+# ------------------------------------------------------------------------------------------ estimator: values
 def test_pulling_normal_force_is_rejected_and_the_walk_tracks(lib: GaitLibrary, walk: Walk) -> None:
-    """The ground only pushes: a normal GRF below -max_pull_bw body weights is a sensor fault, not a sample."""
+    """The ground only pushes: a normal GRF below -max_pull_bw body weights is a sensor fault."""
     samples = walk.samples()
     picked = [n for n, s in enumerate(samples) if s[1] != "com"][50::97][:12]
     for n in picked:
@@ -112,14 +114,19 @@ def test_com_far_underground_is_rejected_and_a_real_odometry_jump_costs_one_samp
     est = IntentEstimator(lib)
     probe = IntentEstimator(lib)
     _play(probe, samples[: glitches[0] + 1])
-    assert probe.status.rejected_samples == 1 and "from where the previous sample" in probe.status.last_problem
+    assert (
+        probe.status.rejected_samples == 1 and "from where the previous sample" in probe.status.last_problem
+    )
     estimates, refs = _play(est, samples)
     assert est.status.rejected_samples == len(glitches)
     _assert_finite(estimates, refs)
     _assert_tracks(estimates)
     # A source that restarts its odometry 20 m away: one sample is refused, the rest is accepted.
     mid = walk.com_t[walk.com_t.size // 2]
-    jumped = [(t, s, v + np.array([20.0, 0.0, 0.0]) if s == "com" and t > mid else v, w) for t, s, v, w in walk.samples()]
+    jumped = [
+        (t, s, v + np.array([20.0, 0.0, 0.0]) if s == "com" and t > mid else v, w)
+        for t, s, v, w in walk.samples()
+    ]
     est = IntentEstimator(lib)
     estimates, refs = _play(est, jumped)
     assert est.status.rejected_samples == 1
@@ -128,7 +135,7 @@ def test_com_far_underground_is_rejected_and_a_real_odometry_jump_costs_one_samp
 
 
 def test_nan_in_the_ignored_y_components_is_harmless(lib: GaitLibrary, walk: Walk) -> None:
-    """The walk is sagittal (interface: y components are ignored): NaN there neither leaks nor costs samples."""
+    """The walk is sagittal (y components are ignored): NaN there neither leaks nor costs samples."""
     nan_y = [
         (t, s, np.array([v[0], np.nan, v[2]]), None if w is None else np.array([w[0], np.inf, w[2]]))
         for t, s, v, w in walk.samples()
@@ -261,7 +268,7 @@ def play_grf_only(rig: Rig, samples: list) -> None:
         spin_until(rig.executor, lambda: all(a >= b for a, b in zip(rig.node.samples_received, want)), 2.0)
 
 
-# ------------------------------------------------------------------------------------------- node: values, frames
+# --------------------------------------------------------------------------------------- node: values, frames
 def test_node_rejects_bad_values_in_every_field_and_publishes_only_finite_output(
     ros_context: object, executor: object, lib: GaitLibrary, walk: Walk
 ) -> None:
@@ -355,7 +362,7 @@ def test_node_survives_a_far_future_stamp(rig_fake: Rig) -> None:
     assert kv["stale streams"] == "" and kv["internal errors"] == "0"
 
 
-# ------------------------------------------------------------------------------------------- node: streams stop
+# ----------------------------------------------------------------------------------------- node: streams stop
 def test_dead_grf_stream_stops_actuation_within_stale_timeout_and_recovers(
     ros_context: object, executor: object, lib: GaitLibrary, walk: Walk
 ) -> None:
@@ -410,7 +417,7 @@ def test_com_stall_withholds_actuation_with_error_and_recovers(
 def test_node_on_a_run_warns_publishes_low_confidence_and_withholds_actuation(
     ros_context: object, executor: object, lib: GaitLibrary
 ) -> None:
-    """Running (a flight phase) is not in the library: WARN, confidence <= 0.2, clamped, no actuation, no crash."""
+    """Running (a flight phase) is not in the library: WARN, confidence <= 0.2, clamped, no actuation."""
     rig = real_rig(ros_context, executor, lib)
     rig.play(running(duration=4.0, rate=250.0).samples())
     rig.drain()
@@ -424,7 +431,7 @@ def test_node_on_a_run_warns_publishes_low_confidence_and_withholds_actuation(
     assert kv["internal errors"] == "0"
 
 
-# ------------------------------------------------------------------------------------------- node: rates, bursts
+# ---------------------------------------------------------------------------------------- node: rates, bursts
 def test_node_takes_a_burst_of_150_samples_per_stream(rig_fake: Rig) -> None:
     """150 samples per stream published at once (a stalled transport catching up) all reach the estimator."""
     node, feeder = rig_fake.node, rig_fake.feeder
@@ -445,7 +452,7 @@ def test_node_takes_a_burst_of_150_samples_per_stream(rig_fake: Rig) -> None:
     assert len(feeder.intent) == 1  # FakeEstimator: a step per 100 com samples
 
 
-# ------------------------------------------------------------------------------------------- process: library files
+# ------------------------------------------------------------------------------------- process: library files
 def _write_raw(path: pathlib.Path, lib: GaitLibrary, **override: object) -> pathlib.Path:
     arrays = {}
     for f in dataclasses.fields(GaitLibrary):
@@ -482,8 +489,11 @@ def bad_library_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tupl
     for kind in ("truncated", "wrong_version", "hand_edited"):
         path, needle = _bad_library(kind, tmp)
         cmd = [sys.executable, "-m", "dualslip_ros.node.intent_node", "--ros-args", "-p", f"library:={path}"]
-        procs[kind] = (path, needle, subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE,
-                                                      stderr=subprocess.PIPE, text=True))
+        procs[kind] = (
+            path,
+            needle,
+            subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True),
+        )
     out = {}
     for kind, (path, needle, proc) in procs.items():
         try:
@@ -505,7 +515,7 @@ def test_node_process_refuses_a_bad_library_in_one_line(kind: str, bad_library_r
     assert str(path) in lines[0] and needle in lines[0], lines[0]
 
 
-# ------------------------------------------------------------------------------------------- CLIs: bad arguments
+# ---------------------------------------------------------------------------------------- CLIs: bad arguments
 def _exit_code(main: object, argv: list[str]) -> int:
     try:
         return int(main(argv))  # type: ignore[operator]
@@ -528,7 +538,9 @@ def _exit_code(main: object, argv: list[str]) -> int:
         (["--frame", ""], "--frame must not be empty"),
     ],
 )
-def test_synth_walk_bad_arguments_exit_2(argv: list[str], message: str, tmp_path: pathlib.Path, capsys) -> None:
+def test_synth_walk_bad_arguments_exit_2(
+    argv: list[str], message: str, tmp_path: pathlib.Path, capsys
+) -> None:
     from dualslip_ros.tools.synth_cli import main
 
     out = tmp_path / "w.mcap"

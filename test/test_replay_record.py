@@ -34,7 +34,9 @@ from dualslip_ros.tools.processes import child_env
 
 from conftest import test_domain
 
-ROS_DOMAIN_ID = test_domain(41)  # this module's own DDS domain (conftest's 30-60 test band); fixtures from conftest
+ROS_DOMAIN_ID = test_domain(
+    41
+)  # this module's own DDS domain (conftest's 30-60 test band); fixtures from conftest
 
 REPO = Path(__file__).resolve().parents[1]
 T0_NS = 1_700_000_000_000_000_000
@@ -60,8 +62,12 @@ def walk_messages(duration_s: float, hz: float) -> list[tuple[str, Any, int]]:
     out = []
     for i in range(round(duration_s * hz)):
         t = T0_NS + round(i * S / hz)
-        for topic, cls in (("/com", Odometry), ("/grf/left", WrenchStamped), ("/grf/right", WrenchStamped),
-                           ("/truth/intent", TwistWithCovarianceStamped)):
+        for topic, cls in (
+            ("/com", Odometry),
+            ("/grf/left", WrenchStamped),
+            ("/grf/right", WrenchStamped),
+            ("/truth/intent", TwistWithCovarianceStamped),
+        ):
             msg = cls()
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, S)
             msg.header.frame_id = "odom"
@@ -87,10 +93,13 @@ class Inbox:
 
     def __init__(self, node: Any, topics: dict[str, type], reliable: bool = True) -> None:
         self.got: dict[str, list[tuple[float, Any]]] = {t: [] for t in topics}
-        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE if reliable
-                         else ReliabilityPolicy.BEST_EFFORT)
+        qos = QoSProfile(
+            depth=1000, reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT
+        )
         self._subs = [
-            node.create_subscription(cls, topic, lambda m, t=topic: self.got[t].append((time.monotonic(), m)), qos)
+            node.create_subscription(
+                cls, topic, lambda m, t=topic: self.got[t].append((time.monotonic(), m)), qos
+            )
             for topic, cls in topics.items()
         ]
 
@@ -130,8 +139,11 @@ def test_schedule_maps_bag_time_to_wall_time_scaled_by_rate() -> None:
 
 
 @given(
-    start=st.integers(0, 2**62), offset=st.integers(0, 10 * S), rate=st.floats(0.05, 20.0),
-    a=st.integers(0, 100 * S), b=st.integers(0, 100 * S),
+    start=st.integers(0, 2**62),
+    offset=st.integers(0, 10 * S),
+    rate=st.floats(0.05, 20.0),
+    a=st.integers(0, 100 * S),
+    b=st.integers(0, 100 * S),
 )
 def test_schedule_is_monotonic_and_scaled(start: int, offset: int, rate: float, a: int, b: int) -> None:
     sched = ReplaySchedule(start, rate, offset, wall_start_ns=12345)
@@ -148,7 +160,9 @@ def test_schedule_rejects_bad_values(kwargs: dict[str, Any]) -> None:
 
 
 def test_our_from_to_arguments_are_not_taken_for_ros_remaps() -> None:
-    ours, ros = split_ros_args(["b.mcap", "--remap", "/a:=/b", "--ros-args", "-r", "__ns:=/x", "--", "--loop"])
+    ours, ros = split_ros_args(
+        ["b.mcap", "--remap", "/a:=/b", "--ros-args", "-r", "__ns:=/x", "--", "--loop"]
+    )
     assert ours == ["b.mcap", "--remap", "/a:=/b", "--loop"]
     assert ros == ["--ros-args", "-r", "__ns:=/x"]
 
@@ -163,8 +177,12 @@ def test_options_reject_bad_values() -> None:
 
 
 # ------------------------------------------------------------------------------ in-process replay
-TYPES = {"/com": Odometry, "/grf/left": WrenchStamped, "/grf/right": WrenchStamped,
-         "/truth/intent": TwistWithCovarianceStamped}
+TYPES = {
+    "/com": Odometry,
+    "/grf/left": WrenchStamped,
+    "/grf/right": WrenchStamped,
+    "/truth/intent": TwistWithCovarianceStamped,
+}
 
 
 @pytest.mark.parametrize("rate", [2.0, 0.5])
@@ -206,12 +224,14 @@ def test_replay_waits_for_a_matched_subscriber_before_the_first_message(
     player = make_node("player", ros_context, executor)
     # No subscriber on /com: the wait lasts the timeout, then everything is played anyway.
     started = time.monotonic()
-    result = replay_bag(player, path, ReplayOptions(rate=4.0, wait_for=("/com",), wait_timeout_s=0.5), executor)
+    result = replay_bag(
+        player, path, ReplayOptions(rate=4.0, wait_for=("/com",), wait_timeout_s=0.5), executor
+    )
     assert time.monotonic() - started >= 0.5 and result.published == len(messages)
     # With one: no message is published before the match, so the subscriber gets every one of them.
     inbox = Inbox(make_node("sink", ros_context, executor), TYPES)
-    result = replay_bag(player, path, ReplayOptions(rate=4.0, wait_for=("com", "/grf/left"), wait_timeout_s=5.0),
-                        executor)  # fmt: skip
+    options = ReplayOptions(rate=4.0, wait_for=("com", "/grf/left"), wait_timeout_s=5.0)
+    result = replay_bag(player, path, options, executor)
     assert spin_until(executor, lambda: sum(map(inbox.count, TYPES)) == len(messages), 3.0)
     with pytest.raises(BagError, match="not replayed"):
         replay_bag(player, path, ReplayOptions(wait_for=("/elsewhere",)), executor)
@@ -224,10 +244,19 @@ def test_replay_offset_topics_remap_and_loop(
 ) -> None:
     messages = walk_messages(0.4, 50.0)  # 20 samples per topic at 20 ms
     path = write_walk(tmp_path / "walk.mcap", messages)
-    inbox = Inbox(make_node("sink", ros_context, executor), {"/renamed/com": Odometry, "/grf/left": WrenchStamped})
+    inbox = Inbox(
+        make_node("sink", ros_context, executor), {"/renamed/com": Odometry, "/grf/left": WrenchStamped}
+    )
     player = make_node("player", ros_context, executor)
-    options = ReplayOptions(rate=4.0, start_offset_s=0.2, topics=("/com",), remap={"/com": "/renamed/com"},
-                            loop=True, max_passes=2, delay_s=0.3)
+    options = ReplayOptions(
+        rate=4.0,
+        start_offset_s=0.2,
+        topics=("/com",),
+        remap={"/com": "/renamed/com"},
+        loop=True,
+        max_passes=2,
+        delay_s=0.3,
+    )
     result = replay_bag(player, path, options, executor)
     spin_until(executor, lambda: inbox.count("/renamed/com") >= 20, 2.0)
     expected = [stamp_ns(m) for tp, m, t in messages if tp == "/com" and t >= T0_NS + 0.2 * S]
@@ -287,8 +316,10 @@ def test_replay_of_a_bag_written_by_rosbags(
             t = T0_NS + i * 10_000_000
             msg = ts["geometry_msgs/msg/WrenchStamped"](
                 ts["std_msgs/msg/Header"](ts["builtin_interfaces/msg/Time"](*divmod(t, S)), "odom"),
-                ts["geometry_msgs/msg/Wrench"](ts["geometry_msgs/msg/Vector3"](0.0, 0.0, 10.0 * i),
-                                               ts["geometry_msgs/msg/Vector3"](0.0, 0.0, 0.0)),
+                ts["geometry_msgs/msg/Wrench"](
+                    ts["geometry_msgs/msg/Vector3"](0.0, 0.0, 10.0 * i),
+                    ts["geometry_msgs/msg/Vector3"](0.0, 0.0, 0.0),
+                ),
             )
             writer.write(conn, t, store.serialize_cdr(msg, "geometry_msgs/msg/WrenchStamped"))
     (mcap_file,) = bagdir.glob("*.mcap")
@@ -313,7 +344,11 @@ def test_record_in_process_writes_what_arrives(
     sent: list[Any] = []
 
     def tick() -> None:
-        if len(sent) >= 40 or recorder.count_subscribers("/com") == 0 or recorder.count_subscribers("/grf/left") == 0:
+        if (
+            len(sent) >= 40
+            or recorder.count_subscribers("/com") == 0
+            or recorder.count_subscribers("/grf/left") == 0
+        ):
             return
         i = len(sent)
         msg = Odometry() if i % 2 == 0 else WrenchStamped()
@@ -347,12 +382,33 @@ def test_replay_subprocess_with_clock_delivers_over_dds(
     sink = make_node("sink", ros_context, executor)
     inbox = Inbox(sink, {**TYPES, "/walker/com": Odometry})
     clocks: list[int] = []
-    sink.create_subscription(Clock, "/clock", lambda m: clocks.append(m.clock.sec * S + m.clock.nanosec),
-                             QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
+    sink.create_subscription(
+        Clock,
+        "/clock",
+        lambda m: clocks.append(m.clock.sec * S + m.clock.nanosec),
+        QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT),
+    )
     proc = subprocess.Popen(
-        [sys.executable, "-m", "dualslip_ros.bags.replay", str(path), "--clock", "--rate", "2", "--delay", "1.5",
-         "--remap", "/com:=/walker/com", "--ros-args", "-r", "__node:=test_player"],
-        env=child_env(ROS_DOMAIN_ID), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        [
+            sys.executable,
+            "-m",
+            "dualslip_ros.bags.replay",
+            str(path),
+            "--clock",
+            "--rate",
+            "2",
+            "--delay",
+            "1.5",
+            "--remap",
+            "/com:=/walker/com",
+            "--ros-args",
+            "-r",
+            "__node:=test_player",
+        ],
+        env=child_env(ROS_DOMAIN_ID),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     try:
         spin_until(executor, lambda: proc.poll() is not None, 9.0)
@@ -374,7 +430,11 @@ def test_replay_subprocess_damaged_bag_exits_1(tmp_path: Path) -> None:
     cut = cut_inside_last_chunk(path, tmp_path / "cut.mcap")
     proc = subprocess.run(
         [sys.executable, "-m", "dualslip_ros.bags.replay", str(cut), "--rate", "20"],
-        env=child_env(ROS_DOMAIN_ID), capture_output=True, text=True, timeout=20, check=False,
+        env=child_env(ROS_DOMAIN_ID),
+        capture_output=True,
+        text=True,
+        timeout=20,
+        check=False,
     )
     assert proc.returncode == 1
     assert "damaged at byte offset" in proc.stderr and str(cut) in proc.stderr
@@ -384,7 +444,10 @@ def test_replay_subprocess_damaged_bag_exits_1(tmp_path: Path) -> None:
 def _start_recorder(out: Path, *extra: str) -> subprocess.Popen[str]:
     return subprocess.Popen(
         [sys.executable, "-m", "dualslip_ros.bags.record", "--output", str(out), "/grf/left", *extra],
-        env=child_env(ROS_DOMAIN_ID), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env=child_env(ROS_DOMAIN_ID),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
 
 
@@ -459,7 +522,10 @@ def test_replay_subprocess_ctrl_c_stops_cleanly(tmp_path: Path) -> None:
     path = write_walk(tmp_path / "walk.mcap", walk_messages(0.5, 20.0))
     proc = subprocess.Popen(
         [sys.executable, "-m", "dualslip_ros.bags.replay", str(path), "--loop", "--clock"],
-        env=child_env(ROS_DOMAIN_ID), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env=child_env(ROS_DOMAIN_ID),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     try:
         time.sleep(2.0)  # started and looping

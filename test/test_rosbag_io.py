@@ -114,9 +114,15 @@ def test_message_definition_is_complete_and_in_rosbag2_layout() -> None:
     names = [line[5:] for line in text.splitlines() if line.startswith("MSG: ")]
     assert len(names) == len(set(names)), "every dependency appears once"
     assert set(names) == {
-        "std_msgs/Header", "builtin_interfaces/Time", "geometry_msgs/PoseWithCovariance", "geometry_msgs/Pose",
-        "geometry_msgs/Point", "geometry_msgs/Quaternion", "geometry_msgs/TwistWithCovariance",
-        "geometry_msgs/Twist", "geometry_msgs/Vector3",
+        "std_msgs/Header",
+        "builtin_interfaces/Time",
+        "geometry_msgs/PoseWithCovariance",
+        "geometry_msgs/Pose",
+        "geometry_msgs/Point",
+        "geometry_msgs/Quaternion",
+        "geometry_msgs/TwistWithCovariance",
+        "geometry_msgs/Twist",
+        "geometry_msgs/Vector3",
     }
     lines = text.splitlines()
     for i, line in enumerate(lines):
@@ -131,8 +137,14 @@ def test_message_definition_is_complete_and_in_rosbag2_layout() -> None:
 
 @pytest.mark.parametrize(
     "type_name",
-    ["rosgraph_msgs/msg/Clock", "diagnostic_msgs/msg/DiagnosticArray", "sensor_msgs/msg/JointState",
-     "geometry_msgs/msg/TwistWithCovarianceStamped", "geometry_msgs/msg/WrenchStamped", "std_msgs/msg/String"],
+    [
+        "rosgraph_msgs/msg/Clock",
+        "diagnostic_msgs/msg/DiagnosticArray",
+        "sensor_msgs/msg/JointState",
+        "geometry_msgs/msg/TwistWithCovarianceStamped",
+        "geometry_msgs/msg/WrenchStamped",
+        "std_msgs/msg/String",
+    ],
 )
 def test_definitions_of_other_types_parse_independently(type_name: str) -> None:
     text = message_definition(type_name)
@@ -150,7 +162,8 @@ def test_definitions_found_through_the_ament_index(tmp_path: Path, monkeypatch: 
     text = message_definition("demo_msgs/msg/Step")
     assert text.startswith("# a step\n")
     assert [line for line in text.splitlines() if line.startswith("MSG: ")] == [
-        "MSG: demo_msgs/Leg", "MSG: geometry_msgs/Vector3",  # sorted, as rosbag2 orders them
+        "MSG: demo_msgs/Leg",
+        "MSG: geometry_msgs/Vector3",  # sorted, as rosbag2 orders them
     ]
     # geometry_msgs is not in that index: it is found next to the installed Python package instead.
     assert "float64 x" in text.split("MSG: geometry_msgs/Vector3\n")[1]
@@ -225,7 +238,10 @@ def test_read_bag_round_trip_and_info(tmp_path: Path) -> None:
 
 def test_we_read_and_decode_a_bag_written_by_rosbags(tmp_path: Path) -> None:
     store = get_typestore(Stores.ROS2_JAZZY)
-    wrench_t, time_t = store.types["geometry_msgs/msg/WrenchStamped"], store.types["builtin_interfaces/msg/Time"]
+    wrench_t, time_t = (
+        store.types["geometry_msgs/msg/WrenchStamped"],
+        store.types["builtin_interfaces/msg/Time"],
+    )
     header_t, vec_t = store.types["std_msgs/msg/Header"], store.types["geometry_msgs/msg/Vector3"]
     wrench_body_t = store.types["geometry_msgs/msg/Wrench"]
     bagdir = tmp_path / "rosbags_bag"

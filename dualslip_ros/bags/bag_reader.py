@@ -101,7 +101,10 @@ class _Walk:
 
 
 def _walk(walk: _Walk) -> Iterator[SerializedBagMessage]:
-    """Yield the messages of ``walk.path`` in file order, updating ``walk``; raise :class:`BagRecordDamage`."""
+    """Yield the messages of ``walk.path`` in file order, updating ``walk``.
+
+    Raises :class:`~dualslip_ros.errors.BagRecordDamage` at the first damaged record.
+    """
     try:
         stream = open(walk.path, "rb")  # noqa: SIM115 - closed below
     except OSError as exc:
@@ -122,20 +125,26 @@ def _walk(walk: _Walk) -> Iterator[SerializedBagMessage]:
                 if in_summary:
                     raise BagRecordDamage(offset, cut_summary)
                 if not prefix:
-                    raise BagRecordDamage(offset, "the file ends without a DataEnd record and footer (truncated)")
+                    raise BagRecordDamage(
+                        offset, "the file ends without a DataEnd record and footer (truncated)"
+                    )
                 raise BagRecordDamage(offset, "the file ends inside a record header (truncated)")
             opcode, length = struct.unpack("<BQ", prefix)
             remaining = size - offset - _RECORD_PREFIX
             if length > remaining:
                 raise BagRecordDamage(
                     offset,
-                    cut_summary if in_summary else f"record (opcode 0x{opcode:02x}) claims {length} bytes but "
+                    cut_summary
+                    if in_summary
+                    else f"record (opcode 0x{opcode:02x}) claims {length} bytes but "
                     f"only {remaining} remain (truncated or corrupt)",
                 )
             payload = stream.read(length)
             if opcode == _OP_FOOTER:
                 if stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
-                    raise BagRecordDamage(offset + _RECORD_PREFIX + length, "the closing MCAP magic is missing")
+                    raise BagRecordDamage(
+                        offset + _RECORD_PREFIX + length, "the closing MCAP magic is missing"
+                    )
                 walk.complete = True
                 return
             if opcode == _OP_DATA_END:
@@ -169,7 +178,9 @@ def _record(walk: _Walk, opcode: int, payload: bytes, offset: int) -> Iterator[S
     elif opcode == _OP_CHUNK:
         chunk = Chunk.read(data)
         if chunk.compression not in ("", "zstd", "lz4"):
-            raise BagError(f"{walk.path}: chunk at offset {offset} uses unsupported compression {chunk.compression!r}")
+            raise BagError(
+                f"{walk.path}: chunk at offset {offset} uses unsupported compression {chunk.compression!r}"
+            )
         # Parse the whole chunk before yielding anything from it: its CRC vouches for all or none.
         messages = []
         for inner in breakup_chunk(chunk, validate_crc=True):
@@ -198,10 +209,16 @@ def _message(walk: _Walk, message: Message, offset: int) -> SerializedBagMessage
         raise BagRecordDamage(offset, f"message on unknown channel id {message.channel_id}")
     schema = walk.schemas.get(channel.schema_id)
     if schema is None:
-        raise BagRecordDamage(offset, f"channel {channel.topic} refers to unknown schema id {channel.schema_id}")
+        raise BagRecordDamage(
+            offset, f"channel {channel.topic} refers to unknown schema id {channel.schema_id}"
+        )
     if channel.message_encoding != MESSAGE_ENCODING:
-        raise BagError(f"{walk.path}: topic {channel.topic} uses message encoding {channel.message_encoding!r}, not cdr")
-    return SerializedBagMessage(channel.topic, schema.name, message.log_time, message.publish_time, message.data)
+        raise BagError(
+            f"{walk.path}: topic {channel.topic} uses message encoding {channel.message_encoding!r}, not cdr"
+        )
+    return SerializedBagMessage(
+        channel.topic, schema.name, message.log_time, message.publish_time, message.data
+    )
 
 
 def _damaged(path: Path, damage: BagRecordDamage, messages_read: int) -> BagDamaged:

@@ -135,7 +135,9 @@ class BagWriter:
         digest = type_hash(type_name) if topic_type_hash is None else topic_type_hash
         if digest:
             channel_meta["topic_type_hash"] = digest
-        channel_id = self._mcap.register_channel(topic, MESSAGE_ENCODING, self._schemas[type_name], channel_meta)
+        channel_id = self._mcap.register_channel(
+            topic, MESSAGE_ENCODING, self._schemas[type_name], channel_meta
+        )
         self._channels[topic] = (channel_id, type_name)
         self._topic_qos[topic] = [p.to_dict() for p in profiles]
         self._counts[topic] = 0
@@ -161,7 +163,9 @@ class BagWriter:
         publish = log_time_ns if publish_time_ns is None else publish_time_ns
         for label, value in (("stamp", log_time_ns), ("publish time", publish)):
             if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_TIME_NS:
-                raise BagError(f"{label} of a message on {topic} must be an int of ns in [0, 2^64), got {value!r}")
+                raise BagError(
+                    f"{label} of a message on {topic} must be an int of ns in [0, 2^64), got {value!r}"
+                )
         self._mcap.add_message(self._channels[topic][0], log_time_ns, bytes(data), publish)
         self._counts[topic] += 1
         self._start_ns = log_time_ns if self._start_ns is None else min(self._start_ns, log_time_ns)

@@ -1,4 +1,7 @@
-"""The ``offered_qos_profiles`` of a bag's channels: the YAML rosbag2 >= Jazzy writes (policies as strings)."""
+"""The ``offered_qos_profiles`` of a bag's channels: the YAML rosbag2 >= Jazzy writes.
+
+Policies are stored by their rmw names as strings, durations in ns.
+"""
 
 from __future__ import annotations
 

@@ -128,7 +128,9 @@ class Recorder:
         qos = QoSProfile(
             history=HistoryPolicy.KEEP_LAST,
             depth=1000,
-            reliability=ReliabilityPolicy.RELIABLE if reliable or not publishers else ReliabilityPolicy.BEST_EFFORT,
+            reliability=ReliabilityPolicy.RELIABLE
+            if reliable or not publishers
+            else ReliabilityPolicy.BEST_EFFORT,
             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
         )
         digest = str(publishers[0].topic_type_hash) if publishers else None
@@ -145,7 +147,11 @@ class Recorder:
         # The ignore below: rclpy annotates the callback as one-argument, but Subscription also takes
         # (message, MessageInfo) callbacks, which is how the source timestamp is read.
         self._subscriptions[topic] = self._node.create_subscription(
-            message_class(type_name), topic, on_message, qos, raw=True  # type: ignore[arg-type]
+            message_class(type_name),
+            topic,
+            on_message,  # type: ignore[arg-type]
+            qos,
+            raw=True,
         )
         self._node.get_logger().info(f"recording {topic} ({type_name})")
 
@@ -214,11 +220,21 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="record", description="Record ROS topics into a rosbag2 MCAP bag.")
     parser.add_argument("topics", nargs="+", help="topics to record, e.g. /com /grf/left /grf/right")
     parser.add_argument("--output", "-o", type=Path, required=True, help="the .mcap file to write")
-    parser.add_argument("--type", action="append", default=[], metavar="TOPIC:=pkg/msg/Type",
-                        help="type of a topic (else taken from the graph); repeatable")
+    parser.add_argument(
+        "--type",
+        action="append",
+        default=[],
+        metavar="TOPIC:=pkg/msg/Type",
+        help="type of a topic (else taken from the graph); repeatable",
+    )
     parser.add_argument("--chunk-size", type=int, default=1024 * 1024, help="chunk size in bytes (1 MiB)")
-    parser.add_argument("--flush-interval", type=float, default=1.0, metavar="S",
-                        help="close the chunk in progress at least every S seconds (1.0)")
+    parser.add_argument(
+        "--flush-interval",
+        type=float,
+        default=1.0,
+        metavar="S",
+        help="close the chunk in progress at least every S seconds (1.0)",
+    )
     parser.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     return parser
@@ -244,8 +260,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     executor.add_node(node)
     code = 0
     try:
-        counts = record_topics(node, args.output, options, executor, args.duration, None, args.chunk_size,
-                               overwrite=args.overwrite)
+        counts = record_topics(
+            node,
+            args.output,
+            options,
+            executor,
+            args.duration,
+            None,
+            args.chunk_size,
+            overwrite=args.overwrite,
+        )
         print(f"record: wrote {sum(counts.values())} messages to {args.output}: {counts}")
     except (KeyboardInterrupt, ExternalShutdownException):
         print(f"record: stopped; {args.output} was finalised", file=sys.stderr)

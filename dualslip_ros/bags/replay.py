@@ -98,7 +98,9 @@ class ReplayOptions:
         if not self.wait_timeout_s >= 0.0:
             raise ParameterError(f"wait timeout must be >= 0 s, got {self.wait_timeout_s}")
         if self.qos_reliability not in (None, "reliable", "best_effort"):
-            raise ParameterError(f"qos reliability must be reliable or best_effort, got {self.qos_reliability!r}")
+            raise ParameterError(
+                f"qos reliability must be reliable or best_effort, got {self.qos_reliability!r}"
+            )
         ReplaySchedule(0, self.rate, round(self.start_offset_s * NS_PER_S))  # validates rate and offset
 
 
@@ -116,7 +118,11 @@ def _reliability(topic: TopicInfo, override: str | None) -> ReliabilityPolicy:
     if override is not None:
         return ReliabilityPolicy.BEST_EFFORT if override == "best_effort" else ReliabilityPolicy.RELIABLE
     offered = {str(p.get("reliability", "")).lower() for p in topic.offered_qos_profiles}
-    return ReliabilityPolicy.BEST_EFFORT if offered and offered <= {"best_effort", "2"} else ReliabilityPolicy.RELIABLE
+    return (
+        ReliabilityPolicy.BEST_EFFORT
+        if offered and offered <= {"best_effort", "2"}
+        else ReliabilityPolicy.RELIABLE
+    )
 
 
 def _durability(topic: TopicInfo) -> DurabilityPolicy:
@@ -135,7 +141,12 @@ class _Player:
     same executor get their callbacks) or by sleeping."""
 
     def __init__(
-        self, node: Node, path: Path, info: BagInfo, options: ReplayOptions, executor: Executor | None,
+        self,
+        node: Node,
+        path: Path,
+        info: BagInfo,
+        options: ReplayOptions,
+        executor: Executor | None,
         clock_ns: Callable[[], int],
     ) -> None:
         self._node = node
@@ -146,7 +157,9 @@ class _Player:
         wanted = None if options.topics is None else {_normalise_topic(t) for t in options.topics}
         missing = sorted(wanted - set(info.topics)) if wanted else []
         if missing:
-            raise BagError(f"bag {path} has no topic(s) {', '.join(missing)}; it has {', '.join(sorted(info.topics))}")
+            raise BagError(
+                f"bag {path} has no topic(s) {', '.join(missing)}; it has {', '.join(sorted(info.topics))}"
+            )
         unknown = sorted(set(options.remap) - set(info.topics))
         if unknown:
             raise BagError(f"--remap names topic(s) {', '.join(unknown)} that bag {path} does not have")
@@ -160,7 +173,9 @@ class _Player:
                 durability=_durability(topic),
             )
             out_name = options.remap.get(topic.name, topic.name)
-            self._publishers[topic.name] = node.create_publisher(message_class(topic.type_name), out_name, qos)
+            self._publishers[topic.name] = node.create_publisher(
+                message_class(topic.type_name), out_name, qos
+            )
         self._clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, 10) if options.clock else None
         self._last_clock_ns = -1
         self._clock_period_ns = round(NS_PER_S / options.clock_hz)
@@ -188,7 +203,9 @@ class _Player:
         names = [_normalise_topic(t) for t in topics]
         unknown = sorted(set(names) - set(self._publishers))
         if unknown:
-            raise BagError(f"--wait-for names topic(s) {', '.join(unknown)} that are not replayed from {self._path}")
+            raise BagError(
+                f"--wait-for names topic(s) {', '.join(unknown)} that are not replayed from {self._path}"
+            )
         deadline = self._now() + round(timeout_s * NS_PER_S)
         while True:
             waiting = [n for n in names if self._publishers[n].get_subscription_count() == 0]
@@ -220,7 +237,11 @@ class _Player:
                 self._next_clock_wall = now + self._clock_period_ns
             if now >= wall_ns:
                 return
-            until = wall_ns if self._clock_pub is None or schedule is None else min(wall_ns, self._next_clock_wall)
+            until = (
+                wall_ns
+                if self._clock_pub is None or schedule is None
+                else min(wall_ns, self._next_clock_wall)
+            )
             timeout_s = max(0.0, (until - now) / NS_PER_S)
             if self._executor is not None:
                 self._executor.spin_once(timeout_sec=timeout_s)
@@ -265,7 +286,8 @@ def replay_bag(
         waiting = player.wait_for_subscribers(options.wait_for, options.wait_timeout_s)
         if waiting:
             node.get_logger().warning(
-                f"no subscriber matched {', '.join(waiting)} within {options.wait_timeout_s:g} s: playing anyway"
+                f"no subscriber matched {', '.join(waiting)} within {options.wait_timeout_s:g} s: "
+                "playing anyway"
             )
     if options.delay_s > 0.0:  # lets DDS discovery match the new publishers before the first message
         player.wait_until(clock_ns() + round(options.delay_s * NS_PER_S), None)
@@ -329,7 +351,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--clock", action="store_true", help="publish the bag time on /clock (~100 Hz)")
     parser.add_argument("--clock-hz", type=float, default=100.0, help="/clock rate in Hz (default 100)")
     parser.add_argument("--loop", action="store_true", help="start over when the bag ends")
-    parser.add_argument("--start-offset", type=float, default=0.0, metavar="S", help="skip the first S seconds")
+    parser.add_argument(
+        "--start-offset", type=float, default=0.0, metavar="S", help="skip the first S seconds"
+    )
     parser.add_argument("--delay", type=float, default=0.0, metavar="S", help="wait S seconds before playing")
     parser.add_argument(
         "--wait-for", nargs="+", default=[], metavar="TOPIC",
@@ -352,10 +376,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(ours)
     try:
         options = ReplayOptions(
-            rate=args.rate, clock=args.clock, clock_hz=args.clock_hz, loop=args.loop,
-            start_offset_s=args.start_offset, delay_s=args.delay, wait_for=tuple(args.wait_for),
+            rate=args.rate,
+            clock=args.clock,
+            clock_hz=args.clock_hz,
+            loop=args.loop,
+            start_offset_s=args.start_offset,
+            delay_s=args.delay,
+            wait_for=tuple(args.wait_for),
             wait_timeout_s=args.wait_timeout,
-            topics=tuple(args.topics) if args.topics else None, remap=_parse_remaps(args.remap),
+            topics=tuple(args.topics) if args.topics else None,
+            remap=_parse_remaps(args.remap),
             qos_reliability=args.qos_reliability,
         )
     except ParameterError as exc:

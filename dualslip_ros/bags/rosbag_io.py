@@ -22,7 +22,6 @@ This module is the bags' public interface; the work is done in :mod:`.bag_format
 :mod:`.bag_reader`.
 """
 
-
 from __future__ import annotations
 
 from dualslip_ros.bags.bag_format import (

@@ -36,7 +36,10 @@ class LevelGait:
 def level_gaits(
     model: DualSlipModel, speeds: np.ndarray, settings: OptimiserSettings, log: Callable[[str], None] = print
 ) -> list[LevelGait]:
-    """Level gaits for ascending ``speeds``; the previous speed's gait seeds where the passive one is invalid."""
+    """Level gaits for ascending ``speeds``.
+
+    The previous speed's gait is the seed where the passive one is invalid.
+    """
     out: list[LevelGait] = []
     previous: GaitParameters | None = None
     for speed in speeds:
@@ -45,9 +48,13 @@ def level_gaits(
             start, note = seed.params, "seeded by the passive dual-SLIP gait"
         elif previous is not None:
             start = previous
-            note = f"no valid passive gait ({seed.problem}); seeded by the level gait at the neighbouring speed"
+            note = (
+                f"no valid passive gait ({seed.problem}); seeded by the level gait at the neighbouring speed"
+            )
         else:
-            log(f"speed {speed:.3f} m/s: no valid passive gait ({seed.problem}) and no neighbour to seed from")
+            log(
+                f"speed {speed:.3f} m/s: no valid passive gait ({seed.problem}) and no neighbour to seed from"
+            )
             out.append(LevelGait(float(speed), None, f"no seed: {seed.problem}"))
             continue
         assert start is not None

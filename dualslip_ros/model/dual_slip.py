@@ -98,7 +98,9 @@ class DualSlipModel:
         for f in fields(self):
             value = getattr(self, f.name)
             if not (math.isfinite(value) and value > 0.0):
-                raise ParameterError(f"DualSlipModel.{f.name} must be a positive finite number, got {value!r}")
+                raise ParameterError(
+                    f"DualSlipModel.{f.name} must be a positive finite number, got {value!r}"
+                )
 
     def consts(self, slope: float) -> np.ndarray:
         """The kernel's constant vector for ground slope ``slope`` (rad)."""
@@ -137,7 +139,9 @@ class GaitParameters:
         return cls(*(float(v) for v in arr))
 
     @classmethod
-    def passive(cls, y_i: float, xdot_i: float, touchdown_angle: float, length: float = 1.0) -> GaitParameters:
+    def passive(
+        cls, y_i: float, xdot_i: float, touchdown_angle: float, length: float = 1.0
+    ) -> GaitParameters:
         """The traditional (passive) dual-SLIP: every length equal to ``length``, no actuation."""
         return cls(0.0, y_i, xdot_i, length, length, length, length, length, 0.0, 0.0, touchdown_angle)
 

@@ -53,7 +53,9 @@ _U32 = {"<": struct.Struct("<I"), ">": struct.Struct(">I")}
 _VEC3 = {"<": struct.Struct("<3d"), ">": struct.Struct(">3d")}
 _PAIR = struct.Struct("<2d")
 _ODOM_TWIST_LINEAR = 24 + 32 + 36 * 8  # pose.pose.position .. twist.twist.linear (bytes, all doubles)
-_ODOM_DOUBLES = 3 + 4 + 36 + 3 + 3 + 36  # pose: position, orientation, covariance; twist: linear, angular, cov
+_ODOM_DOUBLES = (
+    3 + 4 + 36 + 3 + 3 + 36
+)  # pose: position, orientation, covariance; twist: linear, angular, cov
 _WRENCH_DOUBLES = 6
 
 
@@ -230,7 +232,8 @@ class ActuationGuard:
         left, right = reference.left, reference.right
         if (  # the common case, checked without building anything (every com sample once locked)
             isfinite(left.free_length) and isfinite(left.free_length_rate) and isfinite(left.axial_force)
-            and isfinite(right.free_length) and isfinite(right.free_length_rate) and isfinite(right.axial_force)
+            and isfinite(right.free_length) and isfinite(right.free_length_rate)
+            and isfinite(right.axial_force)
             and lo <= left.free_length <= hi and lo <= right.free_length <= hi
         ):  # fmt: skip
             return None
@@ -274,9 +277,10 @@ class StepPreview:
     """The free-length schedule of the next step (piecewise linear, Eqs 4, 9, 14, 15), wearer units.
 
     ``times`` are from the start of the step (mid-stance of the stance leg A) to its end (mid-stance of
-    leg B): ``0, t_TD, t_LO, t_END``. Rows of ``lengths``/``rates`` follow ``times`` (the rate is the one of the
-    segment that starts there), columns are (leg A, leg B). In swing a leg's free length moves linearly
-    from ``free_length_lo`` to ``free_length_td`` over the swing ``t_END + t_TD - t_LO``, as in the actuation.
+    leg B): ``0, t_TD, t_LO, t_END``. Rows of ``lengths``/``rates`` follow ``times`` (the rate is the one
+    of the segment that starts there), columns are (leg A, leg B). In swing a leg's free length moves
+    linearly from ``free_length_lo`` to ``free_length_td`` over the swing ``t_END + t_TD - t_LO``, as in
+    the actuation.
     """
 
     times: tuple[float, ...]
@@ -289,9 +293,11 @@ def step_preview(
 ) -> StepPreview | None:
     """The next step's schedule from the library's gait interpolated at (speed, slope), or None.
 
-    The wearer walks the library's gait by dynamic similarity (:class:`~dualslip_ros.estimator.scaling.Similarity`):
+    The wearer walks the library's gait by dynamic similarity
+    (:class:`~dualslip_ros.estimator.scaling.Similarity`):
     lengths scale with ``L / L0``, times with ``sqrt(L / g) / sqrt(L0 / g0)``, speeds with
-    ``sqrt(g L) / sqrt(g0 L0)``. Leg A: ``l_MS + beta_A t`` (Eq 4) to ``l_LO`` at ``t_LO`` (Eq 14), then swing.
+    ``sqrt(g L) / sqrt(g0 L0)``. Leg A: ``l_MS + beta_A t`` (Eq 4) to ``l_LO`` at ``t_LO`` (Eq 14), then
+    swing.
     Leg B: swing, ``l_TD`` at ``t_TD``, ``l_TD + beta_B (t - t_TD)`` (Eq 9) to ``l_MS`` at ``t_END`` (Eq 15).
     """
     if not np.asarray(library.feasible, dtype=bool).any():

@@ -41,7 +41,10 @@ class DiagnosticsInput:
 
 
 def stiffness_mismatch(status: EstimatorStatus, tolerance: float) -> bool:
-    """Whether the wearer's ``k L / (m g)`` differs from the library's by more than ``tolerance`` (relative)."""
+    """Whether the wearer's ``k L / (m g)`` differs from the library's by more than ``tolerance``.
+
+    ``tolerance`` is relative: ``|k_wearer / k_library - 1| > tolerance``.
+    """
     if not status.library_dimensionless_stiffness > 0.0:
         return False
     return abs(status.dimensionless_stiffness / status.library_dimensionless_stiffness - 1.0) > tolerance
@@ -71,7 +74,9 @@ def diagnostics_content(d: DiagnosticsInput) -> tuple[bytes, str, list[tuple[str
     if recent["wrong_frame"]:
         warns.append(f"{recent['wrong_frame']} samples rejected: frame_id must be '{d.frame}'")
     if recent["dropped_actuation"]:
-        warns.append(f"{recent['dropped_actuation']} actuation references dropped (non-finite or out of range)")
+        warns.append(
+            f"{recent['dropped_actuation']} actuation references dropped (non-finite or out of range)"
+        )
     if stiffness_mismatch(status, d.stiffness_tolerance):
         warns.append(stiffness_text(status))
     if estimate is not None and not estimate.in_library:

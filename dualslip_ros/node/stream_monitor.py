@@ -28,7 +28,9 @@ class StreamMonitor:
         """Update from the counts at node time ``now`` (s); returns the streams that just became stale."""
         became: list[int] = []
         for k in range(3):
-            if self.count[k] != self._seen[k] or now < self._last_change[k]:  # new data, or the clock went back
+            if (
+                self.count[k] != self._seen[k] or now < self._last_change[k]
+            ):  # new data, or the clock went back
                 self._seen[k] = self.count[k]
                 self._last_change[k] = now
             elif self.count[k] and not self.stale[k] and now - self._last_change[k] > self.timeout:

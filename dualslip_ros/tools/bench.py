@@ -49,7 +49,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"bench: {exc}", file=sys.stderr)
             return 1
         print()
-        print(format_table(f"intent_node as a process, 3 x {args.rate:g} Hz for {args.node_duration:g} s", node))
+        print(
+            format_table(f"intent_node as a process, 3 x {args.rate:g} Hz for {args.node_duration:g} s", node)
+        )
     print()
     print(format_targets({**estimator, **node}, ESTIMATOR_TARGETS if args.skip_node else TARGETS))
     return 0

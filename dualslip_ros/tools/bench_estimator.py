@@ -2,8 +2,9 @@
 
 :func:`run_estimator_benchmark` feeds a synthesised 1 kHz walk (the model's own periodic gait,
 :func:`~dualslip_ros.bags.walk_synthesis.synthesise`) in stamp order to an
-:class:`~dualslip_ros.estimator.intent_estimator.IntentEstimator` and times each call; calls of ``add_com`` that
-complete a step carry the per-step work (segmentation, features, library match, Bayes update).
+:class:`~dualslip_ros.estimator.intent_estimator.IntentEstimator` and times each call; calls of
+``add_com`` that complete a step carry the per-step work (segmentation, features, library match, Bayes
+update).
 ``python -m dualslip_ros.tools.bench_estimator`` runs it alone.
 """
 

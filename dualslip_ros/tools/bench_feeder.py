@@ -95,8 +95,13 @@ def feed(walk_path: pathlib.Path, out_path: pathlib.Path, domain_id: int, frame:
             fr.x, fr.y, fr.z = right[i]
             p.x, p.y, p.z = pos[i]
             v.x, v.y, v.z = vel[i]
-            raw.append((bytearray(serialize_message(grf_l)), bytearray(serialize_message(grf_r)),
-                        bytearray(serialize_message(com))))
+            raw.append(
+                (
+                    bytearray(serialize_message(grf_l)),
+                    bytearray(serialize_message(grf_r)),
+                    bytearray(serialize_message(com)),
+                )
+            )
         if any(b[:2] != b"\x00\x01" for b in raw[0]):
             print("feeder: rclpy did not write little-endian CDR", file=sys.stderr)
             return 4

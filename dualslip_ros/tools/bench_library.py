@@ -1,9 +1,9 @@
-"""The library-build benchmark: the paper's method in scipy against the package's fast path, and the full grid.
+"""The library-build benchmark: the paper's method in scipy against the fast path, and the full grid.
 
-1. Gait optimisation: the straightforward scipy transcription of the paper (:mod:`dualslip_ros.model.baseline`:
-   solve_ivp + SLSQP with finite differences) against the package's fast path (compiled fixed-step RK4
-   with polished events, in-kernel finite differences) on the same continuation, same seeds; time per
-   gait, their ratio, and how far apart the solutions are.
+1. Gait optimisation: the straightforward scipy transcription of the paper
+   (:mod:`dualslip_ros.model.baseline`: solve_ivp + SLSQP with finite differences) against the package's
+   fast path (compiled fixed-step RK4 with polished events, in-kernel finite differences) on the same
+   continuation, same seeds; time per gait, their ratio, and how far apart the solutions are.
 2. The full library grid (13 x 81) built from scratch with ``--jobs 2``: wall time.
 
 ``python -m dualslip_ros.tools.bench_library`` runs it alone; ``bench`` runs it first.
@@ -76,14 +76,21 @@ def optimiser_comparison(speed: float = 1.3, n_gaits: int = 6) -> dict[str, floa
 
 def full_grid(jobs: int = 2) -> dict[str, float]:
     """The shipped grid from scratch (fresh checkpoints) with ``jobs`` processes."""
-    spec = BuildSpec(speeds=tuple(np.round(np.arange(1.0, 1.6001, 0.05), 10)),
-                     slopes_deg=tuple(np.round(np.arange(-10.0, 10.0001, 0.25), 10)))
+    spec = BuildSpec(
+        speeds=tuple(np.round(np.arange(1.0, 1.6001, 0.05), 10)),
+        slopes_deg=tuple(np.round(np.arange(-10.0, 10.0001, 0.25), 10)),
+    )
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         lib = build_library(spec, Path(tmp) / "lib.npz", jobs=jobs, log=lambda _: None)
         wall = time.perf_counter() - t0
-    return {"jobs": float(jobs), "wall_s": wall, "gaits": float(lib.feasible.size),
-            "feasible": float(lib.feasible.sum()), "core_s_per_gait": wall * jobs / lib.feasible.size}
+    return {
+        "jobs": float(jobs),
+        "wall_s": wall,
+        "gaits": float(lib.feasible.size),
+        "feasible": float(lib.feasible.sum()),
+        "core_s_per_gait": wall * jobs / lib.feasible.size,
+    }
 
 
 def _passive_params(model: DualSlipModel, speed: float) -> GaitParameters:
@@ -116,7 +123,9 @@ def format_library_targets(results: dict[str, float]) -> str:
         (f"residuals below 1e-8: {residual:.1e}", residual < 1e-8),
     ]
     title = "targets (library build), measured in this run"
-    return "\n".join([title, "-" * len(title), *(f"{'MET    ' if ok else 'NOT MET'}  {text}" for text, ok in rows)])
+    return "\n".join(
+        [title, "-" * len(title), *(f"{'MET    ' if ok else 'NOT MET'}  {text}" for text, ok in rows)]
+    )
 
 
 def add_library_arguments(parser: argparse.ArgumentParser) -> None:
@@ -126,8 +135,13 @@ def add_library_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def print_library_benchmark(results: dict[str, float], gaits: int) -> None:
-    print(format_table(f"gait optimisation, speed 1.3 m/s, slopes 0.25 .. {0.25 * gaits:.2f} deg, and the "
-                       "full library grid 1.0-1.6 m/s x -10..+10 deg (13 x 81)", results))
+    print(
+        format_table(
+            f"gait optimisation, speed 1.3 m/s, slopes 0.25 .. {0.25 * gaits:.2f} deg, and the "
+            "full library grid 1.0-1.6 m/s x -10..+10 deg (13 x 81)",
+            results,
+        )
+    )
     print()
     print(format_library_targets(results), flush=True)
 

@@ -97,9 +97,7 @@ def node_callback_cost(walk: SynthesisedWalk, samples: int, domain_id: int) -> d
             com.pose.pose.position.x, com.pose.pose.position.y, com.pose.pose.position.z = pos[i]
             com.twist.twist.linear.x, com.twist.twist.linear.y, com.twist.twist.linear.z = vel[i]
             # what the node's subscriptions hand over: raw subscriptions get the serialised message
-            data_l, data_r, data_c = (
-                serialize_message(m) if raw else m for m in (grf_l, grf_r, com)
-            )
+            data_l, data_r, data_c = (serialize_message(m) if raw else m for m in (grf_l, grf_r, com))
             before = node.estimator.estimate
             a = clock()
             on_left(data_l)
@@ -188,9 +186,7 @@ def run_node_benchmark(
         next_cpu = 0.0
         while feeder.poll() is None:
             if time.monotonic() > deadline:
-                raise DualSlipError(
-                    f"the run did not finish in time:\n{tail(feeder_log)}\n{tail(node_log)}"
-                )
+                raise DualSlipError(f"the run did not finish in time:\n{tail(feeder_log)}\n{tail(node_log)}")
             if node_proc.poll() is not None:
                 raise DualSlipError(f"the node exited with {node_proc.returncode}:\n{tail(node_log)}")
             if time.monotonic() >= next_cpu:
@@ -226,7 +222,9 @@ def run_node_benchmark(
         executor.shutdown(timeout_sec=1.0)
         context.try_shutdown()
         shutil.rmtree(tmp, ignore_errors=True)
-    results = _node_results(fed, listener, cpu_node, cpu_feeder, walk, rate_hz, warmup, startup_s, node_timing)
+    results = _node_results(
+        fed, listener, cpu_node, cpu_feeder, walk, rate_hz, warmup, startup_s, node_timing
+    )
     results["listener_cpu_share_pct"] = 100.0 * cpu_share(
         cpu_self, fed.start_ns + int(warmup * 1e9), fed.end_ns
     )
@@ -280,7 +278,9 @@ def _node_results(
     timing = timing[timing[:, 0] >= measured_from]
     node_mean, node_p99, node_max = summary((timing[:, 2] - timing[:, 1]) * 1e-6)
     # transport in: feeder publish of the completing com sample to the node's callback entry
-    in_mean, in_p99, in_max = summary(latencies_ms(timing[:, 0], timing[:, 1], fed.com_stamp_ns, fed.com_publish_ns))
+    in_mean, in_p99, in_max = summary(
+        latencies_ms(timing[:, 0], timing[:, 1], fed.com_stamp_ns, fed.com_publish_ns)
+    )
     published = dict(zip(timing[:, 0].tolist(), timing[:, 2].tolist()))
     out = [(r - published[st]) * 1e-6 for st, r in intent[steady].tolist() if st in published]
     out_mean, _, out_max = summary(out)
@@ -326,7 +326,7 @@ def _node_results(
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``--duration``/``--rate``/``--domain``: run the node benchmark alone and print its table and targets."""
+    """``--node-duration``/``--rate``/``--domain``: run the node benchmark alone, print table and targets."""
     parser = argparse.ArgumentParser(prog="bench_node", description=__doc__.split("\n", 1)[0])
     add_node_arguments(parser)
     args = parser.parse_args(argv)
@@ -347,8 +347,12 @@ def add_node_arguments(parser: argparse.ArgumentParser) -> None:
     """The node benchmark's options (also ``bench``'s)."""
     parser.add_argument("--node-duration", type=float, default=60.0, help="seconds of 3 x rate input (60)")
     parser.add_argument("--rate", type=float, default=1000.0, help="sample rate per topic in Hz (1000)")
-    parser.add_argument("--domain", type=int, default=DEFAULT_DOMAIN_ID,
-                        help=f"ROS_DOMAIN_ID of the node benchmark's processes ({DEFAULT_DOMAIN_ID})")
+    parser.add_argument(
+        "--domain",
+        type=int,
+        default=DEFAULT_DOMAIN_ID,
+        help=f"ROS_DOMAIN_ID of the node benchmark's processes ({DEFAULT_DOMAIN_ID})",
+    )
 
 
 if __name__ == "__main__":

@@ -71,7 +71,12 @@ TARGETS = (
     Target("no lost input samples", "node_lost_samples", 0.0, "samples"),
     Target("no queue growth: actuation lag, last minus first tenth", "actuation_lag_growth_ms", 1.0, "ms"),
     Target("no queue growth: backlog after the last sample", "final_stamp_gap_ms", 2.0, "ms"),
-    Target("intent within 5 ms, node side (callback entry to publish), max", "intent_node_latency_max_ms", 5.0, "ms"),
+    Target(
+        "intent within 5 ms, node side (callback entry to publish), max",
+        "intent_node_latency_max_ms",
+        5.0,
+        "ms",
+    ),
     Target("intent within 5 ms, end to end (incl. DDS both ways), p99", "intent_latency_p99_ms", 5.0, "ms"),
     Target("intent within 5 ms, end to end (incl. DDS both ways), max", "intent_latency_max_ms", 5.0, "ms"),
 )

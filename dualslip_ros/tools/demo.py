@@ -56,7 +56,6 @@ MODULES = {"intent_node": "node.intent_node", "replay": "bags.replay"}
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
-
 # ------------------------------------------------------------------------------------------ finding things
 def bag_directories() -> list[Path]:
     """Where shipped walks live: the ament share directory (needs AMENT_PREFIX_PATH), the install prefix's
@@ -185,13 +184,17 @@ def _received_counts(diagnostics: Sequence[dict[str, str]]) -> list[int] | None:
     if not diagnostics:
         return None
     try:
-        got = [int(v) for v in diagnostics[-1].get("samples received (com, grf/left, grf/right)", "").split(",")]
+        got = [
+            int(v) for v in diagnostics[-1].get("samples received (com, grf/left, grf/right)", "").split(",")
+        ]
     except ValueError:
         return None
     return got if len(got) == 3 else None
 
 
-def _run_in_process(options: DemoOptions, context: Any, collector: _Collector, echo: Callable[[str], None]) -> None:
+def _run_in_process(
+    options: DemoOptions, context: Any, collector: _Collector, echo: Callable[[str], None]
+) -> None:
     """Node, player and listener on one executor; the replay spins it between messages."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -225,7 +228,9 @@ def _run_in_process(options: DemoOptions, context: Any, collector: _Collector, e
         executor.shutdown(timeout_sec=1.0)
 
 
-def _run_processes(options: DemoOptions, context: Any, collector: _Collector, echo: Callable[[str], None]) -> None:
+def _run_processes(
+    options: DemoOptions, context: Any, collector: _Collector, echo: Callable[[str], None]
+) -> None:
     """``intent_node`` and ``replay`` as child processes (logs in the output directory); we listen."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -252,11 +257,15 @@ def _run_processes(options: DemoOptions, context: Any, collector: _Collector, ec
         deadline = time.monotonic() + options.start_timeout
         while listener.count_publishers("/intent") == 0:
             if node_proc.poll() is not None:
-                raise DemoFailure(f"intent_node exited with status {node_proc.returncode} before it started:\n"
-                                  f"{tail(node_log)}")
+                raise DemoFailure(
+                    f"intent_node exited with status {node_proc.returncode} before it started:\n"
+                    f"{tail(node_log)}"
+                )
             if time.monotonic() > deadline:
-                raise DemoFailure(f"intent_node did not appear on the ROS graph within {options.start_timeout:g} s "
-                                  f"(domain {context.get_domain_id()}); its log:\n{tail(node_log)}")
+                raise DemoFailure(
+                    f"intent_node did not appear on the ROS graph within {options.start_timeout:g} s "
+                    f"(domain {context.get_domain_id()}); its log:\n{tail(node_log)}"
+                )
             executor.spin_once(timeout_sec=0.1)
         echo(f"starting: {' '.join(replay_cmd)}  (log: {replay_log})")
         echo(HEADER)
@@ -265,8 +274,10 @@ def _run_processes(options: DemoOptions, context: Any, collector: _Collector, ec
         replay_proc = children[-1]
         while replay_proc.poll() is None:
             if node_proc.poll() is not None:
-                raise DemoFailure(f"intent_node exited with status {node_proc.returncode} during the replay:\n"
-                                  f"{tail(node_log)}")
+                raise DemoFailure(
+                    f"intent_node exited with status {node_proc.returncode} during the replay:\n"
+                    f"{tail(node_log)}"
+                )
             executor.spin_once(timeout_sec=0.05)
         _spin_until_all_counted(executor, collector, options.bag)  # messages in flight, the last diagnostics
         if replay_proc.returncode != 0:
@@ -315,8 +326,11 @@ def run(options: DemoOptions, echo: Callable[[str], None]) -> int:
         rclpy.try_shutdown()
     if not collector.rows:
         if status == EXIT_OK:
-            print("demo: no estimate arrived on /intent: the node heard no walk it could segment into steps "
-                  "(check the logs in the output directory)", file=sys.stderr)
+            print(
+                "demo: no estimate arrived on /intent: the node heard no walk it could segment into steps "
+                "(check the logs in the output directory)",
+                file=sys.stderr,
+            )
             status = EXIT_FAILED
         return status
     summary = summarise(collector.rows, truth)
@@ -327,8 +341,12 @@ def run(options: DemoOptions, echo: Callable[[str], None]) -> int:
         echo(lost)
     stem = options.bag.stem
     csv = write_csv(collector.rows, options.output_dir / f"demo_{stem}.csv")
-    png = plot(collector.rows, truth, options.output_dir / f"demo_{stem}.png",
-               f"{options.bag.name} (synthetic walk): estimate vs truth")
+    png = plot(
+        collector.rows,
+        truth,
+        options.output_dir / f"demo_{stem}.png",
+        f"{options.bag.name} (synthetic walk): estimate vs truth",
+    )
     echo(f"table: {csv}")
     echo(f"plot: {png}")
     return status
@@ -340,9 +358,11 @@ def _input_loss(bag: Path, diagnostics: Sequence[dict[str, str]]) -> str:
     got, want = _received_counts(diagnostics), _bag_input_counts(bag)
     if got is None or want is None or all(g >= w for g, w in zip(got, want, strict=True)):
         return ""
-    return (f"warning: the node received {', '.join(map(str, got))} of {', '.join(map(str, want))} input samples "
-            "(com, grf/left, grf/right): input was lost, so were steps; try a lower --rate or run without "
-            "--in-process")
+    return (
+        f"warning: the node received {', '.join(map(str, got))} of {', '.join(map(str, want))} input samples "
+        "(com, grf/left, grf/right): input was lost, so were steps; try a lower --rate or run without "
+        "--in-process"
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -350,14 +370,26 @@ def build_parser() -> argparse.ArgumentParser:
         prog="demo",
         description="Replay a shipped walk into the intent node and compare its estimate with the truth.",
     )
-    parser.add_argument("--bag", type=Path, default=None, help=f"walk to replay (default: the shipped {DEFAULT_BAG})")
-    parser.add_argument("--rate", type=float, default=1.0, help="replay speed factor (default 1.0 = real time)")
-    parser.add_argument("--output-dir", type=Path, default=Path("out/demo"), help="plot, table, logs (out/demo)")
-    parser.add_argument("--in-process", action="store_true",
-                        help="node, replay and listener in this process on one executor")
+    parser.add_argument(
+        "--bag", type=Path, default=None, help=f"walk to replay (default: the shipped {DEFAULT_BAG})"
+    )
+    parser.add_argument(
+        "--rate", type=float, default=1.0, help="replay speed factor (default 1.0 = real time)"
+    )
+    parser.add_argument(
+        "--output-dir", type=Path, default=Path("out/demo"), help="plot, table, logs (out/demo)"
+    )
+    parser.add_argument(
+        "--in-process", action="store_true", help="node, replay and listener in this process on one executor"
+    )
     parser.add_argument("--library", default="", help="gait library .npz for the node (default: embedded)")
-    parser.add_argument("--start-timeout", type=float, default=60.0, metavar="S",
-                        help="how long to wait for intent_node to come up (default 60 s)")
+    parser.add_argument(
+        "--start-timeout",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="how long to wait for intent_node to come up (default 60 s)",
+    )
     return parser
 
 

@@ -85,7 +85,9 @@ def load_truth(path: Path) -> Truth:
         lin = item.msg.twist.twist.linear
         rows.append((stamp.sec + stamp.nanosec * 1e-9, math.hypot(lin.x, lin.z), math.atan2(lin.z, lin.x)))
     if not rows:
-        raise BagError(f"{path} has no {TRUTH_TOPIC}: the demo needs a synthesised walk with its ground truth")
+        raise BagError(
+            f"{path} has no {TRUTH_TOPIC}: the demo needs a synthesised walk with its ground truth"
+        )
     rows.sort()
     data = np.array(rows)
     return Truth(data[:, 0], data[:, 1], data[:, 2])
@@ -140,10 +142,14 @@ def summarise(rows: Sequence[StepRow], truth: Truth, settle: int = SETTLE_ESTIMA
     follow: list[int | None] = []
     for t_change in truth.change_times():
         after = [r for r in rows if r.estimate.stamp > t_change]
-        good = [abs(r.speed_error) < FOLLOW_SPEED and abs(math.degrees(r.slope_error)) < FOLLOW_SLOPE_DEG
-                for r in after]
+        good = [
+            abs(r.speed_error) < FOLLOW_SPEED and abs(math.degrees(r.slope_error)) < FOLLOW_SLOPE_DEG
+            for r in after
+        ]
         bad = [k for k, ok in enumerate(good) if not ok]
-        follow.append(None if not after or (bad and bad[-1] == len(after) - 1) else (bad[-1] + 2 if bad else 1))
+        follow.append(
+            None if not after or (bad and bad[-1] == len(after) - 1) else (bad[-1] + 2 if bad else 1)
+        )
     return Summary(
         estimates=len(rows),
         settled=len(late),
@@ -202,23 +208,33 @@ HEADER = (
 def format_row(row: StepRow) -> str:
     e = row.estimate
     return (
-        f"{row.step:>4} {e.stamp:>9.3f} | {row.true_speed:>7.3f} {e.speed:>7.3f} {2 * e.speed_std:>6.3f}       | "
-        f"{math.degrees(row.true_slope):>7.2f} {math.degrees(e.slope):>7.2f} {math.degrees(2 * e.slope_std):>6.2f}"
+        f"{row.step:>4} {e.stamp:>9.3f} | "
+        f"{row.true_speed:>7.3f} {e.speed:>7.3f} {2 * e.speed_std:>6.3f}       | "
+        f"{math.degrees(row.true_slope):>7.2f} {math.degrees(e.slope):>7.2f} "
+        f"{math.degrees(2 * e.slope_std):>6.2f}"
     )
 
 
-def format_summary(summary: Summary, truth: Truth, processing: Processing, actuation_messages: int) -> list[str]:
+def format_summary(
+    summary: Summary, truth: Truth, processing: Processing, actuation_messages: int
+) -> list[str]:
     def pct(x: float) -> str:
         return f"{100 * x:.0f} %" if math.isfinite(x) else "n/a"
 
     lines = [
         f"estimates: {summary.estimates}; actuation messages: {actuation_messages}",
-        (f"RMSE from estimate {SETTLE_ESTIMATES} on ({summary.settled} estimates): "
-         f"speed {summary.rmse_speed:.4f} m/s, slope {summary.rmse_slope_deg:.3f} deg"),
-        (f"  without the {summary.straddling} estimate(s) whose step straddles a change of truth: speed "
-         f"{summary.rmse_speed_steady:.4f} m/s, slope {summary.rmse_slope_steady_deg:.3f} deg"),
-        (f"2-sigma coverage (from estimate {SETTLE_ESTIMATES} on): speed {pct(summary.coverage_speed)}, "
-         f"slope {pct(summary.coverage_slope)}"),
+        (
+            f"RMSE from estimate {SETTLE_ESTIMATES} on ({summary.settled} estimates): "
+            f"speed {summary.rmse_speed:.4f} m/s, slope {summary.rmse_slope_deg:.3f} deg"
+        ),
+        (
+            f"  without the {summary.straddling} estimate(s) whose step straddles a change of truth: speed "
+            f"{summary.rmse_speed_steady:.4f} m/s, slope {summary.rmse_slope_steady_deg:.3f} deg"
+        ),
+        (
+            f"2-sigma coverage (from estimate {SETTLE_ESTIMATES} on): speed {pct(summary.coverage_speed)}, "
+            f"slope {pct(summary.coverage_slope)}"
+        ),
     ]
     changes = list(zip(truth.change_times(), summary.follow_steps, strict=True))
     if len(changes) > 3:  # a ramp: the truth changes every step; only its end says something
@@ -228,7 +244,8 @@ def format_summary(summary: Summary, truth: Truth, processing: Processing, actua
         to = truth.at(float(t_change))
         text = "not followed" if steps is None else f"followed within {steps} estimate(s)"
         lines.append(
-            f"change of truth at {t_change:.3f} s (to {to[0]:.3f} m/s, {math.degrees(to[1]):.2f} deg): {text} "
+            f"change of truth at {t_change:.3f} s (to {to[0]:.3f} m/s, {math.degrees(to[1]):.2f} deg): "
+            f"{text} "
             f"(error < {FOLLOW_SLOPE_DEG:g} deg and {FOLLOW_SPEED:g} m/s)"
         )
     if processing.mean_us is None and processing.max_us is None:
@@ -253,15 +270,26 @@ def plot(rows: Sequence[StepRow], truth: Truth, path: Path, title: str) -> Path:
     fig, axes = plt.subplots(2, 1, sharex=True, figsize=(9, 6), constrained_layout=True)
     panels = (
         ("speed [m/s]", truth.speed, [r.estimate.speed for r in rows], [r.estimate.speed_std for r in rows]),
-        ("slope [deg]", np.degrees(truth.slope), [math.degrees(r.estimate.slope) for r in rows],
-         [math.degrees(r.estimate.slope_std) for r in rows]),
+        (
+            "slope [deg]",
+            np.degrees(truth.slope),
+            [math.degrees(r.estimate.slope) for r in rows],
+            [math.degrees(r.estimate.slope_std) for r in rows],
+        ),
     )
     for ax, (label, true, est, std) in zip(axes, panels, strict=True):
         est_a, std_a = np.array(est), np.array(std)
         ax.plot(truth.stamps, true, color="black", drawstyle="steps-post", label="truth")
         if len(rows):
-            ax.fill_between(t, est_a - 2 * std_a, est_a + 2 * std_a, step="post", alpha=0.3, color="tab:blue",
-                            label="estimate ± 2σ")
+            ax.fill_between(
+                t,
+                est_a - 2 * std_a,
+                est_a + 2 * std_a,
+                step="post",
+                alpha=0.3,
+                color="tab:blue",
+                label="estimate ± 2σ",
+            )
             ax.plot(t, est_a, "o", color="tab:blue", drawstyle="steps-post", linestyle="-", label="estimate")
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
@@ -275,7 +303,9 @@ def plot(rows: Sequence[StepRow], truth: Truth, path: Path, title: str) -> Path:
 
 
 def write_csv(rows: Sequence[StepRow], path: Path) -> Path:
-    lines = ["step,stamp_s,true_speed_mps,est_speed_mps,speed_std_mps,true_slope_deg,est_slope_deg,slope_std_deg"]
+    lines = [
+        "step,stamp_s,true_speed_mps,est_speed_mps,speed_std_mps,true_slope_deg,est_slope_deg,slope_std_deg"
+    ]
     for r in rows:
         e = r.estimate
         lines.append(

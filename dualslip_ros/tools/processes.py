@@ -34,9 +34,7 @@ def child_env(domain_id: int | None = None, extra: Mapping[str, str] | None = No
     return env
 
 
-def stop(
-    process: subprocess.Popen[Any] | None, timeout: float = 5.0, sig: int = signal.SIGINT
-) -> int | None:
+def stop(process: subprocess.Popen[Any] | None, timeout: float = 5.0, sig: int = signal.SIGINT) -> int | None:
     """Send ``sig`` (SIGINT: a node's clean shutdown), then SIGKILL if it has not ended within ``timeout``.
 
     Never hangs; returns the exit status (None for no process).
