@@ -109,7 +109,7 @@ def format_table(title: str, results: dict[str, float]) -> str:
     """``results`` as an aligned two-column table under ``title``."""
     width = max((len(k) for k in results), default=0)
     rows = [
-        f"{k:<{width}}  {v:>12.3f}" if math.isfinite(v) else f"{k:<{width}}  {'n/a':>12}"
+        f"{k:<{width}}  {v:>12.6g}" if math.isfinite(v) else f"{k:<{width}}  {'n/a':>12}"
         for k, v in results.items()
     ]
     return "\n".join([title, "-" * len(title), *rows])
