@@ -83,9 +83,8 @@ RATE_REL_TOL = 0.02
 
 def rate_for(path: Path) -> float:
     """Faster than real time, but at most ~600 samples per topic per second of wall time: x3 for the 200 Hz
-    walks, x1.2 for 500 Hz and x0.6 for the 1 kHz walk. Chosen when the node queued 200 samples per input
-    topic (a stall of 0.33 s before input is lost; x4/x2/x1 lost input then in one run out of three); it
-    now queues 1000."""
+    walks, x1.2 for 500 Hz and x0.6 for the 1 kHz walk, so that the player, the node and this test's
+    listener share two loaded cores without losing input."""
     hz = float(bag_info(path).metadata.get("dualslip_ros", {}).get("rate_hz", "200"))
     return min(4.0, 600.0 / hz)
 

@@ -104,7 +104,7 @@ def format_targets(results: dict[str, float], targets: tuple[Target, ...] = TARG
     return "\n".join([title, "-" * len(title), *rows])
 
 
-# ------------------------------------------------------------------------------------------------ main
+# ------------------------------------------------------------------------------------------------ tables
 def format_table(title: str, results: dict[str, float]) -> str:
     """``results`` as an aligned two-column table under ``title``."""
     width = max((len(k) for k in results), default=0)
