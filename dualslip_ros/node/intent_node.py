@@ -480,9 +480,9 @@ def _qos_fields(profile: QoSProfile) -> dict[str, object]:
 
 
 def make_executor(context: Context | None = None) -> Executor:
-    """The events executor where this rclpy has it (a C++ event queue: about half the CPU per message
-    of the wait-set executor at 3 x 1 kHz), else the single-threaded one. Drive it with spin_once in a
-    loop (see main), not spin()."""
+    """The events executor where this rclpy has it (a C++ event queue, cheaper per message than the
+    wait-set executor), else the single-threaded one. Drive it with spin_once in a loop (see run), not
+    spin()."""
     try:
         from rclpy.experimental import EventsExecutor
     except ImportError:
