@@ -1,4 +1,5 @@
-"""Building the gait library: reproducibility against the shipped file, resumption, CLI errors."""
+"""Building the gait library: reproducibility against the shipped file, the gait family, other wearers,
+resumption, CLI errors."""
 
 from __future__ import annotations
 
@@ -14,21 +15,57 @@ import numpy as np
 import pytest
 
 from dualslip_ros.library.build import BuildSpec, build_library
-from dualslip_ros.library.gait_library import load_library
+from dualslip_ros.library.gait_library import GaitLibrary, load_library
+from dualslip_ros.model import _kernels as K
+from dualslip_ros.model.dual_slip import DualSlipModel, simulate_step
 from dualslip_ros.tools.build_cli import main as build_main
 
 SUBGRID = BuildSpec(speeds=(1.25, 1.3), slopes_deg=tuple(np.round(np.arange(-1.0, 1.01, 0.25), 10)))
 
 
 def _cli(out: Path) -> list[str]:
-    # About 3.5 s of work here (0.7 s of it interpreter start and JIT-cache load).
+    # About 4 s of work here (0.7 s of it interpreter start and JIT-cache load).
     return [sys.executable, "-m", "dualslip_ros.tools.build_cli", "--speeds", "1.0:1.3:0.05", "--slopes",
-            "-4:4:0.25", "--output", str(out), "--quiet"]
+            "-3:3:0.25", "--family-steps", "5", "--family-range", "8", "--output", str(out), "--quiet"]
 
 
-def test_subgrid_rebuilt_from_scratch_matches_shipped_library(tmp_path: Path) -> None:
+@pytest.fixture(scope="module")
+def subgrid(tmp_path_factory: pytest.TempPathFactory) -> GaitLibrary:
+    path = tmp_path_factory.mktemp("sub") / "sub.npz"
+    built = build_library(SUBGRID, path, log=lambda _: None)
+    lib = load_library(path)  # the file it wrote is the library it returned
+    np.testing.assert_array_equal(lib.params, built.params)
+    assert built.family is not None and lib.family is not None
+    np.testing.assert_array_equal(lib.family.params, built.family.params)
+    return lib
+
+
+def _assert_members_are_gaits(lib: GaitLibrary, tol: float = 1e-9) -> int:
+    """Re-simulate every family member: constraints to ``tol`` and the asked step duration."""
+    fam = lib.family
+    assert fam is not None
+    model = DualSlipModel(mass=lib.mass, stiffness=lib.stiffness, gravity=lib.gravity, nominal_length=lib.nominal_length)
+    checked = 0
+    for i, j, m in np.argwhere(fam.feasible):
+        p, slope, speed = fam.params[i, j, m], float(lib.slopes[j]), float(lib.speeds[i])
+        out = np.empty(K.N_EVAL)
+        assert K.evaluate(p, model.consts(slope), speed, model.step_size, model.t_max, out) == K.OK
+        assert np.max(np.abs(out[1:7])) < tol, (i, j, m, out[1:7])
+        assert np.min(out[7:10]) > -tol
+        assert abs(out[0]) < tol  # Eq 16: zero cost, as the default gaits
+        step = simulate_step(model, p, slope)
+        assert step.min_normal_grf_margin > -tol
+        asked = lib.events[i, j, 2] * (1.0 + fam.relative_step_time[m])
+        assert abs(step.t_end - asked) < tol
+        assert abs(fam.step_time[i, j, m] - asked) < tol
+        assert abs(step.step_length - speed * asked) < 1e-8
+        checked += 1
+    return checked
+
+
+def test_subgrid_rebuilt_from_scratch_matches_shipped_library(subgrid: GaitLibrary) -> None:
     shipped = load_library(None)
-    lib = build_library(SUBGRID, tmp_path / "sub.npz", log=lambda _: None)
+    lib = subgrid
     assert lib.feasible.all()
     for i, speed in enumerate(SUBGRID.speeds):
         si = int(np.argmin(np.abs(shipped.speeds - speed)))
@@ -37,11 +74,38 @@ def test_subgrid_rebuilt_from_scratch_matches_shipped_library(tmp_path: Path) ->
             assert shipped.feasible[si, sj]
             np.testing.assert_allclose(lib.params[i, j], shipped.params[si, sj], rtol=0, atol=1e-10)
             np.testing.assert_allclose(lib.events[i, j], shipped.events[si, sj], rtol=0, atol=1e-10)
+            assert lib.family is not None and shipped.family is not None
+            np.testing.assert_array_equal(lib.family.feasible[i, j], shipped.family.feasible[si, sj])
+            np.testing.assert_allclose(lib.family.params[i, j], shipped.family.params[si, sj], rtol=0, atol=1e-10)
     assert np.nanmax(np.abs(lib.residual_eq)) < 1e-8
     assert np.nanmin(lib.residual_ineq) > -1e-10
-    # And the file it wrote is the library it returned.
-    again = load_library(tmp_path / "sub.npz")
-    np.testing.assert_array_equal(again.params, lib.params)
+    assert lib.format_version == 2
+
+
+def test_family_members_are_periodic_gaits_of_the_asked_duration(subgrid: GaitLibrary) -> None:
+    fam = subgrid.family
+    assert fam is not None and fam.size == 7
+    assert _assert_members_are_gaits(subgrid) >= 0.7 * fam.feasible.size
+    # Shorter steps are always reached here; the step length follows d = v T.
+    assert fam.feasible[:, :, : fam.default_member + 1].all()
+    assert np.all(np.diff(fam.step_length, axis=2)[fam.feasible[:, :, 1:] & fam.feasible[:, :, :-1]] > 0)
+
+
+def test_library_for_another_wearer(tmp_path: Path) -> None:
+    out = tmp_path / "wearer.npz"
+    args = ["--speeds", "1.1", "--slopes", "-0.5:0.5:0.25", "--mass", "62", "--stiffness", "15000",
+            "--leg-length", "0.9", "--family-steps", "3", "--family-range", "6", "--output", str(out), "--quiet"]
+    assert build_main(args) == 0
+    lib = load_library(out)
+    assert (lib.mass, lib.stiffness, lib.nominal_length) == (62.0, 15000.0, 0.9)
+    assert lib.feasible.all()
+    assert np.nanmax(np.abs(lib.residual_eq)) < 1e-8
+    np.testing.assert_allclose(lib.family.relative_step_time, [-0.06, 0.0, 0.06])
+    assert _assert_members_are_gaits(lib) > 0
+    # Another wearer walks another gait: the passive seed's walk ratio scales with leg length.
+    shipped = load_library(None)
+    si, sj = int(np.argmin(np.abs(shipped.speeds - 1.1))), int(np.argmin(np.abs(shipped.slopes)))
+    assert abs(lib.events[0, 2, 2] - shipped.events[si, sj, 2]) > 1e-3
 
 
 def test_shipped_library_meets_the_constraints() -> None:
@@ -76,6 +140,10 @@ def test_killed_build_resumes_to_the_identical_library(tmp_path: Path) -> None:
     np.testing.assert_array_equal(a.params, b.params)
     np.testing.assert_array_equal(a.templates, b.templates)
     np.testing.assert_array_equal(a.feasible, b.feasible)
+    assert a.family is not None and b.family is not None
+    np.testing.assert_array_equal(a.family.params, b.family.params)
+    np.testing.assert_array_equal(a.family.feasible, b.family.feasible)
+    np.testing.assert_array_equal(a.family.templates, b.family.templates)
 
 
 @pytest.mark.parametrize(
@@ -86,6 +154,11 @@ def test_killed_build_resumes_to_the_identical_library(tmp_path: Path) -> None:
         (["--speeds", "1.0:1.6:-0.05", "--slopes", "0"], "step must be positive"),
         (["--speeds", "1.0", "--slopes", "-40:0:1"], "must lie in"),
         (["--speeds", "1.0", "--slopes", "0", "--jobs", "0"], "--jobs"),
+        (["--speeds", "1.0", "--slopes", "0", "--family-steps", "4"], "odd number"),
+        (["--speeds", "1.0", "--slopes", "0", "--family-range", "60"], "family range"),
+        (["--speeds", "1.0", "--slopes", "0", "--mass", "0"], "--mass"),
+        (["--speeds", "1.0", "--slopes", "0", "--leg-length", "3"], "--leg-length"),
+        (["--speeds", "1.0", "--slopes", "0", "--stiffness", "nan"], "--stiffness"),
     ],
 )
 def test_bad_arguments_exit_2_with_a_clear_message(

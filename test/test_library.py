@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from dualslip_ros.errors import LibraryError
+from dualslip_ros.library.family import FAMILY_ARRAYS, GaitFamily, family_to_arrays
 from dualslip_ros.library.gait_library import GaitLibrary, default_library_path, load_library, save_library
 
 
@@ -35,6 +36,9 @@ def small(shipped: GaitLibrary) -> GaitLibrary:
             v = v[i]
         elif isinstance(v, np.ndarray) and v.ndim >= 2 and v.shape[:2] == shipped.shape:
             v = v[i, j]
+        elif isinstance(v, GaitFamily):
+            v = GaitFamily(**{n: getattr(v, n) if n == "relative_step_time" else getattr(v, n)[i, j]
+                              for n in FAMILY_ARRAYS})
         kw[f.name] = v
     kw["source"] = "<small>"
     lib = GaitLibrary(**kw)
@@ -47,6 +51,10 @@ def _write_raw(path: Path, lib: GaitLibrary, drop: tuple[str, ...] = (), **overr
     arrays = {}
     for f in dataclasses.fields(GaitLibrary):
         if f.name == "source" or f.name in drop:
+            continue
+        if f.name == "family":
+            if lib.family is not None:
+                arrays.update({k: a for k, a in family_to_arrays(lib.family).items() if k not in drop})
             continue
         v = override.get(f.name, getattr(lib, f.name))
         arrays[f.name] = np.array(list(v)) if isinstance(v, tuple) else np.asarray(v)
@@ -63,6 +71,11 @@ def test_round_trip_keeps_every_array(small: GaitLibrary, tmp_path: Path) -> Non
         if f.name == "source":
             continue
         a, b = getattr(small, f.name), getattr(again, f.name)
+        if isinstance(a, GaitFamily):
+            for n in FAMILY_ARRAYS:
+                x, y = getattr(a, n), getattr(b, n)
+                assert x.dtype == y.dtype and np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), n
+            continue
         if isinstance(a, np.ndarray):
             assert a.shape == b.shape, f.name
             assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), f.name
@@ -70,8 +83,10 @@ def test_round_trip_keeps_every_array(small: GaitLibrary, tmp_path: Path) -> Non
             assert a == b, f.name
     # readable without this package, no pickles
     with np.load(out, allow_pickle=False) as npz:
-        assert int(npz["format_version"]) == 1
+        assert int(npz["format_version"]) == 2
         assert npz["templates"].dtype == np.float32
+        assert npz["family_templates"].dtype == np.float32
+        assert npz["family_params"].shape == (*small.shape, small.family.size, 11)
 
 
 def test_save_is_atomic_and_refuses_an_invalid_library(small: GaitLibrary, tmp_path: Path) -> None:
@@ -128,7 +143,7 @@ def test_not_an_npz(tmp_path: Path) -> None:
 
 
 def test_wrong_format_version(small: GaitLibrary, tmp_path: Path) -> None:
-    _expect(_write_raw(tmp_path / "v2.npz", small, format_version=np.int64(2)), "format_version 2")
+    _expect(_write_raw(tmp_path / "v3.npz", small, format_version=np.int64(3)), "format_version 3")
 
 
 def test_missing_array(small: GaitLibrary, tmp_path: Path) -> None:
@@ -201,3 +216,48 @@ def test_clamp_and_feasible_region(shipped: GaitLibrary) -> None:
     # every point of the feasible region interpolates between feasible cells only
     ci, cj, w = shipped.neighbours(hi + 5.0, math.radians(-40.0))
     assert shipped.feasible[ci, cj].all() and math.isclose(float(w.sum()), 1.0)
+
+
+def test_format_1_file_loads_without_a_family(small: GaitLibrary, tmp_path: Path) -> None:
+    # A format 1 file as the previous writer made it: no family_* arrays.
+    path = _write_raw(tmp_path / "v1.npz", dataclasses.replace(small, format_version=1, family=None))
+    lib = load_library(path)
+    assert lib.format_version == 1 and lib.family is None
+    np.testing.assert_array_equal(lib.params, small.params)
+    # A format 1 file carrying family arrays is not a format 1 file.
+    with pytest.raises(LibraryError, match="format 1 library has no family"):
+        save_library(dataclasses.replace(small, format_version=1), tmp_path / "bad.npz")
+
+
+def test_family_arrays_are_checked(small: GaitLibrary, tmp_path: Path) -> None:
+    assert small.family is not None
+    _expect(_write_raw(tmp_path / "partial.npz", small, drop=("family_templates",)), "missing arrays family_templates")
+    fam = small.family
+    bad = dataclasses.replace(fam, step_time=fam.step_time[:, :, :-1])
+    _expect(_write_raw(tmp_path / "shape.npz", dataclasses.replace(small, family=bad)), "family_step_time has shape")
+    params = fam.params.copy()
+    k = np.argwhere(fam.feasible)[0]
+    params[tuple(k)] = np.nan
+    _expect(_write_raw(tmp_path / "nan.npz", dataclasses.replace(small, family=dataclasses.replace(fam, params=params))),
+            "family_params has NaN")
+    events = fam.events.copy()
+    events[tuple(k)][2] = events[tuple(k)][1] - 0.01
+    _expect(_write_raw(tmp_path / "ev.npz", dataclasses.replace(small, family=dataclasses.replace(fam, events=events))),
+            "family_events are not")
+
+
+def test_shipped_library_holds_the_family(shipped: GaitLibrary) -> None:
+    fam = shipped.family
+    assert shipped.format_version == 2 and fam is not None
+    np.testing.assert_allclose(fam.relative_step_time, np.linspace(-0.12, 0.12, 7), atol=1e-12)
+    mid = fam.default_member
+    f = shipped.feasible
+    np.testing.assert_array_equal(fam.params[:, :, mid][f], shipped.params[f])
+    np.testing.assert_array_equal(fam.templates[:, :, mid][f], shipped.templates[f])
+    # Members have the asked duration: T_k = T_0 (1 + r_k).
+    t0 = shipped.events[..., 2]
+    asked = t0[..., None] * (1.0 + fam.relative_step_time)
+    assert np.nanmax(np.abs(np.where(fam.feasible, fam.step_time - asked, np.nan))) < 1e-9
+    # Most cells hold most of their family (doc/gait_family.md gives the measured extent).
+    members = fam.feasible.sum(axis=2)[f]
+    assert np.mean(members >= 5) > 0.5

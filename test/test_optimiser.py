@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from dualslip_ros.errors import GaitNotFound
+from dualslip_ros.errors import GaitNotFound, ParameterError
 from dualslip_ros.model import baseline
 from dualslip_ros.model.dual_slip import DualSlipModel, GaitParameters
 from dualslip_ros.model.optimiser import OptimiserSettings, passive_seed, solve_gait
@@ -85,5 +85,27 @@ def test_switchable_tie_breaks_reach_valid_gaits(level_1_3: GaitParameters, tie_
 
 
 def test_unknown_tie_break_is_refused() -> None:
-    with pytest.raises(ValueError, match="tie_break"):
+    with pytest.raises(ParameterError, match="tie_break"):
         OptimiserSettings(tie_break="magic")
+
+
+def test_step_duration_as_an_added_equality(level_1_3: GaitParameters) -> None:
+    from dualslip_ros.model import _kernels as K
+
+    t0 = solve_gait(MODEL, 1.3, 0.0, level_1_3).step.t_end
+    for rel in (-0.04, 0.04):
+        asked = t0 * (1.0 + rel)
+        sol = solve_gait(MODEL, 1.3, 0.0, level_1_3, step_time=asked)
+        assert abs(sol.step.t_end - asked) < 1e-9
+        assert sol.max_residual < 1e-9 and np.min(sol.residual_ineq) > -1e-10
+        assert abs(sol.cost) < 1e-9
+        assert sol.step.step_length == pytest.approx(1.3 * asked, abs=1e-8)
+        # The kernel's t_END row is the duration the simulation reports.
+        out = np.empty(K.N_EVAL)
+        K.evaluate(sol.params.as_array(), MODEL.consts(0.0), 1.3, MODEL.step_size, MODEL.t_max, out)
+        assert out[10] == pytest.approx(sol.step.t_end, abs=1e-12)
+
+
+def test_step_duration_must_be_positive(level_1_3: GaitParameters) -> None:
+    with pytest.raises(ParameterError, match="step_time"):
+        solve_gait(MODEL, 1.3, 0.0, level_1_3, step_time=-0.5)

@@ -14,7 +14,7 @@ import pytest
 from dualslip_ros.errors import ParameterError
 from dualslip_ros.library.gait_library import load_library
 from dualslip_ros.model.dual_slip import PARAM_NAMES
-from dualslip_ros.tools import report, report_cli
+from dualslip_ros.tools import report, report_checks, report_cli, report_render
 
 CHANNELS = ("t", "x", "y", "xdot", "ydot", "force_a_x", "force_a_y", "force_b_x", "force_b_y",
             "free_length_a", "free_length_b", "length_a", "length_b")
@@ -174,7 +174,7 @@ def test_fit_line_known_values_and_degenerate_cases() -> None:
 def test_csv_columns_match_the_reference_exactly(library_file: pathlib.Path) -> None:
     reference = REFERENCE if REFERENCE.is_file() else PACKAGED
     header = next(line for line in reference.read_text().splitlines() if not line.startswith("#"))
-    text = report.regression_csv(report.regression_tables(_load(library_file)))
+    text = report_render.regression_csv(report.regression_tables(_load(library_file)))
     assert text.splitlines()[0] == header
     parsed = list(csv.DictReader(text.splitlines()))
     assert len(parsed) == 16 and parsed[0]["parameter"] == "x_i" and float(parsed[0]["speed_mps"]) == 1.0
@@ -203,7 +203,7 @@ def test_sign_agreement_and_magnitude_ratio(tmp_path: pathlib.Path) -> None:
     assert flipped["x_i"].sign_matches is False
     assert flipped["x_i"].mismatched_speeds == pytest.approx((1.0, 1.2, 1.4))
     assert flipped["xdot_i"].sign_matches is True
-    markdown = report.comparison_markdown(report.regression_tables(_load(tmp_path / "flipped.npz")), paper,
+    markdown = report_render.comparison_markdown(report.regression_tables(_load(tmp_path / "flipped.npz")), paper,
                                           tuple(flipped.values()), "paper.csv")
     assert "**differs**" in markdown and "no (differs at 1, 1.2, 1.4 m/s)" in markdown
 
@@ -233,45 +233,45 @@ def test_trend_quantities_follow_their_definitions(library_file: pathlib.Path) -
 
 
 def test_trend_checks_and_verdicts(library_file: pathlib.Path) -> None:
-    checks = {c.name: c for c in report.check_trends(report.gait_trends(_load(library_file)))}
-    assert report.verdict(checks["step length vs slope"], +1) == "yes (3 of 3 speeds)"
-    assert report.verdict(checks["double support vs slope"], -1) == "yes (3 of 3 speeds)"
-    assert report.verdict(checks["double support vs slope"], +1) == "no (0 of 3 speeds)"
-    assert report.verdict(checks["CoM normal excursion vs speed"], -1).startswith("yes")
+    checks = {c.name: c for c in report_checks.check_trends(report.gait_trends(_load(library_file)))}
+    assert report_checks.verdict(checks["step length vs slope"], +1) == "yes (3 of 3 speeds)"
+    assert report_checks.verdict(checks["double support vs slope"], -1) == "yes (3 of 3 speeds)"
+    assert report_checks.verdict(checks["double support vs slope"], +1) == "no (0 of 3 speeds)"
+    assert report_checks.verdict(checks["CoM normal excursion vs speed"], -1).startswith("yes")
     assert checks["step length vs speed"].rising == checks["step length vs speed"].groups > 0
     # stance = (1 + ds - 0.3) d / v rises with slope at every speed but falls with speed.
-    assert report.verdict(checks["stance duration vs slope"], +1).startswith("yes")
-    assert report.verdict(checks["stance duration vs speed"], -1).startswith("yes")
+    assert report_checks.verdict(checks["stance duration vs slope"], +1).startswith("yes")
+    assert report_checks.verdict(checks["stance duration vs speed"], -1).startswith("yes")
     # the synthetic first/second peak ratio drops from 1.11 (declines) to 0.9 (from 0 deg up)
     # a step at 0 deg, flat elsewhere: the fit falls but the line is not monotonic
-    assert report.verdict(checks["1st/2nd normal-GRF peak ratio on declines"], -1) == "yes (3 of 3 speeds; monotonic at 0)"
-    assert report.verdict(checks["normal-GRF peak timing on declines"], +1) == "yes (3 of 3 speeds; monotonic at 0)"
+    assert report_checks.verdict(checks["1st/2nd normal-GRF peak ratio on declines"], -1) == "yes (3 of 3 speeds; monotonic at 0)"
+    assert report_checks.verdict(checks["normal-GRF peak timing on declines"], +1) == "yes (3 of 3 speeds; monotonic at 0)"
     ratio = checks["1st/2nd normal-GRF peak ratio on inclines"]   # 0.9 at every incline gait
     assert ratio.band_max_deviation == pytest.approx(0.1, abs=0.01)    # the humps overlap a little
-    assert report.paper_verdict(dataclasses.replace(ratio, band_max_deviation=0.3)).startswith("no:")
-    assert report.paper_verdict(dataclasses.replace(ratio, band_max_deviation=0.05)).startswith("yes:")
+    assert report_checks.paper_verdict(dataclasses.replace(ratio, band_max_deviation=0.3)).startswith("no:")
+    assert report_checks.paper_verdict(dataclasses.replace(ratio, band_max_deviation=0.05)).startswith("yes:")
     assert checks["step length vs slope"].monotone == 3
     # A U-shaped line has a fitted sign but is not monotonic.
     trends = report.gait_trends(_load(library_file))
     u_shape = np.where(trends.feasible, (trends.slopes_deg[None, :] + 0.5) ** 2 + 0.0 * trends.speeds[:, None],
                        np.nan)
-    bent = {c.name: c for c in report.check_trends(dataclasses.replace(trends, step_length=u_shape))}
+    bent = {c.name: c for c in report_checks.check_trends(dataclasses.replace(trends, step_length=u_shape))}
     assert (bent["step length vs slope"].rising, bent["step length vs slope"].monotone) == (2, 0)
     # ds depends on slope only: round-off in the fit against speed must not count as a trend.
     flat = checks["double support vs speed"]
     assert (flat.rising, flat.falling, flat.groups, flat.monotone) == (0, 0, 7, 0)   # +3, +4 deg: two speeds only
-    assert report.verdict(flat, 0) == "yes: flat at all 7 slopes"
-    empty = report.TrendCheck("x", "step_length", "slope", "all", "", "", 1, 1, 0, 0, 0, float("nan"))
-    assert report.verdict(empty, 1).startswith("not enough data")
-    mixed = report.TrendCheck("x", "step_length", "speed", "all", "", "", 0, 0, 18, 3, 21, 1.0,
+    assert report_checks.verdict(flat, 0) == "yes: flat at all 7 slopes"
+    empty = report_checks.TrendCheck("x", "step_length", "slope", "all", "", "", 1, 1, 0, 0, 0, float("nan"))
+    assert report_checks.verdict(empty, 1).startswith("not enough data")
+    mixed = report_checks.TrendCheck("x", "step_length", "speed", "all", "", "", 0, 0, 18, 3, 21, 1.0,
                               monotone_rising=17, monotone_falling=1)
-    assert report.verdict(mixed, 0) == "mostly not: it rises monotonically at 17 of 21 slopes"
+    assert report_checks.verdict(mixed, 0) == "mostly not: it rises monotonically at 17 of 21 slopes"
     wavy = dataclasses.replace(mixed, rising=21, falling=0, monotone_rising=3, monotone_falling=0)
-    assert report.verdict(wavy, 0).startswith("yes: no consistent trend (fits rise at 21")
-    assert report.verdict(mixed, 1) == "mostly (18 of 21 slopes; monotonic at 17)"
-    assert report.verdict(mixed, -1) == "no (3 of 21 slopes; monotonic at 1)"
-    even = report.TrendCheck("x", "step_length", "speed", "all", "", "", 0, 0, 10, 11, 21, 1.0)
-    assert report.verdict(even, 0).startswith("yes: no consistent trend")
+    assert report_checks.verdict(wavy, 0).startswith("yes: no consistent trend (fits rise at 21")
+    assert report_checks.verdict(mixed, 1) == "mostly (18 of 21 slopes; monotonic at 17)"
+    assert report_checks.verdict(mixed, -1) == "no (3 of 21 slopes; monotonic at 1)"
+    even = report_checks.TrendCheck("x", "step_length", "speed", "all", "", "", 0, 0, 10, 11, 21, 1.0)
+    assert report_checks.verdict(even, 0).startswith("yes: no consistent trend")
 
 
 def test_cli_writes_every_file(library_file: pathlib.Path, tmp_path: pathlib.Path, capsys) -> None:
@@ -339,3 +339,39 @@ def test_default_reference_falls_back_to_the_packaged_copy(monkeypatch, tmp_path
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(report_cli, "REFERENCE_NAME", pathlib.Path("nowhere", "missing.csv"))
     assert report_cli.default_reference().resolve() == PACKAGED.resolve()
+
+
+def test_family_band_surrounds_the_default_gait(tmp_path: pathlib.Path) -> None:
+    from dualslip_ros.tools.report_plots import plot_family_bands
+
+    library = load_library(None)
+    trends = report.gait_trends(library)
+    band = report.family_band(library)
+    assert band is not None
+    ok = trends.feasible
+    for name in report.FAMILY_BAND_QUANTITIES:
+        default = trends.values(name)[ok]
+        low, high = band.lower[name][ok], band.upper[name][ok]
+        assert np.all(low <= default + 1e-9) and np.all(default <= high + 1e-9), name
+        # Other step durations are other gaits: the band has a width wherever the cell has other members.
+        wide = band.members[ok] > 1
+        assert np.all(high[wide] - low[wide] > 0), name
+    # Longer steps at one speed are longer strides: the step-length band spans v * (T_max - T_min).
+    i, j = 6, int(np.argmin(np.abs(library.slopes)))
+    fam = library.family
+    t = fam.step_time[i, j][fam.feasible[i, j]]
+    assert band.upper["step_length"][i, j] - band.lower["step_length"][i, j] == pytest.approx(
+        library.speeds[i] * (t.max() - t.min()), abs=1e-8)
+    png = plot_family_bands(tmp_path / "family_bands.png", trends, band)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    text = "\n".join(report_render.family_markdown(trends, band))
+    assert "## Gait family" in text and "| step length (m) |" in text
+
+
+def test_library_without_family_says_so(library_file: pathlib.Path, tmp_path: pathlib.Path) -> None:
+    library = _load(library_file)  # a format 1 file
+    assert library.family is None and report.family_band(library) is None
+    out = tmp_path / "out"
+    assert report_cli.main(["--library", str(library_file), "--output", str(out), "--reference", str(PACKAGED)]) == 0
+    assert "has no gait family" in (out / "report.md").read_text()
+    assert not (out / "family_bands.png").exists()

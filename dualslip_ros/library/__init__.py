@@ -1,7 +1,13 @@
 """The gait library: a grid over speed and slope of periodic gaits with their template trajectories.
 
 * :mod:`.gait_library` - the ``.npz`` file format, :class:`~.gait_library.GaitLibrary`, loading and checks;
-* :mod:`.build` - building a library with the full optimiser, resumable from checkpoints.
+* :mod:`.family` - the gait family of a cell (:class:`~.family.GaitFamily`) and its continuation in step duration;
+* :mod:`.family_measure` - the family's dimension and extent at sample cells (doc/gait_family.md);
+* :mod:`.spec` - what determines a library's numbers (:class:`~.spec.BuildSpec`);
+* :mod:`.tasks` - the build's units of work, pure functions run in any worker;
+* :mod:`.checkpoint` - per-speed checkpoints of a build;
+* :mod:`.assemble` - checkpoints to a library, every gait re-simulated and checked;
+* :mod:`.build` - building a library: the tasks on this process, a local pool or another executor.
 
 May import: numpy, scipy, :mod:`dualslip_ros.model`, :mod:`dualslip_ros.errors`. Never rclpy.
 """

@@ -1,6 +1,8 @@
-"""The gait library: periodic gaits of the actuated dual-SLIP on a (speed, slope) grid (format v1).
+"""The gait library: periodic gaits of the actuated dual-SLIP on a (speed, slope) grid (format 2).
 
-The file layout is doc/library_format.md. This module reads, checks and writes it, and answers the
+The file layout is doc/library_format.md. Format 2 adds the gait family of every cell
+(:class:`~dualslip_ros.library.family.GaitFamily`, :attr:`GaitLibrary.family`); a format 1 file
+still loads, with ``family = None``. This module reads, checks and writes it, and answers the
 questions the estimator asks of it: which cells are feasible, what the slope limits are at a
 speed, and what the gait looks like at a continuous ``(speed, slope)`` between grid points.
 
@@ -27,9 +29,11 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from dualslip_ros.errors import LibraryError
+from dualslip_ros.library.family import GaitFamily, family_from_arrays, family_problem, family_to_arrays
 from dualslip_ros.model.dual_slip import PARAM_NAMES
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)  # format 1: no family
 REQUIRED_CHANNELS: tuple[str, ...] = (
     "t", "x", "y", "xdot", "ydot",
     "force_a_x", "force_a_y", "force_b_x", "force_b_y",
@@ -70,6 +74,7 @@ class GaitLibrary:
     template_phase_samples: np.ndarray
     template_channels: tuple[str, ...]
     templates: np.ndarray
+    family: GaitFamily | None = None
     source: str = field(default="<memory>", compare=False)
 
     # ---- shape of the grid -------------------------------------------------------------------
@@ -242,7 +247,7 @@ def load_library(path: str | os.PathLike[str] | None = None) -> GaitLibrary:
 
 
 def _from_arrays(arrays: dict[str, np.ndarray], source: str) -> GaitLibrary:
-    names = [f.name for f in fields(GaitLibrary) if f.name != "source"]
+    names = [f.name for f in fields(GaitLibrary) if f.name not in ("source", "family")]
     missing = [n for n in names if n not in arrays]
     if "format_version" in missing:
         raise LibraryError(f"{source}: not a gait library (no format_version array)")
@@ -250,8 +255,8 @@ def _from_arrays(arrays: dict[str, np.ndarray], source: str) -> GaitLibrary:
         version = int(arrays["format_version"])
     except (TypeError, ValueError):
         raise LibraryError(f"{source}: format_version is not an integer") from None
-    if version != FORMAT_VERSION:
-        raise LibraryError(f"{source}: format_version {version} is not supported (this reader reads {FORMAT_VERSION})")
+    if version not in READABLE_VERSIONS:
+        raise LibraryError(f"{source}: format_version {version} is not supported (this reader reads 1 and 2)")
     if missing:
         raise LibraryError(f"{source}: missing arrays {', '.join(missing)}")
     kw: dict[str, object] = {"format_version": version, "source": source}
@@ -267,20 +272,26 @@ def _from_arrays(arrays: dict[str, np.ndarray], source: str) -> GaitLibrary:
     for n in names:
         if n not in kw:
             kw[n] = np.asarray(arrays[n])
+    try:
+        kw["family"] = family_from_arrays(arrays) if version >= 2 else None
+    except KeyError as exc:
+        raise LibraryError(f"{source}: missing arrays {exc.args[0]}") from None
     lib = GaitLibrary(**kw)  # type: ignore[arg-type]
     check_library(lib)
     return lib
 
 
 def check_library(lib: GaitLibrary) -> None:
-    """Raise :class:`LibraryError` (one line) if ``lib`` breaks doc/library_format.md v1."""
+    """Raise :class:`LibraryError` (one line) if ``lib`` breaks doc/library_format.md (format 1 or 2)."""
     src = lib.source
 
     def fail(problem: str) -> None:
         raise LibraryError(f"{src}: {problem}")
 
-    if lib.format_version != FORMAT_VERSION:
-        fail(f"format_version {lib.format_version} is not supported (this reader reads {FORMAT_VERSION})")
+    if lib.format_version not in READABLE_VERSIONS:
+        fail(f"format_version {lib.format_version} is not supported (this reader reads 1 and 2)")
+    if lib.format_version == 1 and lib.family is not None:
+        fail("a format 1 library has no family")
     for n in _SCALARS_FLOAT:
         v = getattr(lib, n)
         if not (math.isfinite(v) and v > 0):
@@ -362,6 +373,10 @@ def check_library(lib: GaitLibrary) -> None:
     ends = lib.events[f][:, 2]
     if np.any(np.abs(t[:, -1] - ends) > 1e-3 * np.maximum(ends, 1e-3)):
         fail("template time channel does not end at t_end of events")
+    if lib.family is not None:
+        problem = family_problem(lib.family, ns, nt, nc, n)
+        if problem is not None:
+            fail(problem)
 
 
 def atomic_write_npz(path: pathlib.Path, arrays: dict[str, np.ndarray], compressed: bool = False) -> None:
@@ -395,6 +410,10 @@ def save_library(library: GaitLibrary, path: str | os.PathLike[str]) -> None:
     arrays: dict[str, np.ndarray] = {}
     for f in fields(GaitLibrary):
         if f.name == "source":
+            continue
+        if f.name == "family":
+            if library.family is not None:
+                arrays.update(family_to_arrays(library.family))
             continue
         v = getattr(library, f.name)
         if f.name == "format_version":

@@ -40,7 +40,7 @@ DS = 1
 SS_B = 2
 
 RESULT_SIZE = 19
-N_EVAL = 10  # cost, 6 equalities, 3 inequalities
+N_EVAL = 11  # cost, 6 equalities, 3 inequalities, the step duration t_END
 
 
 @njit(cache=True, inline="always")
@@ -249,7 +249,8 @@ def evaluate(gait, consts, speed, h, t_max, out):
     """Fill ``out`` (N_EVAL) with the optimisation problem at ``gait``; return the step status.
 
     out[0] = f (Eq 16); out[1:7] = equalities (periodicity, Eqs 14-15), zero at a gait;
-    out[7:10] = inequalities (free minus actual length at MS, TD, LO), >= 0 when feasible.
+    out[7:10] = inequalities (free minus actual length at MS, TD, LO), >= 0 when feasible;
+    out[10] = t_END, the step duration (constrained to a member's duration in the gait family).
     """
     r = simulate_events(gait, consts, h, t_max)
     status = int(r[0])
@@ -263,6 +264,7 @@ def evaluate(gait, consts, speed, h, t_max, out):
         # Keep the optimiser's arithmetic finite: a failed step is a large, smooth-free residual.
         for i in range(1, 7):
             out[i] = 1.0
+        out[10] = t_max
         return status
     t_td, t_lo, t_end, d = r[1], r[2], r[3], r[16]
     out[1] = r[13] - y_i  # y_f = y_i
@@ -271,6 +273,7 @@ def evaluate(gait, consts, speed, h, t_max, out):
     out[4] = d / t_end - speed  # d / t_END = xdot_avg
     out[5] = lms + ba * t_lo - llo_f  # Eq 14
     out[6] = ltd_f + bb * (t_end - t_td) - lms  # Eq 15
+    out[10] = t_end
     return status
 
 

@@ -9,6 +9,10 @@ Equalities (zero at a periodic gait at speed ``v``)::
 
 Inequalities (>= 0): free minus actual leg length at mid-stance, touchdown and lift-off.
 
+A member of the gait family (doc/gait_family.md) adds one equality, the step duration
+``t_END - T = 0``: the periodic gaits at one speed and slope form a manifold, and fixing ``T`` picks
+the member a walker with that cadence walks.
+
 Objective: the paper's cost ``f = (l_TD - L_TD) + (l_LO - L_LO)`` (Eq 16) plus ``w * tie_break(p)``.
 Many gaits reach ``f = 0`` (the zero-cost set is a manifold, which is why the paper's parameters
 scatter), so a small, switchable tie-break selects one of them:
@@ -29,12 +33,12 @@ paper.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import least_squares, minimize
 
-from dualslip_ros.errors import GaitNotFound
+from dualslip_ros.errors import GaitNotFound, ParameterError
 from dualslip_ros.model import _kernels as K
 from dualslip_ros.model.dual_slip import DualSlipModel, GaitParameters, StepResult, simulate_step
 
@@ -61,15 +65,34 @@ class OptimiserSettings:
     inequality_tolerance: float = 1e-10
     grf_tolerance: float = 1e-9
     fd_step: float = 1e-7
+    # Family members: give up when the predictor finds no descent instead of running SLSQP from the
+    # seed (which then wanders for max_iterations); the continuation halves its step instead.
+    predictor_only: bool = False
     neighbour_scale: tuple[float, ...] = tuple(PARAM_SCALE)
     lower: tuple[float, ...] = (-0.5, 0.7, 0.2, 0.7, 0.7, 0.7, 0.7, 0.7, -3.0, -3.0, math.radians(40.0))
     upper: tuple[float, ...] = (0.5, 1.3, 3.0, 1.3, 1.3, 1.3, 1.3, 1.3, 3.0, 3.0, math.radians(89.0))
 
     def __post_init__(self) -> None:
         if self.tie_break not in TIE_BREAKS:
-            raise ValueError(f"tie_break must be one of {TIE_BREAKS}, got {self.tie_break!r}")
+            raise ParameterError(f"tie_break must be one of {TIE_BREAKS}, got {self.tie_break!r}")
         if not self.tie_break_weight >= 0.0:
-            raise ValueError("tie_break_weight must be >= 0")
+            raise ParameterError("tie_break_weight must be >= 0")
+        if len(self.lower) != 11 or len(self.upper) != 11:
+            raise ParameterError("lower and upper need one bound per gait parameter (11)")
+
+    def for_leg_length(self, nominal_length: float) -> OptimiserSettings:
+        """These settings with the bounds scaled to a leg of ``nominal_length`` (m).
+
+        Lengths and ``x_i`` scale with ``L0``, speeds and actuation rates with ``sqrt(L0)`` (Froude
+        similarity), angles not at all; ``L0 = 1`` returns the same bounds.
+        """
+        scale = np.array([1.0, 1.0, 0.5, 1, 1, 1, 1, 1, 0.5, 0.5, 0.0])
+        factor = float(nominal_length) ** scale
+        return replace(
+            self,
+            lower=tuple(float(v) for v in np.asarray(self.lower) * factor),
+            upper=tuple(float(v) for v in np.asarray(self.upper) * factor),
+        )
 
 
 @dataclass(frozen=True)
@@ -98,26 +121,52 @@ def _evaluate(model: DualSlipModel, p: np.ndarray, slope: float, speed: float) -
 
 
 class _Problem:
-    """Caches one simulation and its finite-difference Jacobian per point, for SLSQP's callbacks."""
+    """Caches one simulation and its finite-difference Jacobian per point, for SLSQP's callbacks.
 
-    def __init__(self, model: DualSlipModel, speed: float, slope: float, seed: np.ndarray, s: OptimiserSettings):
+    The Jacobian (11 more simulations) is computed only where a Jacobian is asked for: SLSQP's line
+    search asks for values alone.
+    """
+
+    def __init__(
+        self, model: DualSlipModel, speed: float, slope: float, seed: np.ndarray, s: OptimiserSettings,
+        step_time: float | None = None,
+    ):
         self.model, self.speed, self.slope, self.seed, self.s = model, speed, slope, seed, s
+        self.step_time = step_time
+        # Rows of the equalities in the kernel's output: 1..6, plus t_END (row 10) for a family member.
+        self.eq_rows = [1, 2, 3, 4, 5, 6] + ([] if step_time is None else [10])
+        self.eq_offset = np.zeros(len(self.eq_rows))
+        if step_time is not None:
+            self.eq_offset[-1] = step_time
         self.consts = model.consts(slope)
         self.steps = s.fd_step * np.maximum(1.0, np.abs(seed))
         self._x: np.ndarray | None = None
+        self._jac_x: np.ndarray | None = None
         self._val = np.empty(K.N_EVAL)
         self._jac = np.empty((K.N_EVAL, 11))
         self.evaluations = 0
+        self.status = K.OK
 
     def _at(self, x: np.ndarray) -> None:
         if self._x is not None and np.array_equal(x, self._x):
             return
-        _, val = K.evaluate_fd(
+        val = np.empty(K.N_EVAL)
+        status = K.evaluate(x, self.consts, self.speed, self.model.step_size, self.model.t_max, val)
+        self._val = val
+        self.status = int(status)
+        self._x = x.copy()
+        self.evaluations += 1
+
+    def _jac_at(self, x: np.ndarray) -> None:
+        if self._jac_x is not None and np.array_equal(x, self._jac_x):
+            return
+        status, val = K.evaluate_fd(
             x, self.consts, self.speed, self.model.step_size, self.model.t_max, self.steps, self._jac
         )
         self._val = val
+        self.status = int(status)
         self._x = x.copy()
-        self.evaluations += 1
+        self._jac_x = x.copy()
 
     def tie_break(self, x: np.ndarray) -> tuple[float, np.ndarray]:
         s = self.s
@@ -148,22 +197,22 @@ class _Problem:
 
     def eq(self, x: np.ndarray) -> np.ndarray:
         self._at(x)
-        return self._val[1:7].copy()
+        return self._val[self.eq_rows] - self.eq_offset
 
     def eq_jac(self, x: np.ndarray) -> np.ndarray:
-        self._at(x)
-        return self._jac[1:7].copy()
+        self._jac_at(x)
+        return self._jac[self.eq_rows].copy()
 
     def ineq(self, x: np.ndarray) -> np.ndarray:
         self._at(x)
         return self._val[7:10].copy()
 
     def ineq_jac(self, x: np.ndarray) -> np.ndarray:
-        self._at(x)
+        self._jac_at(x)
         return self._jac[7:10].copy()
 
     def jacobian(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        self._at(x)
+        self._jac_at(x)
         return self._val.copy(), self._jac.copy()
 
 
@@ -173,14 +222,81 @@ def _polish(problem: _Problem, x: np.ndarray, iterations: int = 8) -> np.ndarray
     lower, upper = np.array(s.lower), np.array(s.upper)
     for _ in range(iterations):
         val, jac = problem.jacobian(x)
+        eq = val[problem.eq_rows] - problem.eq_offset
         active = val[7:10] < 1e-7
-        rows = np.concatenate([val[1:7], val[7:10][active]])
-        mat = np.vstack([jac[1:7], jac[7:10][active]])
-        if np.max(np.abs(val[1:7])) < 1e-12 and np.all(val[7:10] > -1e-12):
+        rows = np.concatenate([eq, val[7:10][active]])
+        mat = np.vstack([jac[problem.eq_rows], jac[7:10][active]])
+        if np.max(np.abs(eq)) < 1e-12 and np.all(val[7:10] > -1e-12):
             break
         dx = np.linalg.lstsq(mat * PARAM_SCALE, -rows, rcond=None)[0] * PARAM_SCALE
         x = np.clip(x + dx, lower, upper)
     return x
+
+
+def _predict(problem: _Problem, seed: np.ndarray, iterations: int = 25) -> np.ndarray | None:
+    """Damped chord (fixed-Jacobian Gauss-Newton) steps from ``seed`` onto the equalities and the active inequalities.
+
+    The Jacobian is the seed's, computed once; each step is the minimum-norm solution of the
+    linearised rows (in ``PARAM_SCALE`` units), halved until the largest residual decreases. An
+    inequality that the converged point violates joins the active set and the steps start again
+    from the seed (at most three times: there are three inequalities). ``None`` when no step
+    decreases the residual or it is not below 1e-12 after ``iterations`` steps (a fold of the family
+    or a failed step).
+    """
+    s = problem.s
+    lower, upper = np.array(s.lower), np.array(s.upper)
+    val0, jac = problem.jacobian(seed)
+    if problem.status != K.OK:
+        return None
+    active = val0[7:10] < 1e-7
+    for _ in range(4):
+        x = _chord(problem, seed, val0, jac, active, lower, upper, iterations)
+        if x is None:
+            # The seed's Jacobian is too far off: Gauss-Newton with the Jacobian refreshed each step.
+            x = _chord(problem, seed, val0, jac, active, lower, upper, iterations // 3, refresh=True)
+        if x is None:
+            return None
+        _, out = _evaluate(problem.model, x, problem.slope, problem.speed)
+        violated = out[7:10] < -1e-12
+        if not np.any(violated & ~active):
+            return x
+        active = active | violated
+    return None
+
+
+def _chord(
+    problem: _Problem, x: np.ndarray, val: np.ndarray, jac: np.ndarray, active: np.ndarray,
+    lower: np.ndarray, upper: np.ndarray, iterations: int, refresh: bool = False,
+) -> np.ndarray | None:
+    def inverse(j: np.ndarray) -> np.ndarray:
+        return np.linalg.pinv(np.vstack([j[problem.eq_rows], j[7:10][active]]) * PARAM_SCALE)
+
+    pinv = inverse(jac)
+
+    def rows(v: np.ndarray) -> np.ndarray:
+        return np.concatenate([v[problem.eq_rows] - problem.eq_offset, v[7:10][active]])
+
+    r = rows(val)
+    norm = float(np.max(np.abs(r)))
+    for _ in range(iterations):
+        if norm < 1e-12:
+            return x
+        dx = -(pinv @ r) * PARAM_SCALE
+        t = 1.0
+        while True:
+            trial = np.clip(x + t * dx, lower, upper)
+            status, out = _evaluate(problem.model, trial, problem.slope, problem.speed)
+            r_trial = rows(out)
+            n_trial = float(np.max(np.abs(r_trial)))
+            if status == K.OK and n_trial < norm:
+                x, r, norm = trial, r_trial, n_trial
+                if refresh and norm >= 1e-12:
+                    pinv = inverse(problem.jacobian(x)[1])
+                break
+            t *= 0.5
+            if t < 1.0 / 64:
+                return None
+    return x if norm < 1e-12 else None
 
 
 def solve_gait(
@@ -189,10 +305,28 @@ def solve_gait(
     slope: float,
     seed: GaitParameters,
     settings: OptimiserSettings = OptimiserSettings(),
+    step_time: float | None = None,
 ) -> GaitSolution:
-    """Find the periodic gait at ``speed`` (m/s) on ``slope`` (rad) from ``seed``; raise GaitNotFound."""
+    """Find the periodic gait at ``speed`` (m/s) on ``slope`` (rad) from ``seed``; raise GaitNotFound.
+
+    With ``step_time`` (s) the step duration is an added equality, ``t_END = step_time``: the
+    member of the gait family with that duration.
+    """
+    if step_time is not None and not (math.isfinite(step_time) and step_time > 0.0):
+        raise ParameterError(f"step_time must be a positive number of seconds, got {step_time!r}")
     x0 = np.clip(seed.as_array(), settings.lower, settings.upper)
-    problem = _Problem(model, speed, slope, x0, settings)
+    problem = _Problem(model, speed, slope, x0, settings, step_time)
+    if step_time is not None:
+        # Predictor: damped minimum-norm Gauss-Newton steps from the seed onto the new duration, with
+        # the seed's active inequalities held; SLSQP then starts on (or next to) the family.
+        predicted = _predict(problem, x0)
+        if predicted is not None:
+            x0 = predicted
+        elif settings.predictor_only:
+            raise GaitNotFound(
+                f"speed {speed:.3f} m/s, slope {math.degrees(slope):+.3f} deg: no gait with step duration "
+                f"{step_time:.4f} s next to the seed (the predictor found no descent)"
+            )
     res = minimize(
         problem.objective,
         x0,
@@ -223,6 +357,8 @@ def _verify(
         raise GaitNotFound(f"{where}: periodicity residual {residual:.2e} (optimiser: {message})")
     if np.min(val[7:10]) < -s.inequality_tolerance:
         raise GaitNotFound(f"{where}: a leg is longer than its free length at MS/TD/LO ({np.min(val[7:10]):.2e})")
+    if problem.step_time is not None and not abs(val[10] - problem.step_time) < s.residual_tolerance:
+        raise GaitNotFound(f"{where}: step duration {val[10]:.6f} s, asked {problem.step_time:.6f} s")
     if step.min_normal_grf_margin < -s.grf_tolerance:
         raise GaitNotFound(f"{where}: negative normal GRF (a leg in tension by {-step.min_normal_grf_margin:.2e} m)")
     tb, _ = problem.tie_break(x)

@@ -1,8 +1,11 @@
 """``build_library``: the offline gait library from the command line.
 
-Example (the shipped default)::
+Example (the shipped default: the paper's 80 kg, 20 kN/m, 1 m model, 7 family members over +-12 %)::
 
     build_library --speeds 1.0:1.6:0.05 --slopes -10:10:0.25 --output gait_library.npz --jobs 2
+
+A library for another wearer: ``--mass KG --stiffness N_PER_M --leg-length M``; the node loads it
+with ``-p library:=FILE``.
 """
 
 from __future__ import annotations
@@ -14,8 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from dualslip_ros.errors import DualSlipError
+from dualslip_ros.errors import DualSlipError, ParameterError
 from dualslip_ros.library.build import BuildSpec, Progress, build_library
+from dualslip_ros.library.family import DEFAULT_FAMILY_RANGE, DEFAULT_FAMILY_STEPS, relative_step_time_grid
+from dualslip_ros.model.dual_slip import DualSlipModel
 from dualslip_ros.model.optimiser import TIE_BREAKS, OptimiserSettings
 
 
@@ -58,6 +63,17 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=int, default=1, help="worker processes, one speed each (default 1)")
     p.add_argument("--tie-break", choices=TIE_BREAKS, default="warm-start",
                    help="how to choose among zero-cost gaits (default: warm-start)")
+    p.add_argument("--family-steps", type=int, default=DEFAULT_FAMILY_STEPS,
+                   help=f"gait family members per cell, odd, the middle one the default gait "
+                        f"(default {DEFAULT_FAMILY_STEPS}; 1: no other member)")
+    p.add_argument("--family-range", type=float, default=100 * DEFAULT_FAMILY_RANGE, metavar="PCT",
+                   help=f"the family spans +-PCT %% of each cell's default step duration "
+                        f"(default {100 * DEFAULT_FAMILY_RANGE:g})")
+    p.add_argument("--mass", type=float, default=80.0, metavar="KG", help="wearer's mass (default 80 kg)")
+    p.add_argument("--stiffness", type=float, default=20000.0, metavar="N_PER_M",
+                   help="leg stiffness of the model (default 20000 N/m)")
+    p.add_argument("--leg-length", type=float, default=1.0, metavar="M",
+                   help="nominal free leg length (default 1 m)")
     p.add_argument("--checkpoint-dir", type=Path, default=None,
                    help="where per-speed checkpoints go (default: next to --output)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -97,7 +113,19 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--jobs must be between 1 and 64")
     if args.output.suffix != ".npz":
         parser.error(f"--output {args.output}: the library is an .npz file")
-    spec = BuildSpec(speeds=args.speeds, slopes_deg=args.slopes, settings=OptimiserSettings(tie_break=args.tie_break))
+    for name, lo, hi, unit in (("mass", 20.0, 300.0, "kg"), ("stiffness", 1000.0, 200000.0, "N/m"),
+                               ("leg_length", 0.4, 1.5, "m")):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and lo <= value <= hi):
+            parser.error(f"--{name.replace('_', '-')} {value:g}: must lie in [{lo:g}, {hi:g}] {unit}")
+    try:
+        relative = relative_step_time_grid(args.family_steps, args.family_range / 100.0)
+    except ParameterError as exc:
+        parser.error(f"--family-steps/--family-range: {exc}")
+    model = DualSlipModel(mass=args.mass, stiffness=args.stiffness, nominal_length=args.leg_length)
+    settings = OptimiserSettings(tie_break=args.tie_break).for_leg_length(args.leg_length)
+    spec = BuildSpec(speeds=args.speeds, slopes_deg=args.slopes, model=model, settings=settings,
+                     relative_step_time=tuple(float(v) for v in np.round(relative, 12)))
     log = (lambda msg: None) if args.quiet else (lambda msg: print(msg, file=sys.stderr))
     try:
         lib = build_library(spec, args.output, jobs=args.jobs, checkpoint_dir=args.checkpoint_dir, log=log,
@@ -111,6 +139,10 @@ def main(argv: list[str] | None = None) -> int:
     if not args.quiet:
         sys.stderr.write("\n")
     print(f"wrote {args.output}: {int(lib.feasible.sum())}/{lib.feasible.size} feasible gaits")
+    if lib.family is not None and lib.family.size > 1:
+        fam = lib.family
+        print(f"  family: {int(fam.feasible.sum())}/{fam.feasible.size} members, "
+              f"{fam.size} per cell over {100 * fam.relative_step_time[0]:+.1f}..{100 * fam.relative_step_time[-1]:+.1f} %")
     for speed, (lo, hi) in zip(lib.speeds, lib.slope_limits):
         lo_s = "none" if math.isnan(lo) else f"{math.degrees(lo):+7.3f}"
         hi_s = "none" if math.isnan(hi) else f"{math.degrees(hi):+7.3f}"

@@ -22,18 +22,16 @@ from importlib import resources
 from dualslip_ros.errors import DualSlipError
 from dualslip_ros.library.gait_library import load_library
 from dualslip_ros.tools.report import (
-    check_trends,
     compare_regressions,
-    comparison_markdown,
+    family_band,
     feasibility,
     gait_trends,
     read_reference,
-    regression_csv,
     regression_tables,
-    report_markdown,
-    trends_csv,
 )
+from dualslip_ros.tools.report_checks import check_trends
 from dualslip_ros.tools.report_plots import write_figures
+from dualslip_ros.tools.report_render import comparison_markdown, regression_csv, report_markdown, trends_csv
 
 REFERENCE_NAME = pathlib.Path("shared", "reference", "paper_regression_tables.csv")
 
@@ -87,8 +85,9 @@ def main(argv: list[str] | None = None) -> int:
     comparisons = compare_regressions(ours, paper)
     trends = gait_trends(library)
     per_speed, reasons = feasibility(library)
+    band = family_band(library)
     try:
-        figures = write_figures(args.output, library.params, library.param_names, trends.feasible, trends)
+        figures = write_figures(args.output, library.params, library.param_names, trends.feasible, trends, band)
         texts = {
             "regression_tables.csv": regression_csv(ours),
             "regression_comparison.md": comparison_markdown(ours, paper, comparisons, str(reference)),
@@ -96,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
         }
         files = tuple(sorted([f.name for f in figures] + list(texts) + ["report.md"]))
         texts["report.md"] = report_markdown(library.source, library.describe(), trends, check_trends(trends),
-                                             comparisons, per_speed, reasons, files)
+                                             comparisons, per_speed, reasons, files, band)
         for name, text in texts.items():
             _write_text(args.output / name, text)
     except OSError as exc:

@@ -13,7 +13,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from dualslip_ros.tools.report import TREND_QUANTITIES, GaitTrends
+from dualslip_ros.tools.report import TREND_QUANTITIES, FamilyBand, GaitTrends
 
 PAPER_FIGURES: tuple[tuple[str, str, str, str], ...] = (
     ("x_i", "fig4a_x_i", "x at mid-stance, $x_i$ (m)", "Fig. 4(a): CoM x position at mid-stance"),
@@ -97,9 +97,45 @@ def plot_vs_speed(path: pathlib.Path, trends: GaitTrends) -> pathlib.Path:
     return _save(figure, path)
 
 
+FAMILY_FIGURE_SPEEDS: tuple[float, ...] = (1.0, 1.3, 1.6)
+"""Speeds (m/s) drawn in the family-band figure (the nearest grid speed to each)."""
+
+BAND_PANELS: tuple[tuple[str, str], ...] = (
+    ("stance_duration", "stance duration (s)"),
+    ("step_length", "step length d (m)"),
+    ("double_support_pct", "double support (% of step)"),
+    ("com_normal_excursion", "CoM excursion normal to ground (m)"),
+)
+
+
+def plot_family_bands(path: pathlib.Path, trends: GaitTrends, band: FamilyBand) -> pathlib.Path:
+    """The default gait's line against slope with the family's spread as a band, at a few speeds."""
+    figure = _new_figure(10.0, 7.0)
+    picked = sorted({int(np.argmin(np.abs(trends.speeds - s))) for s in FAMILY_FIGURE_SPEEDS}
+                    if trends.speeds.size else set())
+    colours = _speed_colours(len(picked))
+    r = band.relative_step_time
+    for k, (name, label) in enumerate(BAND_PANELS):
+        axes = figure.add_subplot(2, 2, k + 1)
+        for colour, i in zip(colours, picked):
+            axes.fill_between(trends.slopes_deg, band.lower[name][i], band.upper[name][i], color=colour,
+                              alpha=0.2, linewidth=0)
+            axes.plot(trends.slopes_deg, trends.values(name)[i], "-", color=colour, linewidth=1.3,
+                      label=f"{trends.speeds[i]:.2f} m/s")
+        axes.set_xlabel("ground slope θ (deg, + uphill)")
+        axes.set_ylabel(label, fontsize=8)
+        axes.grid(True, alpha=0.3)
+        if k == 0 and picked:
+            axes.legend(title="speed (line: default gait)", fontsize=7, title_fontsize=8)
+    figure.suptitle(f"Gait family: step durations {100 * r[0]:+.0f} % to {100 * r[-1]:+.0f} % of the default "
+                    "gait's (band)")
+    return _save(figure, path)
+
+
 def write_figures(directory: pathlib.Path, library_params: np.ndarray, param_names: tuple[str, ...],
-                  feasible: np.ndarray, trends: GaitTrends) -> tuple[pathlib.Path, ...]:
-    """Figs 4(a,b), 5(a,b), one figure per trend quantity against slope, and the against-speed panel."""
+                  feasible: np.ndarray, trends: GaitTrends, band: FamilyBand | None = None) -> tuple[pathlib.Path, ...]:
+    """Figs 4(a,b), 5(a,b), one figure per trend quantity against slope, the against-speed panel and,
+    with a gait family, its bands."""
     written = []
     names = tuple(str(n) for n in param_names)
     for name, stem, ylabel, title in PAPER_FIGURES:
@@ -111,4 +147,6 @@ def write_figures(directory: pathlib.Path, library_params: np.ndarray, param_nam
                                      trends.values(quantity.field), quantity.label,
                                      quantity.label[0].upper() + quantity.label[1:] + " against slope"))
     written.append(plot_vs_speed(directory / "trends_vs_speed.png", trends))
+    if band is not None:
+        written.append(plot_family_bands(directory / "family_bands.png", trends, band))
     return tuple(written)
