@@ -1,10 +1,12 @@
 """Synthetic walks: sampled CoM and ground-reaction-force streams from periodic dual-SLIP gaits.
 
-A walk is a sequence of steps, each with an intended (speed, slope). Every distinct condition is
-solved exactly with the paper's optimiser (:func:`dualslip_ros.model.optimiser.solve_gait`), seeded by the
-library's gaits interpolated to that condition, so a walk between grid points is the model's own
-periodic gait there, not an interpolation of templates. Steps are stitched at mid-stance (the end
-of one step is the start of the next, legs swapping roles: leading leg B becomes trailing leg A).
+A walk is a sequence of steps, each with an intended (speed, slope). :func:`synthesise` solves every
+distinct condition with the fast optimiser (:func:`dualslip_ros.model.optimiser.solve_gait`), seeded by
+the library's gaits interpolated to that condition: the library's own member of the gait family
+there, so such walks test consistency, not estimation. :func:`stitch` takes steps from any source
+(:class:`StepGait`), e.g. the independent gaits of the accuracy evaluation. Steps are stitched at
+mid-stance (the end of one step is the start of the next, legs swapping roles: leading leg B becomes
+trailing leg A).
 Where the condition changes, the new stance foot is placed so that the CoM position is continuous;
 the CoM velocity then jumps by the (small) difference of the two gaits' mid-stance velocities.
 
@@ -12,18 +14,20 @@ Ground frame -> world frame (x forward horizontal, z up) for slope ``theta``:
 ``x_w = x cos(theta) - y sin(theta)``, ``z_w = x sin(theta) + y cos(theta)``.
 
 A wearer of other mass ``m'`` and leg length ``L'`` walks the dynamically similar gait (same
-dimensionless stiffness ``k L / (m g)``): lengths scale by ``L'/L``, times and speeds by
-``sqrt(L'/L)``, forces by ``m'/m``.
+dimensionless stiffness ``k L / (m g)``), carried over by :class:`~dualslip_ros.estimator.scaling.Similarity`:
+lengths scale by ``L'/L``, times and speeds by ``sqrt(L'/L)``, forces by ``m'/m``.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from dualslip_ros.errors import GaitNotFound, ParameterError
+from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.model.dual_slip import DualSlipModel, GaitParameters, trajectory
 from dualslip_ros.model.optimiser import GaitSolution, solve_gait
@@ -63,20 +67,6 @@ class SensorModel:
 
 
 @dataclass(frozen=True)
-class Wearer:
-    """The walker: body mass (kg) and leg length (m); stiffness follows from dynamic similarity."""
-
-    body_mass: float = 80.0
-    leg_length: float = 1.0
-
-    def __post_init__(self) -> None:
-        if not (20.0 <= self.body_mass <= 250.0):
-            raise ParameterError(f"body mass {self.body_mass} kg is outside 20-250 kg")
-        if not (0.5 <= self.leg_length <= 1.5):
-            raise ParameterError(f"leg length {self.leg_length} m is outside 0.5-1.5 m")
-
-
-@dataclass(frozen=True)
 class SynthesisedWalk:
     """Sampled streams in the world frame; ``*_valid`` are False where a sample was dropped."""
 
@@ -92,8 +82,8 @@ class SynthesisedWalk:
     truth_slope: np.ndarray  # (n,) rad
     step_start: np.ndarray  # (k,) s
     conditions: tuple[StepCondition, ...]
-    wearer: Wearer
-    stiffness: float  # N/m, the wearer's leg stiffness
+    wearer: WearerScaling
+    stiffness: float  # N/m, the walker's true leg stiffness (may differ from wearer.leg_stiffness)
 
 
 def scenario(name: str, speed: float, slope_deg: float, steps: int) -> list[StepCondition]:
@@ -122,98 +112,131 @@ def scenario(name: str, speed: float, slope_deg: float, steps: int) -> list[Step
     raise ParameterError(f"unknown scenario {name!r}; choose from {', '.join(SCENARIOS)}")
 
 
-def interpolated_seed(library: GaitLibrary, speed: float, slope: float) -> GaitParameters:
-    """Bilinear interpolation of the library's parameters over the feasible neighbours (seed only)."""
-    si = np.clip(np.searchsorted(library.speeds, speed) - 1, 0, len(library.speeds) - 2)
-    sj = np.clip(np.searchsorted(library.slopes, slope) - 1, 0, len(library.slopes) - 2)
-    total = np.zeros(11)
-    weight = 0.0
-    fs = np.clip((speed - library.speeds[si]) / (library.speeds[si + 1] - library.speeds[si]), 0, 1)
-    ft = np.clip((slope - library.slopes[sj]) / (library.slopes[sj + 1] - library.slopes[sj]), 0, 1)
-    for di, wi in ((0, 1 - fs), (1, fs)):
-        for dj, wj in ((0, 1 - ft), (1, ft)):
-            if library.feasible[si + di, sj + dj] and wi * wj > 0:
-                total += wi * wj * library.params[si + di, sj + dj]
-                weight += wi * wj
-    if weight == 0.0:
-        ok = np.argwhere(library.feasible)
-        if not len(ok):
-            raise GaitNotFound("the library has no feasible gait to seed from")
-        dist = (library.speeds[ok[:, 0]] - speed) ** 2 + (library.slopes[ok[:, 1]] - slope) ** 2
-        i, j = ok[int(np.argmin(dist))]
-        return GaitParameters.from_array(library.params[i, j])
-    return GaitParameters.from_array(total / weight)
+@dataclass(frozen=True)
+class StepGait:
+    """One periodic step in the ground frame of its slope, in the walker's own units (m, s, N).
+
+    ``start`` is the CoM at mid-stance A relative to foot A, ``end`` the CoM at mid-stance B relative
+    to foot A, ``duration`` the step time and ``sample(local)`` returns at local times (s, 0 =
+    mid-stance A) the CoM position (relative to foot A) and velocity and the forces of legs A and B
+    on the body, each (n, 2).
+    """
+
+    start: tuple[float, float]
+    end: tuple[float, float]
+    step_length: float
+    duration: float
+    sample: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
+
+
+def similar_wearer(library: GaitLibrary, body_mass: float = 80.0, leg_length: float = 1.0) -> WearerScaling:
+    """The walker of ``body_mass`` and ``leg_length`` dynamically similar to the library's model."""
+    stiffness = library.dimensionless_stiffness * body_mass * library.gravity / leg_length
+    return WearerScaling(body_mass=body_mass, leg_length=leg_length, leg_stiffness=stiffness,
+                         gravity=library.gravity)
 
 
 def solve_condition(model: DualSlipModel, library: GaitLibrary, cond: StepCondition) -> GaitSolution:
-    """The exact periodic gait at ``cond`` in the library's model; raises GaitNotFound."""
-    seed = interpolated_seed(library, cond.speed, cond.slope)
+    """The periodic gait at ``cond`` in the library's model, seeded by the library's interpolated gait.
+
+    This lands on the library's own member of the gait family (a consistency walk, not an
+    independent one: see :mod:`dualslip_ros.tools.accuracy` for those). Raises GaitNotFound.
+    """
+    seed = GaitParameters.from_array(library.interpolate_params(cond.speed, cond.slope))
     return solve_gait(model, cond.speed, cond.slope, seed)
+
+
+def library_step(model: DualSlipModel, sol: GaitSolution, sim: Similarity) -> StepGait:
+    """The fast path's step of ``sol``, carried over to a dynamically similar walker by ``sim``."""
+    step = sol.step
+    n_phase = tuple(max(20, int(d / 4e-4)) for d in (step.t_td, step.t_lo - step.t_td, step.t_end - step.t_lo))
+    tr = trajectory(model, sol.params, sol.slope, step, n_phase)  # type: ignore[arg-type]
+
+    def sample(local: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        pos, vel, fa, fb = _sample(tr, np.asarray(local) / sim.time, step)
+        return pos * sim.length, vel * sim.speed, fa * sim.force, fb * sim.force
+
+    end = (step.state_end[0] * sim.length, step.state_end[1] * sim.length)
+    return StepGait(start=(sol.params.x_i * sim.length, sol.params.y_i * sim.length), end=end,
+                    step_length=step.step_length * sim.length, duration=step.t_end * sim.time, sample=sample)
 
 
 def synthesise(
     library: GaitLibrary,
     conditions: list[StepCondition],
     sensor: SensorModel = SensorModel(),
-    wearer: Wearer = Wearer(),
+    wearer: WearerScaling | None = None,
     start_time: float = 1.0,
 ) -> SynthesisedWalk:
-    """Sample a walk of ``conditions`` (wearer speeds) as the sensors of ``sensor`` would see it."""
+    """Sample a walk of the library model's gaits at ``conditions`` (wearer speeds) as ``sensor`` sees it.
+
+    The wearer must be dynamically similar to the library's model (:func:`similar_wearer`, the
+    default: the library's own walker).
+    """
+    wearer = wearer or similar_wearer(library, library.mass, library.nominal_length)
+    if abs(wearer.dimensionless_stiffness / library.dimensionless_stiffness - 1.0) > 1e-6:
+        raise ParameterError(
+            f"the wearer's k L/(m g) = {wearer.dimensionless_stiffness:.3f} is not the library's "
+            f"{library.dimensionless_stiffness:.3f}: synthesise walks a dynamically similar walker")
     model = DualSlipModel(library.mass, library.stiffness, library.gravity, library.nominal_length)
-    length_scale = wearer.leg_length / model.nominal_length
-    time_scale = math.sqrt(length_scale)
-    force_scale = wearer.body_mass / model.mass
-    solved: dict[StepCondition, GaitSolution] = {}
+    sim = Similarity.between(wearer, library.mass, library.nominal_length, library.gravity)
+    solved: dict[StepCondition, StepGait] = {}
     for cond in conditions:
-        lib_cond = StepCondition(cond.speed / time_scale, cond.slope)  # v' = v sqrt(L'/L)
-        if lib_cond not in solved:
-            try:
-                solved[lib_cond] = solve_condition(model, library, lib_cond)
-            except GaitNotFound as exc:
-                raise GaitNotFound(
-                    f"no periodic gait for {cond.speed:.3f} m/s at {math.degrees(cond.slope):+.2f} deg: {exc}"
-                ) from None
+        if cond in solved:
+            continue
+        lib_cond = StepCondition(cond.speed / sim.speed, cond.slope)  # v' = v sqrt(g' L' / (g L))
+        try:
+            solved[cond] = library_step(model, solve_condition(model, library, lib_cond), sim)
+        except GaitNotFound as exc:
+            raise GaitNotFound(
+                f"no periodic gait for {cond.speed:.3f} m/s at {math.degrees(cond.slope):+.2f} deg: {exc}"
+            ) from None
+    return stitch([solved[c] for c in conditions], conditions, sensor, wearer, start_time)
+
+
+def stitch(
+    steps: Sequence[StepGait],
+    conditions: Sequence[StepCondition],
+    sensor: SensorModel,
+    wearer: WearerScaling,
+    start_time: float = 1.0,
+) -> SynthesisedWalk:
+    """Sample consecutive steps (legs swapping roles at every mid-stance) into world-frame streams.
+
+    Ground frame -> world: ``x_w = x cos(theta) - y sin(theta)``, ``z_w = x sin(theta) + y cos(theta)``;
+    where the condition changes the new stance foot is placed so that the CoM position is continuous.
+    """
+    if len(steps) != len(conditions) or not steps:
+        raise ParameterError("stitch needs one step per condition, and at least one")
     dt = 1.0 / sensor.rate_hz
     rows_t, rows_p, rows_v, rows_l, rows_r, rows_ts, rows_th, starts = [], [], [], [], [], [], [], []
     foot = np.zeros(2)  # world (x, z) of the trailing foot
     t0 = start_time
     next_sample = t0
     com_end: np.ndarray | None = None
-    for k, cond in enumerate(conditions):
-        sol = solved[StepCondition(cond.speed / time_scale, cond.slope)]
+    for k, (step, cond) in enumerate(zip(steps, conditions)):
         th = cond.slope
         rot = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
-        start_local = np.array([sol.params.x_i, sol.params.y_i]) * length_scale
         if com_end is not None:
-            foot = com_end - rot @ start_local  # CoM continuous across the stitch
-        step = sol.step
-        n_phase = tuple(max(20, int(d / 4e-4)) for d in (step.t_td, step.t_lo - step.t_td, step.t_end - step.t_lo))
-        tr = trajectory(model, sol.params, th, step, n_phase)
-        duration = step.t_end * time_scale
-        ts = np.arange(next_sample, t0 + duration - 1e-12, dt)
-        local = (ts - t0) / time_scale
-        pos, vel, fa, fb = _sample(tr, local, step)
-        pos_w = foot + (rot @ (pos * length_scale).T).T
-        vel_w = (rot @ (vel * time_scale).T).T
-        fa_w = (rot @ (fa * force_scale).T).T
-        fb_w = (rot @ (fb * force_scale).T).T
-        left, right = (fa_w, fb_w) if k % 2 == 0 else (fb_w, fa_w)  # leg A is left on even steps
+            foot = com_end - rot @ np.asarray(step.start)  # CoM continuous across the stitch
+        ts = np.arange(next_sample, t0 + step.duration - 1e-12, dt)
+        pos, vel, fa, fb = step.sample(ts - t0)
+        pos_w = foot + (rot @ pos.T).T
+        left, right = (fa, fb) if k % 2 == 0 else (fb, fa)  # leg A is left on even steps
         rows_t.append(ts)
         rows_p.append(pos_w)
-        rows_v.append(vel_w)
-        rows_l.append(left)
-        rows_r.append(right)
+        rows_v.append((rot @ vel.T).T)
+        rows_l.append((rot @ left.T).T)
+        rows_r.append((rot @ right.T).T)
         rows_ts.append(np.full(len(ts), cond.speed))
         rows_th.append(np.full(len(ts), th))
         starts.append(t0)
-        end_local = np.array([step.state_end[0] - step.step_length, step.state_end[1]]) * length_scale
-        com_end = foot + rot @ np.array([step.step_length * length_scale, 0.0]) + rot @ end_local
-        t0 += duration
+        com_end = foot + rot @ np.asarray(step.end)
+        t0 += step.duration
         next_sample = ts[-1] + dt if len(ts) else next_sample
     t = np.concatenate(rows_t)
     n = len(t)
     rng = np.random.default_rng(sensor.seed)
-    weight = wearer.body_mass * model.gravity
     pos3 = _xz_to_3d(np.concatenate(rows_p))
     vel3 = _xz_to_3d(np.concatenate(rows_v))
     pos3 += rng.normal(0.0, sensor.com_position_noise, (n, 3)) if sensor.com_position_noise else 0.0
@@ -223,15 +246,15 @@ def synthesise(
     left3 = _xz_to_3d(np.concatenate(rows_l))
     right3 = _xz_to_3d(np.concatenate(rows_r))
     if sensor.grf_noise:
-        left3 += rng.normal(0.0, sensor.grf_noise * weight, (n, 3))
-        right3 += rng.normal(0.0, sensor.grf_noise * weight, (n, 3))
+        left3 += rng.normal(0.0, sensor.grf_noise * wearer.weight, (n, 3))
+        right3 += rng.normal(0.0, sensor.grf_noise * wearer.weight, (n, 3))
     keep = rng.random((3, n)) >= sensor.drop_fraction
     return SynthesisedWalk(
         t=t, com_position=pos3, com_velocity=vel3, grf_left=left3, grf_right=right3,
         com_valid=keep[0], left_valid=keep[1], right_valid=keep[2],
         truth_speed=np.concatenate(rows_ts), truth_slope=np.concatenate(rows_th),
         step_start=np.array(starts), conditions=tuple(conditions), wearer=wearer,
-        stiffness=model.stiffness * force_scale / length_scale,
+        stiffness=wearer.leg_stiffness,
     )
 
 

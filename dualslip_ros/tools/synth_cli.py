@@ -27,8 +27,8 @@ from dualslip_ros.bags.walk_synthesis import (
     SCENARIOS,
     SensorModel,
     SynthesisedWalk,
-    Wearer,
     scenario,
+    similar_wearer,
     synthesise,
 )
 from dualslip_ros.errors import DualSlipError, ParameterError
@@ -169,6 +169,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--steps {args.steps} is outside 2-10000")
     if args.output.suffix != ".mcap":
         parser.error(f"--output {args.output}: the bag is an .mcap file")
+    if not 20.0 <= args.body_mass <= 250.0:
+        parser.error(f"--body-mass {args.body_mass} is outside 20-250 kg")
+    if not 0.4 <= args.leg_length <= 1.5:
+        parser.error(f"--leg-length {args.leg_length} is outside 0.4-1.5 m (the node's leg_length range)")
     if args.seed < 0:
         parser.error(f"--seed {args.seed} must be a non-negative integer")
     if not args.frame.strip():
@@ -177,8 +181,8 @@ def main(argv: list[str] | None = None) -> int:
         sensor = SensorModel(rate_hz=args.rate, grf_noise=args.grf_noise, com_velocity_noise=args.com_noise,
                              com_position_noise=args.com_position_noise, com_drift=args.com_drift,
                              drop_fraction=args.drop, seed=args.seed)
-        wearer = Wearer(body_mass=args.body_mass, leg_length=args.leg_length)
         library = load_library(args.library or None)
+        wearer = similar_wearer(library, body_mass=args.body_mass, leg_length=args.leg_length)
         walk = synthesise(library, scenario(args.scenario, args.speed, args.slope, args.steps), sensor, wearer)
         count = write_walk(walk, args.output, args.frame, sensor, provenance(args, library, walk, argv))
     except ParameterError as exc:  # a malformed or out-of-range argument: a usage error
