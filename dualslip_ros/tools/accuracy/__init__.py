@@ -1,0 +1,11 @@
+"""``accuracy``: the estimator against truth on walks the library never held, beside model-free baselines.
+
+* :mod:`.family` - other members of the gait family (and other walkers) solved with the scipy baseline;
+* :mod:`.faults` - sensor faults and heel-strike transients applied to a clean walk;
+* :mod:`.human` - walks built from measured human ground reaction forces;
+* :mod:`.evaluation_set` - the fixed, seeded evaluation set (:class:`~.evaluation_set.EvalWalk`);
+* :mod:`.methods` - the estimator, its GRF-only variant and the kinematic baseline run on one walk;
+* :mod:`.metrics` - RMSE, bias, coverage, actuation share and the steps to follow a change;
+* :mod:`.plots` - estimate against truth per walk;
+* :mod:`.cli` - the ``accuracy`` command.
+"""

@@ -1,0 +1,145 @@
+"""``accuracy``: run every method on the evaluation set; write accuracy.csv, accuracy.md and plots.
+
+Examples::
+
+    accuracy --output out/accuracy
+    accuracy --output out/accuracy --split test --no-plots
+    accuracy --solve-gaits dualslip_ros/data/eval_gaits.csv   # re-solve the shipped gaits (minutes)
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+import time
+from pathlib import Path
+
+from dualslip_ros.errors import DualSlipError, ParameterError
+from dualslip_ros.library.gait_library import load_library
+from dualslip_ros.tools.accuracy.evaluation_set import KINDS, all_specs, evaluation_set
+from dualslip_ros.tools.accuracy.family import solve_all
+from dualslip_ros.tools.accuracy.methods import METHODS, run_method
+from dualslip_ros.tools.accuracy.metrics import COLUMNS, Score, score
+from dualslip_ros.tools.accuracy.plots import plot_walk
+
+
+def progress(done: int, total: int, label: str, start: float) -> None:
+    """A one-line progress bar on stderr."""
+    width = 30
+    fill = int(width * done / total) if total else width
+    elapsed = time.monotonic() - start
+    sys.stderr.write(f"\r[{'#' * fill}{'.' * (width - fill)}] {done}/{total} {elapsed:5.0f} s {label[:40]:<40}")
+    if done == total:
+        sys.stderr.write("\n")
+    sys.stderr.flush()
+
+
+def _fmt(v: float, digits: int) -> str:
+    if isinstance(v, float) and math.isnan(v):
+        return "-"
+    if isinstance(v, float) and math.isinf(v):
+        return "never"
+    return f"{v:.{digits}f}"
+
+
+def markdown(scores: list[Score]) -> str:
+    """The table of ``accuracy.md``: one row per walk and method, then the mean per kind and method."""
+    lines = [("| walk | split | method | slope RMSE (deg) | speed RMSE (m/s) | slope bias (deg) | speed bias (m/s) "
+              "| coverage 2 sigma | actuation | steps to follow | flags |"),
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for s in scores:
+        share = "-" if math.isnan(s.actuation_share) else f"{100 * s.actuation_share:.0f} %"
+        cov = "-" if math.isnan(s.coverage_2sigma) else f"{100 * s.coverage_2sigma:.0f} %"
+        lines.append(f"| {s.walk} | {s.split} | {s.method} | {_fmt(s.slope_rmse_deg, 2)} | {_fmt(s.speed_rmse_mps, 3)} "
+                     f"| {_fmt(s.slope_bias_deg, 2)} | {_fmt(s.speed_bias_mps, 3)} | {cov} | {share} "
+                     f"| {_fmt(s.steps_to_follow_change, 0)} | {s.flags} |")
+    lines += ["", "Mean over the walks of each kind:", "",
+              "| kind | method | slope RMSE (deg) | speed RMSE (m/s) | actuation | walks where it beats the baseline |",
+              "|---|---|---|---|---|---|"]
+    base = {s.walk: s for s in scores if s.method == "kinematic_baseline"}
+    for kind in KINDS:
+        for method in METHODS:
+            rows = [s for s in scores if s.kind == kind and s.method == method]
+            if not rows:
+                continue
+            slope = sum(r.slope_rmse_deg for r in rows) / len(rows)
+            speed = sum(r.speed_rmse_mps for r in rows) / len(rows)
+            acts = [r.actuation_share for r in rows if not math.isnan(r.actuation_share)]
+            act = f"{100 * sum(acts) / len(acts):.0f} %" if acts else "-"
+            if method == "kinematic_baseline":
+                beats = "-"
+            else:
+                wins = sum(1 for r in rows if r.walk in base and r.slope_rmse_deg < base[r.walk].slope_rmse_deg
+                           and r.speed_rmse_mps < base[r.walk].speed_rmse_mps)
+                beats = f"{wins} of {len(rows)} (both slope and speed)"
+            lines.append(f"| {kind} | {method} | {_fmt(slope, 2)} | {_fmt(speed, 3)} | {act} | {beats} |")
+    return "\n".join(lines) + "\n"
+
+
+def run(output: Path, split: str | None, plots: bool, library_path: str, names: tuple[str, ...] = ()) -> list[Score]:
+    """Evaluate every method on the set; write the CSV, the table and the plots into ``output``."""
+    output.mkdir(parents=True, exist_ok=True)
+    library = load_library(library_path or None)
+    start = time.monotonic()
+    sys.stderr.write("building the evaluation set...\n")
+    walks = evaluation_set(split, library_path)
+    if names:
+        unknown = set(names) - {w.name for w in walks}
+        if unknown:
+            raise ParameterError(f"no walk named {', '.join(sorted(unknown))} in the set")
+        walks = tuple(w for w in walks if w.name in names)
+    total = len(walks) * len(METHODS)
+    scores: list[Score] = []
+    done = 0
+    for walk in walks:
+        results = []
+        for method in METHODS:
+            progress(done, total, f"{walk.name} {method}", start)
+            res = run_method(walk, method, library)
+            results.append(res)
+            scores.append(score(walk, res))
+            done += 1
+        if plots:
+            plot_walk(walk, results, output / f"{walk.name}.png")
+    progress(done, total, "done", start)
+    with open(output / "accuracy.csv", "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(COLUMNS)
+        writer.writerows(s.row() for s in scores)
+    (output / "accuracy.md").write_text(markdown(scores))
+    return scores
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="accuracy", description=__doc__.splitlines()[0])
+    p.add_argument("--output", type=Path, help="directory for accuracy.csv, accuracy.md and the plots")
+    p.add_argument("--split", choices=("train", "test"), default=None, help="only these walks (default: all)")
+    p.add_argument("--walks", default="", help="only these walks, comma-separated names (default: all)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--library", default="", help="gait library (default: the embedded one)")
+    p.add_argument("--solve-gaits", type=Path, default=None, metavar="CSV",
+                   help="re-solve the evaluation gaits with the scipy baseline and write them to this CSV")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(sys.argv[1:] if argv is None else argv)
+    try:
+        if args.solve_gaits is not None:
+            library = load_library(args.library or None)
+            return 1 if solve_all(library, all_specs(library), args.solve_gaits) else 0
+        if args.output is None:
+            _parser().error("--output is required")
+        names = tuple(n.strip() for n in args.walks.split(",") if n.strip())
+        scores = run(args.output, args.split, not args.no_plots, args.library, names)
+    except DualSlipError as exc:
+        print(f"accuracy: {exc}", file=sys.stderr)
+        return 1
+    print(f"wrote {args.output / 'accuracy.csv'} ({len(scores)} rows) and {args.output / 'accuracy.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,208 @@
+"""The evaluation set: fixed, seeded walks that no library gait made (see ``doc/accuracy.md``).
+
+Four kinds, each with ``train`` walks (the estimator may be tuned on them) and ``test`` walks (it
+must not be):
+
+* ``family``: other members of the gait family at the same (speed, slope) (:mod:`.family`), on and off
+  the library's grid, with slope steps and a speed ramp;
+* ``mismatch``: a walker unlike the model: leg stiffness +-25 % of the wearer's parameter, leg damping,
+  heel-strike transients;
+* ``sensor``: a vertical CoM velocity bias, an odometry scale error, 100 Hz with dropouts, GRF noise
+  5 % BW, a 10 ms GRF lag, each on a train and on a test walk;
+* ``human``: measured human GRF on an incline (train) and a decline (test) (:mod:`.human`).
+
+Every walk except those with their own noise level is measured with GRF noise 1 % BW and CoM velocity
+noise 0.01 m/s at 500 Hz: not the 2 % / 0.02 m/s the estimator assumes, so its coverage is not
+calibrated by construction. Walks are built from the shipped gait parameters in about a second each
+and kept in memory once built.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+from dualslip_ros.bags.walk_synthesis import (
+    SensorModel,
+    StepCondition,
+    SynthesisedWalk,
+    similar_wearer,
+    stitch,
+)
+from dualslip_ros.errors import ParameterError
+from dualslip_ros.library.gait_library import GaitLibrary, load_library
+from dualslip_ros.tools.accuracy import faults
+from dualslip_ros.tools.accuracy.family import GaitSpec, baseline_step, load_shipped, spec_params
+from dualslip_ros.tools.accuracy.human import MEAN_SUBJECT_MASS, human_walk
+
+KINDS = ("family", "mismatch", "sensor", "human")
+SPLITS = ("train", "test")
+RATE_HZ = 500.0
+GRF_NOISE_BW = 0.01
+COM_NOISE = 0.01
+CRITICAL_DAMPING_SHARE = 0.04  # leg damping as a share of 2 sqrt(k m)
+
+
+@dataclass(frozen=True)
+class EvalWalk:
+    """One walk of the evaluation set and how it was made (``how_made`` is the doc's sentence)."""
+
+    name: str
+    kind: str
+    split: str
+    how_made: str
+    walk: SynthesisedWalk = field(repr=False)
+
+
+@dataclass(frozen=True)
+class _Segment:
+    spec: GaitSpec
+    steps: int
+
+
+@dataclass(frozen=True)
+class _Recipe:
+    name: str
+    kind: str
+    split: str
+    how_made: str
+    segments: tuple[_Segment, ...] = ()
+    fault: Callable[[SynthesisedWalk], SynthesisedWalk] | None = None
+    rate_hz: float = RATE_HZ
+    grf_noise_bw: float = GRF_NOISE_BW
+    drop_fraction: float = 0.0
+    human: str = ""
+    seed: int = 0
+
+
+def _const(v: float, th: float, delta: float | None, steps: int = 20, **kw: float) -> tuple[_Segment, ...]:
+    return (_Segment(GaitSpec(v, th, delta, **kw), steps),)
+
+
+def _damping(library: GaitLibrary) -> float:
+    return round(CRITICAL_DAMPING_SHARE * 2.0 * math.sqrt(library.stiffness * library.mass), 2)
+
+
+def _base_a() -> tuple[_Segment, ...]:
+    return _const(1.27, 3.6, -0.08)  # off grid, train
+
+
+def _base_b() -> tuple[_Segment, ...]:
+    return _const(1.42, -5.3, 0.06)  # off grid, test
+
+
+def recipes(library: GaitLibrary) -> tuple[_Recipe, ...]:
+    """Every walk's recipe (the set is fixed; the library enters only through its model and timing)."""
+    c = _damping(library)
+    ramp = tuple(_Segment(GaitSpec(round(1.2 + 0.05 * i, 4), 0.0, 0.07), 1) for i in range(1, 6))  # 1.25 ... 1.45 m/s
+    fam = (
+        _Recipe("family_level_1.30", "family", "train", "on grid, 1.30 m/s level, step time +8 %",
+                _const(1.30, 0.0, 0.08), seed=11),
+        _Recipe("family_incline_1.10_6deg", "family", "test", "on grid, 1.10 m/s +6 deg, step time -7 %",
+                _const(1.10, 6.0, -0.07), seed=12),
+        _Recipe("family_offgrid_1.27_3.6deg", "family", "train", "off grid, 1.27 m/s +3.6 deg, step time -8 %",
+                _base_a(), seed=13),
+        _Recipe("family_offgrid_1.42_-5.3deg", "family", "test", "off grid, 1.42 m/s -5.3 deg, step time +6 %",
+                _base_b(), seed=14),
+        _Recipe("family_slope_step_0to6_1.30", "family", "test",
+                "1.30 m/s, 10 steps level then 14 at +6 deg, step time -8 %",
+                (_Segment(GaitSpec(1.30, 0.0, -0.08), 10), _Segment(GaitSpec(1.30, 6.0, -0.08), 14)), seed=15),
+        _Recipe("family_slope_step_0to-5_1.20", "family", "train",
+                "1.20 m/s, 10 steps level then 14 at -5 deg, step time +7 %",
+                (_Segment(GaitSpec(1.20, 0.0, 0.07), 10), _Segment(GaitSpec(1.20, -5.0, 0.07), 14)), seed=16),
+        _Recipe("family_speed_ramp_1.2to1.5", "family", "test",
+                "level, 8 steps at 1.20 m/s, a ramp of 5 steps, 10 steps at 1.50 m/s, step time +7 %",
+                (_Segment(GaitSpec(1.20, 0.0, 0.07), 8), *ramp, _Segment(GaitSpec(1.50, 0.0, 0.07), 10)), seed=17),
+    )
+    mis = (
+        _Recipe("mismatch_stiffness+25", "mismatch", "train",
+                "leg stiffness 25 kN/m (+25 %), wearer told 20 kN/m; 1.25 m/s +4 deg, step time free",
+                _const(1.25, 4.0, None, stiffness_factor=1.25), seed=21),
+        _Recipe("mismatch_stiffness-25", "mismatch", "test",
+                "leg stiffness 15 kN/m (-25 %), wearer told 20 kN/m; 1.22 m/s -3.3 deg, library step time",
+                _const(1.22, -3.3, 0.0, stiffness_factor=0.75), seed=22),
+        _Recipe("mismatch_damping", "mismatch", "test",
+                f"leg damping {c:.0f} N s/m (4 % of critical); 1.33 m/s +2.2 deg, library step time",
+                _const(1.33, 2.2, 0.0, damping=c), seed=23),
+        _Recipe("mismatch_heel_strike_a", "mismatch", "train",
+                "the off-grid 1.27 m/s +3.6 deg walk with a 0.5 BW, 25 ms half-sine at every touchdown",
+                _base_a(), fault=lambda w: faults.heel_strikes(w, 0.5, 0.025), seed=24),
+        _Recipe("mismatch_heel_strike_b", "mismatch", "test",
+                "the off-grid 1.42 m/s -5.3 deg walk with a 0.5 BW, 25 ms half-sine at every touchdown",
+                _base_b(), fault=lambda w: faults.heel_strikes(w, 0.5, 0.025), seed=25),
+    )
+    sens: list[_Recipe] = []
+    for split, base, label, seed in (("train", _base_a, "a", 30), ("test", _base_b, "b", 40)):
+        where = "1.27 m/s +3.6 deg" if label == "a" else "1.42 m/s -5.3 deg"
+        sens += [
+            _Recipe(f"sensor_vz_bias_{label}", "sensor", split,
+                    f"{where}; CoM vertical velocity +0.025 m/s, height drifting with it",
+                    base(), fault=lambda w: faults.vertical_velocity_bias(w, 0.025), seed=seed + 1),
+            _Recipe(f"sensor_odometry_{label}", "sensor", split, f"{where}; horizontal CoM x and vx scaled by 1.04",
+                    base(), fault=lambda w: faults.odometry_scale(w, 1.04), seed=seed + 2),
+            _Recipe(f"sensor_100hz_dropouts_{label}", "sensor", split,
+                    f"{where}; every stream at 100 Hz, 15 % of each stream's samples lost",
+                    base(), rate_hz=100.0, drop_fraction=0.15, seed=seed + 3),
+            _Recipe(f"sensor_grf_noise_{label}", "sensor", split, f"{where}; GRF noise 5 % BW",
+                    base(), grf_noise_bw=0.05, seed=seed + 4),
+            _Recipe(f"sensor_grf_lag_{label}", "sensor", split, f"{where}; first-order 10 ms lag on both GRF",
+                    base(), fault=lambda w: faults.grf_lag(w, 0.010), seed=seed + 5),
+        ]
+    hum = (
+        _Recipe("human_incline", "human", "train",
+                "GT24 incline mean cycle (+5/+10 deg pooled), 12 strides of 1.1 s, 78.5 kg, 0.92 m leg",
+                human="incline", seed=51),
+        _Recipe("human_decline", "human", "test",
+                "GT24 decline mean cycle (-5/-10 deg pooled), 12 strides of 1.1 s, 78.5 kg, 0.92 m leg",
+                human="decline", seed=52),
+    )
+    return (*fam, *mis, *sens, *hum)
+
+
+def all_specs(library: GaitLibrary) -> list[GaitSpec]:
+    """The distinct gaits of the set (what ``--solve-gaits`` solves and ships)."""
+    out: dict[str, GaitSpec] = {}
+    for r in recipes(library):
+        for seg in r.segments:
+            out.setdefault(seg.spec.key, seg.spec)
+    return list(out.values())
+
+
+def build(recipe: _Recipe, library: GaitLibrary, shipped: dict[str, list[float]]) -> EvalWalk:
+    """The walk of ``recipe``: gaits stitched, the fault applied, then noise and dropouts (seeded)."""
+    if recipe.human:
+        wearer = similar_wearer(library, MEAN_SUBJECT_MASS, 0.92)
+        clean = human_walk(recipe.human, 12, recipe.rate_hz, wearer)
+    else:
+        wearer = similar_wearer(library)
+        steps, conds = [], []
+        gaits = {}
+        for seg in recipe.segments:
+            if seg.spec.key not in gaits:
+                gaits[seg.spec.key] = baseline_step(library, seg.spec, spec_params(library, seg.spec, shipped))
+            steps += [gaits[seg.spec.key]] * seg.steps
+            conds += [StepCondition(seg.spec.speed, math.radians(seg.spec.slope_deg))] * seg.steps
+        clean = stitch(steps, conds, SensorModel(rate_hz=recipe.rate_hz), wearer)
+        k = {s.spec.stiffness_factor for s in recipe.segments}.pop() * library.stiffness
+        clean = replace(clean, stiffness=k)
+    if recipe.fault is not None:
+        clean = recipe.fault(clean)
+    walk = faults.measured(clean, recipe.grf_noise_bw, COM_NOISE, recipe.drop_fraction, recipe.seed)
+    return EvalWalk(recipe.name, recipe.kind, recipe.split, recipe.how_made, walk)
+
+
+@functools.lru_cache(maxsize=4)
+def _built(library_source: str) -> tuple[EvalWalk, ...]:
+    library = load_library(library_source or None)
+    shipped = load_shipped()
+    return tuple(build(r, library, shipped) for r in recipes(library))
+
+
+def evaluation_set(split: str | None = None, library_path: str = "") -> tuple[EvalWalk, ...]:
+    """The evaluation walks of ``split`` ("train", "test" or None for all), in a fixed order."""
+    if split is not None and split not in SPLITS:
+        raise ParameterError(f"split {split!r}: choose from {', '.join(SPLITS)} or None")
+    walks = _built(library_path)
+    return tuple(w for w in walks if split is None or w.split == split)

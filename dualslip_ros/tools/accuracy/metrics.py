@@ -1,0 +1,142 @@
+"""Scores of one method on one walk: the columns of ``accuracy.csv``.
+
+* RMSE and bias of speed (m/s) and slope (deg) over the estimates from the 4th step of each constant
+  segment (a run of steps of one intent) on; an estimate is about the step in which its stamp minus
+  half a step time falls;
+* ``coverage_2sigma``: the mean over speed and slope of the share of those estimates whose error is
+  within twice their standard deviation (NaN for a method without one);
+* ``actuation_share``: share of CoM samples from the 5th step on for which ``actuation()`` returned a
+  reference;
+* ``steps_to_follow_change``: over the changes of intent into a segment of 4 steps or more, the
+  largest number of steps after the change until the estimate stays within 1 deg and 0.05 m/s of the
+  new intent (NaN without a change, inf when it never does).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+
+from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk
+from dualslip_ros.tools.accuracy.methods import MethodResult
+
+SETTLE_STEPS = 3  # estimates about steps 0..2 of a segment are not scored
+FOLLOW_SLOPE_DEG = 1.0
+FOLLOW_SPEED = 0.05
+COLUMNS = ("walk", "kind", "split", "method", "slope_rmse_deg", "speed_rmse_mps", "slope_bias_deg",
+           "speed_bias_mps", "coverage_2sigma", "coverage_speed", "coverage_slope", "actuation_share",
+           "steps_to_follow_change", "n_estimates", "n_scored", "flags")
+
+
+@dataclass(frozen=True)
+class Score:
+    """One row of ``accuracy.csv``."""
+
+    walk: str
+    kind: str
+    split: str
+    method: str
+    slope_rmse_deg: float
+    speed_rmse_mps: float
+    slope_bias_deg: float
+    speed_bias_mps: float
+    coverage_2sigma: float
+    coverage_speed: float
+    coverage_slope: float
+    actuation_share: float
+    steps_to_follow_change: float
+    n_estimates: int
+    n_scored: int
+    flags: str
+
+    def row(self) -> list[str]:
+        out = []
+        for name in COLUMNS:
+            v = getattr(self, name)
+            out.append(f"{v:.6g}" if isinstance(v, float) else str(v))
+        return out
+
+
+def segments(walk: EvalWalk) -> np.ndarray:
+    """Per step: the index of its first step's constant segment (runs of equal conditions)."""
+    conds = walk.walk.conditions
+    first = np.zeros(len(conds), dtype=int)
+    for k in range(1, len(conds)):
+        first[k] = first[k - 1] if conds[k] == conds[k - 1] else k
+    return first
+
+
+def step_of(walk: EvalWalk, stamps: np.ndarray) -> np.ndarray:
+    """The step each estimate is about (-1 before the first step)."""
+    starts = walk.walk.step_start
+    half = 0.5 * float(np.median(np.diff(starts))) if starts.size > 1 else 0.0
+    return np.searchsorted(starts, stamps - half, side="right") - 1
+
+
+def score(walk: EvalWalk, result: MethodResult) -> Score:
+    """The row of ``result`` on ``walk``."""
+    est = result.estimates
+    conds = walk.walk.conditions
+    first = segments(walk)
+    stamps = np.array([e.stamp for e in est])
+    k = step_of(walk, stamps) if est else np.zeros(0, dtype=int)
+    k = np.clip(k, -1, len(conds) - 1)
+    ok = k >= 0
+    speed = np.array([e.speed for e in est])
+    slope = np.array([e.slope for e in est])
+    t_speed = np.array([conds[i].speed if i >= 0 else math.nan for i in k])
+    t_slope = np.array([conds[i].slope if i >= 0 else math.nan for i in k])
+    kk = np.where(ok, k, 0)
+    scored = ok & (kk - first[kk] >= SETTLE_STEPS) if est else np.zeros(0, dtype=bool)
+    e_speed = (speed - t_speed)[scored]
+    e_slope = np.degrees(slope - t_slope)[scored]
+    sd_speed = np.array([e.speed_sd for e in est])[scored] if est else np.zeros(0)
+    sd_slope = np.degrees(np.array([e.slope_sd for e in est]))[scored] if est else np.zeros(0)
+    cov_v, cov_t = _coverage(e_speed, sd_speed), _coverage(e_slope, sd_slope)
+    flags = Counter(f for i, e in enumerate(est) if scored[i] for f in e.flags)
+    n = int(scored.sum())
+    return Score(
+        walk=walk.name, kind=walk.kind, split=walk.split, method=result.method,
+        slope_rmse_deg=_rms(e_slope), speed_rmse_mps=_rms(e_speed),
+        slope_bias_deg=float(e_slope.mean()) if n else math.nan,
+        speed_bias_mps=float(e_speed.mean()) if n else math.nan,
+        coverage_2sigma=0.5 * (cov_v + cov_t), coverage_speed=cov_v, coverage_slope=cov_t,
+        actuation_share=result.actuation_share,
+        steps_to_follow_change=_follow(first, k, speed, slope, conds),
+        n_estimates=len(est), n_scored=n,
+        flags=";".join(f"{f}:{100 * c / n:.0f}%" for f, c in sorted(flags.items())) if n else "",
+    )
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(x * x))) if x.size else math.nan
+
+
+def _coverage(err: np.ndarray, sd: np.ndarray) -> float:
+    if not err.size or not np.all(np.isfinite(sd)):
+        return math.nan
+    return float(np.mean(np.abs(err) <= 2.0 * sd))
+
+
+def _follow(first: np.ndarray, k: np.ndarray, speed: np.ndarray, slope: np.ndarray, conds) -> float:
+    n_steps = len(conds)
+    changes = [s for s in range(1, n_steps) if first[s] == s and
+               int(np.sum(first == s)) >= 4]
+    if not changes:
+        return math.nan
+    worst = 0.0
+    for s in changes:
+        end = s + int(np.sum(first == s))
+        sel = np.nonzero((k >= s) & (k < end))[0]
+        good = [abs(speed[i] - conds[s].speed) < FOLLOW_SPEED
+                and abs(math.degrees(slope[i] - conds[s].slope)) < FOLLOW_SLOPE_DEG for i in sel]
+        if not good or not good[-1]:
+            return math.inf
+        j = len(good) - 1
+        while j > 0 and good[j - 1]:
+            j -= 1
+        worst = max(worst, float(k[sel[j]] - s + 1))
+    return worst
