@@ -207,7 +207,9 @@ def _out_of_library(est: IntentEstimator, walk: Walk, lib: GaitLibrary) -> list[
     late = estimates[len(estimates) // 2:]
     assert all(not e.in_library and e.confidence <= 0.2 and e.flags for e in late)
     assert est.status.state != "locked"
-    assert not refs[-50:] if refs else True  # actuation withheld once the walk is recognised
+    # actuation withheld once the walk is recognised: no reference for the last 50 CoM samples
+    assert not refs or refs[-1].stamp < walk.com_t[-50]
+    assert est.actuation(float(walk.com_t[-1])) is None
     return late
 
 

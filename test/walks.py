@@ -1,4 +1,7 @@
-"""Test helper: world-frame GRF and CoM sample streams made from gait templates (pure numpy).
+"""Test helper: world-frame GRF and CoM sample streams made from the library's own gait templates.
+
+Walks made here are the library's gaits, so estimates on them measure consistency, not accuracy
+(accuracy is measured on :mod:`dualslip_ros.tools.accuracy`'s evaluation set).
 
 A walk is a sequence of steps of the periodic gait; step ``k`` is one template (ground frame of the
 model, foot A at the origin), its legs alternating left/right, its origin moved to the foot placed
@@ -18,6 +21,8 @@ import numpy as np
 from dualslip_ros.estimator.intent_estimator import IntentEstimator
 from dualslip_ros.estimator.scaling import Similarity
 from dualslip_ros.library.gait_library import GaitLibrary
+from dualslip_ros.model.dual_slip import DualSlipModel, GaitParameters, trajectory
+from dualslip_ros.model.optimiser import solve_gait
 
 TemplateFn = Callable[[float, float], np.ndarray]
 
@@ -227,36 +232,29 @@ def feed_samples(estimator: IntentEstimator, samples: list, actuation: bool = Fa
 
 
 def optimiser_templates(lib: GaitLibrary) -> TemplateFn:
-    """Templates of gaits solved at the exact condition by ``dualslip_ros.model.optimiser`` (off-grid truth).
+    """Templates of gaits the fast optimiser solves at the exact condition, seeded by the library's gait.
 
-    Seeded with the library's interpolated parameters; falls back to the interpolated template if
-    the optimiser is missing or finds no gait.
+    These land on the library's own member of the gait family between its grid points (parameters
+    within about 5e-5 of the interpolation), so walks made of them test consistency, not estimation.
+    A condition without a gait raises GaitNotFound: nothing falls back to the interpolated template.
     """
-    try:
-        from dualslip_ros.model.dual_slip import DualSlipModel, GaitParameters, trajectory
-        from dualslip_ros.model.optimiser import solve_gait
-    except ImportError:
-        return lib.interpolate_template
     model = DualSlipModel(lib.mass, lib.stiffness, lib.gravity, lib.nominal_length)
     cache: dict[tuple[float, float], np.ndarray] = {}
 
     def solve(speed: float, slope: float) -> np.ndarray:
         key = (round(speed, 9), round(slope, 9))
         if key not in cache:
-            try:
-                seed = GaitParameters.from_array(lib.interpolate_params(speed, slope))
-                sol = solve_gait(model, speed, slope, seed)
-                tr = trajectory(model, sol.params, slope, sol.step, tuple(int(n) for n in lib.template_phase_samples))
-                rows = {
-                    "t": tr.t, "x": tr.position[:, 0], "y": tr.position[:, 1], "xdot": tr.velocity[:, 0],
-                    "ydot": tr.velocity[:, 1], "force_a_x": tr.force_a[:, 0], "force_a_y": tr.force_a[:, 1],
-                    "force_b_x": tr.force_b[:, 0], "force_b_y": tr.force_b[:, 1],
-                    "free_length_a": tr.free_length_a, "free_length_b": tr.free_length_b,
-                    "length_a": tr.length_a, "length_b": tr.length_b,
-                }
-                cache[key] = np.vstack([rows[c] for c in lib.template_channels])
-            except Exception:  # noqa: BLE001 - a test helper: fall back to interpolation
-                cache[key] = lib.interpolate_template(speed, slope)
+            seed = GaitParameters.from_array(lib.interpolate_params(speed, slope))
+            sol = solve_gait(model, speed, slope, seed)
+            tr = trajectory(model, sol.params, slope, sol.step, tuple(int(n) for n in lib.template_phase_samples))
+            rows = {
+                "t": tr.t, "x": tr.position[:, 0], "y": tr.position[:, 1], "xdot": tr.velocity[:, 0],
+                "ydot": tr.velocity[:, 1], "force_a_x": tr.force_a[:, 0], "force_a_y": tr.force_a[:, 1],
+                "force_b_x": tr.force_b[:, 0], "force_b_y": tr.force_b[:, 1],
+                "free_length_a": tr.free_length_a, "free_length_b": tr.free_length_b,
+                "length_a": tr.length_a, "length_b": tr.length_b,
+            }
+            cache[key] = np.vstack([rows[c] for c in lib.template_channels])
         return cache[key]
 
     return solve

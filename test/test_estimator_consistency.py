@@ -1,8 +1,11 @@
-"""The intent estimator on synthesised walks: accuracy, tracking of changes, honesty, scaling, actuation.
+"""Consistency of the intent estimator with its own library: walks made of the library's gaits.
 
-Walks are made from the library's templates (on-grid truth) and from gaits the optimiser solves at
-conditions between grid points (off-grid truth), with GRF noise of 2 % body weight and CoM velocity
-noise of 0.02 m/s (white std), sampled at 1 kHz unless said otherwise.
+Walks are made from the library's templates (on grid) and from gaits the fast optimiser solves
+between grid points seeded by the library's gait (the library's own member of the gait family
+there), with the noise the estimator assumes (GRF 2 % body weight, CoM velocity 0.02 m/s), at
+1 kHz unless said otherwise. The figures here show that the estimator reproduces the library it
+was given (consistency); they are not accuracy figures, which come from ``test_accuracy.py`` and the
+``accuracy`` command on walks the library never held.
 """
 
 from __future__ import annotations
@@ -69,7 +72,7 @@ def steady_runs(lib: GaitLibrary, solved: TemplateFn) -> list[Run]:
     return runs
 
 
-def test_off_grid_truth_is_not_an_interpolated_template(lib: GaitLibrary, solved: TemplateFn) -> None:
+def test_off_grid_library_walks_are_solved_not_interpolated(lib: GaitLibrary, solved: TemplateFn) -> None:
     """The off-grid walks come from solved gaits (otherwise the test below would be the on-grid one)."""
     v, th = OFF_GRID[0]
     diff = np.nanmax(np.abs(solved(v, th) - lib.interpolate_template(v, th)))
@@ -78,7 +81,7 @@ def test_off_grid_truth_is_not_an_interpolated_template(lib: GaitLibrary, solved
 
 
 @pytest.mark.parametrize("which", ["on_grid", "off_grid"])
-def test_steady_walks_meet_the_accuracy_targets(steady_runs: list[Run], which: str) -> None:
+def test_library_walks_are_reproduced(steady_runs: list[Run], which: str) -> None:
     runs = steady_runs[: len(ON_GRID)] if which == "on_grid" else steady_runs[len(ON_GRID):]
     for run in runs:
         err = run.errors()
@@ -105,7 +108,7 @@ def test_estimate_is_continuous_not_snapped_to_the_grid(lib: GaitLibrary, steady
         assert np.min(np.abs(speeds[:, None] - lib.speeds[None, :])) > 1e-4
 
 
-def test_covariance_is_honest(steady_runs: list[Run]) -> None:
+def test_covariance_is_consistent_on_library_walks(steady_runs: list[Run]) -> None:
     """After convergence the truth is inside the 2-sigma ellipse for at least 90 % of the steps."""
     m2 = np.concatenate([run.errors()[:, 2] for run in steady_runs])
     coverage = float(np.mean(m2 <= TWO_SIGMA_M2))
@@ -115,7 +118,7 @@ def test_covariance_is_honest(steady_runs: list[Run]) -> None:
     assert max(sd) < 0.01
 
 
-def test_slope_step_is_followed_within_two_steps(lib: GaitLibrary, solved: TemplateFn) -> None:
+def test_library_slope_step_is_followed_within_two_steps(lib: GaitLibrary, solved: TemplateFn) -> None:
     change = 6
     run = _run(lib, [(1.2, 0.0)] * change + [(1.2, 6.0 * DEG)] * 8, template=solved, seed=7)
     t_change = run.walk.step_end[change - 1]
@@ -131,7 +134,7 @@ def test_slope_step_is_followed_within_two_steps(lib: GaitLibrary, solved: Templ
         assert e.in_library and e.confidence > 0.5  # followed by the filter, not only flagged kinematics
 
 
-def test_speed_ramp_is_followed_within_two_steps(lib: GaitLibrary, solved: TemplateFn) -> None:
+def test_library_speed_ramp_is_followed_within_two_steps(lib: GaitLibrary, solved: TemplateFn) -> None:
     ramp = [(1.1 + 0.04 * k, 0.5 * DEG) for k in range(1, 11)]
     conditions = [(1.1, 0.5 * DEG)] * 4 + ramp + [(1.5, 0.5 * DEG)] * 4
     run = _run(lib, conditions, template=solved, seed=11)
