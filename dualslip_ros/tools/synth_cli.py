@@ -170,9 +170,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.output.suffix != ".mcap":
         parser.error(f"--output {args.output}: the bag is an .mcap file")
     if not 20.0 <= args.body_mass <= 250.0:
-        parser.error(f"--body-mass {args.body_mass} is outside 20-250 kg")
+        parser.error(f"--body-mass: body mass {args.body_mass} kg is outside 20-250 kg")
     if not 0.4 <= args.leg_length <= 1.5:
-        parser.error(f"--leg-length {args.leg_length} is outside 0.4-1.5 m (the node's leg_length range)")
+        parser.error(f"--leg-length: leg length {args.leg_length} m is outside 0.4-1.5 m (the node's range)")
     if args.seed < 0:
         parser.error(f"--seed {args.seed} must be a non-negative integer")
     if not args.frame.strip():

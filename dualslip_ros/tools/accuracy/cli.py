@@ -52,12 +52,13 @@ def markdown(scores: list[Score]) -> str:
     for s in scores:
         share = "-" if math.isnan(s.actuation_share) else f"{100 * s.actuation_share:.0f} %"
         cov = "-" if math.isnan(s.coverage_2sigma) else f"{100 * s.coverage_2sigma:.0f} %"
-        lines.append(f"| {s.walk} | {s.split} | {s.method} | {_fmt(s.slope_rmse_deg, 2)} | {_fmt(s.speed_rmse_mps, 3)} "
-                     f"| {_fmt(s.slope_bias_deg, 2)} | {_fmt(s.speed_bias_mps, 3)} | {cov} | {share} "
+        lines.append(f"| {s.walk} | {s.split} | {s.method} | {_fmt(s.slope_rmse_deg, 3)} | {_fmt(s.speed_rmse_mps, 4)} "
+                     f"| {_fmt(s.slope_bias_deg, 3)} | {_fmt(s.speed_bias_mps, 4)} | {cov} | {share} "
                      f"| {_fmt(s.steps_to_follow_change, 0)} | {s.flags} |")
     lines += ["", "Mean over the walks of each kind:", "",
-              "| kind | method | slope RMSE (deg) | speed RMSE (m/s) | actuation | walks where it beats the baseline |",
-              "|---|---|---|---|---|---|"]
+              ("| kind | method | slope RMSE (deg) | speed RMSE (m/s) | actuation "
+               "| beats the kinematic baseline (slope and speed) | within 10 % of it or better |"),
+              "|---|---|---|---|---|---|---|"]
     base = {s.walk: s for s in scores if s.method == "kinematic_baseline"}
     for kind in KINDS:
         for method in METHODS:
@@ -69,13 +70,25 @@ def markdown(scores: list[Score]) -> str:
             acts = [r.actuation_share for r in rows if not math.isnan(r.actuation_share)]
             act = f"{100 * sum(acts) / len(acts):.0f} %" if acts else "-"
             if method == "kinematic_baseline":
-                beats = "-"
+                beats = close = "-"
             else:
-                wins = sum(1 for r in rows if r.walk in base and r.slope_rmse_deg < base[r.walk].slope_rmse_deg
-                           and r.speed_rmse_mps < base[r.walk].speed_rmse_mps)
-                beats = f"{wins} of {len(rows)} (both slope and speed)"
-            lines.append(f"| {kind} | {method} | {_fmt(slope, 2)} | {_fmt(speed, 3)} | {act} | {beats} |")
+                beats = f"{_versus(rows, base, 1.0)} of {len(rows)}"
+                close = f"{_versus(rows, base, 1.1)} of {len(rows)}"
+            lines.append(f"| {kind} | {method} | {_fmt(slope, 3)} | {_fmt(speed, 4)} | {act} | {beats} | {close} |")
     return "\n".join(lines) + "\n"
+
+
+def _versus(rows: list[Score], base: dict[str, Score], factor: float) -> int:
+    """How many of ``rows`` have both RMSEs below ``factor`` times the kinematic baseline's on the same walk."""
+    def ok(r: Score) -> bool:
+        b = base.get(r.walk)
+        if b is None:
+            return False
+        if factor == 1.0:
+            return r.slope_rmse_deg < b.slope_rmse_deg and r.speed_rmse_mps < b.speed_rmse_mps
+        return r.slope_rmse_deg <= factor * b.slope_rmse_deg and r.speed_rmse_mps <= factor * b.speed_rmse_mps
+
+    return sum(1 for r in rows if ok(r))
 
 
 def run(output: Path, split: str | None, plots: bool, library_path: str, names: tuple[str, ...] = ()) -> list[Score]:
