@@ -37,8 +37,12 @@ def small(shipped: GaitLibrary) -> GaitLibrary:
         elif isinstance(v, np.ndarray) and v.ndim >= 2 and v.shape[:2] == shipped.shape:
             v = v[i, j]
         elif isinstance(v, GaitFamily):
-            v = GaitFamily(**{n: getattr(v, n) if n == "relative_step_time" else getattr(v, n)[i, j]
-                              for n in FAMILY_ARRAYS})
+            v = GaitFamily(
+                **{
+                    n: getattr(v, n) if n == "relative_step_time" else getattr(v, n)[i, j]
+                    for n in FAMILY_ARRAYS
+                }
+            )
         kw[f.name] = v
     kw["source"] = "<small>"
     lib = GaitLibrary(**kw)
@@ -174,7 +178,9 @@ def test_nan_in_infeasible_cell_is_fine(small: GaitLibrary, tmp_path: Path) -> N
     params[0, 0] = np.nan
     reason = small.reason.copy()
     reason[0, 0] = "beyond continuation limit"
-    lib = load_library(_write_raw(tmp_path / "ok.npz", small, feasible=feasible, params=params, reason=reason))
+    lib = load_library(
+        _write_raw(tmp_path / "ok.npz", small, feasible=feasible, params=params, reason=reason)
+    )
     assert lib.feasible_count == small.feasible_count - 1
 
 
@@ -231,19 +237,33 @@ def test_format_1_file_loads_without_a_family(small: GaitLibrary, tmp_path: Path
 
 def test_family_arrays_are_checked(small: GaitLibrary, tmp_path: Path) -> None:
     assert small.family is not None
-    _expect(_write_raw(tmp_path / "partial.npz", small, drop=("family_templates",)), "missing arrays family_templates")
+    _expect(
+        _write_raw(tmp_path / "partial.npz", small, drop=("family_templates",)),
+        "missing arrays family_templates",
+    )
     fam = small.family
     bad = dataclasses.replace(fam, step_time=fam.step_time[:, :, :-1])
-    _expect(_write_raw(tmp_path / "shape.npz", dataclasses.replace(small, family=bad)), "family_step_time has shape")
+    _expect(
+        _write_raw(tmp_path / "shape.npz", dataclasses.replace(small, family=bad)),
+        "family_step_time has shape",
+    )
     params = fam.params.copy()
     k = np.argwhere(fam.feasible)[0]
     params[tuple(k)] = np.nan
-    _expect(_write_raw(tmp_path / "nan.npz", dataclasses.replace(small, family=dataclasses.replace(fam, params=params))),
-            "family_params has NaN")
+    _expect(
+        _write_raw(
+            tmp_path / "nan.npz", dataclasses.replace(small, family=dataclasses.replace(fam, params=params))
+        ),
+        "family_params has NaN",
+    )
     events = fam.events.copy()
     events[tuple(k)][2] = events[tuple(k)][1] - 0.01
-    _expect(_write_raw(tmp_path / "ev.npz", dataclasses.replace(small, family=dataclasses.replace(fam, events=events))),
-            "family_events are not")
+    _expect(
+        _write_raw(
+            tmp_path / "ev.npz", dataclasses.replace(small, family=dataclasses.replace(fam, events=events))
+        ),
+        "family_events are not",
+    )
 
 
 def test_shipped_library_holds_the_family(shipped: GaitLibrary) -> None:

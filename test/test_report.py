@@ -16,8 +16,21 @@ from dualslip_ros.library.gait_library import load_library
 from dualslip_ros.model.dual_slip import PARAM_NAMES
 from dualslip_ros.tools import report, report_checks, report_cli, report_render
 
-CHANNELS = ("t", "x", "y", "xdot", "ydot", "force_a_x", "force_a_y", "force_b_x", "force_b_y",
-            "free_length_a", "free_length_b", "length_a", "length_b")
+CHANNELS = (
+    "t",
+    "x",
+    "y",
+    "xdot",
+    "ydot",
+    "force_a_x",
+    "force_a_y",
+    "force_b_x",
+    "force_b_y",
+    "free_length_a",
+    "free_length_b",
+    "length_a",
+    "length_b",
+)
 PHASES = (40, 30, 40)
 REFERENCE = pathlib.Path("/work/shared/reference/paper_regression_tables.csv")
 PACKAGED = pathlib.Path(report.__file__).parents[1] / "data" / "paper_tables.csv"
@@ -33,12 +46,20 @@ LAWS = {
 
 def _stance_force(tau_pct: np.ndarray, first: float, second: float) -> np.ndarray:
     """Two-humped normal force over stance (% of stance): peaks at 25 % and 80 % of heights first/second."""
-    return (first * np.exp(-(((tau_pct - 25.0) / 8.0) ** 2))
-            + second * np.exp(-(((tau_pct - 80.0) / 8.0) ** 2)))
+    return first * np.exp(-(((tau_pct - 25.0) / 8.0) ** 2)) + second * np.exp(
+        -(((tau_pct - 80.0) / 8.0) ** 2)
+    )
 
 
-def make_library(path: pathlib.Path, *, flip: str = "", noise: float = 1e-4, seed: int = 3,
-                 speeds=(1.0, 1.2, 1.4, 1.6), slopes_deg=tuple(range(-4, 5))) -> dict:
+def make_library(
+    path: pathlib.Path,
+    *,
+    flip: str = "",
+    noise: float = 1e-4,
+    seed: int = 3,
+    speeds=(1.0, 1.2, 1.4, 1.6),
+    slopes_deg=tuple(range(-4, 5)),
+) -> dict:
     """A format-1 library whose parameters and events follow the laws above; written to ``path``.
 
     Speed 1.4 is infeasible above +2 deg, speed 1.6 feasible at only two slopes (too few to fit).
@@ -52,7 +73,7 @@ def make_library(path: pathlib.Path, *, flip: str = "", noise: float = 1e-4, see
     reason = np.full((ns, nt), "", dtype="<U40")
     for i, v in enumerate(speeds):
         for j, deg in enumerate(slopes_deg):
-            if (math.isclose(v, 1.4) and deg > 2):
+            if math.isclose(v, 1.4) and deg > 2:
                 feasible[i, j] = False
                 reason[i, j] = "beyond continuation limit"
             if math.isclose(v, 1.6) and j >= 2:
@@ -71,16 +92,21 @@ def make_library(path: pathlib.Path, *, flip: str = "", noise: float = 1e-4, see
                 sign = -1.0 if name == flip else 1.0
                 p[name] = sign * rate(v) * deg + offset(v) + noise * rng.standard_normal()
             params[i, j] = [p[k] for k in PARAM_NAMES]
-            d = 0.6 + 0.01 * deg + 0.2 * (v - 1.0)          # step length rises with slope and speed
+            d = 0.6 + 0.01 * deg + 0.2 * (v - 1.0)  # step length rises with slope and speed
             t_end = d / v
-            ds = 0.25 - 0.01 * deg                            # double support falls with slope
+            ds = 0.25 - 0.01 * deg  # double support falls with slope
             t_td = 0.3 * t_end
             t_lo = t_td + ds * t_end
             events[i, j] = (t_td, t_lo, t_end)
             step_length[i, j] = d
-            t = np.concatenate([np.linspace(0, t_td, PHASES[0]), np.linspace(t_td, t_lo, PHASES[1]),
-                                np.linspace(t_lo, t_end, PHASES[2])])
-            amp = 0.05 - 0.02 * (v - 1.0)                     # CoM excursion falls with speed
+            t = np.concatenate(
+                [
+                    np.linspace(0, t_td, PHASES[0]),
+                    np.linspace(t_td, t_lo, PHASES[1]),
+                    np.linspace(t_lo, t_end, PHASES[2]),
+                ]
+            )
+            amp = 0.05 - 0.02 * (v - 1.0)  # CoM excursion falls with speed
             y = 0.97 - amp * np.sin(np.pi * t / t_end) ** 2
             stance = t_lo + t_end - t_td
             first, second = (1000.0, 900.0) if deg < 0 else (900.0, 1000.0)
@@ -107,15 +133,30 @@ def make_library(path: pathlib.Path, *, flip: str = "", noise: float = 1e-4, see
     limits = np.array([[slopes[f].min(), slopes[f].max()] if f.any() else [np.nan, np.nan] for f in feasible])
     nanfill = np.where(feasible, 0.0, np.nan)
     arrays = dict(  # noqa: C408 - keyword form reads like the format table
-        format_version=np.int64(1), package_version=np.str_("0.1.0"),
+        format_version=np.int64(1),
+        package_version=np.str_("0.1.0"),
         build_settings=np.str_(json.dumps({"synthetic": True})),
-        mass=np.float64(80.0), stiffness=np.float64(20000.0), gravity=np.float64(9.81),
-        nominal_length=np.float64(1.0), speeds=speeds, slopes=slopes,
-        param_names=np.array(PARAM_NAMES), params=params, feasible=feasible, reason=reason, events=events,
-        step_length=step_length, cost=nanfill.copy(), tie_break_value=nanfill.copy(),
-        residual_eq=np.repeat(nanfill[..., None], 6, axis=-1), residual_ineq=np.repeat(nanfill[..., None], 3, -1),
-        min_grf_margin=nanfill + 0.01, slope_limits=limits, template_phase_samples=np.array(PHASES, dtype=np.int64),
-        template_channels=np.array(CHANNELS), templates=templates,
+        mass=np.float64(80.0),
+        stiffness=np.float64(20000.0),
+        gravity=np.float64(9.81),
+        nominal_length=np.float64(1.0),
+        speeds=speeds,
+        slopes=slopes,
+        param_names=np.array(PARAM_NAMES),
+        params=params,
+        feasible=feasible,
+        reason=reason,
+        events=events,
+        step_length=step_length,
+        cost=nanfill.copy(),
+        tie_break_value=nanfill.copy(),
+        residual_eq=np.repeat(nanfill[..., None], 6, axis=-1),
+        residual_ineq=np.repeat(nanfill[..., None], 3, -1),
+        min_grf_margin=nanfill + 0.01,
+        slope_limits=limits,
+        template_phase_samples=np.array(PHASES, dtype=np.int64),
+        template_channels=np.array(CHANNELS),
+        templates=templates,
     )
     np.savez_compressed(path, **arrays)
     return arrays
@@ -152,7 +193,7 @@ def test_regressions_recover_the_known_laws(library_file: pathlib.Path) -> None:
         rate, offset = LAWS[library_name]
         for r in _rows(rows, paper_name):
             assert r.table == table
-            if math.isclose(r.speed_mps, 1.6):      # only two feasible gaits: no fit
+            if math.isclose(r.speed_mps, 1.6):  # only two feasible gaits: no fit
                 assert r.n_gaits == 2 and math.isnan(r.slope_per_deg) and math.isnan(r.r_squared)
                 continue
             assert r.n_gaits == (7 if math.isclose(r.speed_mps, 1.4) else 9)
@@ -163,11 +204,11 @@ def test_regressions_recover_the_known_laws(library_file: pathlib.Path) -> None:
 
 def test_fit_line_known_values_and_degenerate_cases() -> None:
     x = np.array([0.0, 1.0, 2.0, 3.0])
-    y = np.array([1.0, 3.0, 2.0, 4.0])   # slope 0.8, intercept 1.3, R^2 = 0.64
+    y = np.array([1.0, 3.0, 2.0, 4.0])  # slope 0.8, intercept 1.3, R^2 = 0.64
     fit = report.fit_line(x, y)
     assert (fit.slope, fit.intercept, fit.r_squared, fit.n) == pytest.approx((0.8, 1.3, 0.64, 4))
-    assert math.isnan(report.fit_line(x[:2], y[:2]).slope)                     # too few points
-    assert math.isnan(report.fit_line(x, np.full(4, 2.0)).r_squared)           # nothing to explain
+    assert math.isnan(report.fit_line(x[:2], y[:2]).slope)  # too few points
+    assert math.isnan(report.fit_line(x, np.full(4, 2.0)).r_squared)  # nothing to explain
     assert report.fit_line(np.array([0.0, 1.0, np.nan, 2.0]), np.array([0.0, 2.0, 5.0, 4.0])).slope == 2.0
 
 
@@ -178,7 +219,7 @@ def test_csv_columns_match_the_reference_exactly(library_file: pathlib.Path) -> 
     assert text.splitlines()[0] == header
     parsed = list(csv.DictReader(text.splitlines()))
     assert len(parsed) == 16 and parsed[0]["parameter"] == "x_i" and float(parsed[0]["speed_mps"]) == 1.0
-    assert parsed[3]["slope_per_deg"] == "nan"      # the 1.6 m/s row, no fit
+    assert parsed[3]["slope_per_deg"] == "nan"  # the 1.6 m/s row, no fit
 
 
 def test_packaged_copy_has_the_reference_numbers() -> None:
@@ -193,24 +234,30 @@ def test_sign_agreement_and_magnitude_ratio(tmp_path: pathlib.Path) -> None:
     make_library(tmp_path / "ok.npz")
     make_library(tmp_path / "flipped.npz", flip="x_i")
     paper = _paper_rows(scale=2.0)
-    same = {c.parameter: c for c in report.compare_regressions(report.regression_tables(_load(tmp_path / "ok.npz")),
-                                                                paper)}
-    flipped = {c.parameter: c for c in report.compare_regressions(
-        report.regression_tables(_load(tmp_path / "flipped.npz")), paper)}
+    same = {
+        c.parameter: c
+        for c in report.compare_regressions(report.regression_tables(_load(tmp_path / "ok.npz")), paper)
+    }
+    flipped = {
+        c.parameter: c
+        for c in report.compare_regressions(report.regression_tables(_load(tmp_path / "flipped.npz")), paper)
+    }
     for name in ("x_i", "xdot_i", "beta_A", "beta_B"):
         assert same[name].sign_matches is True and same[name].speeds_compared == 3
         assert same[name].magnitude_ratio_median == pytest.approx(0.5, rel=0.02)
     assert flipped["x_i"].sign_matches is False
     assert flipped["x_i"].mismatched_speeds == pytest.approx((1.0, 1.2, 1.4))
     assert flipped["xdot_i"].sign_matches is True
-    markdown = report_render.comparison_markdown(report.regression_tables(_load(tmp_path / "flipped.npz")), paper,
-                                          tuple(flipped.values()), "paper.csv")
+    markdown = report_render.comparison_markdown(
+        report.regression_tables(_load(tmp_path / "flipped.npz")), paper, tuple(flipped.values()), "paper.csv"
+    )
     assert "**differs**" in markdown and "no (differs at 1, 1.2, 1.4 m/s)" in markdown
 
 
 def test_no_common_speed_is_not_a_match(library_file: pathlib.Path) -> None:
-    comparisons = report.compare_regressions(report.regression_tables(_load(library_file)),
-                                             _paper_rows(speeds=(2.0,)))
+    comparisons = report.compare_regressions(
+        report.regression_tables(_load(library_file)), _paper_rows(speeds=(2.0,))
+    )
     assert all(c.sign_matches is None and c.speeds_compared == 0 for c in comparisons)
 
 
@@ -224,7 +271,9 @@ def test_trend_quantities_follow_their_definitions(library_file: pathlib.Path) -
     assert np.allclose(trends.double_support_pct[ok], ((t_lo - t_td) / t_end * 100.0)[ok])
     assert np.all(np.isnan(trends.stance_duration[~ok]))
     amp = 0.05 - 0.02 * (trends.speeds - 1.0)
-    assert np.allclose(trends.com_normal_excursion[ok], np.broadcast_to(amp[:, None], ok.shape)[ok], atol=2e-4)
+    assert np.allclose(
+        trends.com_normal_excursion[ok], np.broadcast_to(amp[:, None], ok.shape)[ok], atol=2e-4
+    )
     assert np.allclose(trends.grf_peak1_pct[ok], 25.0, atol=2.0)
     assert np.allclose(trends.grf_peak2_pct[ok], 80.0, atol=2.0)
     declines = trends.slopes_deg < 0
@@ -244,27 +293,53 @@ def test_trend_checks_and_verdicts(library_file: pathlib.Path) -> None:
     assert report_checks.verdict(checks["stance duration vs speed"], -1).startswith("yes")
     # the synthetic first/second peak ratio drops from 1.11 (declines) to 0.9 (from 0 deg up)
     # a step at 0 deg, flat elsewhere: the fit falls but the line is not monotonic
-    assert report_checks.verdict(checks["1st/2nd normal-GRF peak ratio on declines"], -1) == "yes (3 of 3 speeds; monotonic at 0)"
-    assert report_checks.verdict(checks["normal-GRF peak timing on declines"], +1) == "yes (3 of 3 speeds; monotonic at 0)"
-    ratio = checks["1st/2nd normal-GRF peak ratio on inclines"]   # 0.9 at every incline gait
-    assert ratio.band_max_deviation == pytest.approx(0.1, abs=0.01)    # the humps overlap a little
+    assert (
+        report_checks.verdict(checks["1st/2nd normal-GRF peak ratio on declines"], -1)
+        == "yes (3 of 3 speeds; monotonic at 0)"
+    )
+    assert (
+        report_checks.verdict(checks["normal-GRF peak timing on declines"], +1)
+        == "yes (3 of 3 speeds; monotonic at 0)"
+    )
+    ratio = checks["1st/2nd normal-GRF peak ratio on inclines"]  # 0.9 at every incline gait
+    assert ratio.band_max_deviation == pytest.approx(0.1, abs=0.01)  # the humps overlap a little
     assert report_checks.paper_verdict(dataclasses.replace(ratio, band_max_deviation=0.3)).startswith("no:")
     assert report_checks.paper_verdict(dataclasses.replace(ratio, band_max_deviation=0.05)).startswith("yes:")
     assert checks["step length vs slope"].monotone == 3
     # A U-shaped line has a fitted sign but is not monotonic.
     trends = report.gait_trends(_load(library_file))
-    u_shape = np.where(trends.feasible, (trends.slopes_deg[None, :] + 0.5) ** 2 + 0.0 * trends.speeds[:, None],
-                       np.nan)
+    u_shape = np.where(
+        trends.feasible, (trends.slopes_deg[None, :] + 0.5) ** 2 + 0.0 * trends.speeds[:, None], np.nan
+    )
     bent = {c.name: c for c in report_checks.check_trends(dataclasses.replace(trends, step_length=u_shape))}
     assert (bent["step length vs slope"].rising, bent["step length vs slope"].monotone) == (2, 0)
     # ds depends on slope only: round-off in the fit against speed must not count as a trend.
     flat = checks["double support vs speed"]
-    assert (flat.rising, flat.falling, flat.groups, flat.monotone) == (0, 0, 7, 0)   # +3, +4 deg: two speeds only
+    assert (flat.rising, flat.falling, flat.groups, flat.monotone) == (
+        0,
+        0,
+        7,
+        0,
+    )  # +3, +4 deg: two speeds only
     assert report_checks.verdict(flat, 0) == "yes: flat at all 7 slopes"
     empty = report_checks.TrendCheck("x", "step_length", "slope", "all", "", "", 1, 1, 0, 0, 0, float("nan"))
     assert report_checks.verdict(empty, 1).startswith("not enough data")
-    mixed = report_checks.TrendCheck("x", "step_length", "speed", "all", "", "", 0, 0, 18, 3, 21, 1.0,
-                              monotone_rising=17, monotone_falling=1)
+    mixed = report_checks.TrendCheck(
+        "x",
+        "step_length",
+        "speed",
+        "all",
+        "",
+        "",
+        0,
+        0,
+        18,
+        3,
+        21,
+        1.0,
+        monotone_rising=17,
+        monotone_falling=1,
+    )
     assert report_checks.verdict(mixed, 0) == "mostly not: it rises monotonically at 17 of 21 slopes"
     wavy = dataclasses.replace(mixed, rising=21, falling=0, monotone_rising=3, monotone_falling=0)
     assert report_checks.verdict(wavy, 0).startswith("yes: no consistent trend (fits rise at 21")
@@ -276,11 +351,21 @@ def test_trend_checks_and_verdicts(library_file: pathlib.Path) -> None:
 
 def test_cli_writes_every_file(library_file: pathlib.Path, tmp_path: pathlib.Path, capsys) -> None:
     out = tmp_path / "out"
-    assert report_cli.main(["--library", str(library_file), "--output", str(out), "--reference", str(PACKAGED)]) == 0
+    assert (
+        report_cli.main(["--library", str(library_file), "--output", str(out), "--reference", str(PACKAGED)])
+        == 0
+    )
     pngs = sorted(out.glob("*.png"))
     names = {p.name for p in pngs}
-    assert {"fig4a_x_i.png", "fig4b_xdot_i.png", "fig5a_beta_a.png", "fig5b_beta_b.png",
-            "trend_stance_duration.png", "trend_double_support.png", "trends_vs_speed.png"} <= names
+    assert {
+        "fig4a_x_i.png",
+        "fig4b_xdot_i.png",
+        "fig5a_beta_a.png",
+        "fig5b_beta_b.png",
+        "trend_stance_duration.png",
+        "trend_double_support.png",
+        "trends_vs_speed.png",
+    } <= names
     for p in pngs:
         data = p.read_bytes()
         assert len(data) > 5000 and data[:8] == b"\x89PNG\r\n\x1a\n"
@@ -304,7 +389,7 @@ def test_bad_library_gives_exit_code_2_and_one_line(tmp_path: pathlib.Path, caps
     assert report_cli.main(["--library", str(path), "--output", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and str(path) in err and err.startswith("report: error:")
-    assert not out.exists()   # nothing written for bad input
+    assert not out.exists()  # nothing written for bad input
 
 
 def test_bad_reference_gives_exit_code_2(library_file: pathlib.Path, tmp_path: pathlib.Path, capsys) -> None:
@@ -312,8 +397,12 @@ def test_bad_reference_gives_exit_code_2(library_file: pathlib.Path, tmp_path: p
     bad.write_text("parameter,table,speed\nx_i,2,1.0\n")
     with pytest.raises(ParameterError, match="expected columns"):
         report.read_reference(bad)
-    assert report_cli.main(["--library", str(library_file), "--output", str(tmp_path / "o"),
-                            "--reference", str(bad)]) == 2
+    assert (
+        report_cli.main(
+            ["--library", str(library_file), "--output", str(tmp_path / "o"), "--reference", str(bad)]
+        )
+        == 2
+    )
     assert "expected columns" in capsys.readouterr().err
 
 
@@ -326,8 +415,12 @@ def test_missing_output_argument_is_a_usage_error(library_file: pathlib.Path) ->
 def test_library_too_small_to_fit_still_reports(tmp_path: pathlib.Path) -> None:
     make_library(tmp_path / "two.npz", speeds=(1.0, 1.2), slopes_deg=(-1, 1))
     out = tmp_path / "out"
-    assert report_cli.main(["--library", str(tmp_path / "two.npz"), "--output", str(out),
-                            "--reference", str(PACKAGED)]) == 0
+    assert (
+        report_cli.main(
+            ["--library", str(tmp_path / "two.npz"), "--output", str(out), "--reference", str(PACKAGED)]
+        )
+        == 0
+    )
     rows = list(csv.DictReader((out / "regression_tables.csv").read_text().splitlines()))
     assert len(rows) == 8 and all(r["slope_per_deg"] == "nan" for r in rows)
     text = (out / "report.md").read_text()
@@ -361,7 +454,8 @@ def test_family_band_surrounds_the_default_gait(tmp_path: pathlib.Path) -> None:
     fam = library.family
     t = fam.step_time[i, j][fam.feasible[i, j]]
     assert band.upper["step_length"][i, j] - band.lower["step_length"][i, j] == pytest.approx(
-        library.speeds[i] * (t.max() - t.min()), abs=1e-8)
+        library.speeds[i] * (t.max() - t.min()), abs=1e-8
+    )
     png = plot_family_bands(tmp_path / "family_bands.png", trends, band)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     text = "\n".join(report_render.family_markdown(trends, band))
@@ -372,6 +466,9 @@ def test_library_without_family_says_so(library_file: pathlib.Path, tmp_path: pa
     library = _load(library_file)  # a format 1 file
     assert library.family is None and report.family_band(library) is None
     out = tmp_path / "out"
-    assert report_cli.main(["--library", str(library_file), "--output", str(out), "--reference", str(PACKAGED)]) == 0
+    assert (
+        report_cli.main(["--library", str(library_file), "--output", str(out), "--reference", str(PACKAGED)])
+        == 0
+    )
     assert "has no gait family" in (out / "report.md").read_text()
     assert not (out / "family_bands.png").exists()

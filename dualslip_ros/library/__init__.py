@@ -1,7 +1,8 @@
 """The gait library: a grid over speed and slope of periodic gaits with their template trajectories.
 
 * :mod:`.gait_library` - the ``.npz`` file format, :class:`~.gait_library.GaitLibrary`, loading and checks;
-* :mod:`.family` - the gait family of a cell (:class:`~.family.GaitFamily`) and its continuation in step duration;
+* :mod:`.family` - the gait family of a cell (:class:`~.family.GaitFamily`) and its continuation in step
+  duration;
 * :mod:`.family_measure` - the family's dimension and extent at sample cells (doc/gait_family.md);
 * :mod:`.spec` - what determines a library's numbers (:class:`~.spec.BuildSpec`);
 * :mod:`.tasks` - the build's units of work, pure functions run in any worker;

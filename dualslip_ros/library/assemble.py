@@ -26,9 +26,19 @@ from dualslip_ros.model.continuation import LevelGait
 from dualslip_ros.model.dual_slip import PARAM_NAMES, DualSlipModel, simulate_step, trajectory
 
 TEMPLATE_CHANNELS = (
-    "t", "x", "y", "xdot", "ydot",
-    "force_a_x", "force_a_y", "force_b_x", "force_b_y",
-    "free_length_a", "free_length_b", "length_a", "length_b",
+    "t",
+    "x",
+    "y",
+    "xdot",
+    "ydot",
+    "force_a_x",
+    "force_a_y",
+    "force_b_x",
+    "force_b_y",
+    "free_length_a",
+    "free_length_b",
+    "length_a",
+    "length_b",
 )
 TEMPLATE_PHASE_SAMPLES = (40, 30, 40)
 
@@ -50,11 +60,22 @@ def resimulate(model: DualSlipModel, p: np.ndarray, speed: float, slope: float) 
     K.evaluate(p, model.consts(slope), float(speed), model.step_size, model.t_max, out)
     step = simulate_step(model, p, slope)
     traj = trajectory(model, p, slope, step, TEMPLATE_PHASE_SAMPLES)
-    template = np.vstack([
-        traj.t, traj.position.T, traj.velocity.T, traj.force_a.T, traj.force_b.T,
-        traj.free_length_a, traj.free_length_b, traj.length_a, traj.length_b,
-    ]).astype(np.float32)
-    return Resimulated(out, (step.t_td, step.t_lo, step.t_end), step.step_length, step.min_normal_grf_margin, template)
+    template = np.vstack(
+        [
+            traj.t,
+            traj.position.T,
+            traj.velocity.T,
+            traj.force_a.T,
+            traj.force_b.T,
+            traj.free_length_a,
+            traj.free_length_b,
+            traj.length_a,
+            traj.length_b,
+        ]
+    ).astype(np.float32)
+    return Resimulated(
+        out, (step.t_td, step.t_lo, step.t_end), step.step_length, step.min_normal_grf_margin, template
+    )
 
 
 def member_ok(r: Resimulated, step_time: float) -> bool:
@@ -69,8 +90,15 @@ def member_ok(r: Resimulated, step_time: float) -> bool:
 
 
 def _family_of_cell(
-    model: DualSlipModel, members: np.ndarray, relative: np.ndarray, speed: float, slope: float, t0: float,
-    out: dict[str, np.ndarray], i: int, j: int,
+    model: DualSlipModel,
+    members: np.ndarray,
+    relative: np.ndarray,
+    speed: float,
+    slope: float,
+    t0: float,
+    out: dict[str, np.ndarray],
+    i: int,
+    j: int,
 ) -> None:
     mid = relative.size // 2
     for m, p in enumerate(members):
@@ -126,7 +154,9 @@ def assemble(spec: BuildSpec, directory: Path, levels: list[LevelGait], wall_tim
                     reason[i, j] = levels[i].note[:160]
                 else:
                     lim = ck.limits[0] if sweep[k] < 0 else ck.limits[1]
-                    reason[i, j] = f"beyond the continuation limit of {math.degrees(lim):+.3f} deg at this speed"
+                    reason[i, j] = (
+                        f"beyond the continuation limit of {math.degrees(lim):+.3f} deg at this speed"
+                    )
                 continue
             p = ck.params[k]
             slope = float(sweep[k])

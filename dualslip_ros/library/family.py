@@ -65,17 +65,29 @@ class GaitFamily:
 
 
 FAMILY_ARRAYS: tuple[str, ...] = (
-    "relative_step_time", "step_time", "params", "feasible", "events", "step_length", "templates",
+    "relative_step_time",
+    "step_time",
+    "params",
+    "feasible",
+    "events",
+    "step_length",
+    "templates",
 )
 """Field names of :class:`GaitFamily`; in the file each is prefixed ``family_``."""
 
 
-def relative_step_time_grid(steps: int = DEFAULT_FAMILY_STEPS, half_range: float = DEFAULT_FAMILY_RANGE) -> np.ndarray:
+def relative_step_time_grid(
+    steps: int = DEFAULT_FAMILY_STEPS, half_range: float = DEFAULT_FAMILY_RANGE
+) -> np.ndarray:
     """``linspace(-half_range, half_range, steps)``; ``steps`` odd so that the default gait is a member."""
     if not isinstance(steps, int) or steps < 1 or steps % 2 == 0:
-        raise ParameterError(f"family steps must be an odd number >= 1 (the middle one is the default gait), got {steps!r}")
+        raise ParameterError(
+            f"family steps must be an odd number >= 1 (the middle one is the default gait), got {steps!r}"
+        )
     if not (math.isfinite(half_range) and 0.0 < half_range < 0.5):
-        raise ParameterError(f"family range must be in (0, 50) % of the step duration, got {100 * half_range:g} %")
+        raise ParameterError(
+            f"family range must be in (0, 50) % of the step duration, got {100 * half_range:g} %"
+        )
     if steps == 1:
         return np.zeros(1)
     return np.linspace(-half_range, half_range, steps)
@@ -180,8 +192,12 @@ def family_problem(family: GaitFamily, ns: int, nt: int, nc: int, n: int) -> str
     if r[nf // 2] != 0.0:
         return "family_relative_step_time must be 0 in the middle (the default gait)"
     shapes = {
-        "step_time": (ns, nt, nf), "params": (ns, nt, nf, 11), "feasible": (ns, nt, nf),
-        "events": (ns, nt, nf, 3), "step_length": (ns, nt, nf), "templates": (ns, nt, nf, nc, n),
+        "step_time": (ns, nt, nf),
+        "params": (ns, nt, nf, 11),
+        "feasible": (ns, nt, nf),
+        "events": (ns, nt, nf, 3),
+        "step_length": (ns, nt, nf),
+        "templates": (ns, nt, nf, nc, n),
     }
     for name, shape in shapes.items():
         a = np.asarray(getattr(family, name))

@@ -30,8 +30,16 @@ from dualslip_ros.model.dual_slip import DualSlipModel, simulate_step
 from dualslip_ros.model.optimiser import PARAM_SCALE, OptimiserSettings
 
 SAMPLE_CELLS: tuple[tuple[float, float], ...] = (
-    (1.0, 0.0), (1.2, -5.25), (1.25, 3.5), (1.3, 0.0), (1.3, 2.25), (1.3, -5.0),
-    (1.4, 8.0), (1.5, -9.0), (1.6, 0.0), (1.1, 6.0),
+    (1.0, 0.0),
+    (1.2, -5.25),
+    (1.25, 3.5),
+    (1.3, 0.0),
+    (1.3, 2.25),
+    (1.3, -5.0),
+    (1.4, 8.0),
+    (1.5, -9.0),
+    (1.6, 0.0),
+    (1.1, 6.0),
 )
 
 
@@ -73,8 +81,13 @@ def _project(model: DualSlipModel, x: np.ndarray, rows: list[int], slope: float,
 
 
 def measure_cell(
-    model: DualSlipModel, speed: float, slope: float, p: np.ndarray, settings: OptimiserSettings,
-    eps: float = 1e-3, extent_grid: np.ndarray | None = None,
+    model: DualSlipModel,
+    speed: float,
+    slope: float,
+    p: np.ndarray,
+    settings: OptimiserSettings,
+    eps: float = 1e-3,
+    extent_grid: np.ndarray | None = None,
 ) -> FamilyMeasure:
     """Dimension and extent of the family at the zero-cost gait ``p`` of ``(speed, slope)``."""
     val = _values(model, p, slope, speed)
@@ -92,36 +105,56 @@ def measure_cell(
             corrections.append(float(np.linalg.norm((end - start) / PARAM_SCALE)))
             out = _values(model, end, slope, speed)
             step = simulate_step(model, end, slope)
-            feasible &= bool(np.min(out[7:10]) > -1e-10 and abs(out[0]) < 1e-10 and step.min_normal_grf_margin > -1e-9)
+            feasible &= bool(
+                np.min(out[7:10]) > -1e-10 and abs(out[0]) < 1e-10 and step.min_normal_grf_margin > -1e-9
+            )
         ratios.append(corrections[0] / max(corrections[1], 1e-300))
     grid = np.round(np.arange(-0.4, 0.4001, 0.02), 10) if extent_grid is None else extent_grid
     members = family_sweep(model, speed, slope, p, grid, settings)
     found = grid[np.isfinite(members[:, 0])]
-    return FamilyMeasure(speed, slope, len(rows), sv, rank, np.array(ratios), feasible,
-                         (float(found.min()), float(found.max())))
+    return FamilyMeasure(
+        speed,
+        slope,
+        len(rows),
+        sv,
+        rank,
+        np.array(ratios),
+        feasible,
+        (float(found.min()), float(found.max())),
+    )
 
 
-def measure_library(lib: GaitLibrary, cells: tuple[tuple[float, float], ...] = SAMPLE_CELLS) -> list[FamilyMeasure]:
+def measure_library(
+    lib: GaitLibrary, cells: tuple[tuple[float, float], ...] = SAMPLE_CELLS
+) -> list[FamilyMeasure]:
     model = DualSlipModel(lib.mass, lib.stiffness, lib.gravity, lib.nominal_length)
     out = []
     for speed, slope_deg in cells:
         i = int(np.argmin(np.abs(lib.speeds - speed)))
         j = int(np.argmin(np.abs(lib.slopes - math.radians(slope_deg))))
         if lib.feasible[i, j]:
-            out.append(measure_cell(model, float(lib.speeds[i]), float(lib.slopes[j]), lib.params[i, j],
-                                    OptimiserSettings()))
+            out.append(
+                measure_cell(
+                    model, float(lib.speeds[i]), float(lib.slopes[j]), lib.params[i, j], OptimiserSettings()
+                )
+            )
     return out
 
 
 def main() -> int:
     lib = load_library(sys.argv[1] if len(sys.argv) > 1 else None)
-    print("| speed (m/s) | slope (deg) | active rows | rank | dimension | smallest singular value | "
-          "correction ratio eps/(eps/10) | null steps feasible | step duration extent |")
+    print(
+        "| speed (m/s) | slope (deg) | active rows | rank | dimension | smallest singular value | "
+        "correction ratio eps/(eps/10) | null steps feasible | step duration extent |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     for m in measure_library(lib):
-        print(f"| {m.speed:.2f} | {math.degrees(m.slope):+.2f} | {m.active_rows} | {m.rank} | {11 - m.rank} | "
-              f"{m.singular_values.min():.3f} | {', '.join(f'{r:.0f}' for r in m.correction_ratio)} | "
-              f"{'yes' if m.null_steps_feasible else 'no'} | {100 * m.extent[0]:+.0f} % .. {100 * m.extent[1]:+.0f} % |")
+        print(
+            f"| {m.speed:.2f} | {math.degrees(m.slope):+.2f} | {m.active_rows} | {m.rank} | {11 - m.rank} | "
+            f"{m.singular_values.min():.3f} | {', '.join(f'{r:.0f}' for r in m.correction_ratio)} | "
+            f"{'yes' if m.null_steps_feasible else 'no'} | "
+            f"{100 * m.extent[0]:+.0f} % .. {100 * m.extent[1]:+.0f} % |"
+        )
     return 0
 
 

@@ -35,9 +35,19 @@ from dualslip_ros.model.dual_slip import PARAM_NAMES
 FORMAT_VERSION = 2
 READABLE_VERSIONS = (1, 2)  # format 1: no family
 REQUIRED_CHANNELS: tuple[str, ...] = (
-    "t", "x", "y", "xdot", "ydot",
-    "force_a_x", "force_a_y", "force_b_x", "force_b_y",
-    "free_length_a", "free_length_b", "length_a", "length_b",
+    "t",
+    "x",
+    "y",
+    "xdot",
+    "ydot",
+    "force_a_x",
+    "force_a_y",
+    "force_b_x",
+    "force_b_y",
+    "free_length_a",
+    "free_length_b",
+    "length_a",
+    "length_b",
 )
 # Channels that are defined over the whole step (free/actual lengths are NaN out of contact).
 _ALWAYS_DEFINED: tuple[str, ...] = REQUIRED_CHANNELS[:9]
@@ -112,7 +122,8 @@ class GaitLibrary:
             ii, jj = np.nonzero(self.feasible)
             rng = (
                 f"speed {self.speeds[ii].min():.2f}-{self.speeds[ii].max():.2f} m/s, "
-                f"slope {math.degrees(self.slopes[jj].min()):+.2f} to {math.degrees(self.slopes[jj].max()):+.2f} deg"
+                f"slope {math.degrees(self.slopes[jj].min()):+.2f} to "
+                f"{math.degrees(self.slopes[jj].max()):+.2f} deg"
             )
         else:
             rng = "no feasible gait"
@@ -235,14 +246,18 @@ def load_library(path: str | os.PathLike[str] | None = None) -> GaitLibrary:
     """
     p = default_library_path() if path is None or str(path) == "" else pathlib.Path(path)
     if not p.is_file():
-        raise LibraryError(f"{p}: no such file" + (" (the default library is not installed)" if path in (None, "") else ""))
+        raise LibraryError(
+            f"{p}: no such file" + (" (the default library is not installed)" if path in (None, "") else "")
+        )
     arrays: dict[str, np.ndarray] = {}
     try:
         with np.load(p, allow_pickle=False) as npz:
             for name in npz.files:
                 arrays[name] = npz[name]
     except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, KeyError) as exc:
-        raise LibraryError(f"{p}: not a readable .npz archive (truncated or not a gait library): {exc}") from None
+        raise LibraryError(
+            f"{p}: not a readable .npz archive (truncated or not a gait library): {exc}"
+        ) from None
     return _from_arrays(arrays, str(p))
 
 
@@ -292,10 +307,10 @@ def check_library(lib: GaitLibrary) -> None:
         fail(f"format_version {lib.format_version} is not supported (this reader reads 1 and 2)")
     if lib.format_version == 1 and lib.family is not None:
         fail("a format 1 library has no family")
-    for n in _SCALARS_FLOAT:
-        v = getattr(lib, n)
+    for scalar in _SCALARS_FLOAT:
+        v = getattr(lib, scalar)
         if not (math.isfinite(v) and v > 0):
-            fail(f"{n} must be a positive finite number, got {v!r}")
+            fail(f"{scalar} must be a positive finite number, got {v!r}")
     try:
         json.loads(lib.build_settings)
     except ValueError:
@@ -352,7 +367,10 @@ def check_library(lib: GaitLibrary) -> None:
         a = np.asarray(getattr(lib, name), dtype=float)
         if not np.all(np.isfinite(a[f])):
             i, j = np.argwhere((~np.isfinite(a.reshape(ns, nt, -1))).any(axis=2) & f)[0]
-            fail(f"{name} has NaN/inf in feasible cell [{i}, {j}] (speed {sp[i]:.3f} m/s, slope {math.degrees(sl[j]):+.3f} deg)")
+            fail(
+                f"{name} has NaN/inf in feasible cell [{i}, {j}] "
+                f"(speed {sp[i]:.3f} m/s, slope {math.degrees(sl[j]):+.3f} deg)"
+            )
     ev = lib.events[f]
     if np.any(ev[:, 0] <= 0) or np.any(np.diff(ev, axis=1) <= 0):
         fail("events are not 0 < t_td < t_lo < t_end in every feasible cell")
@@ -388,7 +406,8 @@ def atomic_write_npz(path: pathlib.Path, arrays: dict[str, np.ndarray], compress
     try:
         os.fchmod(fd, 0o644)
         with os.fdopen(fd, "wb") as fh:
-            (np.savez_compressed if compressed else np.savez)(fh, **arrays)
+            # numpy's stubs let **arrays bind to savez's keyword-only allow_pickle; the keys are array names.
+            (np.savez_compressed if compressed else np.savez)(fh, **arrays)  # type: ignore[arg-type]
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)

@@ -160,8 +160,30 @@ def simulate_events(gait, consts, h, t_max):
         s = _rk4(SS_A, t, x, y, vx, vy, h, m, k, g, sn, cs, lms, ba, ltd_free, bb, ttd, d)
         g_new = s[1] - y_td
         if g_new <= 0.0:
-            sig = _locate(0, y_td, SS_A, t, x, y, vx, vy, h, g_prev, g_new,
-                          m, k, g, sn, cs, lms, ba, ltd_free, bb, ttd, d)
+            sig = _locate(
+                0,
+                y_td,
+                SS_A,
+                t,
+                x,
+                y,
+                vx,
+                vy,
+                h,
+                g_prev,
+                g_new,
+                m,
+                k,
+                g,
+                sn,
+                cs,
+                lms,
+                ba,
+                ltd_free,
+                bb,
+                ttd,
+                d,
+            )
             s = _rk4(SS_A, t, x, y, vx, vy, sig, m, k, g, sn, cs, lms, ba, ltd_free, bb, ttd, d)
             t += sig
             x, y, vx, vy = s[0], s[1], s[2], s[3]
@@ -192,8 +214,9 @@ def simulate_events(gait, consts, h, t_max):
         s = _rk4(DS, t, x, y, vx, vy, h, m, k, g, sn, cs, lms, ba, ltd_free, bb, ttd, d)
         g_new = math.sqrt(s[0] * s[0] + s[1] * s[1]) - llo
         if g_new >= 0.0:
-            sig = _locate(1, llo, DS, t, x, y, vx, vy, h, g_prev, g_new,
-                          m, k, g, sn, cs, lms, ba, ltd_free, bb, ttd, d)
+            sig = _locate(
+                1, llo, DS, t, x, y, vx, vy, h, g_prev, g_new, m, k, g, sn, cs, lms, ba, ltd_free, bb, ttd, d
+            )
             s = _rk4(DS, t, x, y, vx, vy, sig, m, k, g, sn, cs, lms, ba, ltd_free, bb, ttd, d)
             t += sig
             x, y, vx, vy = s[0], s[1], s[2], s[3]
@@ -219,8 +242,30 @@ def simulate_events(gait, consts, h, t_max):
         s = _rk4(SS_B, t, x, y, vx, vy, h, m, k, g, sn, cs, lms, ba, ltd_free, bb, ttd, d)
         g_new = s[3]
         if g_prev > 0.0 and g_new <= 0.0:
-            sig = _locate(2, 0.0, SS_B, t, x, y, vx, vy, h, g_prev, g_new,
-                          m, k, g, sn, cs, lms, ba, ltd_free, bb, ttd, d)
+            sig = _locate(
+                2,
+                0.0,
+                SS_B,
+                t,
+                x,
+                y,
+                vx,
+                vy,
+                h,
+                g_prev,
+                g_new,
+                m,
+                k,
+                g,
+                sn,
+                cs,
+                lms,
+                ba,
+                ltd_free,
+                bb,
+                ttd,
+                d,
+            )
             s = _rk4(SS_B, t, x, y, vx, vy, sig, m, k, g, sn, cs, lms, ba, ltd_free, bb, ttd, d)
             t += sig
             x, y, vx, vy = s[0], s[1], s[2], s[3]

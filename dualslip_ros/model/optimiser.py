@@ -128,7 +128,12 @@ class _Problem:
     """
 
     def __init__(
-        self, model: DualSlipModel, speed: float, slope: float, seed: np.ndarray, s: OptimiserSettings,
+        self,
+        model: DualSlipModel,
+        speed: float,
+        slope: float,
+        seed: np.ndarray,
+        s: OptimiserSettings,
         step_time: float | None = None,
     ):
         self.model, self.speed, self.slope, self.seed, self.s = model, speed, slope, seed, s
@@ -234,7 +239,8 @@ def _polish(problem: _Problem, x: np.ndarray, iterations: int = 8) -> np.ndarray
 
 
 def _predict(problem: _Problem, seed: np.ndarray, iterations: int = 25) -> np.ndarray | None:
-    """Damped chord (fixed-Jacobian Gauss-Newton) steps from ``seed`` onto the equalities and the active inequalities.
+    """Damped chord (fixed-Jacobian Gauss-Newton) steps from ``seed`` onto the equalities and the active
+    inequalities.
 
     The Jacobian is the seed's, computed once; each step is the minimum-norm solution of the
     linearised rows (in ``PARAM_SCALE`` units), halved until the largest residual decreases. An
@@ -265,8 +271,15 @@ def _predict(problem: _Problem, seed: np.ndarray, iterations: int = 25) -> np.nd
 
 
 def _chord(
-    problem: _Problem, x: np.ndarray, val: np.ndarray, jac: np.ndarray, active: np.ndarray,
-    lower: np.ndarray, upper: np.ndarray, iterations: int, refresh: bool = False,
+    problem: _Problem,
+    x: np.ndarray,
+    val: np.ndarray,
+    jac: np.ndarray,
+    active: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    iterations: int,
+    refresh: bool = False,
 ) -> np.ndarray | None:
     def inverse(j: np.ndarray) -> np.ndarray:
         return np.linalg.pinv(np.vstack([j[problem.eq_rows], j[7:10][active]]) * PARAM_SCALE)
@@ -356,11 +369,15 @@ def _verify(
     if not residual < s.residual_tolerance:
         raise GaitNotFound(f"{where}: periodicity residual {residual:.2e} (optimiser: {message})")
     if np.min(val[7:10]) < -s.inequality_tolerance:
-        raise GaitNotFound(f"{where}: a leg is longer than its free length at MS/TD/LO ({np.min(val[7:10]):.2e})")
+        raise GaitNotFound(
+            f"{where}: a leg is longer than its free length at MS/TD/LO ({np.min(val[7:10]):.2e})"
+        )
     if problem.step_time is not None and not abs(val[10] - problem.step_time) < s.residual_tolerance:
         raise GaitNotFound(f"{where}: step duration {val[10]:.6f} s, asked {problem.step_time:.6f} s")
     if step.min_normal_grf_margin < -s.grf_tolerance:
-        raise GaitNotFound(f"{where}: negative normal GRF (a leg in tension by {-step.min_normal_grf_margin:.2e} m)")
+        raise GaitNotFound(
+            f"{where}: negative normal GRF (a leg in tension by {-step.min_normal_grf_margin:.2e} m)"
+        )
     tb, _ = problem.tie_break(x)
     return GaitSolution(
         speed=speed,
@@ -413,7 +430,11 @@ def passive_seed(model: DualSlipModel, speed: float) -> PassiveSeed:
     for alpha_deg in (68.0, 64.0, 72.0, 60.0):
         guess = np.array([0.98 * length, 0.9 * speed, math.radians(alpha_deg)])
         sol = least_squares(
-            residuals, guess, bounds=([0.8 * length, 0.2, 0.7], [1.3 * length, 3.0, 1.55]), xtol=1e-15, ftol=1e-15
+            residuals,
+            guess,
+            bounds=([0.8 * length, 0.2, 0.7], [1.3 * length, 3.0, 1.55]),
+            xtol=1e-15,
+            ftol=1e-15,
         )
         norm = float(np.max(np.abs(sol.fun)))
         if norm < best_norm:
@@ -425,7 +446,9 @@ def passive_seed(model: DualSlipModel, speed: float) -> PassiveSeed:
     gait = GaitParameters.passive(best[0], best[1], best[2], length)
     if math.hypot(gait.x_i, gait.y_i) > length:
         return PassiveSeed(
-            speed, gait, target,
+            speed,
+            gait,
+            target,
             f"the passive gait's mid-stance height {gait.y_i:.4f} m exceeds the free length {length:.3f} m "
             "(a leg in tension)",
         )

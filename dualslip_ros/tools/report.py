@@ -34,7 +34,12 @@ MIN_POINTS = 3
 """Fewest feasible gaits a line is fitted through (two points always give R^2 = 1)."""
 
 REGRESSION_COLUMNS: tuple[str, ...] = (
-    "parameter", "table", "speed_mps", "slope_per_deg", "intercept", "r_squared",
+    "parameter",
+    "table",
+    "speed_mps",
+    "slope_per_deg",
+    "intercept",
+    "r_squared",
 )
 """Columns of ``regression_tables.csv``, exactly those of the paper's reference CSV."""
 
@@ -117,7 +122,9 @@ def regression_tables(library: GaitLibrary) -> tuple[Regression, ...]:
         for i, speed in enumerate(np.asarray(library.speeds, dtype=float)):
             values = np.where(mask[i], library.params[i, :, k], np.nan)
             fit = fit_line(slopes_deg, values)
-            rows.append(Regression(paper_name, table, float(speed), fit.slope, fit.intercept, fit.r_squared, fit.n))
+            rows.append(
+                Regression(paper_name, table, float(speed), fit.slope, fit.intercept, fit.r_squared, fit.n)
+            )
     return tuple(rows)
 
 
@@ -128,21 +135,34 @@ def read_reference(path: str | pathlib.Path) -> tuple[Regression, ...]:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ParameterError(f"{path}: cannot read the reference regression table ({exc})") from exc
-    lines = [(n, line) for n, line in enumerate(text.splitlines(), 1)
-             if line.strip() and not line.lstrip().startswith("#")]
+    lines = [
+        (n, line)
+        for n, line in enumerate(text.splitlines(), 1)
+        if line.strip() and not line.lstrip().startswith("#")
+    ]
     if not lines:
         raise ParameterError(f"{path}: the reference regression table is empty")
     header = next(csv.reader([lines[0][1]]))
     if tuple(h.strip() for h in header) != REGRESSION_COLUMNS:
-        raise ParameterError(f"{path}: expected columns {','.join(REGRESSION_COLUMNS)}, got {','.join(header)}")
+        raise ParameterError(
+            f"{path}: expected columns {','.join(REGRESSION_COLUMNS)}, got {','.join(header)}"
+        )
     rows = []
     for n, line in lines[1:]:
         cells = next(csv.reader([line]))
         if len(cells) != len(REGRESSION_COLUMNS):
             raise ParameterError(f"{path}:{n}: expected {len(REGRESSION_COLUMNS)} values, got {len(cells)}")
         try:
-            rows.append(Regression(cells[0].strip(), int(cells[1]), float(cells[2]), float(cells[3]),
-                                   float(cells[4]), float(cells[5])))
+            rows.append(
+                Regression(
+                    cells[0].strip(),
+                    int(cells[1]),
+                    float(cells[2]),
+                    float(cells[3]),
+                    float(cells[4]),
+                    float(cells[5]),
+                )
+            )
         except ValueError as exc:
             raise ParameterError(f"{path}:{n}: {exc}") from exc
     return tuple(rows)
@@ -173,14 +193,16 @@ def _find(rows: tuple[Regression, ...], parameter: str, speed: float) -> Regress
     return None
 
 
-def paired_rows(ours: tuple[Regression, ...], paper: tuple[Regression, ...]
-                ) -> tuple[tuple[Regression, Regression | None], ...]:
+def paired_rows(
+    ours: tuple[Regression, ...], paper: tuple[Regression, ...]
+) -> tuple[tuple[Regression, Regression | None], ...]:
     """Each of our rows with the paper's row of the same parameter and speed (None if it has none)."""
     return tuple((r, _find(paper, r.parameter, r.speed_mps)) for r in ours)
 
 
-def compare_regressions(ours: tuple[Regression, ...], paper: tuple[Regression, ...]
-                        ) -> tuple[ParameterComparison, ...]:
+def compare_regressions(
+    ours: tuple[Regression, ...], paper: tuple[Regression, ...]
+) -> tuple[ParameterComparison, ...]:
     """Does the sign of d(value)/d(theta) match the paper's at every common speed, and how big is it?"""
     result = []
     for name, _library_name, table, _unit in REGRESSED_PARAMETERS:
@@ -198,9 +220,14 @@ def compare_regressions(ours: tuple[Regression, ...], paper: tuple[Regression, .
             if p.slope_per_deg != 0.0:
                 ratios.append(abs(r.slope_per_deg) / abs(p.slope_per_deg))
         nan = float("nan")
-        stats = (float(np.median(ratios)), float(np.min(ratios)), float(np.max(ratios))) if ratios else (nan,) * 3
-        result.append(ParameterComparison(name, table, compared, (not mismatched) if compared else None,
-                                          tuple(mismatched), *stats))
+        stats = (
+            (float(np.median(ratios)), float(np.min(ratios)), float(np.max(ratios))) if ratios else (nan,) * 3
+        )
+        result.append(
+            ParameterComparison(
+                name, table, compared, (not mismatched) if compared else None, tuple(mismatched), *stats
+            )
+        )
     return tuple(result)
 
 
@@ -220,17 +247,39 @@ TREND_QUANTITIES: tuple[TrendQuantity, ...] = (
     TrendQuantity("step_time", "step_time_s", "step time (s)", "trend_step_time"),
     TrendQuantity("step_frequency", "step_frequency_hz", "step frequency (steps/s)", "trend_step_frequency"),
     TrendQuantity("step_length", "step_length_m", "step length d (m)", "trend_step_length"),
-    TrendQuantity("double_support_pct", "double_support_pct", "double support (% of step = % of cycle)",
-                  "trend_double_support"),
-    TrendQuantity("com_normal_excursion", "com_normal_excursion_m", "CoM excursion normal to ground (m)",
-                  "trend_com_normal_excursion"),
-    TrendQuantity("grf_peak_pct", "grf_peak_pct_stance", "time of the normal-GRF maximum (% of stance)",
-                  "trend_grf_peak_timing"),
-    TrendQuantity("grf_peak1_pct", "grf_peak1_pct_stance", "time of 1st normal-GRF peak (% of stance)",
-                  "trend_grf_peak1_timing"),
-    TrendQuantity("grf_peak2_pct", "grf_peak2_pct_stance", "time of 2nd normal-GRF peak (% of stance)",
-                  "trend_grf_peak2_timing"),
-    TrendQuantity("grf_peak_ratio", "grf_peak_ratio", "1st / 2nd normal-GRF peak (-)", "trend_grf_peak_ratio"),
+    TrendQuantity(
+        "double_support_pct",
+        "double_support_pct",
+        "double support (% of step = % of cycle)",
+        "trend_double_support",
+    ),
+    TrendQuantity(
+        "com_normal_excursion",
+        "com_normal_excursion_m",
+        "CoM excursion normal to ground (m)",
+        "trend_com_normal_excursion",
+    ),
+    TrendQuantity(
+        "grf_peak_pct",
+        "grf_peak_pct_stance",
+        "time of the normal-GRF maximum (% of stance)",
+        "trend_grf_peak_timing",
+    ),
+    TrendQuantity(
+        "grf_peak1_pct",
+        "grf_peak1_pct_stance",
+        "time of 1st normal-GRF peak (% of stance)",
+        "trend_grf_peak1_timing",
+    ),
+    TrendQuantity(
+        "grf_peak2_pct",
+        "grf_peak2_pct_stance",
+        "time of 2nd normal-GRF peak (% of stance)",
+        "trend_grf_peak2_timing",
+    ),
+    TrendQuantity(
+        "grf_peak_ratio", "grf_peak_ratio", "1st / 2nd normal-GRF peak (-)", "trend_grf_peak_ratio"
+    ),
 )
 
 
@@ -266,8 +315,14 @@ def _channel(library: GaitLibrary, name: str) -> int | None:
     return names.index(name) if name in names else None
 
 
-def _grf_peaks(template: np.ndarray, channels: dict[str, int | None], phases: tuple[int, int, int],
-               t_td: float, t_lo: float, t_end: float) -> tuple[float, float, float, float]:
+def _grf_peaks(
+    template: np.ndarray,
+    channels: dict[str, int | None],
+    phases: tuple[int, int, int],
+    t_td: float,
+    t_lo: float,
+    t_end: float,
+) -> tuple[float, float, float, float]:
     """(global, 1st, 2nd) peak times in % of one leg's stance and the 1st/2nd peak ratio.
 
     The leg touches down as leg B (normal force ``force_b_y`` from ``t_td`` to ``t_end``) and, by the
@@ -279,8 +334,8 @@ def _grf_peaks(template: np.ndarray, channels: dict[str, int | None], phases: tu
         return nan
     n0, n1, _n2 = phases
     t = template[it].astype(float)
-    leading = slice(n0, None)        # DS and SS_B: leg B in stance
-    trailing = slice(0, n0 + n1)     # SS_A and DS: leg A in stance
+    leading = slice(n0, None)  # DS and SS_B: leg B in stance
+    trailing = slice(0, n0 + n1)  # SS_A and DS: leg A in stance
     tau = np.concatenate([t[leading] - t_td, t[trailing] + (t_end - t_td)])
     force = np.concatenate([template[ib][leading], template[ia][trailing]]).astype(float)
     stance = t_lo + t_end - t_td
@@ -361,8 +416,17 @@ def feasibility(library: GaitLibrary) -> tuple[tuple[SpeedFeasibility, ...], dic
     for i, speed in enumerate(np.asarray(library.speeds, dtype=float)):
         ok = slopes_deg[mask[i]]
         lo, hi = (float(ok.min()), float(ok.max())) if ok.size else (float("nan"), float("nan"))
-        per_speed.append(SpeedFeasibility(float(speed), int(ok.size), int(mask.shape[1]), lo, hi,
-                                          float(limits[i, 0]), float(limits[i, 1])))
+        per_speed.append(
+            SpeedFeasibility(
+                float(speed),
+                int(ok.size),
+                int(mask.shape[1]),
+                lo,
+                hi,
+                float(limits[i, 0]),
+                float(limits[i, 1]),
+            )
+        )
     reasons = np.asarray(library.reason).astype(str)
     counter = collections.Counter(
         (str(r).strip() or "marked feasible but has non-finite values") for r in reasons[~mask]
@@ -372,7 +436,10 @@ def feasibility(library: GaitLibrary) -> tuple[tuple[SpeedFeasibility, ...], dic
 
 # ------------------------------------------------------------------------------------------------ gait family
 FAMILY_BAND_QUANTITIES: tuple[str, ...] = (
-    "stance_duration", "step_length", "double_support_pct", "com_normal_excursion",
+    "stance_duration",
+    "step_length",
+    "double_support_pct",
+    "com_normal_excursion",
 )
 """Trend quantities drawn with the family's spread (fields of :class:`GaitTrends`)."""
 
@@ -411,7 +478,8 @@ def family_band(library: GaitLibrary) -> FamilyBand | None:
         y = np.asarray(fam.templates)[..., iy, :].astype(float)
         with np.errstate(invalid="ignore"):
             span = np.nanmax(np.where(np.isfinite(y), y, -np.inf), axis=-1) - np.nanmin(
-                np.where(np.isfinite(y), y, np.inf), axis=-1)
+                np.where(np.isfinite(y), y, np.inf), axis=-1
+            )
         excursion = np.where(ok & np.isfinite(span), span, np.nan)
     values["com_normal_excursion"] = excursion
     lower, upper = {}, {}

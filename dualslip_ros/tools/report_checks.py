@@ -30,8 +30,8 @@ class TrendCheck:
 
     name: str
     field: str
-    along: str               # "slope" or "speed"
-    slope_range: str         # "all", "declines" (theta <= 0) or "inclines" (theta >= 0)
+    along: str  # "slope" or "speed"
+    slope_range: str  # "all", "declines" (theta <= 0) or "inclines" (theta >= 0)
     paper: str
     human: str
     paper_sign: int
@@ -39,10 +39,10 @@ class TrendCheck:
     rising: int
     falling: int
     groups: int
-    median_rate: float       # median fitted d(quantity)/d(theta in deg) or /d(speed in m/s)
+    median_rate: float  # median fitted d(quantity)/d(theta in deg) or /d(speed in m/s)
     paper_band: float = 0.0  # see TrendSpec
     band_max_deviation: float = float("nan")  # max |value - 1| over the slope range, if paper_band > 0
-    monotone_rising: int = 0   # rising lines that rise between every pair of neighbouring gaits
+    monotone_rising: int = 0  # rising lines that rise between every pair of neighbouring gaits
     monotone_falling: int = 0  # falling lines that fall between every pair of neighbouring gaits
 
     @property
@@ -58,8 +58,9 @@ def group_rates(trends: GaitTrends, field: str, along: str, slope_range: str = "
     return np.array([fit_line(trends.speeds, values[:, j]).slope for j in range(values.shape[1])])
 
 
-def group_monotone(trends: GaitTrends, field: str, along: str, slope_range: str,
-                   rates: np.ndarray, round_off: float = 0.0) -> tuple[int, int]:
+def group_monotone(
+    trends: GaitTrends, field: str, along: str, slope_range: str, rates: np.ndarray, round_off: float = 0.0
+) -> tuple[int, int]:
     """How many lines rise / fall (by their fitted ``rates``) between every pair of neighbouring gaits.
 
     A linear fit gives a U-shaped line a sign; this count tells the reader how many lines really are
@@ -108,35 +109,132 @@ ROUGHLY_EQUAL = 0.10
 """Two peaks within 10 % of each other are 'roughly equal' (the paper's words for inclines)."""
 
 TREND_SPECS: tuple[TrendSpec, ...] = (
-    TrendSpec("stance duration vs slope", "stance_duration", "slope", "all",
-              "increased with slope at all speeds", "increases with slope", 1, 1),
-    TrendSpec("stance duration vs speed", "stance_duration", "speed", "all",
-              "decreased with speed at all slopes", "decreases with speed", -1, -1),
-    TrendSpec("step frequency on declines", "step_frequency", "slope", "declines",
-              "higher on declines (rises as the decline steepens)", "higher on declines", -1, -1),
-    TrendSpec("step length vs slope", "step_length", "slope", "all",
-              "increased with slope at all speeds", "increases with slope", 1, 1),
-    TrendSpec("step length vs speed", "step_length", "speed", "all",
-              "increased with speed at all slopes", "increases with speed", 1, 1),
-    TrendSpec("double support vs slope", "double_support_pct", "slope", "all",
-              "decreased with slope at all speeds", "increases with slope (opposite of the model)", -1, 1),
-    TrendSpec("double support vs speed", "double_support_pct", "speed", "all",
-              "no consistent trend with speed", "(not stated)", 0, 0),
-    TrendSpec("CoM normal excursion vs speed", "com_normal_excursion", "speed", "all",
-              "decreased with speed at all slopes", "increases with speed (opposite of the model)", -1, 1),
-    TrendSpec("normal-GRF peak timing on declines", "grf_peak_pct", "slope", "declines",
-              "earlier on declines at most speeds, later at some", "earlier in stance on declines", 1, 1,
-              flat_change=2.0),
-    TrendSpec("normal-GRF peak timing on inclines", "grf_peak_pct", "slope", "inclines",
-              "no shift: the two peaks roughly equal", "later in stance on inclines", 0, 1,
-              flat_change=2.0),
+    TrendSpec(
+        "stance duration vs slope",
+        "stance_duration",
+        "slope",
+        "all",
+        "increased with slope at all speeds",
+        "increases with slope",
+        1,
+        1,
+    ),
+    TrendSpec(
+        "stance duration vs speed",
+        "stance_duration",
+        "speed",
+        "all",
+        "decreased with speed at all slopes",
+        "decreases with speed",
+        -1,
+        -1,
+    ),
+    TrendSpec(
+        "step frequency on declines",
+        "step_frequency",
+        "slope",
+        "declines",
+        "higher on declines (rises as the decline steepens)",
+        "higher on declines",
+        -1,
+        -1,
+    ),
+    TrendSpec(
+        "step length vs slope",
+        "step_length",
+        "slope",
+        "all",
+        "increased with slope at all speeds",
+        "increases with slope",
+        1,
+        1,
+    ),
+    TrendSpec(
+        "step length vs speed",
+        "step_length",
+        "speed",
+        "all",
+        "increased with speed at all slopes",
+        "increases with speed",
+        1,
+        1,
+    ),
+    TrendSpec(
+        "double support vs slope",
+        "double_support_pct",
+        "slope",
+        "all",
+        "decreased with slope at all speeds",
+        "increases with slope (opposite of the model)",
+        -1,
+        1,
+    ),
+    TrendSpec(
+        "double support vs speed",
+        "double_support_pct",
+        "speed",
+        "all",
+        "no consistent trend with speed",
+        "(not stated)",
+        0,
+        0,
+    ),
+    TrendSpec(
+        "CoM normal excursion vs speed",
+        "com_normal_excursion",
+        "speed",
+        "all",
+        "decreased with speed at all slopes",
+        "increases with speed (opposite of the model)",
+        -1,
+        1,
+    ),
+    TrendSpec(
+        "normal-GRF peak timing on declines",
+        "grf_peak_pct",
+        "slope",
+        "declines",
+        "earlier on declines at most speeds, later at some",
+        "earlier in stance on declines",
+        1,
+        1,
+        flat_change=2.0,
+    ),
+    TrendSpec(
+        "normal-GRF peak timing on inclines",
+        "grf_peak_pct",
+        "slope",
+        "inclines",
+        "no shift: the two peaks roughly equal",
+        "later in stance on inclines",
+        0,
+        1,
+        flat_change=2.0,
+    ),
     # The two peaks can be nearly equal, so the time of the larger one jumps; their ratio moves smoothly.
-    TrendSpec("1st/2nd normal-GRF peak ratio on declines", "grf_peak_ratio", "slope", "declines",
-              "earlier on declines at most speeds, later at some", "earlier in stance on declines", -1, -1,
-              flat_change=0.02),
-    TrendSpec("1st/2nd normal-GRF peak ratio on inclines", "grf_peak_ratio", "slope", "inclines",
-              "the two peaks roughly equal", "later in stance on inclines", 0, -1,
-              flat_change=0.02, paper_band=0.10),
+    TrendSpec(
+        "1st/2nd normal-GRF peak ratio on declines",
+        "grf_peak_ratio",
+        "slope",
+        "declines",
+        "earlier on declines at most speeds, later at some",
+        "earlier in stance on declines",
+        -1,
+        -1,
+        flat_change=0.02,
+    ),
+    TrendSpec(
+        "1st/2nd normal-GRF peak ratio on inclines",
+        "grf_peak_ratio",
+        "slope",
+        "inclines",
+        "the two peaks roughly equal",
+        "later in stance on inclines",
+        0,
+        -1,
+        flat_change=0.02,
+        paper_band=0.10,
+    ),
 )
 """The paper's findings about its model and what humans do (as the paper cites them). The GRF tolerances:
 a peak that moves less than 2 % of stance, or a peak ratio that changes less than 0.02, over the slope range
@@ -148,8 +246,11 @@ FLAT_TOLERANCE = 1e-9
 
 
 def _slope_keep(slopes_deg: np.ndarray, slope_range: str) -> np.ndarray:
-    return {"all": np.ones_like(slopes_deg, dtype=bool), "declines": slopes_deg <= 1e-9,
-            "inclines": slopes_deg >= -1e-9}[slope_range]
+    return {
+        "all": np.ones_like(slopes_deg, dtype=bool),
+        "declines": slopes_deg <= 1e-9,
+        "inclines": slopes_deg >= -1e-9,
+    }[slope_range]
 
 
 def check_trends(trends: GaitTrends) -> tuple[TrendCheck, ...]:
@@ -166,14 +267,30 @@ def check_trends(trends: GaitTrends) -> tuple[TrendCheck, ...]:
         scale = float(np.nanmedian(np.abs(values))) if finite else 0.0
         change = spec.flat_change if spec.flat_change > 0.0 else FLAT_TOLERANCE * scale
         flat = change / span if span > 0.0 else 0.0
-        deviation = float(np.nanmax(np.abs(values - 1.0))) if finite and spec.paper_band > 0.0 else float("nan")
-        checks.append(TrendCheck(spec.name, spec.field, spec.along, spec.slope_range, spec.paper, spec.human,
-                                 spec.paper_sign, spec.human_sign,
-                                 int(np.sum(rates > flat)), int(np.sum(rates < -flat)), int(rates.size),
-                                 float(np.median(rates)) if rates.size else float("nan"),
-                                 spec.paper_band, deviation,
-                                 *group_monotone(trends, spec.field, spec.along, spec.slope_range, all_rates,
-                                                 FLAT_TOLERANCE * scale)))
+        deviation = (
+            float(np.nanmax(np.abs(values - 1.0))) if finite and spec.paper_band > 0.0 else float("nan")
+        )
+        checks.append(
+            TrendCheck(
+                spec.name,
+                spec.field,
+                spec.along,
+                spec.slope_range,
+                spec.paper,
+                spec.human,
+                spec.paper_sign,
+                spec.human_sign,
+                int(np.sum(rates > flat)),
+                int(np.sum(rates < -flat)),
+                int(rates.size),
+                float(np.median(rates)) if rates.size else float("nan"),
+                spec.paper_band,
+                deviation,
+                *group_monotone(
+                    trends, spec.field, spec.along, spec.slope_range, all_rates, FLAT_TOLERANCE * scale
+                ),
+            )
+        )
     return tuple(checks)
 
 
@@ -184,8 +301,10 @@ def paper_verdict(check: TrendCheck) -> str:
     if not math.isfinite(check.band_max_deviation):
         return "not enough data (no feasible gait in that slope range)"
     within = check.band_max_deviation <= check.paper_band
-    return (f"{'yes' if within else 'no'}: the ratio stays within {_md(check.band_max_deviation)} of 1 "
-            f"(roughly equal = within {check.paper_band:g})")
+    return (
+        f"{'yes' if within else 'no'}: the ratio stays within {_md(check.band_max_deviation)} of 1 "
+        f"(roughly equal = within {check.paper_band:g})"
+    )
 
 
 MOSTLY = 0.75
@@ -209,8 +328,10 @@ def verdict(check: TrendCheck, expected_sign: int) -> str:
         if check.rising + check.falling == 0:
             return f"yes: flat at all {n} {unit}"
         flat = n - check.rising - check.falling
-        return (f"yes: no consistent trend (fits rise at {check.rising}, fall at {check.falling}, flat at "
-                f"{flat}; monotonic at {up + down} of {n} {unit})")
+        return (
+            f"yes: no consistent trend (fits rise at {check.rising}, fall at {check.falling}, flat at "
+            f"{flat}; monotonic at {up + down} of {n} {unit})"
+        )
     agreeing = check.rising if expected_sign > 0 else check.falling
     monotone = check.monotone_rising if expected_sign > 0 else check.monotone_falling
     # Say so when the fits agree but the lines bend (U shapes, humps): the sign is then only an average.

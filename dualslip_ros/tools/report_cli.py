@@ -37,7 +37,8 @@ REFERENCE_NAME = pathlib.Path("shared", "reference", "paper_regression_tables.cs
 
 
 def default_reference() -> pathlib.Path:
-    """``../shared/reference/...`` from the working directory, then from the repository, else the packaged copy."""
+    """``../shared/reference/...`` from the working directory, then from the repository, else the packaged
+    copy."""
     repository = pathlib.Path(__file__).resolve().parents[2]
     for base in (pathlib.Path.cwd().parent, repository.parent):
         candidate = base / REFERENCE_NAME
@@ -61,12 +62,17 @@ def _write_text(path: pathlib.Path, text: str) -> None:
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="report", description=__doc__.splitlines()[0])
-    p.add_argument("--library", default=None,
-                   help="gait library (.npz); default: the library embedded in the package")
+    p.add_argument(
+        "--library", default=None, help="gait library (.npz); default: the library embedded in the package"
+    )
     p.add_argument("--output", required=True, type=pathlib.Path, help="directory for the report (created)")
-    p.add_argument("--reference", type=pathlib.Path, default=None,
-                   help="the paper's Tables 2-5 as CSV (default: ../shared/reference/paper_regression_tables.csv "
-                        "if present, else the copy in the package)")
+    p.add_argument(
+        "--reference",
+        type=pathlib.Path,
+        default=None,
+        help="the paper's Tables 2-5 as CSV (default: ../shared/reference/paper_regression_tables.csv "
+        "if present, else the copy in the package)",
+    )
     return p
 
 
@@ -87,15 +93,26 @@ def main(argv: list[str] | None = None) -> int:
     per_speed, reasons = feasibility(library)
     band = family_band(library)
     try:
-        figures = write_figures(args.output, library.params, library.param_names, trends.feasible, trends, band)
+        figures = write_figures(
+            args.output, library.params, library.param_names, trends.feasible, trends, band
+        )
         texts = {
             "regression_tables.csv": regression_csv(ours),
             "regression_comparison.md": comparison_markdown(ours, paper, comparisons, str(reference)),
             "trends.csv": trends_csv(trends),
         }
         files = tuple(sorted([f.name for f in figures] + list(texts) + ["report.md"]))
-        texts["report.md"] = report_markdown(library.source, library.describe(), trends, check_trends(trends),
-                                             comparisons, per_speed, reasons, files, band)
+        texts["report.md"] = report_markdown(
+            library.source,
+            library.describe(),
+            trends,
+            check_trends(trends),
+            comparisons,
+            per_speed,
+            reasons,
+            files,
+            band,
+        )
         for name, text in texts.items():
             _write_text(args.output / name, text)
     except OSError as exc:
