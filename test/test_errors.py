@@ -12,8 +12,6 @@ import ast
 import builtins
 from pathlib import Path
 
-import pytest
-
 from dualslip_ros import errors
 
 PACKAGE = Path(__file__).resolve().parents[1] / "dualslip_ros"
@@ -53,11 +51,6 @@ def test_every_error_class_is_a_dualslip_error() -> None:
     assert issubclass(errors.ParameterError, ValueError) and issubclass(errors.CdrError, ValueError)
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="model/optimiser.py and library/build.py still raise ValueError; their owner replaces them "
-    "with ParameterError (the only findings, issue 10)",
-)
 def test_no_builtin_exception_is_raised_on_purpose() -> None:
     found = [
         f"{path.relative_to(PACKAGE)}:{hit}"
