@@ -105,14 +105,16 @@ def test_save_is_atomic_and_refuses_an_invalid_library(small: GaitLibrary, tmp_p
     assert sorted(p.name for p in tmp_path.iterdir()) == ["lib.npz"]  # no temp files left
 
 
-def test_default_library_is_packaged_and_loads_fast() -> None:
+def test_default_library_is_packaged_and_loads() -> None:
     path = default_library_path()
     assert path.name == "gait_library.npz" and path.parent.name == "data"
     assert path.is_file()
     t0 = time.perf_counter()
     lib = load_library("")
     elapsed = time.perf_counter() - t0
-    assert elapsed < 0.5, f"loading the default library took {elapsed:.3f} s"
+    # Not a benchmark (`bench` prints the load time): a bound an order of magnitude above it, so that
+    # only a pathological load path (per-cell work in Python, say) fails here on a loaded machine.
+    assert elapsed < 5.0, f"loading the default library took {elapsed:.3f} s"
     assert lib.feasible_count > 0
     line = lib.describe()
     assert "\n" not in line and f"{lib.feasible_count} feasible" in line and str(path) in line

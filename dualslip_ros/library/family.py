@@ -22,7 +22,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from dualslip_ros.errors import GaitNotFound, ParameterError
+from dualslip_ros.errors import GaitNotFound, LibraryError, ParameterError
 from dualslip_ros.model.dual_slip import DualSlipModel, GaitParameters, simulate_step
 from dualslip_ros.model.optimiser import OptimiserSettings, solve_gait
 
@@ -173,13 +173,13 @@ def family_to_arrays(family: GaitFamily) -> dict[str, np.ndarray]:
 
 
 def family_from_arrays(arrays: dict[str, np.ndarray]) -> GaitFamily | None:
-    """The family in a file's arrays, ``None`` when it has none; :class:`KeyError` naming a missing one."""
+    """The family in a file's arrays, ``None`` when it has none; :class:`LibraryError` naming missing ones."""
     present = [n for n in FAMILY_ARRAYS if f"family_{n}" in arrays]
     if not present:
         return None
     missing = [f"family_{n}" for n in FAMILY_ARRAYS if n not in present]
     if missing:
-        raise KeyError(", ".join(missing))
+        raise LibraryError(f"missing arrays {', '.join(missing)}")
     return GaitFamily(**{n: np.asarray(arrays[f"family_{n}"]) for n in FAMILY_ARRAYS})
 
 

@@ -289,8 +289,9 @@ def _from_arrays(arrays: dict[str, np.ndarray], source: str) -> GaitLibrary:
             kw[n] = np.asarray(arrays[n])
     try:
         kw["family"] = family_from_arrays(arrays) if version >= 2 else None
-    except KeyError as exc:
-        raise LibraryError(f"{source}: missing arrays {exc.args[0]}") from None
+    except LibraryError as exc:
+        raise LibraryError(f"{source}: {exc}") from None
+    # kw holds each field read from the file, typed only as it was read: check_library validates it next.
     lib = GaitLibrary(**kw)  # type: ignore[arg-type]
     check_library(lib)
     return lib

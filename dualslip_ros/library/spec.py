@@ -47,7 +47,7 @@ class BuildSpec:
             raise ParameterError("relative_step_time must be increasing, of odd length, with 0 in the middle")
         if not all(math.isfinite(v) and -0.5 < v < 0.5 for v in r):
             raise ParameterError("relative_step_time must lie in (-0.5, 0.5)")
-        if not 0.0 < self.family_min_increment:
+        if not self.family_min_increment > 0.0:
             raise ParameterError("family_min_increment must be positive")
 
     def as_json(self) -> str:
