@@ -43,6 +43,16 @@ def _leg_force(k: float, c: float, free: float, rx: float, ry: float, vx: float,
     return force / r
 
 
+def _leg_force_array(k: float, c: float, free: np.ndarray, rx: np.ndarray, ry: np.ndarray, vx: np.ndarray,
+                     vy: np.ndarray) -> np.ndarray:
+    """:func:`_leg_force` over arrays of samples."""
+    r = np.hypot(rx, ry)
+    force = k * (free - r)
+    if c:
+        force = np.maximum(0.0, force - c * (rx * vx + ry * vy) / r)
+    return force / r
+
+
 def _rhs(model: DualSlipModel, slope: float, p: np.ndarray, phase: int, t_td: float, d: float, c: float = 0.0):
     m, k, g = model.mass, model.stiffness, model.gravity
     sn, cs = math.sin(slope), math.cos(slope)
@@ -194,21 +204,30 @@ def sample_step(model: DualSlipModel, p: np.ndarray, slope: float, local: np.nda
     """The step of gait ``p`` and, at local times ``local`` (s, 0 = mid-stance A), the ground-frame CoM
     position (relative to foot A) and velocity and the forces of legs A and B on the body (N), each (n, 2)."""
     st = simulate(model, p, slope, damping, dense=True)
-    local = np.asarray(local, dtype=float)
+    return (st, *sample_dense(model, p, st, local, damping))
+
+
+def sample_dense(model: DualSlipModel, p: np.ndarray, st: BaselineStep, local: np.ndarray,
+                 damping: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`sample_step` of an already simulated step (``simulate(..., dense=True)``)."""
+    local = np.clip(np.asarray(local, dtype=float), 0.0, st.t_end)
     pos = np.empty((local.size, 2))
     vel = np.empty((local.size, 2))
     fa = np.zeros((local.size, 2))
     fb = np.zeros((local.size, 2))
-    k = model.stiffness
     phase_of = np.searchsorted(np.array([st.t_td, st.t_lo]), local, side="right")
-    for i, tau in enumerate(local):
-        ph = int(phase_of[i])
-        x, y, vx, vy = st.phases[ph](min(max(tau, 0.0), st.t_end))
-        pos[i], vel[i] = (x, y), (vx, vy)
+    for ph in range(3):
+        sel = phase_of == ph
+        if not sel.any():
+            continue
+        tau = local[sel]
+        x, y, vx, vy = st.phases[ph](tau)
+        pos[sel] = np.stack([x, y], axis=1)
+        vel[sel] = np.stack([vx, vy], axis=1)
         if ph != 2:
-            f = _leg_force(k, damping, p[3] + p[8] * tau, x, y, vx, vy)
-            fa[i] = (f * x, f * y)
+            f = _leg_force_array(model.stiffness, damping, p[3] + p[8] * tau, x, y, vx, vy)
+            fa[sel] = np.stack([f * x, f * y], axis=1)
         if ph != 0:
-            f = _leg_force(k, damping, p[4] + p[9] * (tau - st.t_td), x - st.d, y, vx, vy)
-            fb[i] = (f * (x - st.d), f * y)
-    return st, pos, vel, fa, fb
+            f = _leg_force_array(model.stiffness, damping, p[4] + p[9] * (tau - st.t_td), x - st.d, y, vx, vy)
+            fb[sel] = np.stack([f * (x - st.d), f * y], axis=1)
+    return pos, vel, fa, fb

@@ -170,12 +170,11 @@ def baseline_step(library: GaitLibrary, spec: GaitSpec, params: np.ndarray) -> S
     """The step of ``params`` sampled with the baseline integrator (for ``walk_synthesis.stitch``)."""
     model = spec.model(library)
     slope = math.radians(spec.slope_deg)
-    st = baseline.simulate(model, params, slope, spec.damping)
+    st = baseline.simulate(model, params, slope, spec.damping, dense=True)
     gait = GaitParameters.from_array(params)
 
     def sample(local: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        _, pos, vel, fa, fb = baseline.sample_step(model, params, slope, local, spec.damping)
-        return pos, vel, fa, fb
+        return baseline.sample_dense(model, params, st, local, spec.damping)
 
     return StepGait(start=(gait.x_i, gait.y_i), end=(float(st.state_end[0]), float(st.state_end[1])),
                     step_length=st.d, duration=st.t_end, sample=sample)
