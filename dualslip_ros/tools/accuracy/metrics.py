@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dualslip_ros.bags.walk_synthesis import StepCondition
 from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk
 from dualslip_ros.tools.accuracy.methods import MethodResult
 
@@ -121,10 +122,10 @@ def _coverage(err: np.ndarray, sd: np.ndarray) -> float:
     return float(np.mean(np.abs(err) <= 2.0 * sd))
 
 
-def _follow(first: np.ndarray, k: np.ndarray, speed: np.ndarray, slope: np.ndarray, conds) -> float:
+def _follow(first: np.ndarray, k: np.ndarray, speed: np.ndarray, slope: np.ndarray,
+            conds: tuple[StepCondition, ...]) -> float:
     n_steps = len(conds)
-    changes = [s for s in range(1, n_steps) if first[s] == s and
-               int(np.sum(first == s)) >= 4]
+    changes = [s for s in range(1, n_steps) if first[s] == s and int(np.sum(first == s)) >= 4]
     if not changes:
         return math.nan
     worst = 0.0
