@@ -13,7 +13,7 @@ must not be):
 
 Every walk except those with their own noise level is measured with GRF noise 1 % BW and CoM velocity
 noise 0.01 m/s at 500 Hz: not the 2 % / 0.02 m/s the estimator assumes, so its coverage is not
-calibrated by construction. Walks are built from the shipped gait parameters in about a second each
+calibrated by construction. The set is built from the shipped gait parameters (about 7 s here)
 and kept in memory once built.
 """
 

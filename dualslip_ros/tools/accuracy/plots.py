@@ -34,11 +34,12 @@ def plot_walk(walk: EvalWalk, results: list[MethodResult], path: Path) -> None:
         sv = np.array([e.speed_sd for e in res.estimates])
         st = np.degrees([e.slope_sd for e in res.estimates])
         share = "" if math.isnan(res.actuation_share) else f", actuation {100 * res.actuation_share:.0f} %"
-        kw = {"color": color, "marker": marker, "ms": 4, "ls": "none", "label": res.method + share}
+        kw = {"color": color, "marker": marker, "ms": 4, "ls": "none", "label": res.method + share, "zorder": 3}
         if np.all(np.isfinite(sv)):
             ax_v.errorbar(t, v, yerr=2 * sv, elinewidth=0.6, **kw)
             ax_t.errorbar(t, th, yerr=2 * st, elinewidth=0.6, **kw)
-        else:
+        else:  # drawn hollow and larger, over the others (it often coincides with the estimator)
+            kw.update(ms=7, mfc="none", zorder=4)
             ax_v.plot(t, v, **kw)
             ax_t.plot(t, th, **kw)
     ax_v.set_ylabel("speed (m/s)")
