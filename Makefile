@@ -7,7 +7,7 @@ BIN    := $(VENV)/bin
 RUN    := PATH=$(abspath $(BIN)):$$PATH AMENT_PREFIX_PATH=$(abspath $(VENV)) $(BIN)/
 PYTEST_ARGS ?=
 
-.PHONY: all venv install test lint demo bench library report bags clean
+.PHONY: all venv install test lint demo bench accuracy library report bags clean
 
 all: test
 
@@ -45,6 +45,11 @@ demo: install
 
 bench: install
 	$(RUN)bench
+
+# Accuracy on the evaluation set (walks no library gait made, doc/accuracy.md), three methods each:
+# out/accuracy/accuracy.{csv,md} and a PNG per walk.
+accuracy: install
+	$(RUN)accuracy --output out/accuracy
 
 # Rebuild the shipped default library (`make bench` prints how long the full grid takes).
 library: install

@@ -15,7 +15,7 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
-    package_data={PACKAGE: ["data/*.npz", "data/*.csv", "py.typed"]},
+    package_data={PACKAGE: ["data/*.npz", "data/*.csv", "data/*.md", "py.typed"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -43,6 +43,7 @@ setup(
             f"record = {PACKAGE}.bags.record:main",
             f"demo = {PACKAGE}.tools.demo:main",
             f"bench = {PACKAGE}.tools.bench:main",
+            f"accuracy = {PACKAGE}.tools.accuracy.cli:main",
         ],
     },
 )
