@@ -65,8 +65,10 @@ def test_estimator_accuracy_on_a_test_walk(scored, name: str) -> None:
     _, _, s = scored[name]
     est, base = s["estimator"], s["kinematic_baseline"]
     slope, speed = MEASURED[name]
-    beside = (f"estimator {est.slope_rmse_deg:.3f} deg / {est.speed_rmse_mps:.4f} m/s, kinematic baseline "
-              f"{base.slope_rmse_deg:.3f} deg / {base.speed_rmse_mps:.4f} m/s")
+    beside = (
+        f"estimator {est.slope_rmse_deg:.3f} deg / {est.speed_rmse_mps:.4f} m/s, kinematic baseline "
+        f"{base.slope_rmse_deg:.3f} deg / {base.speed_rmse_mps:.4f} m/s"
+    )
     assert est.n_scored >= 10, beside
     assert est.slope_rmse_deg <= FACTOR * slope, beside
     assert est.speed_rmse_mps <= max(FACTOR * speed, 0.003), beside
@@ -76,7 +78,9 @@ def test_estimator_accuracy_on_a_test_walk(scored, name: str) -> None:
 def test_slope_step_is_followed_within_two_steps(scored) -> None:
     _, _, s = scored["family_slope_step_0to6_1.30"]
     est, base = s["estimator"], s["kinematic_baseline"]
-    assert est.steps_to_follow_change <= 2, f"estimator {est.steps_to_follow_change}, baseline {base.steps_to_follow_change}"
+    assert est.steps_to_follow_change <= 2, (
+        f"estimator {est.steps_to_follow_change}, baseline {base.steps_to_follow_change}"
+    )
     assert base.steps_to_follow_change <= 3  # one stride window behind, by construction
 
 
@@ -107,7 +111,9 @@ def test_score_of_known_estimates() -> None:
         stamp = t0 + 0.5 * k + 0.5  # at the end of step k: about step k
         late = k in (6, 7)  # two steps behind the change
         slope = 0.0 if late else c.slope + math.radians(0.1)
-        ests.append(StepEstimate(stamp, c.speed + 0.01, slope, 0.02, math.radians(0.2), ("x",) if k == 3 else ()))
+        ests.append(
+            StepEstimate(stamp, c.speed + 0.01, slope, 0.02, math.radians(0.2), ("x",) if k == 3 else ())
+        )
     s = score(walk, MethodResult("m", tuple(ests), 0.5))
     # scored: steps 3-5 and 9-11 (from the 4th step of each segment)
     assert s.n_scored == 6
@@ -134,8 +140,9 @@ def test_accuracy_command_writes_the_table_and_plots(tmp_path) -> None:
     out = tmp_path / "acc"
     assert main(["--output", str(out), "--walks", "human_incline,family_level_1.30"]) == 0
     rows = (out / "accuracy.csv").read_text().splitlines()
-    assert rows[0].startswith("walk,kind,split,method,slope_rmse_deg,speed_rmse_mps,slope_bias_deg,speed_bias_mps,"
-                              "coverage_2sigma")
+    assert rows[0].startswith(
+        "walk,kind,split,method,slope_rmse_deg,speed_rmse_mps,slope_bias_deg,speed_bias_mps,coverage_2sigma"
+    )
     assert len(rows) == 1 + 2 * 3
     assert {r.split(",")[3] for r in rows[1:]} == {"estimator", "grf_only", "kinematic_baseline"}
     assert "| human_incline | train | kinematic_baseline |" in (out / "accuracy.md").read_text()

@@ -47,7 +47,9 @@ def test_walks_are_reproducible(lib: GaitLibrary, walks: dict[str, EvalWalk]) ->
             again = build(r, lib, shipped).walk
             w = walks[r.name].walk
             assert np.array_equal(again.t, w.t) and np.array_equal(again.grf_left, w.grf_left)
-            assert np.array_equal(again.com_velocity, w.com_velocity) and np.array_equal(again.com_valid, w.com_valid)
+            assert np.array_equal(again.com_velocity, w.com_velocity) and np.array_equal(
+                again.com_valid, w.com_valid
+            )
 
 
 def test_every_model_gait_is_shipped_and_periodic(lib: GaitLibrary) -> None:
@@ -57,13 +59,20 @@ def test_every_model_gait_is_shipped_and_periodic(lib: GaitLibrary) -> None:
     assert set(specs) <= set(shipped)
     for key in list(specs)[::4]:
         spec = specs[key]
-        res = baseline.constraints(spec.model(lib), np.array(shipped[key]), math.radians(spec.slope_deg),
-                                   spec.speed, spec.step_time(lib, spec.slope_deg), spec.damping)
+        res = baseline.constraints(
+            spec.model(lib),
+            np.array(shipped[key]),
+            math.radians(spec.slope_deg),
+            spec.speed,
+            spec.step_time(lib, spec.slope_deg),
+            spec.damping,
+        )
         assert np.max(np.abs(res)) < 1e-6, key
 
 
 def test_family_gaits_are_not_the_library_gaits(lib: GaitLibrary) -> None:
-    """Step times 5-12 % off the library's at the same condition, and parameters far from its interpolation."""
+    """Step times 5-12 % off the library's at the same condition, and parameters far from its
+    interpolation."""
     shipped = load_shipped()
     for r in recipes(lib):
         if r.kind != "family":
@@ -78,7 +87,9 @@ def test_family_gaits_are_not_the_library_gaits(lib: GaitLibrary) -> None:
             assert np.max(np.abs(p - lib.interpolate_params(spec.speed, slope))) > 5e-3, spec.key
 
 
-def test_mean_velocity_of_a_clean_model_walk_is_the_truth(lib: GaitLibrary, walks: dict[str, EvalWalk]) -> None:
+def test_mean_velocity_of_a_clean_model_walk_is_the_truth(
+    lib: GaitLibrary, walks: dict[str, EvalWalk]
+) -> None:
     """A periodic gait's mean CoM velocity over whole steps is v (cos theta, sin theta)."""
     w = walks["family_offgrid_1.27_3.6deg"].walk
     sel = (w.t >= w.step_start[2]) & (w.t < w.step_start[18])
@@ -93,7 +104,9 @@ def test_sensor_faults_have_their_size(lib: GaitLibrary, walks: dict[str, EvalWa
     odo = walks["sensor_odometry_b"].walk
     sel = clean.t > clean.step_start[2]
     assert np.mean(bias.com_velocity[sel, 2] - clean.com_velocity[sel, 2]) == pytest.approx(0.025, abs=2e-3)
-    drift = (bias.com_position[-1, 2] - bias.com_position[0, 2]) - (clean.com_position[-1, 2] - clean.com_position[0, 2])
+    drift = (bias.com_position[-1, 2] - bias.com_position[0, 2]) - (
+        clean.com_position[-1, 2] - clean.com_position[0, 2]
+    )
     assert drift == pytest.approx(0.025 * (clean.t[-1] - clean.t[0]), rel=0.01)
     ratio = np.mean(odo.com_velocity[sel, 0]) / np.mean(clean.com_velocity[sel, 0])
     assert ratio == pytest.approx(1.04, abs=2e-3)
@@ -125,7 +138,9 @@ def test_heel_strike_adds_its_impulse_at_every_touchdown(lib: GaitLibrary) -> No
     recipe = next(r for r in recipes(lib) if r.name == "family_offgrid_1.27_3.6deg")
     clean = build(replace(recipe, grf_noise_bw=0.0), lib, shipped).walk
     hit = faults.heel_strikes(clean, 0.5, 0.025)
-    extra = np.sum((hit.grf_left[:, 2] + hit.grf_right[:, 2]) - (clean.grf_left[:, 2] + clean.grf_right[:, 2]))
+    extra = np.sum(
+        (hit.grf_left[:, 2] + hit.grf_right[:, 2]) - (clean.grf_left[:, 2] + clean.grf_right[:, 2])
+    )
     impulse = extra * (clean.t[1] - clean.t[0])
     per_touchdown = 0.5 * clean.wearer.weight * 0.025 * 2.0 / math.pi  # half-sine
     n_touchdowns = len(clean.step_start)  # one per step (the first step's leg B included)
@@ -150,5 +165,5 @@ def test_human_walk_is_consistent_with_its_forces(lib: GaitLibrary, which: str) 
     acc = total[:, 2] / wearer.body_mass - wearer.gravity
     acc -= acc[one].mean()
     k = int(0.4 * one.sum())
-    dv = np.trapezoid(acc[:k + 1], w.t[:k + 1])
+    dv = np.trapezoid(acc[: k + 1], w.t[: k + 1])
     assert w.com_velocity[k, 2] - w.com_velocity[0, 2] == pytest.approx(dv, abs=1e-6)

@@ -28,8 +28,14 @@ DEG = math.pi / 180.0
 TWO_SIGMA_M2 = 4.0
 
 ON_GRID = [(1.2, 0.0), (1.35, 4.0 * DEG), (1.05, -6.0 * DEG), (1.5, -2.5 * DEG), (1.3, 8.0 * DEG)]
-OFF_GRID = [(1.125, 2.125 * DEG), (1.275, -3.6 * DEG), (1.475, 5.3 * DEG), (1.025, -8.4 * DEG),
-            (1.575, 0.4 * DEG), (1.325, 7.15 * DEG)]
+OFF_GRID = [
+    (1.125, 2.125 * DEG),
+    (1.275, -3.6 * DEG),
+    (1.475, 5.3 * DEG),
+    (1.025, -8.4 * DEG),
+    (1.575, 0.4 * DEG),
+    (1.325, 7.15 * DEG),
+]
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +54,8 @@ class Run:
     estimates: list[IntentEstimate]
 
     def errors(self, min_steps: int = 3) -> np.ndarray:
-        """(speed error m/s, slope error rad, squared Mahalanobis distance) per estimate after ``min_steps``."""
+        """(speed error m/s, slope error rad, squared Mahalanobis distance) per estimate after
+        ``min_steps``."""
         rows = []
         for e in self.estimates:
             if e.steps < min_steps:
@@ -59,8 +66,13 @@ class Run:
         return np.array(rows)
 
 
-def _run(lib: GaitLibrary, conditions: list[tuple[float, float]], template: TemplateFn | None = None, seed: int = 0,
-         **kw: object) -> Run:
+def _run(
+    lib: GaitLibrary,
+    conditions: list[tuple[float, float]],
+    template: TemplateFn | None = None,
+    seed: int = 0,
+    **kw: object,
+) -> Run:
     walk = make_walk(lib, conditions, template=template, seed=seed, **kw)
     est, _ = feed(IntentEstimator(lib), walk)
     return Run(walk, est)
@@ -83,7 +95,7 @@ def test_off_grid_library_walks_are_solved_not_interpolated(lib: GaitLibrary, so
 
 @pytest.mark.parametrize("which", ["on_grid", "off_grid"])
 def test_library_walks_are_reproduced(steady_runs: list[Run], which: str) -> None:
-    runs = steady_runs[: len(ON_GRID)] if which == "on_grid" else steady_runs[len(ON_GRID):]
+    runs = steady_runs[: len(ON_GRID)] if which == "on_grid" else steady_runs[len(ON_GRID) :]
     for run in runs:
         err = run.errors()
         assert len(err) >= 6, "too few estimates: steps were missed"
@@ -97,7 +109,7 @@ def test_library_walks_are_reproduced(steady_runs: list[Run], which: str) -> Non
 
 def test_estimate_is_continuous_not_snapped_to_the_grid(lib: GaitLibrary, steady_runs: list[Run]) -> None:
     """Off-grid truth 1/4..1/2 cell from the nodes: the estimates land much closer to the truth."""
-    for run in steady_runs[len(ON_GRID):]:
+    for run in steady_runs[len(ON_GRID) :]:
         v = run.walk.step_speed[0]
         node_gap = min(abs(lib.speeds - v)) / 0.05
         if node_gap < 0.2:
@@ -168,8 +180,9 @@ def test_legs_may_start_either_way(lib: GaitLibrary) -> None:
 
 def test_dynamically_similar_wearer_uses_the_same_library(lib: GaitLibrary) -> None:
     """60 kg, 0.9 m and the library's k L/(m g): speeds scale by sqrt(L), slopes are the same."""
-    wearer = WearerScaling(body_mass=60.0, leg_length=0.9,
-                           leg_stiffness=lib.dimensionless_stiffness * 60.0 * 9.81 / 0.9)
+    wearer = WearerScaling(
+        body_mass=60.0, leg_length=0.9, leg_stiffness=lib.dimensionless_stiffness * 60.0 * 9.81 / 0.9
+    )
     sim = Similarity.between(wearer, lib.mass, lib.nominal_length, lib.gravity)
     walk = make_walk(lib, [(1.3, 3.0 * DEG)] * 10, seed=1, scale=sim)
     estimator = IntentEstimator(lib, wearer)

@@ -68,7 +68,13 @@ def _check_outputs(est: IntentEstimator, lib: GaitLibrary, stamp: float) -> None
         _finite_estimate(est.estimate, lib)
     ref = est.actuation(stamp)
     if ref is not None:
-        values = [ref.stamp, ref.phase, ref.next_touchdown_angle, ref.next_free_length_td, ref.next_free_length_lo]
+        values = [
+            ref.stamp,
+            ref.phase,
+            ref.next_touchdown_angle,
+            ref.next_free_length_td,
+            ref.next_free_length_lo,
+        ]
         for leg in (ref.left, ref.right):
             values += [leg.free_length, leg.free_length_rate, leg.axial_force]
         assert all(math.isfinite(v) for v in values)
@@ -113,8 +119,11 @@ def test_arbitrary_input_never_raises_or_leaks_nan(corner: GaitLibrary, ops: lis
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(
-    picks=st.lists(st.tuples(st.integers(0, 10**6), st.sampled_from(["nan", "inf", "huge", "dup", "back"])),
-                   min_size=1, max_size=30),
+    picks=st.lists(
+        st.tuples(st.integers(0, 10**6), st.sampled_from(["nan", "inf", "huge", "dup", "back"])),
+        min_size=1,
+        max_size=30,
+    ),
 )
 def test_corrupted_samples_in_a_real_walk_are_rejected_and_the_walk_still_tracks(
     lib: GaitLibrary, walk: Walk, picks: list
@@ -205,7 +214,7 @@ def _out_of_library(est: IntentEstimator, walk: Walk, lib: GaitLibrary) -> list[
     assert estimates, "an out-of-library walk must still give (flagged) estimates"
     for e in estimates:
         _finite_estimate(e, lib)
-    late = estimates[len(estimates) // 2:]
+    late = estimates[len(estimates) // 2 :]
     assert all(not e.in_library and e.confidence <= 0.2 and e.flags for e in late)
     assert est.status.state != "locked"
     # actuation withheld once the walk is recognised: no reference for the last 50 CoM samples

@@ -44,8 +44,10 @@ class Walk:
     free_right: np.ndarray | None = None
 
     def __repr__(self) -> str:
-        return (f"Walk({self.com_t.size} samples, {self.com_t[0]:.3f}-{self.com_t[-1]:.3f} s, "
-                f"{self.step_end.size} steps)")
+        return (
+            f"Walk({self.com_t.size} samples, {self.com_t[0]:.3f}-{self.com_t[-1]:.3f} s, "
+            f"{self.step_end.size} steps)"
+        )
 
     def truth_at(self, t: float) -> tuple[float, float]:
         """Truth of the step that ended last at or before ``t`` (the one an estimate at ``t`` is about)."""
@@ -153,8 +155,19 @@ def make_walk(
     right[:, [0, 2]] += rng.normal(0.0, noise_f, (times.size, 2))
     com_v[:, [0, 2]] += rng.normal(0.0, velocity_noise, (times.size, 2))
     cond = np.asarray(conditions, dtype=float)
-    return Walk(times, com_p, com_v, times.copy(), left, right, ends, cond[:, 0] * sim.speed, cond[:, 1],
-                free["left"], free["right"])
+    return Walk(
+        times,
+        com_p,
+        com_v,
+        times.copy(),
+        left,
+        right,
+        ends,
+        cond[:, 0] * sim.speed,
+        cond[:, 1],
+        free["left"],
+        free["right"],
+    )
 
 
 def _other(side: str) -> str:
@@ -164,19 +177,39 @@ def _other(side: str) -> str:
 def mirrored(walk: Walk) -> Walk:
     """The same walk backwards: world x reversed for positions, velocities and forces."""
     flip = np.array([-1.0, 1.0, 1.0])
-    return Walk(walk.com_t, walk.com_p * flip, walk.com_v * flip, walk.grf_t, walk.grf_left * flip,
-                walk.grf_right * flip, walk.step_end, walk.step_speed, walk.step_slope)
+    return Walk(
+        walk.com_t,
+        walk.com_p * flip,
+        walk.com_v * flip,
+        walk.grf_t,
+        walk.grf_left * flip,
+        walk.grf_right * flip,
+        walk.step_end,
+        walk.step_speed,
+        walk.step_slope,
+    )
 
 
 def rotated(walk: Walk, angle: float) -> Walk:
     """The walk with every world vector rotated by ``angle`` about y (a steeper or shallower ground)."""
     c, s = math.cos(angle), math.sin(angle)
     rot = np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
-    return Walk(walk.com_t, walk.com_p @ rot.T, walk.com_v @ rot.T, walk.grf_t, walk.grf_left @ rot.T,
-                walk.grf_right @ rot.T, walk.step_end, walk.step_speed, walk.step_slope + angle)
+    return Walk(
+        walk.com_t,
+        walk.com_p @ rot.T,
+        walk.com_v @ rot.T,
+        walk.grf_t,
+        walk.grf_left @ rot.T,
+        walk.grf_right @ rot.T,
+        walk.step_end,
+        walk.step_speed,
+        walk.step_slope + angle,
+    )
 
 
-def running(duration: float = 6.0, rate: float = 1000.0, speed: float = 3.0, mass: float = 80.0, seed: int = 1) -> Walk:
+def running(
+    duration: float = 6.0, rate: float = 1000.0, speed: float = 3.0, mass: float = 80.0, seed: int = 1
+) -> Walk:
     """Running with a flight phase: half-sine stance forces (0.25 s) alternating with 0.1 s flights."""
     t = np.arange(10.0, 10.0 + duration, 1.0 / rate)
     period, stance = 0.35, 0.25
@@ -192,9 +225,21 @@ def running(duration: float = 6.0, rate: float = 1000.0, speed: float = 3.0, mas
     right += rng.normal(0, 16.0, right.shape)
     vz = 0.4 * np.cos(2 * np.pi * phase / period)
     vel = np.stack([np.full_like(t, speed), np.zeros_like(t), vz], axis=1) + rng.normal(0, 0.02, (t.size, 3))
-    pos = np.stack([speed * (t - 10.0), np.zeros_like(t), 1.0 + 0.02 * np.sin(2 * np.pi * phase / period)], axis=1)
+    pos = np.stack(
+        [speed * (t - 10.0), np.zeros_like(t), 1.0 + 0.02 * np.sin(2 * np.pi * phase / period)], axis=1
+    )
     n = int(duration / period)
-    return Walk(t, pos, vel, t.copy(), left, right, 10.0 + period * np.arange(1, n + 1), np.full(n, speed), np.zeros(n))
+    return Walk(
+        t,
+        pos,
+        vel,
+        t.copy(),
+        left,
+        right,
+        10.0 + period * np.arange(1, n + 1),
+        np.full(n, speed),
+        np.zeros(n),
+    )
 
 
 def standing(duration: float = 6.0, rate: float = 500.0, mass: float = 80.0, seed: int = 2) -> Walk:
@@ -246,13 +291,23 @@ def optimiser_templates(lib: GaitLibrary) -> TemplateFn:
         if key not in cache:
             seed = GaitParameters.from_array(lib.interpolate_params(speed, slope))
             sol = solve_gait(model, speed, slope, seed)
-            tr = trajectory(model, sol.params, slope, sol.step, tuple(int(n) for n in lib.template_phase_samples))
+            tr = trajectory(
+                model, sol.params, slope, sol.step, tuple(int(n) for n in lib.template_phase_samples)
+            )
             rows = {
-                "t": tr.t, "x": tr.position[:, 0], "y": tr.position[:, 1], "xdot": tr.velocity[:, 0],
-                "ydot": tr.velocity[:, 1], "force_a_x": tr.force_a[:, 0], "force_a_y": tr.force_a[:, 1],
-                "force_b_x": tr.force_b[:, 0], "force_b_y": tr.force_b[:, 1],
-                "free_length_a": tr.free_length_a, "free_length_b": tr.free_length_b,
-                "length_a": tr.length_a, "length_b": tr.length_b,
+                "t": tr.t,
+                "x": tr.position[:, 0],
+                "y": tr.position[:, 1],
+                "xdot": tr.velocity[:, 0],
+                "ydot": tr.velocity[:, 1],
+                "force_a_x": tr.force_a[:, 0],
+                "force_a_y": tr.force_a[:, 1],
+                "force_b_x": tr.force_b[:, 0],
+                "force_b_y": tr.force_b[:, 1],
+                "free_length_a": tr.free_length_a,
+                "free_length_b": tr.free_length_b,
+                "length_a": tr.length_a,
+                "length_b": tr.length_b,
             }
             cache[key] = np.vstack([rows[c] for c in lib.template_channels])
         return cache[key]

@@ -29,7 +29,13 @@ import numpy as np
 from dualslip_ros.errors import GaitNotFound, ParameterError
 from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.library.gait_library import GaitLibrary
-from dualslip_ros.model.dual_slip import DualSlipModel, GaitParameters, trajectory
+from dualslip_ros.model.dual_slip import (
+    DualSlipModel,
+    GaitParameters,
+    StepResult,
+    StepTrajectory,
+    trajectory,
+)
 from dualslip_ros.model.optimiser import GaitSolution, solve_gait
 
 SCENARIOS = ("constant", "slope-step", "speed-ramp", "level-incline-level", "decline")
@@ -101,12 +107,18 @@ def scenario(name: str, speed: float, slope_deg: float, steps: int) -> list[Step
         lead = max(1, (steps - 10) // 2)
         ramp = np.linspace(1.1, speed, 12)[1:-1]
         tail = max(1, steps - lead - len(ramp))
-        return ([StepCondition(1.1, th)] * lead + [StepCondition(float(v), th) for v in ramp]
-                + [StepCondition(speed, th)] * tail)
+        return (
+            [StepCondition(1.1, th)] * lead
+            + [StepCondition(float(v), th) for v in ramp]
+            + [StepCondition(speed, th)] * tail
+        )
     if name == "level-incline-level":
         a = steps // 3
-        return [StepCondition(speed, 0.0)] * a + [StepCondition(speed, th)] * (steps - 2 * a) + [
-            StepCondition(speed, 0.0)] * a
+        return (
+            [StepCondition(speed, 0.0)] * a
+            + [StepCondition(speed, th)] * (steps - 2 * a)
+            + [StepCondition(speed, 0.0)] * a
+        )
     if name == "decline":
         return [StepCondition(speed, -abs(th))] * steps
     raise ParameterError(f"unknown scenario {name!r}; choose from {', '.join(SCENARIOS)}")
@@ -132,8 +144,9 @@ class StepGait:
 def similar_wearer(library: GaitLibrary, body_mass: float = 80.0, leg_length: float = 1.0) -> WearerScaling:
     """The walker of ``body_mass`` and ``leg_length`` dynamically similar to the library's model."""
     stiffness = library.dimensionless_stiffness * body_mass * library.gravity / leg_length
-    return WearerScaling(body_mass=body_mass, leg_length=leg_length, leg_stiffness=stiffness,
-                         gravity=library.gravity)
+    return WearerScaling(
+        body_mass=body_mass, leg_length=leg_length, leg_stiffness=stiffness, gravity=library.gravity
+    )
 
 
 def solve_condition(model: DualSlipModel, library: GaitLibrary, cond: StepCondition) -> GaitSolution:
@@ -149,7 +162,9 @@ def solve_condition(model: DualSlipModel, library: GaitLibrary, cond: StepCondit
 def library_step(model: DualSlipModel, sol: GaitSolution, sim: Similarity) -> StepGait:
     """The fast path's step of ``sol``, carried over to a dynamically similar walker by ``sim``."""
     step = sol.step
-    n_phase = tuple(max(20, int(d / 4e-4)) for d in (step.t_td, step.t_lo - step.t_td, step.t_end - step.t_lo))
+    n_phase = tuple(
+        max(20, int(d / 4e-4)) for d in (step.t_td, step.t_lo - step.t_td, step.t_end - step.t_lo)
+    )
     tr = trajectory(model, sol.params, sol.slope, step, n_phase)  # type: ignore[arg-type]
 
     def sample(local: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -157,8 +172,13 @@ def library_step(model: DualSlipModel, sol: GaitSolution, sim: Similarity) -> St
         return pos * sim.length, vel * sim.speed, fa * sim.force, fb * sim.force
 
     end = (step.state_end[0] * sim.length, step.state_end[1] * sim.length)
-    return StepGait(start=(sol.params.x_i * sim.length, sol.params.y_i * sim.length), end=end,
-                    step_length=step.step_length * sim.length, duration=step.t_end * sim.time, sample=sample)
+    return StepGait(
+        start=(sol.params.x_i * sim.length, sol.params.y_i * sim.length),
+        end=end,
+        step_length=step.step_length * sim.length,
+        duration=step.t_end * sim.time,
+        sample=sample,
+    )
 
 
 def synthesise(
@@ -177,7 +197,8 @@ def synthesise(
     if abs(wearer.dimensionless_stiffness / library.dimensionless_stiffness - 1.0) > 1e-6:
         raise ParameterError(
             f"the wearer's k L/(m g) = {wearer.dimensionless_stiffness:.3f} is not the library's "
-            f"{library.dimensionless_stiffness:.3f}: synthesise walks a dynamically similar walker")
+            f"{library.dimensionless_stiffness:.3f}: synthesise walks a dynamically similar walker"
+        )
     model = DualSlipModel(library.mass, library.stiffness, library.gravity, library.nominal_length)
     sim = Similarity.between(wearer, library.mass, library.nominal_length, library.gravity)
     solved: dict[StepCondition, StepGait] = {}
@@ -250,10 +271,19 @@ def stitch(
         right3 += rng.normal(0.0, sensor.grf_noise * wearer.weight, (n, 3))
     keep = rng.random((3, n)) >= sensor.drop_fraction
     return SynthesisedWalk(
-        t=t, com_position=pos3, com_velocity=vel3, grf_left=left3, grf_right=right3,
-        com_valid=keep[0], left_valid=keep[1], right_valid=keep[2],
-        truth_speed=np.concatenate(rows_ts), truth_slope=np.concatenate(rows_th),
-        step_start=np.array(starts), conditions=tuple(conditions), wearer=wearer,
+        t=t,
+        com_position=pos3,
+        com_velocity=vel3,
+        grf_left=left3,
+        grf_right=right3,
+        com_valid=keep[0],
+        left_valid=keep[1],
+        right_valid=keep[2],
+        truth_speed=np.concatenate(rows_ts),
+        truth_slope=np.concatenate(rows_th),
+        step_start=np.array(starts),
+        conditions=tuple(conditions),
+        wearer=wearer,
         stiffness=wearer.leg_stiffness,
     )
 
@@ -265,7 +295,9 @@ def _xz_to_3d(xz: np.ndarray) -> np.ndarray:
     return out
 
 
-def _sample(tr, local: np.ndarray, step) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _sample(
+    tr: StepTrajectory, local: np.ndarray, step: StepResult
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Interpolate a step's dense trajectory at local times, phase by phase (forces jump at events)."""
     bounds = (0.0, step.t_td, step.t_lo, step.t_end)
     pos = np.empty((len(local), 2))
@@ -273,7 +305,9 @@ def _sample(tr, local: np.ndarray, step) -> tuple[np.ndarray, np.ndarray, np.nda
     fa = np.zeros((len(local), 2))
     fb = np.zeros((len(local), 2))
     for phase in range(3):
-        sel = (local >= bounds[phase]) & ((local < bounds[phase + 1]) if phase < 2 else np.ones_like(local, bool))
+        sel = (local >= bounds[phase]) & (
+            (local < bounds[phase + 1]) if phase < 2 else np.ones_like(local, bool)
+        )
         if not sel.any():
             continue
         rows = tr.phase == phase

@@ -20,6 +20,7 @@ model (the accuracy evaluation):
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,8 +44,9 @@ def _leg_force(k: float, c: float, free: float, rx: float, ry: float, vx: float,
     return force / r
 
 
-def _leg_force_array(k: float, c: float, free: np.ndarray, rx: np.ndarray, ry: np.ndarray, vx: np.ndarray,
-                     vy: np.ndarray) -> np.ndarray:
+def _leg_force_array(
+    k: float, c: float, free: np.ndarray, rx: np.ndarray, ry: np.ndarray, vx: np.ndarray, vy: np.ndarray
+) -> np.ndarray:
     """:func:`_leg_force` over arrays of samples."""
     r = np.hypot(rx, ry)
     force = k * (free - r)
@@ -53,7 +55,9 @@ def _leg_force_array(k: float, c: float, free: np.ndarray, rx: np.ndarray, ry: n
     return force / r
 
 
-def _rhs(model: DualSlipModel, slope: float, p: np.ndarray, phase: int, t_td: float, d: float, c: float = 0.0):
+def _rhs(
+    model: DualSlipModel, slope: float, p: np.ndarray, phase: int, t_td: float, d: float, c: float = 0.0
+) -> Callable[[float, np.ndarray], list[float]]:
     m, k, g = model.mass, model.stiffness, model.gravity
     sn, cs = math.sin(slope), math.cos(slope)
 
@@ -85,8 +89,9 @@ class BaselineStep:
     phases: tuple  # three scipy OdeSolution objects (single support A, double support, single support B)
 
 
-def simulate(model: DualSlipModel, p: np.ndarray, slope: float, damping: float = 0.0,
-             dense: bool = False) -> BaselineStep:
+def simulate(
+    model: DualSlipModel, p: np.ndarray, slope: float, damping: float = 0.0, dense: bool = False
+) -> BaselineStep:
     """One step from mid-stance A to mid-stance B; raises GaitNotFound when an event is missing."""
     y_td = p[5] * math.sin(p[10])
 
@@ -104,46 +109,71 @@ def simulate(model: DualSlipModel, p: np.ndarray, slope: float, damping: float =
     midstance.terminal, midstance.direction = True, -1  # type: ignore[attr-defined]
     opts = {"method": "RK45", "rtol": RTOL, "atol": ATOL, "dense_output": dense}
     s0 = np.array([p[0], p[1], p[2], 0.0])
-    a = solve_ivp(_rhs(model, slope, p, 0, 0.0, 0.0, damping), (0.0, model.t_max), s0, events=touchdown, **opts)
+    a = solve_ivp(
+        _rhs(model, slope, p, 0, 0.0, 0.0, damping), (0.0, model.t_max), s0, events=touchdown, **opts
+    )
     if not a.t_events[0].size:
         raise GaitNotFound("no touchdown")
     t_td, s_td = float(a.t_events[0][0]), a.y_events[0][0]
     d = s_td[0] + p[5] * math.cos(p[10])  # Eq 10
-    b = solve_ivp(_rhs(model, slope, p, 1, t_td, d, damping), (t_td, model.t_max), s_td, events=liftoff, **opts)
+    b = solve_ivp(
+        _rhs(model, slope, p, 1, t_td, d, damping), (t_td, model.t_max), s_td, events=liftoff, **opts
+    )
     if not b.t_events[0].size:
         raise GaitNotFound("no lift-off")
     t_lo, s_lo = float(b.t_events[0][0]), b.y_events[0][0]
-    c = solve_ivp(_rhs(model, slope, p, 2, t_td, d, damping), (t_lo, model.t_max), s_lo, events=midstance, **opts)
+    c = solve_ivp(
+        _rhs(model, slope, p, 2, t_td, d, damping), (t_lo, model.t_max), s_lo, events=midstance, **opts
+    )
     if not c.t_events[0].size:
         raise GaitNotFound("no mid-stance")
     return BaselineStep(t_td, t_lo, float(c.t_events[0][0]), d, c.y_events[0][0], (a.sol, b.sol, c.sol))
 
 
-def simulate_events(model: DualSlipModel, p: np.ndarray, slope: float,
-                    damping: float = 0.0) -> tuple[float, float, float, float, np.ndarray]:
+def simulate_events(
+    model: DualSlipModel, p: np.ndarray, slope: float, damping: float = 0.0
+) -> tuple[float, float, float, float, np.ndarray]:
     """t_TD, t_LO, t_END, d and the final state; raises GaitNotFound when an event is missing."""
     st = simulate(model, p, slope, damping)
     return st.t_td, st.t_lo, st.t_end, st.d, st.state_end
 
 
-def constraints(model: DualSlipModel, p: np.ndarray, slope: float, speed: float,
-                step_time: float | None = None, damping: float = 0.0) -> np.ndarray:
-    """The six equalities of :mod:`dualslip_ros.model.optimiser` (plus ``t_END - step_time``), large on failure."""
+def constraints(
+    model: DualSlipModel,
+    p: np.ndarray,
+    slope: float,
+    speed: float,
+    step_time: float | None = None,
+    damping: float = 0.0,
+) -> np.ndarray:
+    """The six equalities of :mod:`dualslip_ros.model.optimiser` (plus ``t_END - step_time``), large on
+    failure."""
     n = 6 if step_time is None else 7
     try:
         t_td, t_lo, t_end, d, s = simulate_events(model, p, slope, damping)
     except GaitNotFound:
         return np.ones(n)
-    out = [s[1] - p[1], (s[0] - p[0]) - d, s[2] - p[2], d / t_end - speed,
-           p[3] + p[8] * t_lo - p[6], p[4] + p[9] * (t_end - t_td) - p[3]]
+    out = [
+        s[1] - p[1],
+        (s[0] - p[0]) - d,
+        s[2] - p[2],
+        d / t_end - speed,
+        p[3] + p[8] * t_lo - p[6],
+        p[4] + p[9] * (t_end - t_td) - p[3],
+    ]
     if step_time is not None:
         out.append(t_end - step_time)
     return np.array(out)
 
 
 def solve_gait(
-    model: DualSlipModel, speed: float, slope: float, seed: GaitParameters,
-    settings: OptimiserSettings | None = None, step_time: float | None = None, damping: float = 0.0,
+    model: DualSlipModel,
+    speed: float,
+    slope: float,
+    seed: GaitParameters,
+    settings: OptimiserSettings | None = None,
+    step_time: float | None = None,
+    damping: float = 0.0,
 ) -> tuple[GaitParameters, int]:
     """SLSQP with scipy's finite differences on the paper's cost (Eq 16); returns params, evaluations."""
     settings = settings or OptimiserSettings()
@@ -158,7 +188,9 @@ def solve_gait(
         return np.array([x[3] - math.hypot(x[0], x[1]), x[4] - x[5], x[6] - x[7]])
 
     res = minimize(
-        lambda x: (x[4] - x[5]) + (x[6] - x[7]), x0, method="SLSQP",
+        lambda x: (x[4] - x[5]) + (x[6] - x[7]),
+        x0,
+        method="SLSQP",
         bounds=list(zip(settings.lower, settings.upper)),
         constraints=[{"type": "eq", "fun": eq}, {"type": "ineq", "fun": ineq}],
         options={"maxiter": settings.max_iterations, "ftol": settings.ftol},
@@ -172,7 +204,8 @@ def solve_gait(
 
 
 def passive_seed(model: DualSlipModel, speed: float, step_time: float) -> GaitParameters:
-    """The passive level gait (all lengths ``L0``, no actuation) at ``speed`` with step duration ``step_time``.
+    """The passive level gait (all lengths ``L0``, no actuation) at ``speed`` with step duration
+    ``step_time``.
 
     Solved with this module's integrator by least squares on the periodicity conditions and the
     step time, from a few touchdown angles; raises GaitNotFound when none converges.
@@ -187,8 +220,13 @@ def passive_seed(model: DualSlipModel, speed: float, step_time: float) -> GaitPa
     best, best_norm = None, math.inf
     for alpha_deg in (68.0, 64.0, 72.0):
         guess = np.array([0.98 * length, 0.9 * speed, math.radians(alpha_deg)])
-        sol = least_squares(residuals, guess, bounds=([0.8 * length, 0.2, 0.7], [1.3 * length, 3.0, 1.55]),
-                            xtol=1e-12, ftol=1e-12)
+        sol = least_squares(
+            residuals,
+            guess,
+            bounds=([0.8 * length, 0.2, 0.7], [1.3 * length, 3.0, 1.55]),
+            xtol=1e-12,
+            ftol=1e-12,
+        )
         norm = float(np.max(np.abs(sol.fun)))
         if norm < best_norm:
             best, best_norm = sol.x, norm
@@ -199,16 +237,18 @@ def passive_seed(model: DualSlipModel, speed: float, step_time: float) -> GaitPa
     return GaitParameters.passive(best[0], best[1], best[2], length)
 
 
-def sample_step(model: DualSlipModel, p: np.ndarray, slope: float, local: np.ndarray,
-                damping: float = 0.0) -> tuple[BaselineStep, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def sample_step(
+    model: DualSlipModel, p: np.ndarray, slope: float, local: np.ndarray, damping: float = 0.0
+) -> tuple[BaselineStep, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The step of gait ``p`` and, at local times ``local`` (s, 0 = mid-stance A), the ground-frame CoM
     position (relative to foot A) and velocity and the forces of legs A and B on the body (N), each (n, 2)."""
     st = simulate(model, p, slope, damping, dense=True)
     return (st, *sample_dense(model, p, st, local, damping))
 
 
-def sample_dense(model: DualSlipModel, p: np.ndarray, st: BaselineStep, local: np.ndarray,
-                 damping: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def sample_dense(
+    model: DualSlipModel, p: np.ndarray, st: BaselineStep, local: np.ndarray, damping: float = 0.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """:func:`sample_step` of an already simulated step (``simulate(..., dense=True)``)."""
     local = np.clip(np.asarray(local, dtype=float), 0.0, st.t_end)
     pos = np.empty((local.size, 2))

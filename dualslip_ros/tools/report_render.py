@@ -214,8 +214,10 @@ def report_markdown(
     for check in checks:
         per = "/deg" if check.along == "slope" else "/(m/s)"
         lines.append(
-            f"| {check.name} | {check.paper} | {check.human} | {check.rising} / {check.falling} / {check.groups} ({check.monotone}), "
-            f"{_md(check.median_rate)}{per} | {paper_verdict(check)} | {verdict(check, check.human_sign)} |"
+            f"| {check.name} | {check.paper} | {check.human} | "
+            f"{check.rising} / {check.falling} / {check.groups} ({check.monotone}), "
+            f"{_md(check.median_rate)}{per} | {paper_verdict(check)} | "
+            f"{verdict(check, check.human_sign)} |"
         )
 
     lines += ["", "In words:", ""]
@@ -258,7 +260,8 @@ def report_markdown(
     if ratios.size:
         lines.append(
             "- On inclines the first/second normal-GRF peak ratio has median "
-            f"{_md(float(np.median(ratios)))} (range {_range(ratios)}); the paper found the peaks roughly equal."
+            f"{_md(float(np.median(ratios)))} (range {_range(ratios)}); "
+            "the paper found the peaks roughly equal."
         )
 
     lines += [

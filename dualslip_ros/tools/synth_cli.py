@@ -19,6 +19,7 @@ import json
 import math
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -37,7 +38,7 @@ from dualslip_ros.library.gait_library import GaitLibrary, load_library
 TRUTH_RATE_HZ = 50.0
 
 
-def _messages():
+def _messages() -> tuple[Any, Any, Any]:
     # Imported here so that --help works without a ROS environment.
     from geometry_msgs.msg import TwistWithCovarianceStamped, WrenchStamped
     from nav_msgs.msg import Odometry
@@ -45,13 +46,15 @@ def _messages():
     return Odometry, WrenchStamped, TwistWithCovarianceStamped
 
 
-def _stamp(msg, t: float) -> None:
+def _stamp(msg: Any, t: float) -> None:
     ns = round(float(t) * 1e9)
     msg.header.stamp.sec = ns // 1_000_000_000
     msg.header.stamp.nanosec = ns % 1_000_000_000
 
 
-def write_walk(walk: SynthesisedWalk, path: Path, frame: str, sensor: SensorModel, metadata: dict[str, str]) -> int:
+def write_walk(
+    walk: SynthesisedWalk, path: Path, frame: str, sensor: SensorModel, metadata: dict[str, str]
+) -> int:
     """Write ``walk`` to ``path``; returns the number of messages."""
     from dualslip_ros.bags.rosbag_io import BagWriter
 
@@ -89,8 +92,10 @@ def write_walk(walk: SynthesisedWalk, path: Path, frame: str, sensor: SensorMode
                 msg.pose.covariance = cov_p
                 msg.twist.covariance = cov_v
                 bag.write("/com", msg, ns)
-            for topic, force, ok in (("/grf/left", walk.grf_left[i], walk.left_valid[i]),
-                                     ("/grf/right", walk.grf_right[i], walk.right_valid[i])):
+            for topic, force, ok in (
+                ("/grf/left", walk.grf_left[i], walk.left_valid[i]),
+                ("/grf/right", walk.grf_right[i], walk.right_valid[i]),
+            ):
                 if ok:
                     msg = wrench()
                     _stamp(msg, t)
@@ -100,7 +105,9 @@ def write_walk(walk: SynthesisedWalk, path: Path, frame: str, sensor: SensorMode
         return bag.message_count
 
 
-def provenance(args: argparse.Namespace, library: GaitLibrary, walk: SynthesisedWalk, argv: list[str]) -> dict[str, str]:
+def provenance(
+    args: argparse.Namespace, library: GaitLibrary, walk: SynthesisedWalk, argv: list[str]
+) -> dict[str, str]:
     """The bag's metadata: how it was made, so nobody mistakes it for a measured walk."""
     return {
         "synthetic": "true",
@@ -109,16 +116,33 @@ def provenance(args: argparse.Namespace, library: GaitLibrary, walk: Synthesised
         "command": " ".join(["synth_walk", *argv]),
         "model": "actuated planar dual-SLIP (periodic gaits solved at each condition)",
         "library": library.source if args.library else f"embedded default (package {__version__})",
-        "library_model": json.dumps({"mass": library.mass, "stiffness": library.stiffness,
-                                     "gravity": library.gravity, "nominal_length": library.nominal_length}),
-        "wearer": json.dumps({"body_mass": walk.wearer.body_mass, "leg_length": walk.wearer.leg_length,
-                              "leg_stiffness": walk.stiffness}),
+        "library_model": json.dumps(
+            {
+                "mass": library.mass,
+                "stiffness": library.stiffness,
+                "gravity": library.gravity,
+                "nominal_length": library.nominal_length,
+            }
+        ),
+        "wearer": json.dumps(
+            {
+                "body_mass": walk.wearer.body_mass,
+                "leg_length": walk.wearer.leg_length,
+                "leg_stiffness": walk.stiffness,
+            }
+        ),
         "scenario": args.scenario,
         "conditions": json.dumps([[c.speed, math.degrees(c.slope)] for c in walk.conditions]),
         "rate_hz": str(args.rate),
-        "noise": json.dumps({"grf_noise_body_weight": args.grf_noise, "com_velocity_noise_mps": args.com_noise,
-                             "com_position_noise_m": args.com_position_noise, "com_drift_mps": list(args.com_drift),
-                             "drop_fraction": args.drop}),
+        "noise": json.dumps(
+            {
+                "grf_noise_body_weight": args.grf_noise,
+                "com_velocity_noise_mps": args.com_noise,
+                "com_position_noise_m": args.com_position_noise,
+                "com_drift_mps": list(args.com_drift),
+                "drop_fraction": args.drop,
+            }
+        ),
         "seed": str(args.seed),
         "frame_id": args.frame,
     }
@@ -137,17 +161,25 @@ def _pair(text: str) -> tuple[float, float]:
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="synth_walk", description=__doc__.splitlines()[0])
     p.add_argument("--output", required=True, type=Path, help="bag to write (.mcap)")
-    p.add_argument("--scenario", choices=SCENARIOS, default="constant",
-                   help="constant; slope-step (level, then --slope); speed-ramp (1.1 m/s to --speed over 10 steps); "
-                        "level-incline-level; decline (at -|slope|)")
-    p.add_argument("--speed", type=float, default=1.3, help="walking speed along the ground, m/s (default 1.3)")
+    p.add_argument(
+        "--scenario",
+        choices=SCENARIOS,
+        default="constant",
+        help="constant; slope-step (level, then --slope); speed-ramp (1.1 m/s to --speed over 10 steps); "
+        "level-incline-level; decline (at -|slope|)",
+    )
+    p.add_argument(
+        "--speed", type=float, default=1.3, help="walking speed along the ground, m/s (default 1.3)"
+    )
     p.add_argument("--slope", type=float, default=0.0, help="ground slope, deg, positive uphill (default 0)")
     p.add_argument("--steps", type=int, default=20, help="number of steps (default 20)")
     p.add_argument("--rate", type=float, default=200.0, help="sample rate of every stream, Hz (default 200)")
     p.add_argument("--grf-noise", type=float, default=0.0, help="GRF white noise, fraction of body weight")
     p.add_argument("--com-noise", type=float, default=0.0, help="CoM velocity white noise, m/s")
     p.add_argument("--com-position-noise", type=float, default=0.0, help="CoM position white noise, m")
-    p.add_argument("--com-drift", type=_pair, default=(0.0, 0.0), help="slow drift of the CoM position, VX,VZ m/s")
+    p.add_argument(
+        "--com-drift", type=_pair, default=(0.0, 0.0), help="slow drift of the CoM position, VX,VZ m/s"
+    )
     p.add_argument("--drop", type=float, default=0.0, help="fraction of samples dropped, per stream")
     p.add_argument("--body-mass", type=float, default=80.0, help="wearer body mass, kg (default 80)")
     p.add_argument("--leg-length", type=float, default=1.0, help="wearer leg length, m (default 1.0)")
@@ -178,12 +210,20 @@ def main(argv: list[str] | None = None) -> int:
     if not args.frame.strip():
         parser.error("--frame must not be empty")
     try:
-        sensor = SensorModel(rate_hz=args.rate, grf_noise=args.grf_noise, com_velocity_noise=args.com_noise,
-                             com_position_noise=args.com_position_noise, com_drift=args.com_drift,
-                             drop_fraction=args.drop, seed=args.seed)
+        sensor = SensorModel(
+            rate_hz=args.rate,
+            grf_noise=args.grf_noise,
+            com_velocity_noise=args.com_noise,
+            com_position_noise=args.com_position_noise,
+            com_drift=args.com_drift,
+            drop_fraction=args.drop,
+            seed=args.seed,
+        )
         library = load_library(args.library or None)
         wearer = similar_wearer(library, body_mass=args.body_mass, leg_length=args.leg_length)
-        walk = synthesise(library, scenario(args.scenario, args.speed, args.slope, args.steps), sensor, wearer)
+        walk = synthesise(
+            library, scenario(args.scenario, args.speed, args.slope, args.steps), sensor, wearer
+        )
         count = write_walk(walk, args.output, args.frame, sensor, provenance(args, library, walk, argv))
     except ParameterError as exc:  # a malformed or out-of-range argument: a usage error
         print(f"synth_walk: error: {exc}", file=sys.stderr)

@@ -30,7 +30,9 @@ def progress(done: int, total: int, label: str, start: float) -> None:
     width = 30
     fill = int(width * done / total) if total else width
     elapsed = time.monotonic() - start
-    sys.stderr.write(f"\r[{'#' * fill}{'.' * (width - fill)}] {done}/{total} {elapsed:5.0f} s {label[:40]:<40}")
+    sys.stderr.write(
+        f"\r[{'#' * fill}{'.' * (width - fill)}] {done}/{total} {elapsed:5.0f} s {label[:40]:<40}"
+    )
     if done == total:
         sys.stderr.write("\n")
     sys.stderr.flush()
@@ -46,19 +48,32 @@ def _fmt(v: float, digits: int) -> str:
 
 def markdown(scores: list[Score]) -> str:
     """The table of ``accuracy.md``: one row per walk and method, then the mean per kind and method."""
-    lines = [("| walk | split | method | slope RMSE (deg) | speed RMSE (m/s) | slope bias (deg) | speed bias (m/s) "
-              "| coverage 2 sigma | actuation | steps to follow | flags |"),
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        (
+            "| walk | split | method | slope RMSE (deg) | speed RMSE (m/s) | slope bias (deg) "
+            "| speed bias (m/s) | coverage 2 sigma | actuation | steps to follow | flags |"
+        ),
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for s in scores:
         share = "-" if math.isnan(s.actuation_share) else f"{100 * s.actuation_share:.0f} %"
         cov = "-" if math.isnan(s.coverage_2sigma) else f"{100 * s.coverage_2sigma:.0f} %"
-        lines.append(f"| {s.walk} | {s.split} | {s.method} | {_fmt(s.slope_rmse_deg, 3)} | {_fmt(s.speed_rmse_mps, 4)} "
-                     f"| {_fmt(s.slope_bias_deg, 3)} | {_fmt(s.speed_bias_mps, 4)} | {cov} | {share} "
-                     f"| {_fmt(s.steps_to_follow_change, 0)} | {s.flags} |")
-    lines += ["", "Mean over the walks of each kind:", "",
-              ("| kind | method | slope RMSE (deg) | speed RMSE (m/s) | actuation "
-               "| beats the kinematic baseline (slope and speed) | within 10 % of it or better |"),
-              "|---|---|---|---|---|---|---|"]
+        lines.append(
+            f"| {s.walk} | {s.split} | {s.method} | {_fmt(s.slope_rmse_deg, 3)} "
+            f"| {_fmt(s.speed_rmse_mps, 4)} | {_fmt(s.slope_bias_deg, 3)} | {_fmt(s.speed_bias_mps, 4)} "
+            f"| {cov} | {share} "
+            f"| {_fmt(s.steps_to_follow_change, 0)} | {s.flags} |"
+        )
+    lines += [
+        "",
+        "Mean over the walks of each kind:",
+        "",
+        (
+            "| kind | method | slope RMSE (deg) | speed RMSE (m/s) | actuation "
+            "| beats the kinematic baseline (slope and speed) | within 10 % of it or better |"
+        ),
+        "|---|---|---|---|---|---|---|",
+    ]
     base = {s.walk: s for s in scores if s.method == "kinematic_baseline"}
     for kind in KINDS:
         for method in METHODS:
@@ -74,12 +89,16 @@ def markdown(scores: list[Score]) -> str:
             else:
                 beats = f"{_versus(rows, base, 1.0)} of {len(rows)}"
                 close = f"{_versus(rows, base, 1.1)} of {len(rows)}"
-            lines.append(f"| {kind} | {method} | {_fmt(slope, 3)} | {_fmt(speed, 4)} | {act} | {beats} | {close} |")
+            lines.append(
+                f"| {kind} | {method} | {_fmt(slope, 3)} | {_fmt(speed, 4)} | {act} | {beats} | {close} |"
+            )
     return "\n".join(lines) + "\n"
 
 
 def _versus(rows: list[Score], base: dict[str, Score], factor: float) -> int:
-    """How many of ``rows`` have both RMSEs below ``factor`` times the kinematic baseline's on the same walk."""
+    """How many of ``rows`` have both RMSEs below ``factor`` times the kinematic baseline's on the same
+    walk."""
+
     def ok(r: Score) -> bool:
         b = base.get(r.walk)
         if b is None:
@@ -91,7 +110,9 @@ def _versus(rows: list[Score], base: dict[str, Score], factor: float) -> int:
     return sum(1 for r in rows if ok(r))
 
 
-def run(output: Path, split: str | None, plots: bool, library_path: str, names: tuple[str, ...] = ()) -> list[Score]:
+def run(
+    output: Path, split: str | None, plots: bool, library_path: str, names: tuple[str, ...] = ()
+) -> list[Score]:
     """Evaluate every method on the set; write the CSV, the table and the plots into ``output``."""
     output.mkdir(parents=True, exist_ok=True)
     library = load_library(library_path or None)
@@ -132,8 +153,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--walks", default="", help="only these walks, comma-separated names (default: all)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--library", default="", help="gait library (default: the embedded one)")
-    p.add_argument("--solve-gaits", type=Path, default=None, metavar="CSV",
-                   help="re-solve the evaluation gaits with the scipy baseline and write them to this CSV")
+    p.add_argument(
+        "--solve-gaits",
+        type=Path,
+        default=None,
+        metavar="CSV",
+        help="re-solve the evaluation gaits with the scipy baseline and write them to this CSV",
+    )
     return p
 
 

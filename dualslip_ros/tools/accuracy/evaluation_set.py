@@ -96,67 +96,179 @@ def _base_b() -> tuple[_Segment, ...]:
 def recipes(library: GaitLibrary) -> tuple[_Recipe, ...]:
     """Every walk's recipe (the set is fixed; the library enters only through its model and timing)."""
     c = _damping(library)
-    ramp = tuple(_Segment(GaitSpec(round(1.2 + 0.05 * i, 4), 0.0, 0.07), 1) for i in range(1, 6))  # 1.25 ... 1.45 m/s
+    ramp = tuple(
+        _Segment(GaitSpec(round(1.2 + 0.05 * i, 4), 0.0, 0.07), 1) for i in range(1, 6)
+    )  # 1.25 ... 1.45 m/s
     fam = (
-        _Recipe("family_level_1.30", "family", "train", "on grid, 1.30 m/s level, step time +8 %",
-                _const(1.30, 0.0, 0.08), seed=11),
-        _Recipe("family_incline_1.10_6deg", "family", "test", "on grid, 1.10 m/s +6 deg, step time -7 %",
-                _const(1.10, 6.0, -0.07), seed=12),
-        _Recipe("family_offgrid_1.27_3.6deg", "family", "train", "off grid, 1.27 m/s +3.6 deg, step time -8 %",
-                _base_a(), seed=13),
-        _Recipe("family_offgrid_1.42_-5.3deg", "family", "test", "off grid, 1.42 m/s -5.3 deg, step time +6 %",
-                _base_b(), seed=14),
-        _Recipe("family_slope_step_0to6_1.30", "family", "test",
-                "1.30 m/s, 10 steps level then 14 at +6 deg, step time -8 %",
-                (_Segment(GaitSpec(1.30, 0.0, -0.08), 10), _Segment(GaitSpec(1.30, 6.0, -0.08), 14)), seed=15),
-        _Recipe("family_slope_step_0to-5_1.20", "family", "train",
-                "1.20 m/s, 10 steps level then 14 at -5 deg, step time +7 %",
-                (_Segment(GaitSpec(1.20, 0.0, 0.07), 10), _Segment(GaitSpec(1.20, -5.0, 0.07), 14)), seed=16),
-        _Recipe("family_speed_ramp_1.2to1.5", "family", "test",
-                "level, 8 steps at 1.20 m/s, a ramp of 5 steps, 10 steps at 1.50 m/s, step time +7 %",
-                (_Segment(GaitSpec(1.20, 0.0, 0.07), 8), *ramp, _Segment(GaitSpec(1.50, 0.0, 0.07), 10)), seed=17),
+        _Recipe(
+            "family_level_1.30",
+            "family",
+            "train",
+            "on grid, 1.30 m/s level, step time +8 %",
+            _const(1.30, 0.0, 0.08),
+            seed=11,
+        ),
+        _Recipe(
+            "family_incline_1.10_6deg",
+            "family",
+            "test",
+            "on grid, 1.10 m/s +6 deg, step time -7 %",
+            _const(1.10, 6.0, -0.07),
+            seed=12,
+        ),
+        _Recipe(
+            "family_offgrid_1.27_3.6deg",
+            "family",
+            "train",
+            "off grid, 1.27 m/s +3.6 deg, step time -8 %",
+            _base_a(),
+            seed=13,
+        ),
+        _Recipe(
+            "family_offgrid_1.42_-5.3deg",
+            "family",
+            "test",
+            "off grid, 1.42 m/s -5.3 deg, step time +6 %",
+            _base_b(),
+            seed=14,
+        ),
+        _Recipe(
+            "family_slope_step_0to6_1.30",
+            "family",
+            "test",
+            "1.30 m/s, 10 steps level then 14 at +6 deg, step time -8 %",
+            (_Segment(GaitSpec(1.30, 0.0, -0.08), 10), _Segment(GaitSpec(1.30, 6.0, -0.08), 14)),
+            seed=15,
+        ),
+        _Recipe(
+            "family_slope_step_0to-5_1.20",
+            "family",
+            "train",
+            "1.20 m/s, 10 steps level then 14 at -5 deg, step time +7 %",
+            (_Segment(GaitSpec(1.20, 0.0, 0.07), 10), _Segment(GaitSpec(1.20, -5.0, 0.07), 14)),
+            seed=16,
+        ),
+        _Recipe(
+            "family_speed_ramp_1.2to1.5",
+            "family",
+            "test",
+            "level, 8 steps at 1.20 m/s, a ramp of 5 steps, 10 steps at 1.50 m/s, step time +7 %",
+            (_Segment(GaitSpec(1.20, 0.0, 0.07), 8), *ramp, _Segment(GaitSpec(1.50, 0.0, 0.07), 10)),
+            seed=17,
+        ),
     )
     mis = (
-        _Recipe("mismatch_stiffness+25", "mismatch", "train",
-                "leg stiffness 25 kN/m (+25 %), wearer told 20 kN/m; 1.25 m/s +4 deg, step time free",
-                _const(1.25, 4.0, None, stiffness_factor=1.25), seed=21),
-        _Recipe("mismatch_stiffness-25", "mismatch", "test",
-                "leg stiffness 15 kN/m (-25 %), wearer told 20 kN/m; 1.22 m/s -3.3 deg, library step time",
-                _const(1.22, -3.3, 0.0, stiffness_factor=0.75), seed=22),
-        _Recipe("mismatch_damping", "mismatch", "test",
-                f"leg damping {c:.0f} N s/m (4 % of critical); 1.33 m/s +2.2 deg, library step time",
-                _const(1.33, 2.2, 0.0, damping=c), seed=23),
-        _Recipe("mismatch_heel_strike_a", "mismatch", "train",
-                "the off-grid 1.27 m/s +3.6 deg walk with a 0.5 BW, 25 ms half-sine at every touchdown",
-                _base_a(), fault=lambda w: faults.heel_strikes(w, 0.5, 0.025), seed=24),
-        _Recipe("mismatch_heel_strike_b", "mismatch", "test",
-                "the off-grid 1.42 m/s -5.3 deg walk with a 0.5 BW, 25 ms half-sine at every touchdown",
-                _base_b(), fault=lambda w: faults.heel_strikes(w, 0.5, 0.025), seed=25),
+        _Recipe(
+            "mismatch_stiffness+25",
+            "mismatch",
+            "train",
+            "leg stiffness 25 kN/m (+25 %), wearer told 20 kN/m; 1.25 m/s +4 deg, step time free",
+            _const(1.25, 4.0, None, stiffness_factor=1.25),
+            seed=21,
+        ),
+        _Recipe(
+            "mismatch_stiffness-25",
+            "mismatch",
+            "test",
+            "leg stiffness 15 kN/m (-25 %), wearer told 20 kN/m; 1.22 m/s -3.3 deg, library step time",
+            _const(1.22, -3.3, 0.0, stiffness_factor=0.75),
+            seed=22,
+        ),
+        _Recipe(
+            "mismatch_damping",
+            "mismatch",
+            "test",
+            f"leg damping {c:.0f} N s/m (4 % of critical); 1.33 m/s +2.2 deg, library step time",
+            _const(1.33, 2.2, 0.0, damping=c),
+            seed=23,
+        ),
+        _Recipe(
+            "mismatch_heel_strike_a",
+            "mismatch",
+            "train",
+            "the off-grid 1.27 m/s +3.6 deg walk with a 0.5 BW, 25 ms half-sine at every touchdown",
+            _base_a(),
+            fault=lambda w: faults.heel_strikes(w, 0.5, 0.025),
+            seed=24,
+        ),
+        _Recipe(
+            "mismatch_heel_strike_b",
+            "mismatch",
+            "test",
+            "the off-grid 1.42 m/s -5.3 deg walk with a 0.5 BW, 25 ms half-sine at every touchdown",
+            _base_b(),
+            fault=lambda w: faults.heel_strikes(w, 0.5, 0.025),
+            seed=25,
+        ),
     )
     sens: list[_Recipe] = []
     for split, base, label, seed in (("train", _base_a, "a", 30), ("test", _base_b, "b", 40)):
         where = "1.27 m/s +3.6 deg" if label == "a" else "1.42 m/s -5.3 deg"
         sens += [
-            _Recipe(f"sensor_vz_bias_{label}", "sensor", split,
-                    f"{where}; CoM vertical velocity +0.025 m/s, height drifting with it",
-                    base(), fault=lambda w: faults.vertical_velocity_bias(w, 0.025), seed=seed + 1),
-            _Recipe(f"sensor_odometry_{label}", "sensor", split, f"{where}; horizontal CoM x and vx scaled by 1.04",
-                    base(), fault=lambda w: faults.odometry_scale(w, 1.04), seed=seed + 2),
-            _Recipe(f"sensor_100hz_dropouts_{label}", "sensor", split,
-                    f"{where}; every stream at 100 Hz, 15 % of each stream's samples lost",
-                    base(), rate_hz=100.0, drop_fraction=0.15, seed=seed + 3),
-            _Recipe(f"sensor_grf_noise_{label}", "sensor", split, f"{where}; GRF noise 5 % BW",
-                    base(), grf_noise_bw=0.05, seed=seed + 4),
-            _Recipe(f"sensor_grf_lag_{label}", "sensor", split, f"{where}; first-order 10 ms lag on both GRF",
-                    base(), fault=lambda w: faults.grf_lag(w, 0.010), seed=seed + 5),
+            _Recipe(
+                f"sensor_vz_bias_{label}",
+                "sensor",
+                split,
+                f"{where}; CoM vertical velocity +0.025 m/s, height drifting with it",
+                base(),
+                fault=lambda w: faults.vertical_velocity_bias(w, 0.025),
+                seed=seed + 1,
+            ),
+            _Recipe(
+                f"sensor_odometry_{label}",
+                "sensor",
+                split,
+                f"{where}; horizontal CoM x and vx scaled by 1.04",
+                base(),
+                fault=lambda w: faults.odometry_scale(w, 1.04),
+                seed=seed + 2,
+            ),
+            _Recipe(
+                f"sensor_100hz_dropouts_{label}",
+                "sensor",
+                split,
+                f"{where}; every stream at 100 Hz, 15 % of each stream's samples lost",
+                base(),
+                rate_hz=100.0,
+                drop_fraction=0.15,
+                seed=seed + 3,
+            ),
+            _Recipe(
+                f"sensor_grf_noise_{label}",
+                "sensor",
+                split,
+                f"{where}; GRF noise 5 % BW",
+                base(),
+                grf_noise_bw=0.05,
+                seed=seed + 4,
+            ),
+            _Recipe(
+                f"sensor_grf_lag_{label}",
+                "sensor",
+                split,
+                f"{where}; first-order 10 ms lag on both GRF",
+                base(),
+                fault=lambda w: faults.grf_lag(w, 0.010),
+                seed=seed + 5,
+            ),
         ]
     hum = (
-        _Recipe("human_incline", "human", "train",
-                "GT24 incline mean cycle (+5/+10 deg pooled), 12 strides of 1.1 s, 78.5 kg, 0.92 m leg",
-                human="incline", seed=51),
-        _Recipe("human_decline", "human", "test",
-                "GT24 decline mean cycle (-5/-10 deg pooled), 12 strides of 1.1 s, 78.5 kg, 0.92 m leg",
-                human="decline", seed=52),
+        _Recipe(
+            "human_incline",
+            "human",
+            "train",
+            "GT24 incline mean cycle (+5/+10 deg pooled), 12 strides of 1.1 s, 78.5 kg, 0.92 m leg",
+            human="incline",
+            seed=51,
+        ),
+        _Recipe(
+            "human_decline",
+            "human",
+            "test",
+            "GT24 decline mean cycle (-5/-10 deg pooled), 12 strides of 1.1 s, 78.5 kg, 0.92 m leg",
+            human="decline",
+            seed=52,
+        ),
     )
     return (*fam, *mis, *sens, *hum)
 
@@ -181,7 +293,9 @@ def build(recipe: _Recipe, library: GaitLibrary, shipped: dict[str, list[float]]
         gaits = {}
         for seg in recipe.segments:
             if seg.spec.key not in gaits:
-                gaits[seg.spec.key] = baseline_step(library, seg.spec, spec_params(library, seg.spec, shipped))
+                gaits[seg.spec.key] = baseline_step(
+                    library, seg.spec, spec_params(library, seg.spec, shipped)
+                )
             steps += [gaits[seg.spec.key]] * seg.steps
             conds += [StepCondition(seg.spec.speed, math.radians(seg.spec.slope_deg))] * seg.steps
         clean = stitch(steps, conds, SensorModel(rate_hz=recipe.rate_hz), wearer)

@@ -42,7 +42,17 @@ from dualslip_ros.model.optimiser import OptimiserSettings
 
 SLOPE_INCREMENT_DEG = 1.0
 MIN_INCREMENT_DEG = 0.125
-PASSIVE_OFFSETS = (0.0, -0.025, 0.025, -0.05, 0.05, -0.075, 0.075, -0.1, 0.1)  # relative to the target step time
+PASSIVE_OFFSETS = (
+    0.0,
+    -0.025,
+    0.025,
+    -0.05,
+    0.05,
+    -0.075,
+    0.075,
+    -0.1,
+    0.1,
+)  # relative to the target step time
 STEP_TIME_INCREMENTS = 4
 SETTINGS = OptimiserSettings(max_iterations=60)
 
@@ -60,12 +70,14 @@ class GaitSpec:
     @property
     def key(self) -> str:
         d = "free" if self.delta is None else f"{self.delta:+.4f}"
-        return (f"v{self.speed:.4f}_th{self.slope_deg:+.4f}_d{d}"
-                f"_k{self.stiffness_factor:.4f}_c{self.damping:.2f}")
+        return (
+            f"v{self.speed:.4f}_th{self.slope_deg:+.4f}_d{d}_k{self.stiffness_factor:.4f}_c{self.damping:.2f}"
+        )
 
     def model(self, library: GaitLibrary) -> DualSlipModel:
-        return DualSlipModel(library.mass, library.stiffness * self.stiffness_factor, library.gravity,
-                             library.nominal_length)
+        return DualSlipModel(
+            library.mass, library.stiffness * self.stiffness_factor, library.gravity, library.nominal_length
+        )
 
     def library_step_time(self, library: GaitLibrary, slope_deg: float) -> float:
         return float(library.interpolate_events(self.speed, math.radians(slope_deg))[2])
@@ -81,8 +93,17 @@ def _shipped_path() -> Path:
     return Path(str(resources.files("dualslip_ros") / "data" / "eval_gaits.csv"))
 
 
-CSV_HEADER = ("key", "speed", "slope_deg", "delta", "stiffness_factor", "damping", "step_time",
-              "library_step_time", *PARAM_NAMES)
+CSV_HEADER = (
+    "key",
+    "speed",
+    "slope_deg",
+    "delta",
+    "stiffness_factor",
+    "damping",
+    "step_time",
+    "library_step_time",
+    *PARAM_NAMES,
+)
 
 
 def load_shipped(path: Path | None = None) -> dict[str, list[float]]:
@@ -91,7 +112,7 @@ def load_shipped(path: Path | None = None) -> dict[str, list[float]]:
     if not path.is_file():
         return {}
     with path.open(newline="") as fh:
-        rows = [r for r in csv.DictReader(line for line in fh if not line.startswith("#"))]
+        rows = list(csv.DictReader(line for line in fh if not line.startswith("#")))
     return {r["key"]: [float(r[name]) for name in PARAM_NAMES] for r in rows}
 
 
@@ -114,15 +135,29 @@ def solve_spec(library: GaitLibrary, spec: GaitSpec, log: Callable[[str], None] 
     else:
         # continued in step time (the family's coordinate here) from the passive gait's to the target
         for share in np.linspace(1.0, 0.0, STEP_TIME_INCREMENTS + 1) if offset else (0.0,):
-            params, _ = baseline.solve_gait(model, spec.speed, 0.0, params, SETTINGS,
-                                            step_time=level_time * (1.0 + share * offset), damping=spec.damping)
+            params, _ = baseline.solve_gait(
+                model,
+                spec.speed,
+                0.0,
+                params,
+                SETTINGS,
+                step_time=level_time * (1.0 + share * offset),
+                damping=spec.damping,
+            )
     theta, target = 0.0, spec.slope_deg
     increment = SLOPE_INCREMENT_DEG
     while abs(target - theta) > 1e-9:
         trial = theta + math.copysign(min(increment, abs(target - theta)), target - theta)
         try:
-            params, _ = baseline.solve_gait(model, spec.speed, math.radians(trial), params, SETTINGS,
-                                            step_time=spec.step_time(library, trial), damping=spec.damping)
+            params, _ = baseline.solve_gait(
+                model,
+                spec.speed,
+                math.radians(trial),
+                params,
+                SETTINGS,
+                step_time=spec.step_time(library, trial),
+                damping=spec.damping,
+            )
         except GaitNotFound:
             increment *= 0.5
             if increment < MIN_INCREMENT_DEG:
@@ -134,7 +169,9 @@ def solve_spec(library: GaitLibrary, spec: GaitSpec, log: Callable[[str], None] 
     return params.as_array()
 
 
-def solve_all(library: GaitLibrary, specs: list[GaitSpec], path: Path, log: Callable[[str], None] = print) -> int:
+def solve_all(
+    library: GaitLibrary, specs: list[GaitSpec], path: Path, log: Callable[[str], None] = print
+) -> int:
     """Solve ``specs`` and write them to ``path`` (the shipped CSV); returns how many failed."""
     rows, failed = [], 0
     for spec in specs:
@@ -146,13 +183,26 @@ def solve_all(library: GaitLibrary, specs: list[GaitSpec], path: Path, log: Call
             continue
         st = baseline.simulate(spec.model(library), p, math.radians(spec.slope_deg), spec.damping)
         lib_time = spec.library_step_time(library, spec.slope_deg)
-        rows.append([spec.key, spec.speed, spec.slope_deg, "" if spec.delta is None else spec.delta,
-                     spec.stiffness_factor, spec.damping, repr(st.t_end), repr(lib_time), *map(repr, map(float, p))])
+        rows.append(
+            [
+                spec.key,
+                spec.speed,
+                spec.slope_deg,
+                "" if spec.delta is None else spec.delta,
+                spec.stiffness_factor,
+                spec.damping,
+                repr(st.t_end),
+                repr(lib_time),
+                *map(repr, map(float, p)),
+            ]
+        )
         log(f"{spec.key}: step time {st.t_end:.4f} s, library's {lib_time:.4f} s")
     with path.open("w", newline="") as fh:
-        fh.write("# Gaits of the accuracy evaluation, solved by dualslip_ros.tools.accuracy.family with the scipy\n"
-                 "# baseline, never seeded by the library; regenerate: python -m dualslip_ros.tools.accuracy.cli "
-                 "--solve-gaits FILE\n")
+        fh.write(
+            "# Gaits of the accuracy evaluation, solved by dualslip_ros.tools.accuracy.family with the "
+            "scipy\n# baseline, never seeded by the library; regenerate: "
+            "python -m dualslip_ros.tools.accuracy.cli --solve-gaits FILE\n"
+        )
         writer = csv.writer(fh)
         writer.writerow(CSV_HEADER)
         writer.writerows(rows)
@@ -176,5 +226,10 @@ def baseline_step(library: GaitLibrary, spec: GaitSpec, params: np.ndarray) -> S
     def sample(local: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         return baseline.sample_dense(model, params, st, local, spec.damping)
 
-    return StepGait(start=(gait.x_i, gait.y_i), end=(float(st.state_end[0]), float(st.state_end[1])),
-                    step_length=st.d, duration=st.t_end, sample=sample)
+    return StepGait(
+        start=(gait.x_i, gait.y_i),
+        end=(float(st.state_end[0]), float(st.state_end[1])),
+        step_length=st.d,
+        duration=st.t_end,
+        sample=sample,
+    )

@@ -14,8 +14,9 @@ import numpy as np
 from dualslip_ros.bags.walk_synthesis import SynthesisedWalk
 
 
-def measured(walk: SynthesisedWalk, grf_noise_bw: float, com_velocity_noise: float, drop_fraction: float,
-             seed: int) -> SynthesisedWalk:
+def measured(
+    walk: SynthesisedWalk, grf_noise_bw: float, com_velocity_noise: float, drop_fraction: float, seed: int
+) -> SynthesisedWalk:
     """White noise on every GRF component (fraction of body weight) and CoM velocity component (m/s),
     and each sample of each stream lost with probability ``drop_fraction``."""
     rng = np.random.default_rng(seed)
@@ -27,7 +28,8 @@ def measured(walk: SynthesisedWalk, grf_noise_bw: float, com_velocity_noise: flo
         grf_left=walk.grf_left + rng.normal(0.0, grf_noise_bw * weight, (n, 3)),
         grf_right=walk.grf_right + rng.normal(0.0, grf_noise_bw * weight, (n, 3)),
         com_velocity=walk.com_velocity + rng.normal(0.0, com_velocity_noise, (n, 3)),
-        com_valid=walk.com_valid & keep[0], left_valid=walk.left_valid & keep[1],
+        com_valid=walk.com_valid & keep[0],
+        left_valid=walk.left_valid & keep[1],
         right_valid=walk.right_valid & keep[2],
     )
 

@@ -43,9 +43,15 @@ def load_cycle(which: str) -> dict[str, np.ndarray]:
     return {name: data[:, i] for i, name in enumerate(header)}
 
 
-def human_walk(which: str, strides: int, rate_hz: float, wearer: WearerScaling,
-               speed: float = NOMINAL_SPEED, stride_time: float = STRIDE_TIME,
-               start_time: float = 1.0) -> SynthesisedWalk:
+def human_walk(
+    which: str,
+    strides: int,
+    rate_hz: float,
+    wearer: WearerScaling,
+    speed: float = NOMINAL_SPEED,
+    stride_time: float = STRIDE_TIME,
+    start_time: float = 1.0,
+) -> SynthesisedWalk:
     """``strides`` repeated mean cycles of ``which`` sampled at ``rate_hz`` (clean: add noise separately)."""
     cyc = load_cycle(which)
     slope = math.radians(NOMINAL_SLOPE_DEG if which == "incline" else -NOMINAL_SLOPE_DEG)
@@ -61,9 +67,16 @@ def human_walk(which: str, strides: int, rate_hz: float, wearer: WearerScaling,
         return np.interp((ph + shift) % 1.0, phase, values, period=1.0)
 
     weight = wearer.weight
-    left = np.stack([at(col("anterior_ipsi")), at(col("lateral_ipsi")), at(col("vertical_ipsi"))], axis=1) * weight
-    right = np.stack([at(col("anterior_ipsi"), 0.5), at(col("lateral_contra")), at(col("vertical_contra"))],
-                     axis=1) * weight
+    left = (
+        np.stack([at(col("anterior_ipsi")), at(col("lateral_ipsi")), at(col("vertical_ipsi"))], axis=1)
+        * weight
+    )
+    right = (
+        np.stack(
+            [at(col("anterior_ipsi"), 0.5), at(col("lateral_contra")), at(col("vertical_contra"))], axis=1
+        )
+        * weight
+    )
     left[at(col("vertical_ipsi")) <= 0.0] = 0.0  # swing: exactly no force
     right[at(col("vertical_contra")) <= 0.0] = 0.0
     vel = _periodic_velocity(t, left + right, wearer, stride_time, start_time)
@@ -75,16 +88,26 @@ def human_walk(which: str, strides: int, rate_hz: float, wearer: WearerScaling,
     cond = StepCondition(speed, slope)
     ones = np.ones(t.size, dtype=bool)
     return SynthesisedWalk(
-        t=t, com_position=pos, com_velocity=vel, grf_left=left, grf_right=right,
-        com_valid=ones, left_valid=ones.copy(), right_valid=ones.copy(),
-        truth_speed=np.full(t.size, speed), truth_slope=np.full(t.size, slope),
-        step_start=start_time + 0.5 * stride_time * np.arange(n_steps), conditions=(cond,) * n_steps,
-        wearer=wearer, stiffness=float("nan"),
+        t=t,
+        com_position=pos,
+        com_velocity=vel,
+        grf_left=left,
+        grf_right=right,
+        com_valid=ones,
+        left_valid=ones.copy(),
+        right_valid=ones.copy(),
+        truth_speed=np.full(t.size, speed),
+        truth_slope=np.full(t.size, slope),
+        step_start=start_time + 0.5 * stride_time * np.arange(n_steps),
+        conditions=(cond,) * n_steps,
+        wearer=wearer,
+        stiffness=float("nan"),
     )
 
 
-def _periodic_velocity(t: np.ndarray, force: np.ndarray, wearer: WearerScaling, stride_time: float,
-                       start_time: float) -> np.ndarray:
+def _periodic_velocity(
+    t: np.ndarray, force: np.ndarray, wearer: WearerScaling, stride_time: float, start_time: float
+) -> np.ndarray:
     """Zero-mean periodic CoM velocity of ``force`` over each stride: the cycle-mean acceleration removed."""
     acc = force / wearer.body_mass - np.array([0.0, 0.0, wearer.gravity])
     cycle = (t - start_time) < stride_time - 1e-12

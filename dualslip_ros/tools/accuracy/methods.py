@@ -6,12 +6,10 @@
   velocity, the library's middle speed on level ground, for every walk (the position integrated from
   it): GRF, gait timing and the velocity's fluctuation within the step are kept, so whatever it gets
   right beyond that fixed velocity comes from what the templates know;
-* ``kinematic_baseline``: at every touchdown, the mean CoM velocity ``(vx, vz)`` since the same leg's
-  previous touchdown (time average of the samples, gaps bridged linearly): speed its norm, slope
-  ``atan2(vz, vx)``. No uncertainty, no actuation.
+* ``kinematic_baseline``: :mod:`dualslip_ros.estimator.kinematic_baseline`, at every touchdown the mean
+  CoM velocity since the same leg's previous touchdown. No uncertainty, no actuation.
 
-Touchdowns for the last two are read from the measured vertical GRF: above 0.2 BW after at least
-0.1 s below 0.05 BW.
+Touchdowns for the last two are read from the measured vertical GRF (that module's thresholds).
 """
 
 from __future__ import annotations
@@ -24,13 +22,11 @@ import numpy as np
 from dualslip_ros.bags.walk_synthesis import SynthesisedWalk
 from dualslip_ros.errors import ParameterError
 from dualslip_ros.estimator.intent_estimator import EstimatorConfig, IntentEstimator
+from dualslip_ros.estimator.kinematic_baseline import stride_velocities, touchdown_times
 from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk
 
 METHODS = ("estimator", "grf_only", "kinematic_baseline")
-TOUCHDOWN_BW = 0.2
-RELEASE_BW = 0.05
-MIN_SWING = 0.1
 
 
 @dataclass(frozen=True)
@@ -54,20 +50,25 @@ class MethodResult:
     actuation_share: float
 
 
-def run_method(walk: EvalWalk, method: str, library: GaitLibrary,
-               config: EstimatorConfig | None = None) -> MethodResult:
+def run_method(
+    walk: EvalWalk, method: str, library: GaitLibrary, config: EstimatorConfig | None = None
+) -> MethodResult:
     """Run ``method`` (one of :data:`METHODS`) on ``walk``."""
     if method == "estimator":
         return _run_estimator(walk.walk, library, config or EstimatorConfig(), method)
     if method == "grf_only":
         mid = 0.5 * (library.speeds[0] + library.speeds[-1])
-        return _run_estimator(without_mean_velocity(walk.walk, mid), library, config or EstimatorConfig(), method)
+        return _run_estimator(
+            without_mean_velocity(walk.walk, mid), library, config or EstimatorConfig(), method
+        )
     if method == "kinematic_baseline":
         return MethodResult(method, kinematic_baseline(walk.walk), math.nan)
     raise ParameterError(f"method {method!r}: choose from {', '.join(METHODS)}")
 
 
-def _run_estimator(w: SynthesisedWalk, library: GaitLibrary, config: EstimatorConfig, method: str) -> MethodResult:
+def _run_estimator(
+    w: SynthesisedWalk, library: GaitLibrary, config: EstimatorConfig, method: str
+) -> MethodResult:
     est = IntentEstimator(library, w.wearer, config)
     out: list[StepEstimate] = []
     scored = served = 0
@@ -83,8 +84,16 @@ def _run_estimator(w: SynthesisedWalk, library: GaitLibrary, config: EstimatorCo
         e = est.add_com(t, w.com_position[i], w.com_velocity[i])
         if e is not None:
             cov = np.asarray(e.covariance, dtype=float)
-            out.append(StepEstimate(float(e.stamp), float(e.speed), float(e.slope), math.sqrt(max(cov[0, 0], 0.0)),
-                                    math.sqrt(max(cov[1, 1], 0.0)), tuple(e.flags)))
+            out.append(
+                StepEstimate(
+                    float(e.stamp),
+                    float(e.speed),
+                    float(e.slope),
+                    math.sqrt(max(cov[0, 0], 0.0)),
+                    math.sqrt(max(cov[1, 1], 0.0)),
+                    tuple(e.flags),
+                )
+            )
         ref = est.actuation(t)
         if t >= after:
             scored += 1
@@ -94,44 +103,18 @@ def _run_estimator(w: SynthesisedWalk, library: GaitLibrary, config: EstimatorCo
 
 def touchdowns(w: SynthesisedWalk) -> list[tuple[float, str]]:
     """``(time, side)`` of every touchdown read from the measured vertical GRF, in time order."""
-    weight = w.wearer.weight
-    events: list[tuple[float, str]] = []
-    for side, force, valid in (("left", w.grf_left, w.left_valid), ("right", w.grf_right, w.right_valid)):
-        ts, fz = w.t[valid], force[valid, 2]
-        if not ts.size:
-            continue
-        on = bool(fz[0] > TOUCHDOWN_BW * weight)  # a walk that starts in stance has no event there
-        below_since = -math.inf if on else float(ts[0])
-        for t, f in zip(ts, fz):
-            if on and f < RELEASE_BW * weight:
-                on, below_since = False, float(t)
-            elif not on and f > TOUCHDOWN_BW * weight:
-                if t - below_since >= MIN_SWING:  # a shorter dip is not a swing
-                    events.append((float(t), side))
-                on = True
+    events = [
+        (stamp, side)
+        for side, force, valid in (("left", w.grf_left, w.left_valid), ("right", w.grf_right, w.right_valid))
+        for stamp in touchdown_times(w.t[valid], force[valid, 2], w.wearer.weight)
+    ]
     return sorted(events)
 
 
 def kinematic_baseline(w: SynthesisedWalk) -> tuple[StepEstimate, ...]:
     """Mean CoM velocity between consecutive touchdowns of the same leg, at every touchdown."""
-    last: dict[str, float] = {}
-    t = w.t[w.com_valid]
-    v = w.com_velocity[w.com_valid]
-    out = []
-    for stamp, side in touchdowns(w):
-        if side in last and np.sum((t >= last[side]) & (t < stamp)) >= 3:
-            vx, vz = (_time_mean(t, v[:, c], last[side], stamp) for c in (0, 2))
-            out.append(StepEstimate(stamp, math.hypot(vx, vz), math.atan2(vz, vx), math.nan, math.nan, ()))
-        last[side] = stamp
-    return tuple(out)
-
-
-def _time_mean(t: np.ndarray, x: np.ndarray, t0: float, t1: float) -> float:
-    """Time average of the samples ``x(t)`` over ``[t0, t1]``: trapezoids, the ends interpolated (gaps bridged)."""
-    inside = (t > t0) & (t < t1)
-    tt = np.concatenate([[t0], t[inside], [t1]])
-    xx = np.concatenate([[np.interp(t0, t, x)], x[inside], [np.interp(t1, t, x)]])
-    return float(np.sum(0.5 * (xx[1:] + xx[:-1]) * np.diff(tt)) / (t1 - t0))
+    strides = stride_velocities(w.t[w.com_valid], w.com_velocity[w.com_valid], touchdowns(w))
+    return tuple(StepEstimate(s.stamp, s.speed, s.slope, math.nan, math.nan, ()) for s in strides)
 
 
 def without_mean_velocity(w: SynthesisedWalk, speed: float) -> SynthesisedWalk:

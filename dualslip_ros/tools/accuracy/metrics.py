@@ -27,9 +27,24 @@ from dualslip_ros.tools.accuracy.methods import MethodResult
 SETTLE_STEPS = 3  # estimates about steps 0..2 of a segment are not scored
 FOLLOW_SLOPE_DEG = 1.0
 FOLLOW_SPEED = 0.05
-COLUMNS = ("walk", "kind", "split", "method", "slope_rmse_deg", "speed_rmse_mps", "slope_bias_deg",
-           "speed_bias_mps", "coverage_2sigma", "coverage_speed", "coverage_slope", "actuation_share",
-           "steps_to_follow_change", "n_estimates", "n_scored", "flags")
+COLUMNS = (
+    "walk",
+    "kind",
+    "split",
+    "method",
+    "slope_rmse_deg",
+    "speed_rmse_mps",
+    "slope_bias_deg",
+    "speed_bias_mps",
+    "coverage_2sigma",
+    "coverage_speed",
+    "coverage_slope",
+    "actuation_share",
+    "steps_to_follow_change",
+    "n_estimates",
+    "n_scored",
+    "flags",
+)
 
 
 @dataclass(frozen=True)
@@ -100,14 +115,21 @@ def score(walk: EvalWalk, result: MethodResult) -> Score:
     flags = Counter(f for i, e in enumerate(est) if scored[i] for f in e.flags)
     n = int(scored.sum())
     return Score(
-        walk=walk.name, kind=walk.kind, split=walk.split, method=result.method,
-        slope_rmse_deg=_rms(e_slope), speed_rmse_mps=_rms(e_speed),
+        walk=walk.name,
+        kind=walk.kind,
+        split=walk.split,
+        method=result.method,
+        slope_rmse_deg=_rms(e_slope),
+        speed_rmse_mps=_rms(e_speed),
         slope_bias_deg=float(e_slope.mean()) if n else math.nan,
         speed_bias_mps=float(e_speed.mean()) if n else math.nan,
-        coverage_2sigma=0.5 * (cov_v + cov_t), coverage_speed=cov_v, coverage_slope=cov_t,
+        coverage_2sigma=0.5 * (cov_v + cov_t),
+        coverage_speed=cov_v,
+        coverage_slope=cov_t,
         actuation_share=result.actuation_share,
         steps_to_follow_change=_follow(first, k, speed, slope, conds),
-        n_estimates=len(est), n_scored=n,
+        n_estimates=len(est),
+        n_scored=n,
         flags=";".join(f"{f}:{100 * c / n:.0f}%" for f, c in sorted(flags.items())) if n else "",
     )
 
@@ -122,8 +144,9 @@ def _coverage(err: np.ndarray, sd: np.ndarray) -> float:
     return float(np.mean(np.abs(err) <= 2.0 * sd))
 
 
-def _follow(first: np.ndarray, k: np.ndarray, speed: np.ndarray, slope: np.ndarray,
-            conds: tuple[StepCondition, ...]) -> float:
+def _follow(
+    first: np.ndarray, k: np.ndarray, speed: np.ndarray, slope: np.ndarray, conds: tuple[StepCondition, ...]
+) -> float:
     n_steps = len(conds)
     changes = [s for s in range(1, n_steps) if first[s] == s and int(np.sum(first == s)) >= 4]
     if not changes:
@@ -132,8 +155,11 @@ def _follow(first: np.ndarray, k: np.ndarray, speed: np.ndarray, slope: np.ndarr
     for s in changes:
         end = s + int(np.sum(first == s))
         sel = np.nonzero((k >= s) & (k < end))[0]
-        good = [abs(speed[i] - conds[s].speed) < FOLLOW_SPEED
-                and abs(math.degrees(slope[i] - conds[s].slope)) < FOLLOW_SLOPE_DEG for i in sel]
+        good = [
+            abs(speed[i] - conds[s].speed) < FOLLOW_SPEED
+            and abs(math.degrees(slope[i] - conds[s].slope)) < FOLLOW_SLOPE_DEG
+            for i in sel
+        ]
         if not good or not good[-1]:
             return math.inf
         j = len(good) - 1

@@ -10,7 +10,11 @@ import numpy as np
 from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk
 from dualslip_ros.tools.accuracy.methods import MethodResult
 
-STYLE = {"estimator": ("tab:blue", "o"), "grf_only": ("tab:orange", "s"), "kinematic_baseline": ("tab:green", "^")}
+STYLE = {
+    "estimator": ("tab:blue", "o"),
+    "grf_only": ("tab:orange", "s"),
+    "kinematic_baseline": ("tab:green", "^"),
+}
 
 
 def plot_walk(walk: EvalWalk, results: list[MethodResult], path: Path) -> None:
@@ -34,7 +38,14 @@ def plot_walk(walk: EvalWalk, results: list[MethodResult], path: Path) -> None:
         sv = np.array([e.speed_sd for e in res.estimates])
         st = np.degrees([e.slope_sd for e in res.estimates])
         share = "" if math.isnan(res.actuation_share) else f", actuation {100 * res.actuation_share:.0f} %"
-        kw = {"color": color, "marker": marker, "ms": 4, "ls": "none", "label": res.method + share, "zorder": 3}
+        kw = {
+            "color": color,
+            "marker": marker,
+            "ms": 4,
+            "ls": "none",
+            "label": res.method + share,
+            "zorder": 3,
+        }
         if np.all(np.isfinite(sv)):
             ax_v.errorbar(t, v, yerr=2 * sv, elinewidth=0.6, **kw)
             ax_t.errorbar(t, th, yerr=2 * st, elinewidth=0.6, **kw)
