@@ -37,9 +37,11 @@ from dualslip_ros.tools.demo_summary import (
     HEADER,
     StepRow,
     Truth,
+    format_baseline,
     format_row,
     format_summary,
     intent_from_twist,
+    kinematic_baseline_rows,
     load_truth,
     plot,
     processing_from,
@@ -336,6 +338,7 @@ def run(options: DemoOptions, echo: Callable[[str], None]) -> int:
     summary = summarise(collector.rows, truth)
     for line in format_summary(summary, truth, processing_from(collector.diagnostics), collector.actuation):
         echo(line)
+    echo(format_baseline(kinematic_baseline_rows(options.bag, truth)))
     lost = _input_loss(options.bag, collector.diagnostics)
     if lost:
         echo(lost)

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from dualslip_ros.errors import BagError
+from dualslip_ros.estimator.kinematic_baseline import stride_velocities, touchdown_times
 
 TRUTH_TOPIC = "/truth/intent"
 SETTLE_ESTIMATES = 3  # RMSE and coverage from the third estimate on
@@ -91,6 +92,52 @@ def load_truth(path: Path) -> Truth:
     rows.sort()
     data = np.array(rows)
     return Truth(data[:, 0], data[:, 1], data[:, 2])
+
+
+def kinematic_baseline_rows(path: Path, truth: Truth) -> list[StepRow]:
+    """The model-free baseline on the bag's own ``/com`` and ``/grf/*`` (the mean CoM velocity of each
+    stride, :mod:`dualslip_ros.estimator.kinematic_baseline`), as rows against the truth at mid-stride.
+
+    The walker's weight for the touchdown threshold is the time mean of both feet's vertical force, which
+    in steady walking is ``m g`` whatever the slope; no parameter of the node or the library is used."""
+    from dualslip_ros.bags.rosbag_io import read_bag  # rclpy's CDR, as in load_truth
+
+    com: list[tuple[float, float, float, float]] = []
+    grf: dict[str, list[tuple[float, float]]] = {"left": [], "right": []}
+    for item in read_bag(path, ["/com", "/grf/left", "/grf/right"]):
+        stamp = item.msg.header.stamp.sec + item.msg.header.stamp.nanosec * 1e-9
+        if item.topic == "/com":
+            v = item.msg.twist.twist.linear
+            com.append((stamp, v.x, v.y, v.z))
+        else:
+            grf[item.topic.rsplit("/", 1)[1]].append((stamp, item.msg.wrench.force.z))
+    if not com or not all(grf.values()):
+        return []
+    com_arr = np.array(sorted(com))
+    feet = {side: np.array(sorted(rows)) for side, rows in grf.items()}
+    weight = sum(float(np.mean(f[:, 1])) for f in feet.values())
+    touchdowns = sorted(
+        (t, side) for side, f in feet.items() for t in touchdown_times(f[:, 0], f[:, 1], weight)
+    )
+    rows: list[StepRow] = []
+    for k, stride in enumerate(stride_velocities(com_arr[:, 0], com_arr[:, 1:], touchdowns)):
+        start = rows[-1].estimate.stamp if rows else stride.stamp - 2 * FIRST_STEP_GUESS_S
+        speed, slope = truth.at(0.5 * (start + stride.stamp))
+        sample = IntentSample(stride.stamp, stride.speed, stride.slope, math.nan, math.nan)
+        rows.append(StepRow(k + 1, sample, speed, slope, start))
+    return rows
+
+
+def format_baseline(rows: Sequence[StepRow], settle: int = SETTLE_ESTIMATES) -> str:
+    """One line: the baseline's RMSE from its ``settle``-th stride on, as the estimator's is counted."""
+    late = list(rows[settle - 1 :])
+    if not late:
+        return "kinematic baseline: too few strides in the bag"
+    return (
+        f"kinematic baseline (mean CoM velocity of each stride, same walk) from stride {settle} on "
+        f"({len(late)} strides): speed {_rms([r.speed_error for r in late]):.4f} m/s, "
+        f"slope {math.degrees(_rms([r.slope_error for r in late])):.3f} deg"
+    )
 
 
 @dataclass(frozen=True)
