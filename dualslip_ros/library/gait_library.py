@@ -29,7 +29,13 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from dualslip_ros.errors import LibraryError
-from dualslip_ros.library.family import GaitFamily, family_from_arrays, family_problem, family_to_arrays
+from dualslip_ros.library.family import (
+    FAMILY_ARRAYS,
+    GaitFamily,
+    family_from_arrays,
+    family_problem,
+    family_to_arrays,
+)
 from dualslip_ros.model.dual_slip import PARAM_NAMES
 
 FORMAT_VERSION = 2
@@ -206,6 +212,11 @@ class GaitLibrary:
         return np.tensordot(w, self.templates[ci, cj].astype(float), axes=1)
 
 
+_KNOWN_ARRAYS = frozenset(
+    [f.name for f in fields(GaitLibrary) if f.name not in ("source", "family")] + [f"family_{n}" for n in FAMILY_ARRAYS]
+)
+
+
 def _spacing(grid: np.ndarray) -> float:
     return float(np.min(np.diff(grid))) if grid.size > 1 else 1.0
 
@@ -240,7 +251,8 @@ def load_library(path: str | os.PathLike[str] | None = None) -> GaitLibrary:
     try:
         with np.load(p, allow_pickle=False) as npz:
             for name in npz.files:
-                arrays[name] = npz[name]
+                if name in _KNOWN_ARRAYS:  # others (a later format's additions) are not read
+                    arrays[name] = npz[name]
     except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, KeyError) as exc:
         raise LibraryError(f"{p}: not a readable .npz archive (truncated or not a gait library): {exc}") from None
     return _from_arrays(arrays, str(p))

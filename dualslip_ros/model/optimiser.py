@@ -52,6 +52,10 @@ PARAM_SCALE = np.array([0.05, 0.05, 0.1, 0.05, 0.05, 0.05, 0.05, 0.05, 0.1, 0.1,
 # that every speed has: step time = sqrt(60 W / v).
 WALK_RATIO = 0.0065
 
+# Gauss-Newton steps with a refreshed Jacobian when the predictor's chord steps fail: a member next to
+# its seed converges in 2-3 (quadratically); more only spend Jacobians on a seed too far away.
+NEWTON_ITERATIONS = 8
+
 
 @dataclass(frozen=True)
 class OptimiserSettings:
@@ -253,7 +257,7 @@ def _predict(problem: _Problem, seed: np.ndarray, iterations: int = 25) -> np.nd
         x = _chord(problem, seed, val0, jac, active, lower, upper, iterations)
         if x is None:
             # The seed's Jacobian is too far off: Gauss-Newton with the Jacobian refreshed each step.
-            x = _chord(problem, seed, val0, jac, active, lower, upper, iterations // 3, refresh=True)
+            x = _chord(problem, seed, val0, jac, active, lower, upper, NEWTON_ITERATIONS, refresh=True)
         if x is None:
             return None
         _, out = _evaluate(problem.model, x, problem.slope, problem.speed)
