@@ -31,7 +31,13 @@ from dualslip_ros.library.assemble import assemble
 from dualslip_ros.library.checkpoint import SpeedCheckpoint, checkpoint_path
 from dualslip_ros.library.gait_library import GaitLibrary, save_library
 from dualslip_ros.library.spec import BuildSpec
-from dualslip_ros.library.tasks import FamilyChunk, SweepChunk, family_chunk, sweep_chunk
+from dualslip_ros.library.tasks import (
+    FamilyChunk,
+    SweepChunk,
+    family_chunk,
+    single_threaded_blas,
+    sweep_chunk,
+)
 from dualslip_ros.model.continuation import level_gaits
 
 __all__ = ["BuildSpec", "InlineExecutor", "Progress", "build_library", "run_tasks"]
@@ -39,6 +45,7 @@ __all__ = ["BuildSpec", "InlineExecutor", "Progress", "build_library", "run_task
 CHECKPOINT_INTERVAL = 0.5  # s between checkpoint writes
 SWEEP_CHUNK = 8  # grid gaits per continuation task
 FAMILY_CELLS = 3  # cells per family task
+MAX_RESUBMISSIONS = 3  # per task whose worker was lost (see run_tasks' retry)
 
 
 @dataclass(frozen=True)
@@ -49,6 +56,8 @@ class Progress:
     failed: int
     total: int
     elapsed: float
+    workers: int = 0  # tasks the executor runs at once (the cluster's threads on Dask)
+    running: int = 0  # tasks submitted and not yet returned
 
     @property
     def remaining_seconds(self) -> float:
@@ -92,7 +101,7 @@ class _Driver:
             for s in spec.speeds
         ]
         self.levels = levels
-        self.pending: dict[Future[Any], tuple[Callable[..., Any], tuple[Any, ...]]] = {}
+        self.pending: dict[Future[Any], tuple[Callable[..., Any], tuple[Any, ...], int]] = {}
         self.family_queue: list[tuple[int, tuple[int, ...]]] = []
         self.family_waiting: list[list[int]] = [[] for _ in spec.speeds]
         self.started = time.monotonic()
@@ -100,8 +109,8 @@ class _Driver:
         self.total = len(spec.speeds) * len(self.wanted) * nf
 
     # ---- submission ----------------------------------------------------------------------------
-    def _submit(self, fn: Callable[..., Any], *args: Any) -> None:
-        self.pending[self.executor.submit(fn, *args)] = (fn, args)
+    def _submit(self, fn: Callable[..., Any], *args: Any, attempt: int = 0) -> None:
+        self.pending[self.executor.submit(fn, *args)] = (fn, args, attempt)
 
     def _submit_sweep(self, i: int, side: int) -> None:
         ck = self.cks[i]
@@ -119,7 +128,7 @@ class _Driver:
     def _feed_families(self) -> None:
         # Continuations are the critical path: keep only a few family tasks queued behind them.
         limit = 2 * max(1, self.workers())
-        in_flight = sum(1 for fn, _ in self.pending.values() if fn is family_chunk)
+        in_flight = sum(1 for fn, _, _ in self.pending.values() if fn is family_chunk)
         while self.family_queue and in_flight < limit:
             i, group = self.family_queue.pop(0)
             ck = self.cks[i]
@@ -185,7 +194,8 @@ class _Driver:
             failed += int(((nf - found) * fam).sum())
             if ck.done.all():
                 failed += int(np.count_nonzero(~solved)) * nf
-        self.progress(Progress(done, failed, self.total, time.monotonic() - self.started))
+        self.progress(Progress(done, failed, self.total, time.monotonic() - self.started, self.workers(),
+                               len(self.pending)))
 
     def run(self) -> None:
         try:
@@ -193,13 +203,13 @@ class _Driver:
             while self.pending:
                 finished, _ = wait(list(self.pending), timeout=CHECKPOINT_INTERVAL, return_when=FIRST_COMPLETED)
                 for future in finished:
-                    fn, args = self.pending.pop(future)
+                    fn, args, attempt = self.pending.pop(future)
                     try:
                         result = future.result()
-                    except BaseException as exc:
-                        if not self.retry(exc):
+                    except Exception as exc:
+                        if attempt >= MAX_RESUBMISSIONS or not self.retry(exc):
                             raise
-                        self._submit(fn, *args)  # a lost worker's task: computed again elsewhere
+                        self._submit(fn, *args, attempt=attempt + 1)  # a lost worker's task, again elsewhere
                         continue
                     self._record(result)
                 self._feed_families()
@@ -246,7 +256,8 @@ def build_library(
     directory = checkpoint_dir or output.with_name(output.name + f".{spec.digest}.ckpt")
     directory.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()
-    levels = level_gaits(spec.model, np.array(spec.speeds), spec.settings, log)
+    with single_threaded_blas():  # as the tasks: the same numbers in any process
+        levels = level_gaits(spec.model, np.array(spec.speeds), spec.settings, log)
     if runner is not None:
         runner(spec, directory, levels)
     elif jobs == 1:

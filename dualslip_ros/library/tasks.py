@@ -8,14 +8,22 @@
 
 Both return their results (small arrays) instead of writing anything: the process driving the
 build records them in its checkpoints, so workers need no shared disk.
+
+Both run with the BLAS libraries (numpy's and scipy's OpenBLAS, behind ``lstsq``, ``pinv`` and SLSQP)
+held to one thread: a multi-threaded BLAS rounds differently (measured: 7e-10 in the gait parameters
+between a 2-thread process and a Dask worker, which Dask starts with ``OPENBLAS_NUM_THREADS=1``), and
+the same task must give the same numbers in any process.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from dualslip_ros.library.family import family_sweep
 from dualslip_ros.library.spec import BuildSpec
@@ -44,6 +52,13 @@ class FamilyChunk:
     members: np.ndarray
 
 
+@contextmanager
+def single_threaded_blas() -> Iterator[None]:
+    """BLAS and LAPACK on one thread inside the block (see the module docstring)."""
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield
+
+
 class _ChunkFull(Exception):
     """Stops a continuation after a chunk's last grid gait (never leaves this module)."""
 
@@ -62,10 +77,11 @@ def sweep_chunk(
 
     start = SweepPoint(start_index, GaitParameters.from_array(start_params))
     try:
-        limit = sweep_direction(
-            spec.model, speed, start, spec.sweep_slopes, 1 if side == 1 else -1,
-            spec.settings, spec.min_increment_deg, on_gait,
-        )
+        with single_threaded_blas():
+            limit = sweep_direction(
+                spec.model, speed, start, spec.sweep_slopes, 1 if side == 1 else -1,
+                spec.settings, spec.min_increment_deg, on_gait,
+            )
     except _ChunkFull:
         return SweepChunk(speed_index, side, tuple(gaits), False, math.nan)
     return SweepChunk(speed_index, side, tuple(gaits), True, float(limit))
@@ -78,9 +94,10 @@ def family_chunk(
     speed = float(spec.speeds[speed_index])
     relative = np.asarray(spec.relative_step_time)
     members = np.full((len(slope_indices), relative.size, 11), np.nan)
-    for n, k in enumerate(slope_indices):
-        members[n] = family_sweep(
-            spec.model, speed, float(spec.sweep_slopes[k]), defaults[n], relative,
-            spec.settings, spec.family_min_increment,
-        )
+    with single_threaded_blas():
+        for n, k in enumerate(slope_indices):
+            members[n] = family_sweep(
+                spec.model, speed, float(spec.sweep_slopes[k]), defaults[n], relative,
+                spec.settings, spec.family_min_increment,
+            )
     return FamilyChunk(speed_index, tuple(slope_indices), members)

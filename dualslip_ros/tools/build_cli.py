@@ -19,6 +19,7 @@ import numpy as np
 
 from dualslip_ros.errors import DualSlipError, ParameterError
 from dualslip_ros.library.build import BuildSpec, Progress, build_library
+from dualslip_ros.library.cluster import dask_runner
 from dualslip_ros.library.family import DEFAULT_FAMILY_RANGE, DEFAULT_FAMILY_STEPS, relative_step_time_grid
 from dualslip_ros.model.dual_slip import DualSlipModel
 from dualslip_ros.model.optimiser import TIE_BREAKS, OptimiserSettings
@@ -60,7 +61,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--slopes", required=True, type=lambda s: parse_range(s, -30.0, 30.0, "deg"),
                    help="slopes in degrees as start:stop:step, inclusive (e.g. -10:10:0.25)")
     p.add_argument("--output", required=True, type=Path, help="library file to write (.npz)")
-    p.add_argument("--jobs", type=int, default=1, help="worker processes, one speed each (default 1)")
+    p.add_argument("--jobs", type=int, default=None, help="local worker processes (default 1)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run the tasks on a Dask cluster, e.g. tcp://10.0.0.5:8786 (a running `dask scheduler` "
+                        "with `dask worker` processes; needs pip install 'dualslip_ros[cluster]')")
     p.add_argument("--tie-break", choices=TIE_BREAKS, default="warm-start",
                    help="how to choose among zero-cost gaits (default: warm-start)")
     p.add_argument("--family-steps", type=int, default=DEFAULT_FAMILY_STEPS,
@@ -87,7 +91,7 @@ def _bar(p: Progress) -> None:
     eta = "--" if math.isnan(left) else f"{left:5.0f}s"
     sys.stderr.write(
         f"\r[{'#' * int(frac * width):<{width}}] {p.done}/{p.total} gaits, {p.failed} infeasible, "
-        f"{p.elapsed:5.0f}s elapsed, {eta} left"
+        f"{p.running} tasks on {p.workers} workers, {p.elapsed:5.0f}s elapsed, {eta} left"
     )
     sys.stderr.flush()
 
@@ -109,7 +113,10 @@ def _join_negative_ranges(argv: list[str]) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(_join_negative_ranges(sys.argv[1:] if argv is None else argv))
-    if args.jobs < 1 or args.jobs > 64:
+    if args.scheduler is not None and args.jobs is not None:
+        parser.error("--jobs and --scheduler exclude each other (the cluster's workers do the work)")
+    jobs = 1 if args.jobs is None else args.jobs
+    if jobs < 1 or jobs > 64:
         parser.error("--jobs must be between 1 and 64")
     if args.output.suffix != ".npz":
         parser.error(f"--output {args.output}: the library is an .npz file")
@@ -127,9 +134,17 @@ def main(argv: list[str] | None = None) -> int:
     spec = BuildSpec(speeds=args.speeds, slopes_deg=args.slopes, model=model, settings=settings,
                      relative_step_time=tuple(float(v) for v in np.round(relative, 12)))
     log = (lambda msg: None) if args.quiet else (lambda msg: print(msg, file=sys.stderr))
+    bar = None if args.quiet else _bar
+    runner = None
+    if args.scheduler is not None:
+        try:
+            runner = dask_runner(args.scheduler, progress=bar, log=log)
+        except ParameterError as exc:
+            print(f"build_library: {exc}", file=sys.stderr)
+            return 2
     try:
-        lib = build_library(spec, args.output, jobs=args.jobs, checkpoint_dir=args.checkpoint_dir, log=log,
-                            progress=None if args.quiet else _bar)
+        lib = build_library(spec, args.output, jobs=jobs, checkpoint_dir=args.checkpoint_dir, log=log,
+                            progress=bar, runner=runner)
     except KeyboardInterrupt:
         print("\ninterrupted: run the same command again to resume from the checkpoints", file=sys.stderr)
         return 130
