@@ -44,7 +44,7 @@ __all__ = ["BuildSpec", "InlineExecutor", "Progress", "build_library", "run_task
 
 CHECKPOINT_INTERVAL = 0.5  # s between checkpoint writes
 SWEEP_CHUNK = 8  # grid gaits per continuation task
-FAMILY_CELLS = 3  # cells per family task
+FAMILY_CELLS = 1  # cells per family task: nf - 1 gaits, finer than a (speed, member) task of nt gaits
 MAX_RESUBMISSIONS = 3  # per task whose worker was lost (see run_tasks' retry)
 
 
