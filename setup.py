@@ -27,7 +27,8 @@ setup(
                       "threadpoolctl>=3.1"],
     extras_require={
         "ros": ROS_WHEELS,
-        "test": ["pytest>=7", "hypothesis>=6", "rosbags>=0.11", "ruff>=0.4"],
+        # distributed: test_cluster builds on a LocalCluster (skipped without it).
+        "test": ["pytest>=7", "hypothesis>=6", "rosbags>=0.11", "ruff>=0.4", "distributed>=2024.1"],
         # build_library --scheduler: the build's tasks on a Dask cluster (the standard of scientific Python
         # for spreading Python tasks over machines); the local pool needs nothing.
         "cluster": ["distributed>=2024.1"],

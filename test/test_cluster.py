@@ -21,7 +21,7 @@ import itertools
 
 from dualslip_ros.library.cluster import dask_runner
 
-# 3 speeds x 9 slopes x 3 family members: 81 gaits, about 60 tasks.
+# 3 speeds x 9 slopes x 3 family members: 81 gaits in 27 family tasks and 6+ continuation chunks.
 GRID = BuildSpec(speeds=(1.2, 1.25, 1.3), slopes_deg=tuple(np.round(np.arange(-1.0, 1.01, 0.25), 10)),
                  relative_step_time=(-0.06, 0.0, 0.06))
 
@@ -58,7 +58,7 @@ def test_cluster_build_is_identical_to_the_local_pool(cluster, pool_library: Gai
     workers = {t["worker"] for t in stream.data}
     _assert_same(pool_library, load_library(out))
     # The scheduler ran the build's tasks (both kinds), and the progress followed them to the end.
-    assert ran.count("family_chunk") == 9 and ran.count("sweep_chunk") >= 6
+    assert ran.count("family_chunk") == 27 and ran.count("sweep_chunk") >= 6  # one family task per cell
     assert len(workers) == 2
     assert seen and seen[-1].done + seen[-1].failed == seen[-1].total == 81
     assert max(p.workers for p in seen) == 2
