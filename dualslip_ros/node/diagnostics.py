@@ -12,7 +12,10 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from dualslip_ros.estimator.intent_estimator import EstimatorStatus, IntentEstimate
+from dualslip_ros.library.gait_library import GaitLibrary
 
 OK, WARN, ERROR = b"\x00", b"\x01", b"\x02"
 """``diagnostic_msgs/DiagnosticStatus`` levels (its byte constants OK, WARN, ERROR)."""
@@ -55,6 +58,25 @@ def stiffness_text(status: EstimatorStatus) -> str:
     return (
         f"wearer's dimensionless stiffness k L/(m g) = {status.dimensionless_stiffness:.3g} is far from the "
         f"library's {status.library_dimensionless_stiffness:.3g}: the gaits may not match"
+    )
+
+
+def wearer_library_command(
+    library: GaitLibrary, body_mass: float, leg_stiffness: float, leg_length: float
+) -> str:
+    """The ``build_library`` command that builds ``library``'s grid for this wearer's own model (the
+    answer to a stiffness mismatch), and how the node loads it."""
+    speeds, slopes = library.speeds, np.degrees(library.slopes)
+
+    def span(values: np.ndarray) -> str:
+        step = float(np.min(np.diff(values))) if values.size > 1 else 0.0
+        return f"{values[0]:g}:{values[-1]:g}:{step:.4g}" if step else f"{values[0]:g}:{values[0]:g}:1"
+
+    return (
+        "build a library for this wearer with "
+        f"`build_library --speeds {span(speeds)} --slopes {span(slopes)} --mass {body_mass:g} "
+        f"--stiffness {leg_stiffness:g} --leg-length {leg_length:g} --jobs 2 "
+        "--output FILE.npz` and start the node with `-p library:=FILE.npz`"
     )
 
 

@@ -55,6 +55,7 @@ from dualslip_ros.node.diagnostics import (
     diagnostics_content,
     stiffness_mismatch,
     stiffness_text,
+    wearer_library_command,
 )
 from dualslip_ros.node.params import (
     NODE_PARAMETERS,
@@ -188,7 +189,8 @@ class IntentNode(Node):
             f"[{self._guard.low:.3f}, {self._guard.high:.3f}] m"
         )
         if self._stiffness_mismatch():
-            log.warning(self._stiffness_text())
+            command = wearer_library_command(self._library, s.body_mass, s.leg_stiffness, s.leg_length)
+            log.warning(f"{self._stiffness_text()}; {command}")
         log.info(
             f"inputs com, grf/left, grf/right in frame '{s.world_frame}' (sensor-data QoS, depth "
             f"{INPUT_QUEUE_DEPTH}, header stamps); "
