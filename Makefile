@@ -51,7 +51,7 @@ bench: install
 accuracy: install
 	$(RUN)accuracy --output out/accuracy
 
-# Rebuild the shipped default library with its gait family (`build_library` prints its wall time).
+# Rebuild the shipped default library with its gait family (the progress bar shows the time taken).
 library: install
 	$(RUN)build_library --speeds 1.0:1.6:0.05 --slopes -10:10:0.25 --jobs 2 \
 		--output dualslip_ros/data/gait_library.npz
