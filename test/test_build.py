@@ -25,8 +25,22 @@ SUBGRID = BuildSpec(speeds=(1.25, 1.3), slopes_deg=tuple(np.round(np.arange(-1.0
 
 def _cli(out: Path) -> list[str]:
     # About 4 s of work here (0.7 s of it interpreter start and JIT-cache load).
-    return [sys.executable, "-m", "dualslip_ros.tools.build_cli", "--speeds", "1.0:1.3:0.05", "--slopes",
-            "-3:3:0.25", "--family-steps", "5", "--family-range", "8", "--output", str(out), "--quiet"]
+    return [
+        sys.executable,
+        "-m",
+        "dualslip_ros.tools.build_cli",
+        "--speeds",
+        "1.0:1.3:0.05",
+        "--slopes",
+        "-3:3:0.25",
+        "--family-steps",
+        "5",
+        "--family-range",
+        "8",
+        "--output",
+        str(out),
+        "--quiet",
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +58,9 @@ def _assert_members_are_gaits(lib: GaitLibrary, tol: float = 1e-9) -> int:
     """Re-simulate every family member: constraints to ``tol`` and the asked step duration."""
     fam = lib.family
     assert fam is not None
-    model = DualSlipModel(mass=lib.mass, stiffness=lib.stiffness, gravity=lib.gravity, nominal_length=lib.nominal_length)
+    model = DualSlipModel(
+        mass=lib.mass, stiffness=lib.stiffness, gravity=lib.gravity, nominal_length=lib.nominal_length
+    )
     checked = 0
     for i, j, m in np.argwhere(fam.feasible):
         p, slope, speed = fam.params[i, j, m], float(lib.slopes[j]), float(lib.speeds[i])
@@ -76,7 +92,9 @@ def test_subgrid_rebuilt_from_scratch_matches_shipped_library(subgrid: GaitLibra
             np.testing.assert_allclose(lib.events[i, j], shipped.events[si, sj], rtol=0, atol=1e-10)
             assert lib.family is not None and shipped.family is not None
             np.testing.assert_array_equal(lib.family.feasible[i, j], shipped.family.feasible[si, sj])
-            np.testing.assert_allclose(lib.family.params[i, j], shipped.family.params[si, sj], rtol=0, atol=1e-10)
+            np.testing.assert_allclose(
+                lib.family.params[i, j], shipped.family.params[si, sj], rtol=0, atol=1e-10
+            )
     assert np.nanmax(np.abs(lib.residual_eq)) < 1e-8
     assert np.nanmin(lib.residual_ineq) > -1e-10
     assert lib.format_version == 2
@@ -93,8 +111,25 @@ def test_family_members_are_periodic_gaits_of_the_asked_duration(subgrid: GaitLi
 
 def test_library_for_another_wearer(tmp_path: Path) -> None:
     out = tmp_path / "wearer.npz"
-    args = ["--speeds", "1.1", "--slopes", "-0.5:0.5:0.25", "--mass", "62", "--stiffness", "15000",
-            "--leg-length", "0.9", "--family-steps", "3", "--family-range", "6", "--output", str(out), "--quiet"]
+    args = [
+        "--speeds",
+        "1.1",
+        "--slopes",
+        "-0.5:0.5:0.25",
+        "--mass",
+        "62",
+        "--stiffness",
+        "15000",
+        "--leg-length",
+        "0.9",
+        "--family-steps",
+        "3",
+        "--family-range",
+        "6",
+        "--output",
+        str(out),
+        "--quiet",
+    ]
     assert build_main(args) == 0
     lib = load_library(out)
     assert (lib.mass, lib.stiffness, lib.nominal_length) == (62.0, 15000.0, 0.9)

@@ -88,10 +88,22 @@ class _Driver:
     """Submits the tasks of a build, records their results and reports progress."""
 
     def __init__(
-        self, spec: BuildSpec, directory: Path, levels: list, executor: Executor, workers: Callable[[], int],
-        progress: Callable[[Progress], None] | None, retry: TaskRetry,
+        self,
+        spec: BuildSpec,
+        directory: Path,
+        levels: list,
+        executor: Executor,
+        workers: Callable[[], int],
+        progress: Callable[[Progress], None] | None,
+        retry: TaskRetry,
     ) -> None:
-        self.spec, self.executor, self.workers, self.progress, self.retry = spec, executor, workers, progress, retry
+        self.spec, self.executor, self.workers, self.progress, self.retry = (
+            spec,
+            executor,
+            workers,
+            progress,
+            retry,
+        )
         self.wanted = spec.wanted
         self.is_wanted = np.zeros(len(spec.sweep_slopes), dtype=bool)
         self.is_wanted[self.wanted] = True
@@ -194,14 +206,19 @@ class _Driver:
             failed += int(((nf - found) * fam).sum())
             if ck.done.all():
                 failed += int(np.count_nonzero(~solved)) * nf
-        self.progress(Progress(done, failed, self.total, time.monotonic() - self.started, self.workers(),
-                               len(self.pending)))
+        self.progress(
+            Progress(
+                done, failed, self.total, time.monotonic() - self.started, self.workers(), len(self.pending)
+            )
+        )
 
     def run(self) -> None:
         try:
             self.start()
             while self.pending:
-                finished, _ = wait(list(self.pending), timeout=CHECKPOINT_INTERVAL, return_when=FIRST_COMPLETED)
+                finished, _ = wait(
+                    list(self.pending), timeout=CHECKPOINT_INTERVAL, return_when=FIRST_COMPLETED
+                )
                 for future in finished:
                     fn, args, attempt = self.pending.pop(future)
                     try:
@@ -225,8 +242,13 @@ def _never_retry(exc: BaseException) -> bool:
 
 
 def run_tasks(
-    spec: BuildSpec, directory: Path, levels: list, executor: Executor, workers: Callable[[], int],
-    progress: Callable[[Progress], None] | None = None, retry: TaskRetry = _never_retry,
+    spec: BuildSpec,
+    directory: Path,
+    levels: list,
+    executor: Executor,
+    workers: Callable[[], int],
+    progress: Callable[[Progress], None] | None = None,
+    retry: TaskRetry = _never_retry,
 ) -> None:
     """Run every task of ``spec`` not yet in the checkpoints under ``directory`` on ``executor``.
 

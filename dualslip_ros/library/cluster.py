@@ -38,7 +38,9 @@ def distributed_module() -> ModuleType:
     try:
         return importlib.import_module("distributed")
     except ImportError:
-        raise ParameterError(f"--scheduler needs Dask distributed, which is not installed: {INSTALL_HINT}") from None
+        raise ParameterError(
+            f"--scheduler needs Dask distributed, which is not installed: {INSTALL_HINT}"
+        ) from None
 
 
 def _worker_version() -> str:
@@ -64,13 +66,17 @@ def dask_runner(
             try:
                 versions = client.run(_worker_version)
             except ImportError as exc:
-                raise DualSlipError(f"a Dask worker cannot import dualslip_ros ({exc}): install the package "
-                                    "on every worker") from None
+                raise DualSlipError(
+                    f"a Dask worker cannot import dualslip_ros ({exc}): install the package on every worker"
+                ) from None
             other = {w: v for w, v in versions.items() if v != __version__}
             if other:
-                raise DualSlipError(f"Dask workers run another dualslip_ros than this client ({__version__}): {other}")
+                raise DualSlipError(
+                    f"Dask workers run another dualslip_ros than this client ({__version__}): {other}"
+                )
             threads = client.nthreads()
             log(f"Dask scheduler {address}: {len(threads)} workers, {sum(threads.values())} threads")
+
             def workers() -> int:
                 return max(1, sum(client.nthreads().values()))
 

@@ -224,7 +224,8 @@ class GaitLibrary:
 
 
 _KNOWN_ARRAYS = frozenset(
-    [f.name for f in fields(GaitLibrary) if f.name not in ("source", "family")] + [f"family_{n}" for n in FAMILY_ARRAYS]
+    [f.name for f in fields(GaitLibrary) if f.name not in ("source", "family")]
+    + [f"family_{n}" for n in FAMILY_ARRAYS]
 )
 
 

@@ -17,7 +17,9 @@ from dualslip_ros.library.family import relative_step_time_grid
 from dualslip_ros.model.dual_slip import DualSlipModel
 from dualslip_ros.model.optimiser import OptimiserSettings
 
-DEFAULT_RELATIVE_STEP_TIME: tuple[float, ...] = tuple(float(v) for v in np.round(relative_step_time_grid(), 12))
+DEFAULT_RELATIVE_STEP_TIME: tuple[float, ...] = tuple(
+    float(v) for v in np.round(relative_step_time_grid(), 12)
+)
 
 
 @dataclass(frozen=True)
@@ -40,7 +42,9 @@ class BuildSpec:
     def __post_init__(self) -> None:
         if not self.speeds or not self.slopes_deg:
             raise ParameterError("a build needs at least one speed and one slope")
-        if list(self.speeds) != sorted(set(self.speeds)) or list(self.slopes_deg) != sorted(set(self.slopes_deg)):
+        if list(self.speeds) != sorted(set(self.speeds)) or list(self.slopes_deg) != sorted(
+            set(self.slopes_deg)
+        ):
             raise ParameterError("speeds and slopes must be strictly increasing")
         r = self.relative_step_time
         if len(r) % 2 == 0 or r[len(r) // 2] != 0.0 or list(r) != sorted(set(r)):

@@ -79,8 +79,14 @@ def sweep_chunk(
     try:
         with single_threaded_blas():
             limit = sweep_direction(
-                spec.model, speed, start, spec.sweep_slopes, 1 if side == 1 else -1,
-                spec.settings, spec.min_increment_deg, on_gait,
+                spec.model,
+                speed,
+                start,
+                spec.sweep_slopes,
+                1 if side == 1 else -1,
+                spec.settings,
+                spec.min_increment_deg,
+                on_gait,
             )
     except _ChunkFull:
         return SweepChunk(speed_index, side, tuple(gaits), False, math.nan)
@@ -97,7 +103,12 @@ def family_chunk(
     with single_threaded_blas():
         for n, k in enumerate(slope_indices):
             members[n] = family_sweep(
-                spec.model, speed, float(spec.sweep_slopes[k]), defaults[n], relative,
-                spec.settings, spec.family_min_increment,
+                spec.model,
+                speed,
+                float(spec.sweep_slopes[k]),
+                defaults[n],
+                relative,
+                spec.settings,
+                spec.family_min_increment,
             )
     return FamilyChunk(speed_index, tuple(slope_indices), members)

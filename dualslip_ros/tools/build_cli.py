@@ -56,30 +56,65 @@ def parse_range(text: str, lo: float, hi: float, unit: str) -> tuple[float, ...]
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="build_library", description=__doc__.splitlines()[0])
-    p.add_argument("--speeds", required=True, type=lambda s: parse_range(s, 0.3, 3.0, "m/s"),
-                   help="speeds in m/s as start:stop:step, inclusive (e.g. 1.0:1.6:0.05)")
-    p.add_argument("--slopes", required=True, type=lambda s: parse_range(s, -30.0, 30.0, "deg"),
-                   help="slopes in degrees as start:stop:step, inclusive (e.g. -10:10:0.25)")
+    p.add_argument(
+        "--speeds",
+        required=True,
+        type=lambda s: parse_range(s, 0.3, 3.0, "m/s"),
+        help="speeds in m/s as start:stop:step, inclusive (e.g. 1.0:1.6:0.05)",
+    )
+    p.add_argument(
+        "--slopes",
+        required=True,
+        type=lambda s: parse_range(s, -30.0, 30.0, "deg"),
+        help="slopes in degrees as start:stop:step, inclusive (e.g. -10:10:0.25)",
+    )
     p.add_argument("--output", required=True, type=Path, help="library file to write (.npz)")
     p.add_argument("--jobs", type=int, default=None, help="local worker processes (default 1)")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="run the tasks on a Dask cluster, e.g. tcp://10.0.0.5:8786 (a running `dask scheduler` "
-                        "with `dask worker` processes; needs pip install 'dualslip_ros[cluster]')")
-    p.add_argument("--tie-break", choices=TIE_BREAKS, default="warm-start",
-                   help="how to choose among zero-cost gaits (default: warm-start)")
-    p.add_argument("--family-steps", type=int, default=DEFAULT_FAMILY_STEPS,
-                   help=f"gait family members per cell, odd, the middle one the default gait "
-                        f"(default {DEFAULT_FAMILY_STEPS}; 1: no other member)")
-    p.add_argument("--family-range", type=float, default=100 * DEFAULT_FAMILY_RANGE, metavar="PCT",
-                   help=f"the family spans +-PCT %% of each cell's default step duration "
-                        f"(default {100 * DEFAULT_FAMILY_RANGE:g})")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run the tasks on a Dask cluster, e.g. tcp://10.0.0.5:8786 (a running `dask scheduler` "
+        "with `dask worker` processes; needs pip install 'dualslip_ros[cluster]')",
+    )
+    p.add_argument(
+        "--tie-break",
+        choices=TIE_BREAKS,
+        default="warm-start",
+        help="how to choose among zero-cost gaits (default: warm-start)",
+    )
+    p.add_argument(
+        "--family-steps",
+        type=int,
+        default=DEFAULT_FAMILY_STEPS,
+        help=f"gait family members per cell, odd, the middle one the default gait "
+        f"(default {DEFAULT_FAMILY_STEPS}; 1: no other member)",
+    )
+    p.add_argument(
+        "--family-range",
+        type=float,
+        default=100 * DEFAULT_FAMILY_RANGE,
+        metavar="PCT",
+        help=f"the family spans +-PCT %% of each cell's default step duration "
+        f"(default {100 * DEFAULT_FAMILY_RANGE:g})",
+    )
     p.add_argument("--mass", type=float, default=80.0, metavar="KG", help="wearer's mass (default 80 kg)")
-    p.add_argument("--stiffness", type=float, default=20000.0, metavar="N_PER_M",
-                   help="leg stiffness of the model (default 20000 N/m)")
-    p.add_argument("--leg-length", type=float, default=1.0, metavar="M",
-                   help="nominal free leg length (default 1 m)")
-    p.add_argument("--checkpoint-dir", type=Path, default=None,
-                   help="where per-speed checkpoints go (default: next to --output)")
+    p.add_argument(
+        "--stiffness",
+        type=float,
+        default=20000.0,
+        metavar="N_PER_M",
+        help="leg stiffness of the model (default 20000 N/m)",
+    )
+    p.add_argument(
+        "--leg-length", type=float, default=1.0, metavar="M", help="nominal free leg length (default 1 m)"
+    )
+    p.add_argument(
+        "--checkpoint-dir",
+        type=Path,
+        default=None,
+        help="where per-speed checkpoints go (default: next to --output)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -120,8 +155,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--jobs must be between 1 and 64")
     if args.output.suffix != ".npz":
         parser.error(f"--output {args.output}: the library is an .npz file")
-    for name, lo, hi, unit in (("mass", 20.0, 300.0, "kg"), ("stiffness", 1000.0, 200000.0, "N/m"),
-                               ("leg_length", 0.4, 1.5, "m")):
+    for name, lo, hi, unit in (
+        ("mass", 20.0, 300.0, "kg"),
+        ("stiffness", 1000.0, 200000.0, "N/m"),
+        ("leg_length", 0.4, 1.5, "m"),
+    ):
         value = getattr(args, name)
         if not (math.isfinite(value) and lo <= value <= hi):
             parser.error(f"--{name.replace('_', '-')} {value:g}: must lie in [{lo:g}, {hi:g}] {unit}")
@@ -131,8 +169,13 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--family-steps/--family-range: {exc}")
     model = DualSlipModel(mass=args.mass, stiffness=args.stiffness, nominal_length=args.leg_length)
     settings = OptimiserSettings(tie_break=args.tie_break).for_leg_length(args.leg_length)
-    spec = BuildSpec(speeds=args.speeds, slopes_deg=args.slopes, model=model, settings=settings,
-                     relative_step_time=tuple(float(v) for v in np.round(relative, 12)))
+    spec = BuildSpec(
+        speeds=args.speeds,
+        slopes_deg=args.slopes,
+        model=model,
+        settings=settings,
+        relative_step_time=tuple(float(v) for v in np.round(relative, 12)),
+    )
     log = (lambda msg: None) if args.quiet else (lambda msg: print(msg, file=sys.stderr))
     bar = None if args.quiet else _bar
     runner = None
@@ -143,8 +186,15 @@ def main(argv: list[str] | None = None) -> int:
             print(f"build_library: {exc}", file=sys.stderr)
             return 2
     try:
-        lib = build_library(spec, args.output, jobs=jobs, checkpoint_dir=args.checkpoint_dir, log=log,
-                            progress=bar, runner=runner)
+        lib = build_library(
+            spec,
+            args.output,
+            jobs=jobs,
+            checkpoint_dir=args.checkpoint_dir,
+            log=log,
+            progress=bar,
+            runner=runner,
+        )
     except KeyboardInterrupt:
         print("\ninterrupted: run the same command again to resume from the checkpoints", file=sys.stderr)
         return 130
@@ -156,8 +206,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"wrote {args.output}: {int(lib.feasible.sum())}/{lib.feasible.size} feasible gaits")
     if lib.family is not None and lib.family.size > 1:
         fam = lib.family
-        print(f"  family: {int(fam.feasible.sum())}/{fam.feasible.size} members, "
-              f"{fam.size} per cell over {100 * fam.relative_step_time[0]:+.1f}..{100 * fam.relative_step_time[-1]:+.1f} %")
+        print(
+            f"  family: {int(fam.feasible.sum())}/{fam.feasible.size} members, "
+            f"{fam.size} per cell over {100 * fam.relative_step_time[0]:+.1f}.."
+            f"{100 * fam.relative_step_time[-1]:+.1f} %"
+        )
     for speed, (lo, hi) in zip(lib.speeds, lib.slope_limits):
         lo_s = "none" if math.isnan(lo) else f"{math.degrees(lo):+7.3f}"
         hi_s = "none" if math.isnan(hi) else f"{math.degrees(hi):+7.3f}"
