@@ -198,7 +198,7 @@ class TemplateBank:
         )
         if i0 < 0:
             # No fully feasible cell near the node: the node itself, curvature from the spacing.
-            d = np.array([_spacing(lib.speeds), _spacing(lib.slopes)])
+            d = np.array([spacing(lib.speeds), spacing(lib.slopes)])
             info = np.diag(1.0 / d**2)
             return Measurement(float(lib.speeds[i]), float(lib.slopes[j]), info, float(chi2_grid[i, j]), self.nf - 2, node)
         s0, s1 = float(lib.speeds[i0]), float(lib.speeds[i1])
@@ -207,8 +207,34 @@ class TemplateBank:
         info = np.array([[jtj[0, 0] / (ds * ds), jtj[0, 1] / (ds * dt)], [jtj[1, 0] / (ds * dt), jtj[1, 1] / (dt * dt)]])
         return Measurement(s0 + u * (s1 - s0), t0 + v * (t1 - t0), info, float(cost), self.nf - 2, node)
 
+    def match(
+        self,
+        win: StepWindow,
+        com: tuple[np.ndarray, np.ndarray],
+        grf_a: tuple[np.ndarray, np.ndarray],
+        grf_b: tuple[np.ndarray, np.ndarray],
+        wearer: WearerScaling,
+        noise: NoiseModel,
+        prior: tuple[float, float, Sequence[Sequence[float]]] | None,
+        gate: float,
+    ) -> tuple[Measurement, Observation] | str:
+        """The step's measurement and observation (:meth:`observe`, :meth:`chi2`, :meth:`best_node`,
+        :meth:`refine`), or why there is none."""
+        obs = self.observe(win, com, grf_a, grf_b, wearer, noise)
+        if obs is None:
+            return f"step ending {win.td_a_next:.3f} s skipped: too few samples in it"
+        chi2 = self.chi2(obs)
+        node = self.best_node(chi2, prior, gate)
+        if node is None:
+            return "step skipped: no library gait could be compared"
+        meas = self.refine(obs, node, chi2)
+        if not (math.isfinite(meas.speed) and math.isfinite(meas.slope) and np.all(np.isfinite(meas.information))):
+            return "step skipped: the match gave no finite estimate"
+        return meas, obs
 
-def _spacing(grid: np.ndarray) -> float:
+
+def spacing(grid: np.ndarray) -> float:
+    """The smallest spacing of a grid (1 for a single point)."""
     return float(np.min(np.diff(grid))) if grid.size > 1 else 1.0
 
 

@@ -1,0 +1,109 @@
+"""The estimator's settings, its results, the input streams it expects and the wearer/library stiffness check.
+
+One home for what the node imports alongside :class:`~dualslip_ros.estimator.intent_estimator.IntentEstimator`:
+``STREAMS`` (the three inputs, in the order the node counts them) and :func:`stiffness_mismatch` /
+:func:`stiffness_message`, the check that the wearer's dimensionless stiffness ``k L / (m g)`` is close enough
+to the library's for its gaits to be the wearer's (dynamic similarity, :mod:`dualslip_ros.estimator.scaling`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from dualslip_ros.errors import ParameterError
+
+STREAMS: tuple[str, str, str] = ("com", "grf/left", "grf/right")
+STIFFNESS_TOLERANCE = 0.25  # relative difference of k L/(m g) that is flagged (EstimatorConfig's default)
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Tuning of the estimator (SI units; ``*_deg`` in degrees)."""
+
+    contact_threshold: float = 60.0  # N, on the GRF component normal to the ground estimate
+    stale_timeout: float = 0.25  # s without samples on a stream -> actuation withheld
+    contact_hysteresis: float = 0.5  # contact ends below this fraction of contact_threshold
+    debounce_samples: int = 3  # consecutive samples beyond a threshold that confirm a contact change
+    backwards_reset: float = 0.5  # s; a stamp jump further back resets the estimator (looped bag)
+    gap_reset: float = 1.0  # s of silence on a stream after which step segmentation restarts
+    step_timeout: float = 2.0  # s without a completed step -> a flagged "no_steps" estimate
+    max_step_time: float = 2.5  # s; longer event windows are not a step
+    min_swing_time: float = 0.1  # s; a lift-off followed this soon by the same leg's touchdown is a GRF dip
+    bins_per_phase: int = 10  # bins per gait phase in the step features
+    grf_noise: float = 0.02  # GRF noise std assumed, fraction of body weight
+    velocity_noise: float = 0.02  # CoM velocity noise std assumed, m/s
+    event_time_noise: float = 0.004  # gait-event time jitter assumed, s
+    model_error_scale: float = 1.0  # scales the library's interpolation-error estimate
+    process_speed: float = 0.03  # m/s per step: random-walk std of the intended speed
+    process_slope_deg: float = 0.5  # deg per step: random-walk std of the slope
+    change_gate: float = 16.0  # squared Mahalanobis distance that is a change of intent
+    speed_floor: float = 0.004  # m/s, floor on the per-step measurement std
+    slope_floor_deg: float = 0.08  # deg, floor on the per-step measurement std
+    fit_tolerance: float = 4.0  # reduced chi2 above 1 + this: the walk is unlike the library
+    kinematic_speed_tolerance: float = 0.02  # m/s between the estimate and the step's mean CoM velocity
+    kinematic_slope_tolerance_deg: float = 0.5  # deg between the estimate and the mean CoM velocity direction
+    lock_steps: int = 3  # steps before the estimator can lock
+    lock_confidence: float = 0.5  # confidence needed to lock
+    stiffness_tolerance: float = STIFFNESS_TOLERANCE  # relative difference of k L/(m g) to the library's, flagged
+    max_force_bw: float = 10.0  # GRF components above this many body weights are rejected
+    max_pull_bw: float = 0.5  # GRF normal components below minus this many body weights are rejected
+    max_velocity: float = 15.0  # m/s; faster CoM samples are rejected
+    max_position: float = 1.0e5  # m; CoM positions further out are rejected
+    max_position_jump: float = 0.5  # m; a CoM position this far from the previous one moved on is rejected
+    buffer_samples: int = 16384  # samples kept per stream
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise ParameterError(f"EstimatorConfig.{f.name} must be a positive finite number, got {v!r}")
+        if self.contact_hysteresis >= 1.0:
+            raise ParameterError("EstimatorConfig.contact_hysteresis must be below 1")
+        if self.buffer_samples < 256:
+            raise ParameterError("EstimatorConfig.buffer_samples must be at least 256")
+
+
+@dataclass(frozen=True)
+class IntentEstimate:
+    """Estimated intent after a step: speed along the ground (m/s), slope (rad, + uphill)."""
+
+    stamp: float
+    speed: float
+    slope: float
+    covariance: np.ndarray  # 2x2 over (speed, slope)
+    confidence: float  # 0..1
+    steps: int  # steps used since the last reset
+    in_library: bool  # False: clamped to the library range / walk not like the library
+    flags: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class EstimatorStatus:
+    """State for diagnostics: ``waiting`` | ``tracking`` | ``locked`` | ``stale``."""
+
+    state: str
+    steps_seen: int
+    rejected_samples: int
+    resets: int
+    last_problem: str
+    dimensionless_stiffness: float
+    library_dimensionless_stiffness: float
+
+
+def stiffness_mismatch(wearer_stiffness: float, library_stiffness: float, tolerance: float = STIFFNESS_TOLERANCE) -> bool:
+    """Whether the wearer's dimensionless stiffness differs from the library's by more than ``tolerance``
+    (relative); False when the library's is not a positive number (nothing to compare with)."""
+    if not library_stiffness > 0.0:
+        return False
+    return abs(wearer_stiffness / library_stiffness - 1.0) > tolerance
+
+
+def stiffness_message(wearer_stiffness: float, library_stiffness: float) -> str:
+    """The warning for :func:`stiffness_mismatch`."""
+    return (
+        f"wearer's dimensionless stiffness k L/(m g) = {wearer_stiffness:.3g} is far from the library's "
+        f"{library_stiffness:.3g}: the library's gaits may not be the wearer's"
+    )
