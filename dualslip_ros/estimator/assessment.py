@@ -1,9 +1,16 @@
 """The assessment of an estimate: its flags, the confidence, and what is published when no gait explains it.
 
-Flags: ``outside_speed_range`` / ``outside_slope_range`` (the step's model-free kinematics beyond the library
-by more than half a grid cell), ``unlike_library`` (reduced chi2 above ``1 + fit_tolerance``),
-``kinematics_disagree`` (the estimate more than ``kinematic_*_tolerance`` from the step's mean CoM velocity),
-``clamped`` (the estimate outside the feasible region by more than half a cell), ``stiffness_mismatch``.
+Flags: ``outside_speed_range`` / ``outside_slope_range`` (the estimate, or the model-free kinematics of an
+interval that is not a step or of a step whose mean velocity the filter refused, beyond the library by more
+than half a grid cell), ``unlike_library`` (reduced chi2 above ``1 + fit_tolerance``: a flag, the
+estimate is still the fused one), ``kinematics_disagree`` (the step's mean CoM velocity failed the filter's
+gate and was not used), ``clamped`` (the estimate outside the feasible region by more than half a cell),
+``stiffness_mismatch``. ``in_library`` is False outside the range and when the fit is worse than
+``reject_fit`` (far worse than any walk of the evaluation set).
+
+The actuation may follow (``settled``) an in-library estimate after ``lock_steps`` steps, not on a step that
+was a change of intent, and only when its standard deviations are below ``settle_speed_sd`` and
+``settle_slope_sd_deg``.
 Model-free kinematics: over a whole periodic step the CoM returns to its height above the ground, so its
 mean velocity ``(vx, vz)`` lies along the ground: slope ``atan2(vz, |vx|)``, speed ``|v|``.
 
@@ -64,38 +71,35 @@ class Assessment:
         if not (s_lo - self.half_cell[1] <= kin_slope <= s_hi + self.half_cell[1]):
             flags.append("outside_slope_range")
 
-    def step(self, mean: np.ndarray, cov: np.ndarray, red: float, steps: int, mean_velocity: np.ndarray) -> Verdict:
-        """The verdict on the filtered intent ``mean`` (cov) after a step of reduced chi2 ``red``."""
+    def step(self, mean: np.ndarray, cov: np.ndarray, red: float, steps: int, mean_velocity: np.ndarray,
+             kinematics_used: bool, jumped: bool) -> Verdict:
+        """The verdict on the filtered intent ``mean`` (cov) after a step of reduced chi2 ``red``, whose mean
+        CoM velocity (world, m/s) entered the update or not, and that was or was not a change of intent."""
         cfg = self._cfg
         flags: list[str] = []
-        kin_speed, kin_slope = self.kinematics(mean_velocity)
-        self.range_flags(kin_speed, kin_slope, flags)
+        self.range_flags(float(mean[0]), float(mean[1]), flags)
+        if not kinematics_used:  # a mean velocity the filter could not use: is the walk itself out of range?
+            self.range_flags(*self.kinematics(mean_velocity), flags)
+            flags = list(dict.fromkeys(flags))
         if red > 1.0 + cfg.fit_tolerance:
             flags.append("unlike_library")
-        speed, slope, clamped = self._lib.clamp(float(mean[0]), float(mean[1]))
-        if abs(kin_speed - speed) * self._sim.speed > cfg.kinematic_speed_tolerance or abs(
-            kin_slope - slope
-        ) > math.radians(cfg.kinematic_slope_tolerance_deg):
+        if not kinematics_used:
             flags.append("kinematics_disagree")
+        speed, slope, clamped = self._lib.clamp(float(mean[0]), float(mean[1]))
         half = self.half_cell
         if clamped and (abs(speed - mean[0]) > half[0] or abs(slope - mean[1]) > half[1]):
             flags.append("clamped")
-        in_library = not flags
         cov = cov.copy()
-        if not in_library:
-            # No library gait explains the step: report the model-free kinematics clamped into the
-            # library's region, with a covariance that covers both them and the best match.
-            k_speed, k_slope, _ = self._lib.clamp(kin_speed, kin_slope)
-            spread = np.array([
-                max(abs(kin_speed - k_speed), abs(speed - k_speed)) ** 2 + half[0] ** 2,
-                max(abs(kin_slope - k_slope), abs(slope - k_slope)) ** 2 + half[1] ** 2,
-            ])
-            cov = cov + np.diag(spread)
-            speed, slope = k_speed, k_slope
+        if clamped:  # the clamped estimate's covariance covers the unclamped one
+            cov = cov + np.diag([(speed - mean[0]) ** 2, (slope - mean[1]) ** 2])
+        in_library = not any(f.startswith("outside_") or f == "clamped" for f in flags) and red <= cfg.reject_fit
         if self._stiffness_far:
             flags.append("stiffness_mismatch")
         conf = self.confidence(red, cov, in_library, steps)
-        settled = in_library and conf >= cfg.lock_confidence and steps >= cfg.lock_steps
+        sd_speed = math.sqrt(max(cov[0, 0], 0.0)) * self._sim.speed
+        sd_slope = math.degrees(math.sqrt(max(cov[1, 1], 0.0)))
+        settled = (in_library and steps >= cfg.lock_steps and not jumped and sd_speed < cfg.settle_speed_sd
+                   and sd_slope < cfg.settle_slope_sd_deg)
         return Verdict(speed, slope, cov, conf, in_library, tuple(flags), settled)
 
     def non_walk(self, flag: str, mean_velocity: np.ndarray) -> Verdict:
@@ -122,8 +126,8 @@ class Assessment:
             conf = min(conf, 0.2)
         return float(min(max(conf, 0.0), 1.0)) if math.isfinite(conf) else 0.0
 
-    def publish(self, stamp: float, verdict: Verdict, steps: int) -> IntentEstimate:
-        """The verdict as an estimate in the wearer's units."""
+    def publish(self, stamp: float, verdict: Verdict, steps: int, **extra: object) -> IntentEstimate:
+        """The verdict as an estimate in the wearer's units (``extra``: the estimate's diagnostic fields)."""
         g = np.diag([self._sim.speed, 1.0])
         c = g @ verdict.covariance @ g
         if not np.all(np.isfinite(c)):
@@ -137,5 +141,6 @@ class Assessment:
             steps=steps,
             in_library=verdict.in_library,
             flags=verdict.flags,
+            **extra,  # type: ignore[arg-type]
         )
 

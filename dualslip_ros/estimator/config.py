@@ -40,13 +40,21 @@ class EstimatorConfig:
     process_speed: float = 0.03  # m/s per step: random-walk std of the intended speed
     process_slope_deg: float = 0.5  # deg per step: random-walk std of the slope
     change_gate: float = 16.0  # squared Mahalanobis distance that is a change of intent
+    jump_speed_sd: float = 0.05  # m/s: uncertainty added to the match of the step that holds a change of intent
+    jump_slope_deg: float = 1.0  # deg: the same for the slope
     speed_floor: float = 0.004  # m/s, floor on the per-step measurement std
     slope_floor_deg: float = 0.08  # deg, floor on the per-step measurement std
-    fit_tolerance: float = 4.0  # reduced chi2 above 1 + this: the walk is unlike the library
-    kinematic_speed_tolerance: float = 0.02  # m/s between the estimate and the step's mean CoM velocity
-    kinematic_slope_tolerance_deg: float = 0.5  # deg between the estimate and the mean CoM velocity direction
-    lock_steps: int = 3  # steps before the estimator can lock
-    lock_confidence: float = 0.5  # confidence needed to lock
+    fit_tolerance: float = 4.0  # reduced chi2 above 1 + this: the walk is unlike the library (a flag)
+    reject_fit: float = 400.0  # reduced chi2 above this: no gait explains the step, no actuation follows it
+    kinematic_noise: float = 0.005  # m/s: error of a step's mean CoM velocity beyond the sensor noise
+    kinematic_gate: float = 25.0  # squared Mahalanobis distance beyond which a step's mean velocity is unused
+    bias_vertical_sd: float = 0.03  # m/s: first sd of the vertical CoM velocity offset
+    bias_scale_sd: float = 0.05  # first sd of the relative horizontal CoM velocity scale error
+    bias_vertical_walk: float = 0.001  # m/s per step: random walk of the vertical offset
+    bias_scale_walk: float = 0.001  # per step: random walk of the scale error
+    lock_steps: int = 3  # steps before the actuation may follow the estimate
+    settle_speed_sd: float = 0.05  # m/s: the actuation follows only an estimate this sure of the speed
+    settle_slope_sd_deg: float = 1.0  # deg: ... and of the slope
     stiffness_tolerance: float = STIFFNESS_TOLERANCE  # relative difference of k L/(m g) to the library's, flagged
     max_force_bw: float = 10.0  # GRF components above this many body weights are rejected
     max_pull_bw: float = 0.5  # GRF normal components below minus this many body weights are rejected
@@ -76,8 +84,12 @@ class IntentEstimate:
     covariance: np.ndarray  # 2x2 over (speed, slope)
     confidence: float  # 0..1
     steps: int  # steps used since the last reset
-    in_library: bool  # False: clamped to the library range / walk not like the library
+    in_library: bool  # False: outside the library's range (clamped) or no library gait explains the step
     flags: tuple[str, ...]
+    cadence: float = math.nan  # steps per minute of the matched gait (the family coordinate, a nuisance)
+    step_time: float = math.nan  # s, step duration measured from the gait events (touchdown to touchdown)
+    reduced_chi2: float = math.nan  # of the step's template match
+    velocity_bias: tuple[float, float] = (0.0, 0.0)  # estimated CoM velocity (vertical offset m/s, scale)
 
 
 @dataclass(frozen=True)
@@ -91,6 +103,8 @@ class EstimatorStatus:
     last_problem: str
     dimensionless_stiffness: float
     library_dimensionless_stiffness: float
+    cadence: float = math.nan  # steps per minute of the latest matched gait
+    velocity_bias: tuple[float, float] = (0.0, 0.0)  # estimated CoM velocity (vertical offset m/s, scale)
 
 
 def stiffness_mismatch(wearer_stiffness: float, library_stiffness: float, tolerance: float = STIFFNESS_TOLERANCE) -> bool:

@@ -66,7 +66,10 @@ class IntentEstimator:
         self._segmenter = StepSegmenter(cfg, self._log)
         q = np.diag([cfg.process_speed / sim.speed, math.radians(cfg.process_slope_deg)]) ** 2
         floor = np.diag([cfg.speed_floor / sim.speed, math.radians(cfg.slope_floor_deg)]) ** 2
-        self._filter = IntentFilter(q, floor, cfg.change_gate)
+        bias0 = np.diag([cfg.bias_vertical_sd / sim.speed, cfg.bias_scale_sd]) ** 2
+        bias_q = np.diag([cfg.bias_vertical_walk / sim.speed, cfg.bias_scale_walk]) ** 2
+        jump = np.diag([cfg.jump_speed_sd / sim.speed, math.radians(cfg.jump_slope_deg)]) ** 2
+        self._filter = IntentFilter(q, floor, cfg.change_gate, bias0, bias_q, cfg.kinematic_gate, jump)
         k_w, k_l = wearer.dimensionless_stiffness, library.dimensionless_stiffness
         far = stiffness_mismatch(k_w, k_l, cfg.stiffness_tolerance)
         self._assess = Assessment(library, sim, cfg, far)
@@ -167,7 +170,12 @@ class IntentEstimator:
     def _step(self, win: StepWindow, stamp: float) -> IntentEstimate | None:
         lo, hi = win.lo_b_prev, win.td_a_next
         ct, cv = self._com.window(lo, hi)
-        got = self._bank.match(win, (ct, cv[:, 2:4]), self._grf[win.side_a].window(lo, hi),
+        # The templates see the CoM velocity corrected by the bias estimate (mid-stance, where the velocity
+        # normal to the ground crosses zero, moves with a vertical offset).
+        b_z, scale, _, _ = self._filter.bias
+        vel = cv[:, 2:4] - np.array([0.0, b_z * self._sim.speed])
+        vel[:, 0] /= 1.0 + scale
+        got = self._bank.match(win, (ct, vel), self._grf[win.side_a].window(lo, hi),
                                self._grf[win.side_b].window(lo, hi), self.wearer, self._noise,
                                self._filter.prior(), self.config.change_gate)
         if isinstance(got, str):
@@ -177,11 +185,29 @@ class IntentEstimator:
         self._steps_seen += 1
         self._segmenter.last_step_end = hi
         red = meas.chi2 / max(meas.dof, 1)
-        flt = self._filter
-        flt.update(meas.speed, meas.slope, flt.measurement_covariance(meas.information, max(1.0, red)))
-        j = int(np.argmin(np.abs(self.library.slopes - flt.mean[1])))  # type: ignore[index]
-        verdict = self._assess.step(flt.mean, flt.cov, red, flt.steps, obs.mean_velocity[j])  # type: ignore[arg-type]
-        return self._publish(stamp, verdict)
+        flt, sim = self._filter, self._sim
+        j = int(np.argmin(np.abs(self.library.slopes - meas.slope)))
+        mean_v = obs.mean_velocity[j] * np.array([1.0 + scale, 1.0]) + np.array([0.0, b_z * self._sim.speed])
+        span = float(obs.ms_b[j] - obs.ms_a[j])
+        samples = max(np.count_nonzero((ct >= obs.ms_a[j]) & (ct <= obs.ms_b[j])), 1)
+        r_k = np.eye(2) * ((self.config.velocity_noise**2 / samples + self.config.kinematic_noise**2) / sim.speed**2)
+        edge = self._at_edge(meas.speed, meas.slope)
+        flt.update(None if edge else (meas.speed, meas.slope),
+                   flt.template_covariance(meas.information, max(1.0, red)), mean_v / sim.speed, r_k)
+        verdict = self._assess.step(flt.mean, flt.cov, red, flt.steps, mean_v, flt.kinematics_used,  # type: ignore[arg-type]
+                                    flt.jumped)
+        b_z, scale, _, _ = flt.bias
+        cadence = 60.0 / (span if span > 0.0 else math.nan)
+        return self._publish(stamp, verdict, cadence=cadence, step_time=float(win.td_a_next - win.td_b),
+                             reduced_chi2=float(red), velocity_bias=(b_z * sim.speed, scale))
+
+    def _at_edge(self, speed: float, slope: float) -> bool:
+        """Whether a match (library units) lies on the edge of the library's feasible region: the walk may be
+        beyond it, so the match bounds the intent rather than measures it."""
+        lo, hi = self.library.speed_range
+        s_lo, s_hi = self.library.slope_range(speed)
+        eps = 1e-6
+        return min(speed - lo, hi - speed) < eps or min(slope - s_lo, s_hi - slope) < eps
 
     def _non_walk(self, item: NonWalk, stamp: float) -> IntentEstimate:
         self._segmenter.last_step_end = item.end
@@ -190,8 +216,8 @@ class IntentEstimator:
         self._log.note(f"not a walking step ({item.flag}) between {item.start:.3f} and {item.end:.3f} s")
         return self._publish(stamp, verdict)
 
-    def _publish(self, stamp: float, verdict: Verdict) -> IntentEstimate:
-        self.estimate = self._assess.publish(stamp, verdict, self._filter.steps)
+    def _publish(self, stamp: float, verdict: Verdict, **extra: object) -> IntentEstimate:
+        self.estimate = self._assess.publish(stamp, verdict, self._filter.steps, **extra)
         self._lookup.follow(verdict.speed, verdict.slope, verdict.settled)
         self._cos, self._sin = math.cos(verdict.slope), math.sin(verdict.slope)
         return self.estimate

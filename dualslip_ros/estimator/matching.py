@@ -106,6 +106,7 @@ class TemplateBank:
             self.threshold_events[i, j] = (tau_td, tau_lo)
             edges = np.concatenate([tau_td * u, tau_td + (tau_lo - tau_td) * u[1:], tau_lo + (t_end - tau_lo) * u[1:]])
             self.features[i, j, :-3] = _bin_means(t, sig, edges).reshape(-1)
+            _centre_velocity(self.features[i, j][None], np.diff(edges)[None], self.bins)
             self.features[i, j, -3:] = np.array([tau_td, tau_lo - tau_td, t_end - tau_lo]) / tunit
         self.model_var = self._model_variance()
         self._features32 = self.features.astype(np.float32)  # what chi2() reads, see chi2_grid
@@ -163,6 +164,11 @@ class TemplateBank:
         )  # fmt: skip
         if not ok:
             return None
+        widths = np.repeat(
+            np.stack([win.td_b - ms[:, 0], np.full(ms.shape[0], win.lo_a - win.td_b), ms[:, 1] - win.lo_a], axis=1)
+            / self.bins, self.bins, axis=1,
+        )
+        _centre_velocity(z, widths, self.bins)
         return Observation(z=z, var=var, ms_a=ms[:, 0], ms_b=ms[:, 1], mean_velocity=mean_v)
 
     # ---- the likelihood over the grid ------------------------------------------------------
@@ -236,6 +242,21 @@ class TemplateBank:
 def spacing(grid: np.ndarray) -> float:
     """The smallest spacing of a grid (1 for a single point)."""
     return float(np.min(np.diff(grid))) if grid.size > 1 else 1.0
+
+
+def _centre_velocity(z: np.ndarray, widths: np.ndarray, bins: int) -> None:
+    """Remove from the CoM velocity bins of each row of ``z`` (n, nf) their time-weighted mean over the step
+    (bin widths ``widths`` (n, 3 bins)), in place.
+
+    The step's mean CoM velocity is measured separately, with its own error model (the bias states of
+    :mod:`dualslip_ros.estimator.intent_filter`): the templates then see the velocity's fluctuation within
+    the step only, which no constant offset of the CoM velocity changes.
+    """
+    nb = 3 * bins
+    w = widths / np.sum(widths, axis=1, keepdims=True)
+    for ch in range(2):
+        block = z[:, ch * nb : (ch + 1) * nb]
+        block -= np.sum(block * w, axis=1, keepdims=True)
 
 
 def _cumulative(t: np.ndarray, v: np.ndarray) -> np.ndarray:
