@@ -121,10 +121,25 @@ def test_chi2_grid_is_the_weighted_sum_of_squares_with_infeasible_cells_infinite
     feasible = rng.random((ns, nt)) > 0.25
     features[~feasible] = np.nan  # as in the library: no features where no gait
     z, var, model_var = rng.normal(size=(nt, nf)), rng.uniform(0.1, 1.0, (nt, nf)), rng.uniform(0.01, 0.1, nf)
-    got = K.chi2_grid(z, var, model_var, features, feasible)
+    got = K.chi2_grid(z, var, model_var, features, feasible, math.inf)
     want = np.einsum("ijf,jf->ij", (z[None] - features) ** 2, 1.0 / (var + model_var))
     np.testing.assert_allclose(got[feasible], want[feasible], rtol=1e-12)
     assert np.all(np.isinf(got[~feasible]))
+
+
+def test_chi2_grid_counts_large_residuals_by_hubers_rho() -> None:
+    rng = np.random.default_rng(6)
+    ns, nt, nf = 3, 4, 25
+    features = rng.normal(size=(ns, nt, nf))
+    feasible = np.ones((ns, nt), dtype=bool)
+    z, var, model_var = rng.normal(size=(nt, nf)), rng.uniform(0.1, 1.0, (nt, nf)), rng.uniform(0.01, 0.1, nf)
+    z[:, 3] += 40.0  # an outlier in one feature
+    c = 2.5
+    q = (z[None] - features) ** 2 / (var + model_var)
+    rho = np.where(q <= c * c, q, 2.0 * c * np.sqrt(q) - c * c)
+    got = K.chi2_grid(z, var, model_var, features, feasible, c)
+    np.testing.assert_allclose(got, rho.sum(axis=2), rtol=1e-12)
+    assert np.all(got < K.chi2_grid(z, var, model_var, features, feasible, math.inf))
 
 
 def _cell_problem(rng: np.random.Generator, ns: int = 3, nt: int = 4, nf: int = 40) -> tuple[np.ndarray, ...]:

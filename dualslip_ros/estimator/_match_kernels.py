@@ -9,7 +9,7 @@ per-call overhead takes for the same few thousand small operations:
   bin edges, the bin means of the CoM velocity and both GRFs from their trapezoidal running
   integrals, rotated into each candidate's ground frame, and the sensor-noise variance of each
   feature;
-* :func:`chi2_grid`: ``sum_f (z_jf - h_ijf)^2 / (s_jf^2 + m_f^2)`` over the whole grid, and
+* :func:`chi2_grid`: ``sum_f rho((z_jf - h_ijf)^2 / (s_jf^2 + m_f^2))`` (Huber) over the whole grid, and
   :func:`best_node`, its minimum with the estimator's prior added;
 * :func:`solve_cells`: Gauss-Newton on the bilinear residual ``r(u, v) = a + b u + c v + d u v`` of
   several grid cells, through the Gram matrix of ``(a, b, c, d)``.
@@ -311,14 +311,20 @@ def observe(
 
 @_compiled(fastmath={"reassoc", "contract"})  # reassociation lets the sum vectorise; no nnan/ninf
 def chi2_grid(
-    z: np.ndarray, var: np.ndarray, model_var: np.ndarray, features: np.ndarray, feasible: np.ndarray
+    z: np.ndarray, var: np.ndarray, model_var: np.ndarray, features: np.ndarray, feasible: np.ndarray,
+    huber: float,
 ) -> np.ndarray:
     """``chi2`` (ns, nt) of the observation against every cell; inf where infeasible or not finite.
+
+    Each feature's ``q = r^2 / (s^2 + m^2)`` counts as Huber's ``rho(q) = q`` for ``q <= c^2`` and
+    ``2 c sqrt(q) - c^2`` beyond (``c = huber``; inf: plain least squares), so that a transient no model
+    holds (a heel strike) pulls on the match with a bounded force.
 
     ``features`` may be float32 (half the memory traffic of the largest array of a step; its rounding,
     1e-7 of a feature, is far below the noise); the sums are accumulated in float64.
     """
     ns, nt, nf = features.shape
+    c2 = huber * huber
     inv = np.empty((nt, nf))
     for j in range(nt):
         for f in range(nf):
@@ -332,7 +338,8 @@ def chi2_grid(
             acc = 0.0
             for f in range(nf):
                 r = z[j, f] - np.float64(features[i, j, f])
-                acc += r * r * inv[j, f]
+                q = r * r * inv[j, f]
+                acc += q if q <= c2 else 2.0 * huber * math.sqrt(q) - c2
             out[i, j] = acc if math.isfinite(acc) else math.inf
     return out
 
@@ -484,7 +491,7 @@ def warm_up() -> None:
         t, v, t, v, t, v, 0.05, 0.3, 0.6, 0.95, np.sin(slopes), np.cos(slopes), bins, 1.0, 1.0, 1.0, 0.01, 0.01, 0.01
     )
     features = np.zeros((2, nt, nf))
-    chi2 = chi2_grid(z, var + 1.0, np.ones(nf), features.astype(np.float32), np.ones((2, nt), dtype=np.bool_))
+    chi2 = chi2_grid(z, var + 1.0, np.ones(nf), features.astype(np.float32), np.ones((2, nt), dtype=np.bool_), 3.0)
     for prior in (np.zeros(0), np.ones(5)):
         best_node(chi2, np.arange(2.0), np.arange(2.0), prior, 16.0)
     solve_cells(z, var + 1.0, np.ones(nf), features, np.array([[0, 1, 0, 1]], dtype=np.int64))

@@ -59,7 +59,8 @@ class IntentEstimator:
         self.library = library
         self._sim = sim = Similarity.between(wearer, library.mass, library.nominal_length, library.gravity)
         on = cfg.contact_threshold / wearer.weight
-        self._bank = TemplateBank(library, on, on * cfg.contact_hysteresis, cfg.bins_per_phase, cfg.model_error_scale)
+        self._bank = TemplateBank(library, on, on * cfg.contact_hysteresis, cfg.bins_per_phase, cfg.model_error_scale,
+                                  cfg.outlier_threshold)
         self._noise = NoiseModel(cfg.grf_noise, cfg.velocity_noise, cfg.event_time_noise)
         self._log = ProblemLog()
         self._gate = InputGate(cfg, wearer.weight, self._log)

@@ -76,9 +76,11 @@ class TemplateBank:
     """The library's step features, computed once for the wearer's contact thresholds."""
 
     def __init__(
-        self, lib: GaitLibrary, threshold_on_bw: float, threshold_off_bw: float, bins: int, model_error_scale: float = 1.0
+        self, lib: GaitLibrary, threshold_on_bw: float, threshold_off_bw: float, bins: int, model_error_scale: float = 1.0,
+        huber: float = math.inf,
     ) -> None:
         self.lib = lib
+        self.huber = float(huber)
         self.model_error_scale = float(model_error_scale)
         self.bins = int(bins)
         ns, nt = lib.shape
@@ -174,7 +176,7 @@ class TemplateBank:
     # ---- the likelihood over the grid ------------------------------------------------------
     def chi2(self, obs: Observation) -> np.ndarray:
         """``chi2`` (ns, nt) of the observation against every cell; inf where infeasible."""
-        return _kernels.chi2_grid(obs.z, obs.var, self.model_var, self._features32, self.feasible)
+        return _kernels.chi2_grid(obs.z, obs.var, self.model_var, self._features32, self.feasible, self.huber)
 
     def best_node(
         self, chi2_grid: np.ndarray, prior: tuple[float, float, Sequence[Sequence[float]]] | None, gate: float
@@ -199,8 +201,16 @@ class TemplateBank:
         """
         lib = self.lib
         i, j = node
+        model_var = self.model_var
+        if math.isfinite(self.huber):
+            # Huber by reweighting (one IRLS pass): a feature beyond c sigma of the node's template counts with
+            # weight c / |u|, i.e. its total variance divided by that.
+            total = obs.var[j] + model_var
+            u_abs = np.abs(obs.z[j] - self.features[i, j]) / np.sqrt(total)
+            weight = np.where(u_abs > self.huber, self.huber / np.maximum(u_abs, 1e-300), 1.0)
+            model_var = np.ascontiguousarray(np.where(np.isfinite(weight), total / weight - obs.var[j], model_var))
         i0, i1, j0, j1, cost, u, v, jtj = _kernels.solve_near(
-            obs.z, obs.var, self.model_var, self.features, self._cell_ok, i, j
+            obs.z, obs.var, model_var, self.features, self._cell_ok, i, j
         )
         if i0 < 0:
             # No fully feasible cell near the node: the node itself, curvature from the spacing.
