@@ -18,13 +18,15 @@ similarity (lengths x L_w/L_0, times x sqrt(L_w g_0 / (L_0 g_w))), stiffness is 
 
 from __future__ import annotations
 
+import math
 from bisect import bisect_right
 from dataclasses import dataclass
 from math import isnan
 
 import numpy as np
 
-from dualslip_ros.estimator.scaling import Similarity
+from dualslip_ros.estimator.gait_members import GaitMembers
+from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.library.gait_library import GaitLibrary
 
 
@@ -90,14 +92,19 @@ class MatchedGait:
 
     @classmethod
     def at(
-        cls, lib: GaitLibrary, threshold_events: np.ndarray, speed: float, slope: float, sim: Similarity, stiffness: float
+        cls, lib: GaitLibrary, threshold_events: np.ndarray, speed: float, slope: float, sim: Similarity, stiffness: float,
+        member: float | None = None, members: GaitMembers | None = None, bounds: tuple[float, float] | None = None,
     ) -> MatchedGait:
-        """Interpolate the library at ``(speed, slope)`` (library units) and scale to the wearer."""
-        ci, cj, w = lib.neighbours(speed, slope)
-        p = np.tensordot(w, lib.params[ci, cj], axes=1)
-        ev = np.tensordot(w, lib.events[ci, cj], axes=1)
-        thr = np.tensordot(w, threshold_events[ci, cj], axes=1)
-        tm = np.tensordot(w, lib.templates[ci, cj].astype(float), axes=1)
+        """Interpolate the library at ``(speed, slope)`` (library units) and the family's member coordinate
+        (index units, None: the default gait) and scale to the wearer. ``threshold_events`` (ns, nt, nm, 2);
+        ``members`` and ``bounds`` (:func:`free_length_bounds`) when the caller has them already."""
+        members = GaitMembers.of(lib) if members is None else members
+        m = float(members.default if member is None else member)
+        ci, cj, ck, w = members.corners(speed, slope, m)
+        p = np.tensordot(w, members.params[ci, cj, ck], axes=1)
+        ev = np.tensordot(w, members.events[ci, cj, ck], axes=1)
+        thr = np.tensordot(w, threshold_events[ci, cj, ck], axes=1)
+        tm = np.tensordot(w, members.templates[ci, cj, ck].astype(float), axes=1)
         n1, n2, _ = (int(v) for v in lib.template_phase_samples)
         t = tm[lib.channel("t")]
         la, lb = tm[lib.channel("length_a")], tm[lib.channel("length_b")]
@@ -109,8 +116,7 @@ class MatchedGait:
         # The two halves meet at t_end - t_td, where interpolated knots can cross by rounding (1e-8 s):
         # np.interp and _interp need the knots non-decreasing.
         st, sl = np.maximum.accumulate(st[ok]), sl[ok]
-        free = lib.params[..., [3, 4, 6]][lib.feasible]
-        bounds = (float(np.min(free)) * sim.length, float(np.max(free)) * sim.length)
+        low, high = free_length_bounds(lib, members) if bounds is None else bounds
         return cls(
             free_length_ms=float(p[3]) * sim.length,
             free_length_td=float(p[4]) * sim.length,
@@ -124,10 +130,15 @@ class MatchedGait:
             td_offset=max(float(thr[0]) - t_td, 0.0) * sim.time,
             lo_offset=max(t_lo - float(thr[1]), 0.0) * sim.time,
             stiffness=stiffness,
-            length_bounds=bounds,
+            length_bounds=(low * sim.length, high * sim.length),
             stance_time=st * sim.time,
             stance_length=sl * sim.length,
         )
+
+    def schedule(self) -> FreeLengthSchedule | None:
+        """The free-length schedule of one step of this gait (:func:`free_length_schedule`)."""
+        return free_length_schedule(self.free_length_ms, self.free_length_td, self.free_length_lo, self.beta_a,
+                                    self.beta_b, self.t_td, self.t_lo, self.t_end)
 
     @property
     def stance_duration(self) -> float:
@@ -168,6 +179,82 @@ class MatchedGait:
         if tau >= self.t_end:  # past mid-stance of the leg that touched down: the next step
             tau -= self.t_end
         return min(max(tau / self.t_end, 0.0), 1.0 - 1e-9)
+
+
+@dataclass(frozen=True)
+class FreeLengthSchedule:
+    """The free-length schedule of one step (piecewise linear, Eqs 4, 9, 14, 15), wearer units.
+
+    ``times`` from the start of the step (mid-stance of the stance leg A) to its end (mid-stance of leg B):
+    ``0, t_TD, t_LO, t_END``. Rows of ``lengths``/``rates`` follow ``times`` (the rate of the segment that starts
+    there), columns are (leg A, leg B). In swing a leg's free length moves linearly from ``free_length_lo`` to
+    ``free_length_td`` over the swing ``t_END + t_TD - t_LO``, as in the actuation.
+    """
+
+    times: tuple[float, ...]
+    lengths: tuple[tuple[float, float], ...]
+    rates: tuple[tuple[float, float], ...]
+
+
+def free_length_schedule(
+    l_ms: float, l_td: float, l_lo: float, beta_a: float, beta_b: float, t_td: float, t_lo: float, t_end: float
+) -> FreeLengthSchedule | None:
+    """The schedule of a step: leg A ``l_MS + beta_A t`` (Eq 4) to ``l_LO`` at ``t_LO`` (Eq 14), then swing; leg B
+    swing, ``l_TD`` at ``t_TD``, ``l_TD + beta_B (t - t_TD)`` (Eq 9) to ``l_MS`` at ``t_END`` (Eq 15). None when
+    the swing has no duration or a value is not finite."""
+    swing = t_end + t_td - t_lo
+    if not swing > 0.0:
+        return None
+    r_sw = (l_td - l_lo) / swing
+    l_swing_start = l_lo + r_sw * (t_end - t_lo)  # leg B at mid-stance of A = leg A at the end of the step
+    times = (0.0, t_td, t_lo, t_end)
+    lengths = (
+        (l_ms, l_swing_start),
+        (l_ms + beta_a * t_td, l_td),
+        (l_lo, l_td + beta_b * (t_lo - t_td)),
+        (l_swing_start, l_ms),
+    )
+    rates = ((beta_a, r_sw), (beta_a, beta_b), (r_sw, beta_b), (r_sw, beta_a))
+    if not all(math.isfinite(v) for v in (*times, *np.ravel(lengths), *np.ravel(rates))):
+        return None
+    return FreeLengthSchedule(times=times, lengths=lengths, rates=rates)
+
+
+def step_schedule(
+    lib: GaitLibrary, wearer: WearerScaling, speed: float, slope: float, member: float | None = None
+) -> FreeLengthSchedule | None:
+    """The schedule of the library's gait at ``speed`` (wearer m/s), ``slope`` (rad) and the family's member
+    coordinate (None: the default gait), carried over to the wearer by dynamic similarity; None if the library
+    has no feasible gait or the schedule is not finite."""
+    members = GaitMembers.of(lib)
+    if not members.feasible.any():
+        return None
+    sim = Similarity.between(wearer, lib.mass, lib.nominal_length, lib.gravity)
+    m = float(members.default if member is None else member)
+    p = members.interpolate(members.params, speed / sim.speed, slope, m)
+    t_td, t_lo, t_end = (float(v) * sim.time for v in members.interpolate(members.events, speed / sim.speed, slope, m))
+    names = list(lib.param_names)
+    l_ms, l_td, l_lo = (float(p[names.index(n)]) * sim.length for n in ("free_length_ms", "free_length_td", "free_length_lo"))
+    beta_a, beta_b = (float(p[names.index(n)]) * sim.rate for n in ("beta_a", "beta_b"))
+    return free_length_schedule(l_ms, l_td, l_lo, beta_a, beta_b, t_td, t_lo, t_end)
+
+
+def free_length_bounds(lib: GaitLibrary, members: GaitMembers | None = None) -> tuple[float, float]:
+    """Lowest and highest free length (library m) of any feasible gait: its parameters (``free_length_ms``,
+    ``_td``, ``_lo``) and its templates' free lengths, over every member of the family. (inf, -inf) if none."""
+    members = GaitMembers.of(lib) if members is None else members
+    ok = members.feasible
+    if not ok.any():
+        return math.inf, -math.inf
+    names = list(lib.param_names)
+    cols = [names.index(n) for n in ("free_length_ms", "free_length_td", "free_length_lo")]
+    values = [members.params[ok][:, cols].ravel()]
+    for name in ("free_length_a", "free_length_b"):
+        if name in lib.template_channels:
+            values.append(np.asarray(members.templates[ok][:, lib.channel(name), :], dtype=np.float64).ravel())
+    v = np.concatenate(values)
+    v = v[np.isfinite(v)]
+    return (float(v.min()), float(v.max())) if v.size else (math.inf, -math.inf)
 
 
 def _interp(x: float, xp: list[float], fp: list[float]) -> float:

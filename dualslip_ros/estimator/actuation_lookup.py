@@ -12,12 +12,9 @@ import math
 
 import numpy as np
 
-from dualslip_ros.estimator.actuation import (
-    ActuationReference,
-    LegActuation,
-    MatchedGait,
-)
+from dualslip_ros.estimator.actuation import ActuationReference, LegActuation, MatchedGait, free_length_bounds
 from dualslip_ros.estimator.gait_events import LIFTOFF, SIDES, TOUCHDOWN
+from dualslip_ros.estimator.gait_members import GaitMembers
 from dualslip_ros.estimator.input_gate import ProblemLog
 from dualslip_ros.estimator.scaling import Similarity
 from dualslip_ros.estimator.segmenter import StepSegmenter
@@ -28,9 +25,12 @@ class ActuationLookup:
     """The matched gait of the latest settled estimate and its per-sample reference."""
 
     def __init__(
-        self, lib: GaitLibrary, threshold_events: np.ndarray, sim: Similarity, stiffness: float, log: ProblemLog
+        self, lib: GaitLibrary, members: GaitMembers, threshold_events: np.ndarray, sim: Similarity, stiffness: float,
+        log: ProblemLog,
     ) -> None:
         self._lib = lib
+        self._members = members
+        self._bounds = free_length_bounds(lib, members)
         self._threshold_events = threshold_events
         self._sim = sim
         self._stiffness = stiffness
@@ -40,23 +40,23 @@ class ActuationLookup:
     def clear(self) -> None:
         self.locked = False
         self._matched: MatchedGait | None = None
-        self._matched_at: tuple[float, float] | None = None  # (speed, slope) not yet interpolated
+        self._matched_at: tuple[float, float, float | None] | None = None  # (speed, slope, member) to interpolate
 
-    def follow(self, speed: float, slope: float, settled: bool) -> None:
-        """The estimate of the latest step (library units) and whether the actuation may follow it."""
+    def follow(self, speed: float, slope: float, settled: bool, member: float | None = None) -> None:
+        """The estimate of the latest step (library units, the family's member coordinate or None for the
+        default gait) and whether the actuation may follow it."""
         self.locked = settled
         self._matched = None
-        self._matched_at = (speed, slope)
+        self._matched_at = (speed, slope, member)
 
     def matched_gait(self) -> MatchedGait | None:
         """The library's gait at the latest estimate (interpolated once per step, on first use)."""
         if self._matched is None and self._matched_at is not None:
-            speed, slope = self._matched_at
+            speed, slope, member = self._matched_at
             self._matched_at = None
             try:
-                self._matched = MatchedGait.at(
-                    self._lib, self._threshold_events, speed, slope, self._sim, self._stiffness
-                )
+                self._matched = MatchedGait.at(self._lib, self._threshold_events, speed, slope, self._sim,
+                                               self._stiffness, member, self._members, self._bounds)
             except Exception as exc:  # noqa: BLE001 - a bad interpolation must only cost the actuation
                 self.locked = False
                 self._log.note(f"matched gait unavailable ({exc})")

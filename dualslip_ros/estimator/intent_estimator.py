@@ -74,7 +74,8 @@ class IntentEstimator:
         k_w, k_l = wearer.dimensionless_stiffness, library.dimensionless_stiffness
         far = stiffness_mismatch(k_w, k_l, cfg.stiffness_tolerance)
         self._assess = Assessment(library, sim, cfg, far)
-        self._lookup = ActuationLookup(library, self._bank.threshold_events, sim, wearer.leg_stiffness, self._log)
+        self._lookup = ActuationLookup(library, self._bank.members, self._bank.threshold_events, sim,
+                                       wearer.leg_stiffness, self._log)
         self._com = SampleBuffer(4, cfg.buffer_samples)
         self._grf = {s: SampleBuffer(2, cfg.buffer_samples) for s in SIDES}
         self._resets = self._steps_seen = 0
@@ -92,6 +93,7 @@ class IntentEstimator:
         self._filter.reset()
         self._lookup.clear()
         self.estimate: IntentEstimate | None = None
+        self._member: float | None = None  # the family's member coordinate of the latest match
         self._cos, self._sin = 1.0, 0.0
 
     def reset(self, reason: str) -> None:
@@ -189,7 +191,6 @@ class IntentEstimator:
         flt, sim = self._filter, self._sim
         j = int(np.argmin(np.abs(self.library.slopes - meas.slope)))
         mean_v = obs.mean_velocity[j] * np.array([1.0 + scale, 1.0]) + np.array([0.0, b_z * self._sim.speed])
-        span = float(obs.ms_b[j] - obs.ms_a[j])
         samples = max(np.count_nonzero((ct >= obs.ms_a[j]) & (ct <= obs.ms_b[j])), 1)
         r_k = np.eye(2) * ((self.config.velocity_noise**2 / samples + self.config.kinematic_noise**2) / sim.speed**2)
         edge = self._at_edge(meas.speed, meas.slope)
@@ -198,9 +199,12 @@ class IntentEstimator:
         verdict = self._assess.step(flt.mean, flt.cov, red, flt.steps, mean_v, flt.kinematics_used,  # type: ignore[arg-type]
                                     flt.jumped)
         b_z, scale, _, _ = flt.bias
-        cadence = 60.0 / (span if span > 0.0 else math.nan)
-        return self._publish(stamp, verdict, cadence=cadence, step_time=float(win.td_a_next - win.td_b),
-                             reduced_chi2=float(red), velocity_bias=(b_z * sim.speed, scale))
+        members = self._bank.members
+        self._member = meas.member if members.count > 1 else None
+        t_end = members.interpolate(members.events, verdict.speed, verdict.slope, meas.member)[2] * sim.time
+        return self._publish(stamp, verdict, cadence=60.0 / t_end if t_end > 0.0 else math.nan,
+                             step_time=float(win.td_a_next - win.td_b), reduced_chi2=float(red),
+                             velocity_bias=(b_z * sim.speed, scale))
 
     def _at_edge(self, speed: float, slope: float) -> bool:
         """Whether a match (library units) lies on the edge of the library's feasible region: the walk may be
@@ -219,7 +223,7 @@ class IntentEstimator:
 
     def _publish(self, stamp: float, verdict: Verdict, **extra: object) -> IntentEstimate:
         self.estimate = self._assess.publish(stamp, verdict, self._filter.steps, **extra)
-        self._lookup.follow(verdict.speed, verdict.slope, verdict.settled)
+        self._lookup.follow(verdict.speed, verdict.slope, verdict.settled, self._member)
         self._cos, self._sin = math.cos(verdict.slope), math.sin(verdict.slope)
         return self.estimate
 

@@ -32,6 +32,7 @@ import numpy as np
 
 from dualslip_ros.estimator import _match_kernels as _kernels
 from dualslip_ros.estimator.gait_events import StepWindow
+from dualslip_ros.estimator.gait_members import GaitMembers
 from dualslip_ros.estimator.scaling import WearerScaling
 from dualslip_ros.library.gait_library import GaitLibrary
 
@@ -70,26 +71,34 @@ class Measurement:
     chi2: float
     dof: int
     node: tuple[int, int]
+    member: float = 0.0  # continuous member coordinate of the gait family (index units; 0 without a family)
 
 
 class TemplateBank:
-    """The library's step features, computed once for the wearer's contact thresholds."""
+    """The library's step features, computed once for the wearer's contact thresholds.
+
+    Features are kept per member of the gait family (:mod:`dualslip_ros.estimator.gait_members`):
+    ``features`` (ns, nt, nm, nf). The grid search sees the members as extra rows, ``(i, k) -> i nm + k``
+    (the observation depends on the candidate slope only), the refinement runs per member near the best one.
+    """
 
     def __init__(
         self, lib: GaitLibrary, threshold_on_bw: float, threshold_off_bw: float, bins: int, model_error_scale: float = 1.0,
         huber: float = math.inf,
     ) -> None:
         self.lib = lib
+        self.members = members = GaitMembers.of(lib)
         self.huber = float(huber)
         self.model_error_scale = float(model_error_scale)
         self.bins = int(bins)
         ns, nt = lib.shape
+        nm = members.count
         nf = N_CHANNELS * 3 * self.bins + 3
         self.nf = nf
-        self.feasible = lib.feasible.copy()
-        self.features = np.full((ns, nt, nf), np.nan)
+        self.feasible = members.feasible.copy()
+        self.features = np.full((ns, nt, nm, nf), np.nan)
         # Template instants where the detector would see TD of B and LO of A (library seconds).
-        self.threshold_events = np.full((ns, nt, 2), np.nan)
+        self.threshold_events = np.full((ns, nt, nm, 2), np.nan)
         ch = [lib.channel(c) for c in ("t", "xdot", "ydot", "force_a_x", "force_a_y", "force_b_x", "force_b_y")]
         n1, n2, _ = (int(v) for v in lib.template_phase_samples)
         weight = lib.mass * lib.gravity
@@ -97,31 +106,39 @@ class TemplateBank:
         tunit = math.sqrt(lib.nominal_length / lib.gravity)
         scale = np.array([vunit, vunit, weight, weight, weight, weight])[:, None]
         u = np.linspace(0.0, 1.0, self.bins + 1)
-        for i, j in zip(*np.nonzero(self.feasible)):
-            tm = lib.templates[i, j].astype(float)
+        for i, j, k in zip(*np.nonzero(self.feasible)):
+            tm = members.templates[i, j, k].astype(float)
             t = tm[ch[0]]
             sig = tm[ch[1:]] / scale
-            t_end = float(lib.events[i, j, 2])
+            t_end = float(members.events[i, j, k, 2])
             tau_td = _first_rise(t, sig[5], threshold_on_bw, n1, n1 + n2 + 1)
             tau_lo = _last_fall(t, sig[3], threshold_off_bw, n1 + n2 - 1)
             tau_lo = max(tau_lo, tau_td + 1e-4)
-            self.threshold_events[i, j] = (tau_td, tau_lo)
+            self.threshold_events[i, j, k] = (tau_td, tau_lo)
             edges = np.concatenate([tau_td * u, tau_td + (tau_lo - tau_td) * u[1:], tau_lo + (t_end - tau_lo) * u[1:]])
-            self.features[i, j, :-3] = _bin_means(t, sig, edges).reshape(-1)
-            _centre_velocity(self.features[i, j][None], np.diff(edges)[None], self.bins)
-            self.features[i, j, -3:] = np.array([tau_td, tau_lo - tau_td, t_end - tau_lo]) / tunit
+            row = self.features[i, j, k]
+            row[:-3] = _bin_means(t, sig, edges).reshape(-1)
+            _centre_velocity(row[None], np.diff(edges)[None], self.bins)
+            row[-3:] = np.array([tau_td, tau_lo - tau_td, t_end - tau_lo]) / tunit
         self.model_var = self._model_variance()
-        self._features32 = self.features.astype(np.float32)  # what chi2() reads, see chi2_grid
-        # Per step constants, computed once: the candidate slopes' sines and cosines and the cells of
-        # refine() that are usable (all four corners feasible), indexed by their lower corner.
+        # The grid search's layout: members as rows (float32: half the memory traffic, rounding far below noise).
+        self._rows32 = np.ascontiguousarray(self.features.transpose(0, 2, 1, 3).reshape(ns * nm, nt, nf), np.float32)
+        self._rows_feasible = np.ascontiguousarray(self.feasible.transpose(0, 2, 1).reshape(ns * nm, nt))
+        self._row_speeds = _c(np.repeat(lib.speeds, nm))
+        # Per member: contiguous features for refine() and its usable cells (all four corners feasible).
+        self._member_features = [_c(self.features[:, :, k]) for k in range(nm)]
+        self._cell_ok = []
+        for k in range(nm):
+            ok = np.zeros((max(ns - 1, 1), max(nt - 1, 1)), dtype=bool)
+            for i0 in range(ok.shape[0]):
+                for j0 in range(ok.shape[1]):
+                    i1, j1 = min(i0 + 1, ns - 1), min(j0 + 1, nt - 1)
+                    ok[i0, j0] = bool(self.feasible[[i0, i1, i0, i1], [j0, j0, j1, j1], k].all())
+            self._cell_ok.append(ok)
+        # Per step constants: the candidate slopes' sines and cosines.
         self._cos_slopes = np.ascontiguousarray(np.cos(lib.slopes), dtype=np.float64)
         self._sin_slopes = np.ascontiguousarray(np.sin(lib.slopes), dtype=np.float64)
-        self._speeds, self._slopes = _c(lib.speeds), _c(lib.slopes)  # best_node's grid, every step
-        self._cell_ok = np.zeros((max(ns - 1, 1), max(nt - 1, 1)), dtype=bool)
-        for i0 in range(self._cell_ok.shape[0]):
-            for j0 in range(self._cell_ok.shape[1]):
-                i1, j1 = min(i0 + 1, ns - 1), min(j0 + 1, nt - 1)
-                self._cell_ok[i0, j0] = bool(self.feasible[[i0, i1, i0, i1], [j0, j0, j1, j1]].all())
+        self._slopes = _c(lib.slopes)
         _kernels.warm_up()  # compile now, not in the first step
 
     def _model_variance(self) -> np.ndarray:
@@ -133,8 +150,9 @@ class TemplateBank:
             a = np.moveaxis(h, axis, 0)
             d2 = a[2:] - 2 * a[1:-1] + a[:-2]
             ok = np.isfinite(d2)
-            cnt = ok.sum(axis=(0, 1))
-            parts.append(np.where(cnt > 0, np.nansum(np.where(ok, d2 * d2, 0.0), axis=(0, 1)) / np.maximum(cnt, 1), 0.0))
+            cnt = ok.sum(axis=(0, 1, 2))
+            sq = np.nansum(np.where(ok, d2 * d2, 0.0), axis=(0, 1, 2))
+            parts.append(np.where(cnt > 0, sq / np.maximum(cnt, 1), 0.0))
         var = self.model_error_scale**2 * (sum(parts) / 6.0 if parts else np.zeros(self.nf))
         floor = np.concatenate([np.repeat(_FLOOR, 3 * self.bins), np.full(3, _DURATION_FLOOR)])
         return var + floor**2
@@ -175,53 +193,81 @@ class TemplateBank:
 
     # ---- the likelihood over the grid ------------------------------------------------------
     def chi2(self, obs: Observation) -> np.ndarray:
-        """``chi2`` (ns, nt) of the observation against every cell; inf where infeasible."""
-        return _kernels.chi2_grid(obs.z, obs.var, self.model_var, self._features32, self.feasible, self.huber)
+        """``chi2`` (ns nm, nt) of the observation against every gait (row ``i nm + k``); inf where infeasible."""
+        return _kernels.chi2_grid(obs.z, obs.var, self.model_var, self._rows32, self._rows_feasible, self.huber)
 
     def best_node(
         self, chi2_grid: np.ndarray, prior: tuple[float, float, Sequence[Sequence[float]]] | None, gate: float
     ) -> tuple[int, int] | None:
-        """The node minimising ``chi2 + min(d^2, gate)``, ``d^2`` the Mahalanobis distance from the prior
-        ``(speed, slope, P^-1)`` (library units, ``P^-1`` a symmetric 2 x 2); None if no gait could be
-        compared."""
+        """The gait ``(row, j)`` minimising ``chi2 + min(d^2, gate)``, ``d^2`` the Mahalanobis distance of its
+        (speed, slope) from the prior ``(speed, slope, P^-1)`` (library units, ``P^-1`` a symmetric 2 x 2; the
+        member is not in the prior); None if no gait could be compared."""
         if prior is None:
             packed = np.zeros(0)
         else:
             inv = prior[2]
             packed = np.array([prior[0], prior[1], inv[0][0], inv[0][1], inv[1][1]], dtype=np.float64)
-        i, j = _kernels.best_node(chi2_grid, self._speeds, self._slopes, packed, float(gate))
+        i, j = _kernels.best_node(chi2_grid, self._row_speeds, self._slopes, packed, float(gate))
         return None if i < 0 else (int(i), int(j))
 
     def refine(self, obs: Observation, node: tuple[int, int], chi2_grid: np.ndarray) -> Measurement:
-        """Continuous minimum of ``chi2`` over the bilinear features in the cells near ``node``.
+        """Continuous minimum of ``chi2`` over speed, slope and the member coordinate near ``node``.
 
-        The cells searched span two speed rows and eight slope columns around the node: speed and
-        slope are correlated in the features, so the best grid node can sit a few slope cells away
-        from the cell that holds the continuous minimum.
+        Per member ``k - 1, k, k + 1`` around the best one: the bilinear minimum over the cells that span two
+        speed rows and eight slope columns around the node (speed and slope are correlated in the features,
+        so the best grid node can sit a few slope cells away from the cell that holds the continuous
+        minimum). Across members: the parabola through the three minima gives the member coordinate ``m``,
+        and (speed, slope) are interpolated linearly between the two members around it. The information is
+        the best member's (conditional on the member).
         """
+        nm = self.members.count
+        row, j = node
+        i, k = divmod(row, nm)
+        fits = [(kk, *self._refine_member(obs, i, j, kk, float(chi2_grid[i * nm + kk, j])))
+                for kk in (k - 1, k, k + 1) if 0 <= kk < nm]
+        best = min(fits, key=lambda f: f[1])
+        kb, cost, speed, slope, info = best
+        member = float(kb)
+        if len(fits) == 3 and kb == k:
+            c0, c1, c2 = fits[0][1], fits[1][1], fits[2][1]
+            curv = c0 - 2.0 * c1 + c2
+            if curv > 0.0 and math.isfinite(curv):
+                shift = min(max(0.5 * (c0 - c2) / curv, -0.5), 0.5)
+                other = fits[2] if shift > 0 else fits[0]
+                a = abs(shift)
+                member = k + shift
+                speed = (1.0 - a) * speed + a * other[2]
+                slope = (1.0 - a) * slope + a * other[3]
+                cost = c1 - 0.125 * (c0 - c2) ** 2 / curv
+        return Measurement(speed, slope, info, float(cost), self.nf - 2 - (nm > 1), (i, j), member)
+
+    def _refine_member(
+        self, obs: Observation, i: int, j: int, k: int, node_chi2: float
+    ) -> tuple[float, float, float, np.ndarray]:
+        """``(cost, speed, slope, information)`` of the bilinear minimum of member ``k`` near node ``(i, j)``
+        (``node_chi2``: the grid's chi2 there)."""
         lib = self.lib
-        i, j = node
+        features = self._member_features[k]
         model_var = self.model_var
-        if math.isfinite(self.huber):
+        if math.isfinite(self.huber) and np.isfinite(features[i, j, 0]):
             # Huber by reweighting (one IRLS pass): a feature beyond c sigma of the node's template counts with
             # weight c / |u|, i.e. its total variance divided by that.
             total = obs.var[j] + model_var
-            u_abs = np.abs(obs.z[j] - self.features[i, j]) / np.sqrt(total)
+            u_abs = np.abs(obs.z[j] - features[i, j]) / np.sqrt(total)
             weight = np.where(u_abs > self.huber, self.huber / np.maximum(u_abs, 1e-300), 1.0)
             model_var = np.ascontiguousarray(np.where(np.isfinite(weight), total / weight - obs.var[j], model_var))
         i0, i1, j0, j1, cost, u, v, jtj = _kernels.solve_near(
-            obs.z, obs.var, model_var, self.features, self._cell_ok, i, j
+            obs.z, obs.var, model_var, features, self._cell_ok[k], i, j
         )
         if i0 < 0:
             # No fully feasible cell near the node: the node itself, curvature from the spacing.
             d = np.array([spacing(lib.speeds), spacing(lib.slopes)])
-            info = np.diag(1.0 / d**2)
-            return Measurement(float(lib.speeds[i]), float(lib.slopes[j]), info, float(chi2_grid[i, j]), self.nf - 2, node)
+            return node_chi2, float(lib.speeds[i]), float(lib.slopes[j]), np.diag(1.0 / d**2)
         s0, s1 = float(lib.speeds[i0]), float(lib.speeds[i1])
         t0, t1 = float(lib.slopes[j0]), float(lib.slopes[j1])
         ds, dt = (s1 - s0) or 1.0, (t1 - t0) or 1.0  # J^T J is per unit u, v of the cell
         info = np.array([[jtj[0, 0] / (ds * ds), jtj[0, 1] / (ds * dt)], [jtj[1, 0] / (ds * dt), jtj[1, 1] / (dt * dt)]])
-        return Measurement(s0 + u * (s1 - s0), t0 + v * (t1 - t0), info, float(cost), self.nf - 2, node)
+        return float(cost), s0 + u * (s1 - s0), t0 + v * (t1 - t0), info
 
     def match(
         self,
