@@ -111,8 +111,11 @@ class IntentEstimator:
             state = "stale"
         else:
             state = "locked" if self._lookup.locked else ("tracking" if self.estimate is not None else "waiting")
+        est = self.estimate
         return EstimatorStatus(state, self._steps_seen, self._log.rejected, self._resets, self._log.last,
-                               self.wearer.dimensionless_stiffness, self.library.dimensionless_stiffness)
+                               self.wearer.dimensionless_stiffness, self.library.dimensionless_stiffness,
+                               est.cadence if est is not None else math.nan,
+                               est.velocity_bias if est is not None else (0.0, 0.0))
 
     def stale_streams(self, now: float) -> tuple[str, ...]:
         """Streams silent for more than ``stale_timeout`` at ``now`` (never-seen ones count from the first sample)."""

@@ -142,3 +142,16 @@ class IntentFilter:
         a = np.eye(4) - k @ h
         p = a @ self.p @ a.T + k @ r @ k.T
         self.p = 0.5 * (p + p.T)
+
+
+def step_information(r_t: np.ndarray | None, x: np.ndarray, r_k: np.ndarray) -> np.ndarray:
+    """Fisher information (4, 4) of one step about ``(v, theta, b_z, s)`` at ``x``: ``H_T^T R_T^-1 H_T`` of the
+    template match (None: no template) plus ``H_K^T R_K^-1 H_K`` of the mean CoM velocity. Without the
+    template its rank is 2: the mean velocity alone cannot tell a bias from an intent."""
+    v, th, _, sc = (float(a) for a in x)
+    c, sn = math.cos(th), math.sin(th)
+    jac = np.array([[(1.0 + sc) * c, -(1.0 + sc) * v * sn, 0.0, v * c], [sn, v * c, 1.0, 0.0]])
+    info = jac.T @ np.linalg.solve(r_k, jac)
+    if r_t is not None:
+        info = info + _H_T.T @ np.linalg.solve(r_t, _H_T)
+    return info

@@ -1,0 +1,93 @@
+"""The intent filter on synthetic step measurements: bias states learnt, outliers refused, changes followed.
+
+Measurements are drawn here from a known truth (speed, slope, CoM bias), not from the filter's own model
+code: ``y = ((1 + s) v cos theta, v sin theta + b_z)`` written out again below.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pytest
+
+from dualslip_ros.estimator.intent_filter import IntentFilter, step_information
+
+DEG = math.pi / 180.0
+SD_T = np.array([0.005, 0.1 * DEG])  # template match sd (speed m/s, slope rad), as measured on model walks
+SD_K = 0.005  # m/s, a step's mean CoM velocity
+
+
+def _filter() -> IntentFilter:
+    return IntentFilter(
+        process=np.diag([0.03, 0.5 * DEG]) ** 2, floor=np.diag([0.004, 0.08 * DEG]) ** 2, gate=16.0,
+        bias_prior=np.diag([0.03, 0.05]) ** 2, bias_process=np.diag([0.001, 0.001]) ** 2, kinematic_gate=25.0,
+        jump=np.diag([0.05, 1.0 * DEG]) ** 2,
+    )
+
+
+def _walk(flt: IntentFilter, rng: np.random.Generator, steps: int, v: float, th: float, b_z: float, s: float,
+          template_bias: tuple[float, float] = (0.0, 0.0)) -> list[np.ndarray]:
+    out = []
+    for _ in range(steps):
+        m = (v + template_bias[0] + rng.normal(0, SD_T[0]), th + template_bias[1] + rng.normal(0, SD_T[1]))
+        y = np.array([(1 + s) * v * math.cos(th), v * math.sin(th) + b_z]) + rng.normal(0, SD_K, 2)
+        flt.update(m, np.diag(SD_T**2), y, np.eye(2) * SD_K**2)
+        out.append(flt.x.copy())
+    return out
+
+
+@pytest.mark.parametrize("slope_deg", [-6.0, 0.0, 4.0])
+def test_a_vertical_offset_and_a_scale_error_are_learnt_and_leave_the_intent_alone(slope_deg: float) -> None:
+    rng = np.random.default_rng(int(slope_deg) + 10)
+    flt = _filter()
+    states = _walk(flt, rng, 30, 1.25, slope_deg * DEG, 0.025, 0.04)
+    late = np.array(states[10:])
+    assert np.all(np.abs(late[:, 1] - slope_deg * DEG) < 0.2 * DEG)  # naive kinematics: 1.1 deg off
+    assert np.all(np.abs(late[:, 0] - 1.25) < 0.01)  # naive kinematics: 0.05 m/s off
+    assert flt.bias[0] == pytest.approx(0.025, abs=0.005)
+    assert flt.bias[1] == pytest.approx(0.04, abs=0.006)
+    assert flt.kinematics_used
+
+
+def test_with_an_unbiased_com_the_fused_estimate_beats_the_template_alone() -> None:
+    rng = np.random.default_rng(3)
+    flt = _filter()
+    states = np.array(_walk(flt, rng, 40, 1.3, 2.0 * DEG, 0.0, 0.0))
+    fused = np.sqrt(np.mean((states[10:, :2] - [1.3, 2.0 * DEG]) ** 2, axis=0))
+    assert fused[0] < SD_T[0] and fused[1] < SD_T[1]
+
+
+def test_a_mean_velocity_the_model_cannot_hold_is_refused() -> None:
+    rng = np.random.default_rng(4)
+    flt = _filter()
+    _walk(flt, rng, 8, 1.2, 0.0, 0.0, 0.0)
+    without = copy.deepcopy(flt)
+    flt.update((1.2, 0.0), np.diag(SD_T**2), np.array([0.0, 0.0]), np.eye(2) * SD_K**2)  # mean taken out
+    without.update((1.2, 0.0), np.diag(SD_T**2), None, None)
+    assert not flt.kinematics_used
+    np.testing.assert_array_equal(flt.x, without.x)
+    np.testing.assert_array_equal(flt.p, without.p)
+
+
+def test_a_slope_step_is_a_change_of_intent_that_keeps_the_learnt_bias() -> None:
+    rng = np.random.default_rng(5)
+    flt = _filter()
+    _walk(flt, rng, 15, 1.3, 0.0, 0.02, 0.0)
+    b_z = flt.bias[0]
+    states = _walk(flt, rng, 3, 1.3, 6.0 * DEG, 0.02, 0.0)
+    assert flt.bias[0] == pytest.approx(b_z, abs=0.004)
+    assert abs(states[1][1] - 6.0 * DEG) < 0.3 * DEG
+
+
+def test_without_templates_the_bias_cannot_be_told_from_the_intent() -> None:
+    x = np.array([1.25, 4.0 * DEG, 0.0, 0.0])
+    r_k = np.eye(2) * SD_K**2
+    alone = step_information(None, x, r_k)
+    assert np.linalg.matrix_rank(alone, tol=1e-6 * np.abs(alone).max()) == 2
+    both = step_information(np.diag(SD_T**2), x, r_k)
+    cov = np.linalg.inv(both)
+    # With the templates every state has a finite bound; the slope's is the template's, barely widened.
+    assert math.sqrt(cov[1, 1]) < 1.1 * SD_T[1]
+    assert math.sqrt(cov[2, 2]) < 2 * math.hypot(SD_K, 1.25 * SD_T[1])
