@@ -70,6 +70,9 @@ class IntentEstimator:
         bias0 = np.diag([cfg.bias_vertical_sd / sim.speed, cfg.bias_scale_sd]) ** 2
         bias_q = np.diag([cfg.bias_vertical_walk / sim.speed, cfg.bias_scale_walk]) ** 2
         jump = np.diag([cfg.jump_speed_sd / sim.speed, math.radians(cfg.jump_slope_deg)]) ** 2
+        # The templates' systematic error (a member of the family, a model that is not the walker's) is the same
+        # at every step of a walk: the filter's averaging does not reduce it, so it is added to what is published.
+        self._model_error = np.diag([cfg.model_error_speed / sim.speed, math.radians(cfg.model_error_slope_deg)]) ** 2
         self._filter = IntentFilter(q, floor, cfg.change_gate, bias0, bias_q, cfg.kinematic_gate, jump)
         k_w, k_l = wearer.dimensionless_stiffness, library.dimensionless_stiffness
         far = stiffness_mismatch(k_w, k_l, cfg.stiffness_tolerance)
@@ -199,7 +202,7 @@ class IntentEstimator:
         edge = self._at_edge(meas.speed, meas.slope)
         flt.update(None if edge else (meas.speed, meas.slope),
                    flt.template_covariance(meas.information, max(1.0, red)), mean_v / sim.speed, r_k)
-        verdict = self._assess.step(flt.mean, flt.cov, red, flt.steps, mean_v, flt.kinematics_used,  # type: ignore[arg-type]
+        verdict = self._assess.step(flt.mean, flt.cov + self._model_error, red, flt.steps, mean_v, flt.kinematics_used,  # type: ignore[arg-type]
                                     flt.jumped)
         b_z, scale, _, _ = flt.bias
         members = self._bank.members
