@@ -177,9 +177,10 @@ def test_dynamically_similar_wearer_uses_the_same_library(lib: GaitLibrary) -> N
         assert "stiffness_mismatch" not in e.flags
     st = estimator.status
     assert st.dimensionless_stiffness == pytest.approx(st.library_dimensionless_stiffness)
-    # The same walk read as a default wearer's is a different (faster-scaled) speed: scaling matters.
+    # The same walk read as a default wearer's does not fit the templates (the mean CoM velocity still
+    # carries the speed): scaling matters.
     wrong, _ = feed(IntentEstimator(lib), walk)
-    assert abs(wrong[-1].speed - 1.3 * sim.speed) > 0.02 or not wrong[-1].in_library
+    assert "unlike_library" in wrong[-1].flags and wrong[-1].reduced_chi2 > 3.0 * late[-1].reduced_chi2
 
 
 def test_far_dimensionless_stiffness_is_reported(lib: GaitLibrary) -> None:

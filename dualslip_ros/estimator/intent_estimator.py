@@ -70,10 +70,9 @@ class IntentEstimator:
         bias0 = np.diag([cfg.bias_vertical_sd / sim.speed, cfg.bias_scale_sd]) ** 2
         bias_q = np.diag([cfg.bias_vertical_walk / sim.speed, cfg.bias_scale_walk]) ** 2
         jump = np.diag([cfg.jump_speed_sd / sim.speed, math.radians(cfg.jump_slope_deg)]) ** 2
-        # The templates' systematic error (a member of the family, a model that is not the walker's) is the same
-        # at every step of a walk: the filter's averaging does not reduce it, so it is added to what is published.
-        self._model_error = np.diag([cfg.model_error_speed / sim.speed, math.radians(cfg.model_error_slope_deg)]) ** 2
-        self._filter = IntentFilter(q, floor, cfg.change_gate, bias0, bias_q, cfg.kinematic_gate, jump)
+        model_error = np.diag([cfg.model_error_speed / sim.speed, math.radians(cfg.model_error_slope_deg)]) ** 2
+        self._filter = IntentFilter(q, floor, cfg.change_gate, bias0, bias_q, cfg.kinematic_gate, jump, model_error,
+                                    cfg.model_error_memory)
         k_w, k_l = wearer.dimensionless_stiffness, library.dimensionless_stiffness
         far = stiffness_mismatch(k_w, k_l, cfg.stiffness_tolerance)
         self._assess = Assessment(library, sim, cfg, far)
@@ -201,8 +200,9 @@ class IntentEstimator:
         r_k = np.eye(2) * ((self.config.velocity_noise**2 / samples + self.config.kinematic_noise**2) / sim.speed**2)
         edge = self._at_edge(meas.speed, meas.slope)
         flt.update(None if edge else (meas.speed, meas.slope),
-                   flt.template_covariance(meas.information, max(1.0, red)), mean_v / sim.speed, r_k)
-        verdict = self._assess.step(flt.mean, flt.cov + self._model_error, red, flt.steps, mean_v, flt.kinematics_used,  # type: ignore[arg-type]
+                   flt.template_covariance(meas.information, max(1.0, red)), mean_v / sim.speed, r_k,
+                   self._misfit(meas.information, meas.chi2 - meas.dof))
+        verdict = self._assess.step(flt.mean, flt.cov, red, flt.steps, mean_v, flt.kinematics_used,  # type: ignore[arg-type]
                                     flt.jumped)
         b_z, scale, _, _ = flt.bias
         members = self._bank.members
@@ -211,6 +211,14 @@ class IntentEstimator:
         return self._publish(stamp, verdict, cadence=60.0 / t_end if t_end > 0.0 else math.nan,
                              step_time=float(win.td_a_next - win.td_b), reduced_chi2=float(red),
                              velocity_bias=(b_z * sim.speed, scale))
+
+    def _misfit(self, information: np.ndarray, excess: float) -> np.ndarray:
+        """``kappa diag(J^-1) max(0, chi2 - dof)``: how far a misfit of that chi2 can move the match."""
+        try:
+            inv = np.linalg.inv(0.5 * (information + information.T) + 1e-12 * np.eye(2))
+        except np.linalg.LinAlgError:
+            return np.zeros(2)
+        return self.config.model_error_misfit * np.abs(np.diag(inv)) * max(float(excess), 0.0)
 
     def _at_edge(self, speed: float, slope: float) -> bool:
         """Whether a match (library units) lies on the edge of the library's feasible region: the walk may be

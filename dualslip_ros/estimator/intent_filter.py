@@ -1,30 +1,39 @@
-"""The intent filter: intent and CoM-velocity bias states, updated per step by the templates and the kinematics.
+"""The intent filter: intent, CoM-velocity bias and template-error states, updated per step by both measurements.
 
-State ``x = (v, theta, b_z, s)`` (library units): the intended speed along the ground and the slope, a vertical
-offset ``b_z`` of the CoM velocity and a relative scale error ``s`` of its horizontal component (an IMU-based
-or odometry CoM: ``v_z,meas = v_z + b_z``, ``v_x,meas = (1 + s) v_x``). All four are random walks between
-steps, ``x_k = x_{k-1} + w``, ``w ~ N(0, Q)`` (``Q`` diagonal: the intent's changes per step, and the slow
-drift of the biases); the biases start at ``N(0, diag(sd_bz^2, sd_s^2))``.
+State ``x = (v, theta, b_z, s, e_v, e_theta)`` (library units): the intended speed along the ground and the
+slope; a vertical offset ``b_z`` of the CoM velocity and a relative scale error ``s`` of its horizontal
+component (an IMU-based or odometry CoM: ``v_z,meas = v_z + b_z``, ``v_x,meas = (1 + s) v_x``); and the
+templates' systematic error ``e = (e_v, e_theta)``, what the match of this walker's steps is off by however
+many steps are averaged (another member of the gait family, a leg that is not the model's, a human).
+
+Between steps the intent and the biases are random walks, ``x_k = x_{k-1} + w``, ``w ~ N(0, Q)``: the intent
+by its changes per step, the biases by a slow drift; the biases start at ``N(0, B)``. The template error is a
+first-order Gauss-Markov process, ``e_k = phi e_{k-1} + w_e``, ``phi = 1 - 1 / memory``, whose stationary
+variance is what the fits say it may be: the running mean (over the same memory) of each step's
+``E + kappa J^-1 max(0, chi2 - dof)`` (``E`` and ``kappa`` measured on the evaluation set's training walks).
+The second term is the size a systematic residual of that chi2 can move the estimate by: a shift ``d`` that
+a misfit explains has ``d^T J d <= chi2 - dof`` (``kappa = 1`` is that worst case). A walk the templates
+explain well (chi2/dof near 1) lets them fix the biases; one they explain badly (a human walk, chi2/dof in
+the tens or hundreds) does not, and the mean velocity carries the intent there.
 
 A step gives two measurements of the one state, taken in one update (sequentially, which for a linearised
 Gaussian model is the same as one joint fit):
 
-* the template match ``m = (v, theta) + e_T``, ``e_T ~ N(0, R_T)``, from the step's GRF, gait timing and the
-  CoM velocity's fluctuation within the step (:mod:`dualslip_ros.estimator.matching`): ``H_T = [I 0]``;
-* the step's mean CoM velocity ``y = h(x) + e_K`` (world frame; for a periodic step it lies along the ground):
-  ``h = ((1 + s) v cos theta, v sin theta + b_z)``, ``H_K = [[(1+s) cos, -(1+s) v sin, 0, v cos],
-  [sin, v cos, 1, 0]]`` (EKF, linearised at the prediction after the template update).
+* the template match ``m = (v + e_v, theta + e_theta) + n_T``, ``n_T ~ N(0, R_T)``, from the step's GRF, gait
+  timing and the CoM velocity's fluctuation within the step (:mod:`dualslip_ros.estimator.matching`);
+* the step's mean CoM velocity ``y = h(x) + n_K`` (world frame; for a periodic step it lies along the ground):
+  ``h = ((1 + s) v cos theta, v sin theta + b_z)`` (iterated EKF from the state after the template update).
 
 Kalman update for either: ``S = H P H^T + R``, ``K = P H^T S^-1``, ``x += K nu``, ``P = (I - K H) P (I - K H)^T
 + K R K^T`` (Joseph form). A template innovation beyond ``nu^T S^-1 nu > change_gate`` is a change of intent:
-the intent restarts from the match (covariance ``R_T + J``, uncorrelated with the biases, which are kept:
-the step that holds the change is not a periodic step, so its match is uncertain by ``J`` and the mean
-velocity, with the biases known, places the new intent). A
-kinematic innovation beyond ``kinematic_gate`` is not used (the step's mean velocity is an outlier for this
-model: a stumble, a turn, a CoM with its mean taken out); the step is then flagged.
+the intent restarts from the match (covariance ``R_T + J``: the step that holds the change is not periodic),
+the template error restarts from its prior (a new gait), the biases are kept. A kinematic innovation beyond
+``kinematic_gate`` is not used (a stumble, a turn, a CoM with its mean taken out); the step is then flagged.
 
-Without the templates the biases could not be separated from the intent: ``y`` alone has two components and
-four unknowns. With them, the mean velocity refines the intent by as much as the biases are known.
+Without the templates a bias cannot be told from the intent: ``y`` has two components and the biases are two
+unknowns (the information matrix of one step has rank 2, :func:`step_information`). With them, the mean
+velocity refines the intent as far as the biases are known, and the biases are known as far as the template
+error is small.
 """
 
 from __future__ import annotations
@@ -34,47 +43,54 @@ import math
 import numpy as np
 
 Prior = tuple[float, float, tuple[tuple[float, float], tuple[float, float]]]
-_H_T = np.hstack([np.eye(2), np.zeros((2, 2))])
+N = 6
+_H_T = np.zeros((2, N))
+_H_T[0, 0] = _H_T[1, 1] = _H_T[0, 4] = _H_T[1, 5] = 1.0
+_I, _B, _E = slice(0, 2), slice(2, 4), slice(4, 6)
 
 
 class IntentFilter:
-    """Mean and covariance of ``(v, theta, b_z, s)`` (see the module docstring)."""
+    """Mean and covariance of ``(v, theta, b_z, s, e_v, e_theta)`` (see the module docstring)."""
 
     def __init__(
         self, process: np.ndarray, floor: np.ndarray, gate: float, bias_prior: np.ndarray, bias_process: np.ndarray,
-        kinematic_gate: float, jump: np.ndarray,
+        kinematic_gate: float, jump: np.ndarray, model_error: np.ndarray | None = None, memory: float = 10.0,
     ) -> None:
         """``process`` (2, 2) and ``bias_process`` (2, 2): ``Q`` of the intent and of the biases per step;
         ``floor`` (2, 2): added to every template covariance; ``bias_prior`` (2, 2): the biases' first
-        covariance; the gates are squared Mahalanobis distances; ``jump`` (2, 2): added to the match's
-        covariance when the intent restarts from it."""
+        covariance ``B``; the gates are squared Mahalanobis distances; ``jump`` (2, 2): added to the match's
+        covariance when the intent restarts from it; ``model_error`` (2, 2): ``E`` (None: no template error);
+        ``memory`` (steps, at least 1): the template error's correlation time."""
+        self._phi = 1.0 - 1.0 / max(float(memory), 1.0)
         self._jump = np.asarray(jump, dtype=float)
-        self._q = np.zeros((4, 4))
-        self._q[:2, :2], self._q[2:, 2:] = process, bias_process
+        self._q = np.zeros((N, N))
+        self._q[_I, _I], self._q[_B, _B] = process, bias_process
         self._q2 = np.asarray(process, dtype=float)
         self._floor = np.asarray(floor, dtype=float)
         self._gate = float(gate)
         self._bias_prior = np.asarray(bias_prior, dtype=float)
         self._kin_gate = float(kinematic_gate)
+        self._model_error = np.zeros(2) if model_error is None else np.diag(np.asarray(model_error, dtype=float))
         self.reset()
 
     def reset(self) -> None:
-        self.x = np.zeros(4)
-        self.p = np.zeros((4, 4))
-        self.p[2:, 2:] = self._bias_prior
+        self.x = np.zeros(N)
+        self.p = np.zeros((N, N))
+        self.p[_B, _B] = self._bias_prior
         self.started = False
         self.steps = 0
+        self._misfit = np.zeros(2)  # running mean of kappa diag(J^-1) max(0, chi2 - dof)
         self.jumped = False  # the latest template update was a change of intent
         self.kinematics_used = False  # the latest step's mean velocity entered the update
 
     @property
     def mean(self) -> np.ndarray | None:
         """``(v, theta)``, None before the first step."""
-        return self.x[:2].copy() if self.started else None
+        return self.x[_I].copy() if self.started else None
 
     @property
     def cov(self) -> np.ndarray:
-        return self.p[:2, :2].copy()
+        return self.p[_I, _I].copy()
 
     @property
     def bias(self) -> tuple[float, float, float, float]:
@@ -85,7 +101,7 @@ class IntentFilter:
         """The predicted intent and the inverse of its covariance ``P + Q`` (None before the first step)."""
         if not self.started:
             return None
-        inv = np.linalg.inv(self.p[:2, :2] + self._q2)
+        inv = np.linalg.inv(self.p[_I, _I] + self._q2)
         return float(self.x[0]), float(self.x[1]), ((inv[0, 0], inv[0, 1]), (inv[1, 0], inv[1, 1]))
 
     def template_covariance(self, information: np.ndarray, scale: float) -> np.ndarray:
@@ -94,64 +110,118 @@ class IntentFilter:
         return np.linalg.inv(j) * scale + self._floor
 
     def update(self, match: tuple[float, float] | None, r_t: np.ndarray, mean_velocity: np.ndarray | None,
-               r_k: np.ndarray | None) -> None:
+               r_k: np.ndarray | None, misfit: np.ndarray | None = None) -> None:
         """One step: predict, update by the template match ``(v, theta)`` (covariance ``r_t``; None: the match
         sits on the library's edge, a bound rather than a measurement), then by the step's mean CoM velocity
-        (library units, world (vx, vz), covariance ``r_k``) when given."""
+        (library units, world (vx, vz), covariance ``r_k``) when given. ``misfit`` (2,): this step's
+        ``kappa diag(J^-1) max(0, chi2 - dof)``."""
         self.steps += 1
         self.kinematics_used = False
         self.jumped = False
+        c = np.zeros(2) if misfit is None else np.where(np.isfinite(misfit), np.asarray(misfit, dtype=float), 0.0)
+        self._misfit = c if not self.started else self._phi * self._misfit + (1.0 - self._phi) * c
+        error_var = self._model_error + self._misfit
         if not self.started:
             self.started, self.jumped = True, True
             if match is None:  # nothing but the kinematics: start from them, unsure
                 y = np.zeros(2) if mean_velocity is None else np.asarray(mean_velocity, dtype=float)
-                self.x[:2] = (math.hypot(y[0], y[1]), math.atan2(y[1], abs(y[0])) if y.any() else 0.0)
-                self.p[:2, :2] = np.diag([1.0, 1.0])
+                self.x[_I] = (math.hypot(y[0], y[1]), math.atan2(y[1], abs(y[0])) if y.any() else 0.0)
+                self.p[_I, _I] = np.diag([1.0, 1.0])
             else:
-                self.x[:2], self.p[:2, :2] = match, r_t
-            self.p[:2, 2:], self.p[2:, :2] = 0.0, 0.0
+                self.x[_I], self.p[_I, _I] = match, r_t
+            self._restart_error(error_var)
         else:
-            self.p = self.p + self._q
+            self._predict(error_var)
             if match is not None:
                 m = np.asarray(match, dtype=float)
-                nu = m - self.x[:2]
-                self.jumped = float(nu @ np.linalg.solve(self.p[:2, :2] + r_t, nu)) > self._gate
-                if self.jumped:  # the step holds the change, so its match is of a step that is not periodic
-                    self.x[:2], self.p[:2, :2], self.p[:2, 2:], self.p[2:, :2] = m, r_t + self._jump, 0.0, 0.0
+                nu = m - _H_T @ self.x
+                s = _H_T @ self.p @ _H_T.T + r_t
+                self.jumped = float(nu @ np.linalg.solve(s, nu)) > self._gate
+                if self.jumped:  # a new gait: intent from the match, widened (the step holds the change)
+                    self.x[_I] = m
+                    self.p[_I, :], self.p[:, _I] = 0.0, 0.0
+                    self.p[_I, _I] = r_t + self._jump
+                    self._restart_error(error_var)
                 else:
-                    self._kalman(nu, _H_T, r_t)
+                    self._kalman(nu, _H_T, r_t, s)
         if mean_velocity is not None and r_k is not None:
             self.kinematics_used = self._kinematics(np.asarray(mean_velocity, dtype=float), r_k)
 
+    def _restart_error(self, var: np.ndarray) -> None:
+        """The template error from its prior, after the intent was set from a match ``m = x_I + e``: the intent
+        then carries the error's variance too, anticorrelated with it."""
+        self.x[_E] = 0.0
+        self.p[_E, :], self.p[:, _E] = 0.0, 0.0
+        e = np.diag(var)
+        self.p[_E, _E] = e
+        self.p[_I, _I] += e
+        self.p[_I, _E] = self.p[_E, _I] = -e
+
+    def _predict(self, error_var: np.ndarray) -> None:
+        """``x = F x``, ``P = F P F^T + Q`` with ``F = diag(1, 1, 1, 1, phi, phi)`` and the template error's
+        noise ``(1 - phi^2) E c``."""
+        phi = self._phi
+        self.x[_E] *= phi
+        self.p[_E, :] *= phi
+        self.p[:, _E] *= phi
+        self.p = self.p + self._q
+        self.p[4, 4] += (1.0 - phi * phi) * error_var[0]
+        self.p[5, 5] += (1.0 - phi * phi) * error_var[1]
+
     def _kinematics(self, y: np.ndarray, r_k: np.ndarray) -> bool:
-        v, th, bz, sc = self.x
-        c, sn = math.cos(th), math.sin(th)
-        h = np.array([(1.0 + sc) * v * c, v * sn + bz])
-        jac = np.array([[(1.0 + sc) * c, -(1.0 + sc) * v * sn, 0.0, v * c], [sn, v * c, 1.0, 0.0]])
-        nu = y - h
-        s = jac @ self.p @ jac.T + r_k
+        """Iterated EKF update by the mean velocity (Gauss-Newton on the linearisation point: the template can
+        place the prediction far from where the kinematics put the walk, e.g. on a human walk); the gate is
+        judged at the prediction."""
+        x0, p0 = self.x.copy(), self.p
+        jac = _kinematic_jacobian(x0[0], x0[1], x0[3])
+        nu = y - _kinematic_model(x0)
+        s = jac @ p0 @ jac.T + r_k
         if float(nu @ np.linalg.solve(s, nu)) > self._kin_gate:
             return False
-        self._kalman(nu, jac, r_k, s)
+        xi = x0
+        for _ in range(4):
+            jac = _kinematic_jacobian(xi[0], xi[1], xi[3])
+            s = jac @ p0 @ jac.T + r_k
+            k = np.linalg.solve(s, jac @ p0).T
+            xn = x0 + k @ (y - _kinematic_model(xi) - jac @ (x0 - xi))
+            done = float(np.max(np.abs(xn - xi))) < 1e-10
+            xi = xn
+            if done:
+                break
+        a = np.eye(N) - k @ jac
+        p = a @ p0 @ a.T + k @ r_k @ k.T
+        self.x, self.p = xi, 0.5 * (p + p.T)
         return True
 
-    def _kalman(self, nu: np.ndarray, h: np.ndarray, r: np.ndarray, s: np.ndarray | None = None) -> None:
-        s = h @ self.p @ h.T + r if s is None else s
+    def _kalman(self, nu: np.ndarray, h: np.ndarray, r: np.ndarray, s: np.ndarray) -> None:
         k = np.linalg.solve(s, h @ self.p).T
         self.x = self.x + k @ nu
-        a = np.eye(4) - k @ h
+        a = np.eye(N) - k @ h
         p = a @ self.p @ a.T + k @ r @ k.T
         self.p = 0.5 * (p + p.T)
 
 
-def step_information(r_t: np.ndarray | None, x: np.ndarray, r_k: np.ndarray) -> np.ndarray:
-    """Fisher information (4, 4) of one step about ``(v, theta, b_z, s)`` at ``x``: ``H_T^T R_T^-1 H_T`` of the
-    template match (None: no template) plus ``H_K^T R_K^-1 H_K`` of the mean CoM velocity. Without the
-    template its rank is 2: the mean velocity alone cannot tell a bias from an intent."""
-    v, th, _, sc = (float(a) for a in x)
+def _kinematic_model(x: np.ndarray) -> np.ndarray:
+    """``h(x) = ((1 + s) v cos theta, v sin theta + b_z)``: the step's mean CoM velocity the state predicts."""
+    v, th, bz, sc = (float(a) for a in x[:4])
+    return np.array([(1.0 + sc) * v * math.cos(th), v * math.sin(th) + bz])
+
+
+def _kinematic_jacobian(v: float, th: float, sc: float) -> np.ndarray:
     c, sn = math.cos(th), math.sin(th)
-    jac = np.array([[(1.0 + sc) * c, -(1.0 + sc) * v * sn, 0.0, v * c], [sn, v * c, 1.0, 0.0]])
+    jac = np.zeros((2, N))
+    jac[0, :4] = ((1.0 + sc) * c, -(1.0 + sc) * v * sn, 0.0, v * c)
+    jac[1, :4] = (sn, v * c, 1.0, 0.0)
+    return jac
+
+
+def step_information(r_t: np.ndarray | None, x: np.ndarray, r_k: np.ndarray) -> np.ndarray:
+    """Fisher information (4, 4) of one step about ``(v, theta, b_z, s)`` at ``x`` (the template error known):
+    ``H_T^T R_T^-1 H_T`` of the template match (None: no template) plus ``H_K^T R_K^-1 H_K`` of the mean CoM
+    velocity. Without the template its rank is 2: the mean velocity alone cannot tell a bias from an intent."""
+    jac = _kinematic_jacobian(float(x[0]), float(x[1]), float(x[3]))[:, :4]
     info = jac.T @ np.linalg.solve(r_k, jac)
     if r_t is not None:
-        info = info + _H_T.T @ np.linalg.solve(r_t, _H_T)
+        h = _H_T[:, :4]
+        info = info + h.T @ np.linalg.solve(r_t, h)
     return info
