@@ -114,9 +114,10 @@ def _chebyshev(x: float, out: np.ndarray) -> None:
 
 @_compiled()
 def midstance(
-    t: np.ndarray, v: np.ndarray, t0: float, t1: float, sin_s: np.ndarray, cos_s: np.ndarray, out: np.ndarray
+    t: np.ndarray, v: np.ndarray, t0: float, t1: float, sin_s: np.ndarray, cos_s: np.ndarray, out: np.ndarray,
+    offset: np.ndarray,
 ) -> bool:
-    """Per candidate slope, the instant in ``[t0, t1]`` where ``ydot_g`` crosses zero downwards.
+    """Per candidate slope ``j``, the instant in ``[t0, t1]`` where ``ydot_g - offset_j`` crosses zero downwards.
 
     Both world velocity components (columns of ``v``) are fitted by least squares with Chebyshev
     polynomials of degree MS_DEGREE on ``x = (t - mid) / half`` (normal equations, solved by
@@ -179,13 +180,13 @@ def midstance(
             sz += basis[p] * coef[p, 1]
         px[g], pz[g] = sx, sz
     for j in range(sin_s.size):
-        s, c = sin_s[j], cos_s[j]
+        s, c, off = sin_s[j], cos_s[j], offset[j]
         x_ms = math.nan
-        y1 = -s * px[0] + c * pz[0]
+        y1 = -s * px[0] + c * pz[0] - off
         best, best_abs = 0, abs(y1)
         for g in range(MS_POINTS - 1):
             y0 = y1
-            y1 = -s * px[g + 1] + c * pz[g + 1]
+            y1 = -s * px[g + 1] + c * pz[g + 1] - off
             if y0 > 0.0 and y1 <= 0.0:
                 frac = y0 / (y0 - y1) if y0 != y1 else 0.0
                 x_ms = -1.0 + g * dx + frac * dx
@@ -219,6 +220,7 @@ def observe(
     velocity_noise: float,
     grf_noise: float,
     event_time_noise: float,
+    demean_passes: int,
 ) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``(ok, z, var, ms, mean_v)``: features (nt, nf), their sensor variance, mid-stances (nt, 2), mean velocity.
 
@@ -230,6 +232,11 @@ def observe(
     event time contributes twice its jitter variance to a duration. ``ok`` is False (the arrays
     unfilled) when a mid-stance cannot be found. ``mean_v`` is the world CoM velocity averaged from
     ``ms_a`` to ``ms_b``.
+
+    Mid-stance is then found again ``demean_passes`` times with the step's mean normal velocity (over the
+    latest ``ms_a .. ms_b``) taken out: over a periodic step it is zero, so this makes mid-stance, and with it
+    every feature, blind to a constant offset of the CoM velocity (which the estimator's bias states model)
+    and to the step's mean velocity along any candidate ground (which the kinematic measurement carries).
     """
     nt = sin_s.size
     nbins = 3 * bins
@@ -240,12 +247,28 @@ def observe(
     mean_v = np.empty((nt, 2))
     ms_a = np.empty(nt)
     ms_b = np.empty(nt)
-    if not midstance(ct, cv, lo_b_prev, td_b, sin_s, cos_s, ms_a):
+    offset = np.zeros(nt)
+    if not midstance(ct, cv, lo_b_prev, td_b, sin_s, cos_s, ms_a, offset):
         return False, z, var, ms, mean_v
-    if not midstance(ct, cv, lo_a, td_a_next, sin_s, cos_s, ms_b):
+    if not midstance(ct, cv, lo_a, td_a_next, sin_s, cos_s, ms_b, offset):
         return False, z, var, ms, mean_v
     inv_speed, inv_weight = 1.0 / speed_unit, 1.0 / weight
     cum_v = cumulative(ct, cv)
+    hint_ms = np.zeros(2, dtype=np.int64)
+    for _ in range(demean_passes):
+        for j in range(nt):
+            ma = min(ms_a[j], td_b - _EPS)
+            mb = max(ms_b[j], lo_a + _EPS)
+            span = max(mb - ma, _EPS)
+            ka = hint_ms[0] = _locate(ct, ma, hint_ms[0])
+            kb = hint_ms[1] = _locate(ct, mb, hint_ms[1])
+            mx = (_integral(mb, ct, cv, cum_v, kb, 0) - _integral(ma, ct, cv, cum_v, ka, 0)) / span
+            mz = (_integral(mb, ct, cv, cum_v, kb, 1) - _integral(ma, ct, cv, cum_v, ka, 1)) / span
+            offset[j] = -sin_s[j] * mx + cos_s[j] * mz
+        if not midstance(ct, cv, lo_b_prev, td_b, sin_s, cos_s, ms_a, offset):
+            return False, z, var, ms, mean_v
+        if not midstance(ct, cv, lo_a, td_a_next, sin_s, cos_s, ms_b, offset):
+            return False, z, var, ms, mean_v
     cum_a = cumulative(ta, fa)
     cum_b = cumulative(tb, fb)
     rate_c = (ct.size - 1) / max(ct[ct.size - 1] - ct[0], 1e-9)
@@ -258,7 +281,6 @@ def observe(
     edges = np.empty(nbins + 1)
     sums = np.empty((6, nbins + 1))
     hints = np.zeros((3, nbins + 1), dtype=np.int64)
-    hint_ms = np.zeros(2, dtype=np.int64)
     for j in range(nt):
         ma = min(ms_a[j], td_b - _EPS)
         mb = max(ms_b[j], lo_a + _EPS)
@@ -316,6 +338,19 @@ def chi2_grid(
 ) -> np.ndarray:
     """``chi2`` (ns, nt) of the observation against every cell; inf where infeasible or not finite.
 
+    :func:`chi2_window` over the whole grid.
+    """
+    return chi2_window(z, var, model_var, features, feasible, huber, 0, features.shape[0], 0, features.shape[1])
+
+
+@_compiled(fastmath={"reassoc", "contract"})  # reassociation lets the sum vectorise; no nnan/ninf
+def chi2_window(
+    z: np.ndarray, var: np.ndarray, model_var: np.ndarray, features: np.ndarray, feasible: np.ndarray,
+    huber: float, i_lo: int, i_hi: int, j_lo: int, j_hi: int,
+) -> np.ndarray:
+    """``chi2`` (ns, nt) of the observation against the cells ``i_lo <= i < i_hi``, ``j_lo <= j < j_hi``; inf
+    elsewhere, where infeasible or not finite.
+
     Each feature's ``q = r^2 / (s^2 + m^2)`` counts as Huber's ``rho(q) = q`` for ``q <= c^2`` and
     ``2 c sqrt(q) - c^2`` beyond (``c = huber``; inf: plain least squares), so that a transient no model
     holds (a heel strike) pulls on the match with a bounded force.
@@ -329,9 +364,9 @@ def chi2_grid(
     for j in range(nt):
         for f in range(nf):
             inv[j, f] = 1.0 / (var[j, f] + model_var[f])
-    out = np.empty((ns, nt))
-    for i in range(ns):
-        for j in range(nt):
+    out = np.full((ns, nt), math.inf)
+    for i in range(max(i_lo, 0), min(i_hi, ns)):
+        for j in range(max(j_lo, 0), min(j_hi, nt)):
             if not feasible[i, j]:
                 out[i, j] = math.inf
                 continue
@@ -488,10 +523,12 @@ def warm_up() -> None:
     bins, nt = 2, 2
     nf = N_CHANNELS * 3 * bins + 3
     _, z, var, _, _ = observe(
-        t, v, t, v, t, v, 0.05, 0.3, 0.6, 0.95, np.sin(slopes), np.cos(slopes), bins, 1.0, 1.0, 1.0, 0.01, 0.01, 0.01
+        t, v, t, v, t, v, 0.05, 0.3, 0.6, 0.95, np.sin(slopes), np.cos(slopes), bins, 1.0, 1.0, 1.0, 0.01, 0.01, 0.01, 1
     )
     features = np.zeros((2, nt, nf))
     chi2 = chi2_grid(z, var + 1.0, np.ones(nf), features.astype(np.float32), np.ones((2, nt), dtype=np.bool_), 3.0)
+    chi2_window(z, var + 1.0, np.ones(nf), features.astype(np.float32), np.ones((2, nt), dtype=np.bool_), 3.0,
+                0, 1, 0, 1)
     for prior in (np.zeros(0), np.ones(5)):
         best_node(chi2, np.arange(2.0), np.arange(2.0), prior, 16.0)
     solve_cells(z, var + 1.0, np.ones(nf), features, np.array([[0, 1, 0, 1]], dtype=np.int64))

@@ -44,8 +44,8 @@ class EstimatorConfig:
     jump_speed_sd: float = 0.05  # m/s: uncertainty added to the match of the step that holds a change of intent
     jump_slope_deg: float = 1.0  # deg: the same for the slope
     speed_floor: float = 0.004  # m/s, floor on the per-step measurement std
-    model_error_speed: float = 0.005  # m/s: the templates' error that steps do not average out, at chi2/dof 1
-    model_error_slope_deg: float = 0.2  # deg: the same for the slope
+    model_error_speed: float = 0.017  # m/s: the templates' per-walk error at chi2/dof near 1 (rms on the training walks)
+    model_error_slope_deg: float = 1.6  # deg: the same for the slope
     model_error_memory: float = 10.0  # steps: correlation time of the templates' error
     model_error_misfit: float = 1.0  # kappa: share of the worst-case shift a misfit explains, J^-1 (chi2 - dof)
     slope_floor_deg: float = 0.08  # deg, floor on the per-step measurement std
@@ -58,8 +58,8 @@ class EstimatorConfig:
     bias_vertical_walk: float = 0.0003  # m/s per step: random walk of the vertical offset
     bias_scale_walk: float = 0.0003  # per step: random walk of the scale error
     lock_steps: int = 3  # steps before the actuation may follow the estimate
-    settle_speed_sd: float = 0.05  # m/s: the actuation follows only an estimate this sure of the speed
-    settle_slope_sd_deg: float = 1.0  # deg: ... and of the slope
+    settle_speed_sd: float = 0.08  # m/s: the actuation follows only an estimate this sure of the speed
+    settle_slope_sd_deg: float = 1.25  # deg: ... and of the slope (set on the training walks, see doc/estimator.md)
     stiffness_tolerance: float = STIFFNESS_TOLERANCE  # relative difference of k L/(m g) to the library's, flagged
     max_force_bw: float = 10.0  # GRF components above this many body weights are rejected
     max_pull_bw: float = 0.5  # GRF normal components below minus this many body weights are rejected

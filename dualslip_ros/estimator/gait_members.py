@@ -39,9 +39,15 @@ class GaitMembers:
         if family is None:
             return cls(lib.speeds, lib.slopes, np.zeros(1), lib.params[:, :, None], lib.events[:, :, None],
                        lib.feasible[:, :, None], lib.templates[:, :, None])
-        return cls(lib.speeds, lib.slopes, np.asarray(family.relative_step_time, dtype=float),
-                   np.asarray(family.params), np.asarray(family.events), np.asarray(family.feasible, dtype=bool),
-                   np.asarray(family.templates))
+        out = cls(lib.speeds, lib.slopes, np.asarray(family.relative_step_time, dtype=float),
+                  np.asarray(family.params), np.asarray(family.events), np.asarray(family.feasible, dtype=bool),
+                  np.asarray(family.templates))
+        want = (*lib.shape, out.count)
+        for name in ("params", "events", "feasible", "templates"):
+            if getattr(out, name).shape[:3] != want:
+                raise LibraryError(f"{lib.source}: family.{name} has shape {getattr(out, name).shape}, "
+                                   f"not (speeds, slopes, members) = {want}")
+        return out
 
     @property
     def count(self) -> int:

@@ -39,6 +39,10 @@ from dualslip_ros.library.gait_library import GaitLibrary
 N_CHANNELS = 6  # xdot, ydot, force_a_x, force_a_y, force_b_x, force_b_y
 _FLOOR = np.array([1e-3, 1e-3, 3e-3, 3e-3, 3e-3, 3e-3])  # model-error floors per channel (dimensionless)
 _DURATION_FLOOR = 2e-3
+DEMEAN_PASSES = 0  # 0: off. With it (2 passes) the templates lose the slope that mid-stance carries: on the
+# evaluation set's training walks their per-walk slope error grew from 3.7 to 5.7 deg rms (see doc/estimator.md)
+SEARCH_SPEEDS = 3  # speed rows either side of the default gaits' best node searched over every member
+SEARCH_SLOPES = 16  # slope columns either side (4 deg on the shipped 0.25 deg grid)
 
 
 @dataclass(frozen=True)
@@ -125,6 +129,8 @@ class TemplateBank:
         self._rows32 = np.ascontiguousarray(self.features.transpose(0, 2, 1, 3).reshape(ns * nm, nt, nf), np.float32)
         self._rows_feasible = np.ascontiguousarray(self.feasible.transpose(0, 2, 1).reshape(ns * nm, nt))
         self._row_speeds = _c(np.repeat(lib.speeds, nm))
+        self._default32 = np.ascontiguousarray(self.features[:, :, members.default], np.float32)
+        self._default_feasible = np.ascontiguousarray(self.feasible[:, :, members.default])
         # Per member: contiguous features for refine() and its usable cells (all four corners feasible).
         self._member_features = [_c(self.features[:, :, k]) for k in range(nm)]
         self._cell_ok = []
@@ -180,7 +186,7 @@ class TemplateBank:
             _c(ct), _c(cv), _c(grf_a[0]), _c(grf_a[1]), _c(grf_b[0]), _c(grf_b[1]),
             win.lo_b_prev, win.td_b, win.lo_a, win.td_a_next, self._sin_slopes, self._cos_slopes, self.bins,
             wearer.speed_unit, wearer.weight, wearer.time_unit,
-            noise.velocity_noise, noise.grf_noise, noise.event_time_noise,
+            noise.velocity_noise, noise.grf_noise, noise.event_time_noise, DEMEAN_PASSES,
         )  # fmt: skip
         if not ok:
             return None
@@ -196,19 +202,44 @@ class TemplateBank:
         """``chi2`` (ns nm, nt) of the observation against every gait (row ``i nm + k``); inf where infeasible."""
         return _kernels.chi2_grid(obs.z, obs.var, self.model_var, self._rows32, self._rows_feasible, self.huber)
 
+    def chi2_near(self, obs: Observation, prior: tuple[float, float, Sequence[Sequence[float]]] | None,
+                  gate: float) -> np.ndarray:
+        """:meth:`chi2` where the match can be, inf elsewhere: the default gaits' best node (with the prior)
+        first, then every member within ``SEARCH_SPEEDS`` speed rows and ``SEARCH_SLOPES`` slope columns of it
+        (another member of the family moves the default gaits' match by up to 4 deg, 16 columns). Without a
+        family this is :meth:`chi2` (one member)."""
+        nm = self.members.count
+        if nm == 1:
+            return self.chi2(obs)
+        coarse = _kernels.chi2_grid(obs.z, obs.var, self.model_var, self._default32, self._default_feasible, self.huber)
+        node = self.best_node_of(coarse, self.lib.speeds, prior, gate)
+        if node is None:
+            return self.chi2(obs)
+        i, j = node
+        return _kernels.chi2_window(obs.z, obs.var, self.model_var, self._rows32, self._rows_feasible, self.huber,
+                                    (i - SEARCH_SPEEDS) * nm, (i + SEARCH_SPEEDS + 1) * nm, j - SEARCH_SLOPES,
+                                    j + SEARCH_SLOPES + 1)
+
+    def best_node_of(
+        self, chi2_grid: np.ndarray, speeds: np.ndarray, prior: tuple[float, float, Sequence[Sequence[float]]] | None,
+        gate: float,
+    ) -> tuple[int, int] | None:
+        """:meth:`best_node` on a grid whose rows have the speeds ``speeds``."""
+        if prior is None:
+            packed = np.zeros(0)
+        else:
+            inv = prior[2]
+            packed = np.array([prior[0], prior[1], inv[0][0], inv[0][1], inv[1][1]], dtype=np.float64)
+        i, j = _kernels.best_node(chi2_grid, _c(speeds), self._slopes, packed, float(gate))
+        return None if i < 0 else (int(i), int(j))
+
     def best_node(
         self, chi2_grid: np.ndarray, prior: tuple[float, float, Sequence[Sequence[float]]] | None, gate: float
     ) -> tuple[int, int] | None:
         """The gait ``(row, j)`` minimising ``chi2 + min(d^2, gate)``, ``d^2`` the Mahalanobis distance of its
         (speed, slope) from the prior ``(speed, slope, P^-1)`` (library units, ``P^-1`` a symmetric 2 x 2; the
         member is not in the prior); None if no gait could be compared."""
-        if prior is None:
-            packed = np.zeros(0)
-        else:
-            inv = prior[2]
-            packed = np.array([prior[0], prior[1], inv[0][0], inv[0][1], inv[1][1]], dtype=np.float64)
-        i, j = _kernels.best_node(chi2_grid, self._row_speeds, self._slopes, packed, float(gate))
-        return None if i < 0 else (int(i), int(j))
+        return self.best_node_of(chi2_grid, self._row_speeds, prior, gate)
 
     def refine(self, obs: Observation, node: tuple[int, int], chi2_grid: np.ndarray) -> Measurement:
         """Continuous minimum of ``chi2`` over speed, slope and the member coordinate near ``node``.
@@ -216,9 +247,10 @@ class TemplateBank:
         Per member ``k - 1, k, k + 1`` around the best one: the bilinear minimum over the cells that span two
         speed rows and eight slope columns around the node (speed and slope are correlated in the features,
         so the best grid node can sit a few slope cells away from the cell that holds the continuous
-        minimum). Across members: the parabola through the three minima gives the member coordinate ``m``,
-        and (speed, slope) are interpolated linearly between the two members around it. The information is
-        the best member's (conditional on the member).
+        minimum). Across members: (speed, slope) are the best member's; the parabola through the three minima
+        gives the member coordinate ``m``. The information is the marginal one over the member (a nuisance):
+        the best member's, widened along the direction in which the best fit moves with the member by the
+        member's own variance (at least the 1/12 of a member spacing that picking a member leaves).
         """
         nm = self.members.count
         row, j = node
@@ -228,18 +260,28 @@ class TemplateBank:
         best = min(fits, key=lambda f: f[1])
         kb, cost, speed, slope, info = best
         member = float(kb)
+        if len(fits) == 1:
+            return Measurement(speed, slope, info, float(cost), self.nf - 2, (i, j), member)
+        # The member is a nuisance: the information about (speed, slope) is the marginal one,
+        # Cov = J^-1 + var(m) g g^T with g = d(speed, slope)/dm along the profile of best fits and
+        # var(m) = 2 / (d^2 chi2 / dm^2) from the parabola (one member spacing where it has no minimum).
+        g = np.array([fits[-1][2] - fits[0][2], fits[-1][3] - fits[0][3]]) / (fits[-1][0] - fits[0][0])
+        var_m = 1.0
         if len(fits) == 3 and kb == k:
             c0, c1, c2 = fits[0][1], fits[1][1], fits[2][1]
             curv = c0 - 2.0 * c1 + c2
             if curv > 0.0 and math.isfinite(curv):
-                shift = min(max(0.5 * (c0 - c2) / curv, -0.5), 0.5)
-                other = fits[2] if shift > 0 else fits[0]
-                a = abs(shift)
-                member = k + shift
-                speed = (1.0 - a) * speed + a * other[2]
-                slope = (1.0 - a) * slope + a * other[3]
-                cost = c1 - 0.125 * (c0 - c2) ** 2 / curv
-        return Measurement(speed, slope, info, float(cost), self.nf - 2 - (nm > 1), (i, j), member)
+                # chi2 is far from quadratic over a member spacing (4 % of step time): the parabola places the
+                # member coordinate (reported as the cadence), but (speed, slope) stay the best member's, which
+                # leaves at most half a spacing, variance 1/12, to the covariance below.
+                member = k + min(max(0.5 * (c0 - c2) / curv, -0.5), 0.5)
+                var_m = min(max(2.0 / curv, 1.0 / 12.0), 1.0)
+        try:
+            cov = np.linalg.inv(0.5 * (info + info.T)) + var_m * np.outer(g, g)
+            info = np.linalg.inv(cov) if np.all(np.isfinite(cov)) else info
+        except np.linalg.LinAlgError:
+            pass
+        return Measurement(speed, slope, info, float(cost), self.nf - 3, (i, j), member)
 
     def _refine_member(
         self, obs: Observation, i: int, j: int, k: int, node_chi2: float
@@ -285,7 +327,7 @@ class TemplateBank:
         obs = self.observe(win, com, grf_a, grf_b, wearer, noise)
         if obs is None:
             return f"step ending {win.td_a_next:.3f} s skipped: too few samples in it"
-        chi2 = self.chi2(obs)
+        chi2 = self.chi2_near(obs, prior, gate)
         node = self.best_node(chi2, prior, gate)
         if node is None:
             return "step skipped: no library gait could be compared"
