@@ -28,7 +28,10 @@ Kalman update for either: ``S = H P H^T + R``, ``K = P H^T S^-1``, ``x += K nu``
 + K R K^T`` (Joseph form). A template innovation beyond ``nu^T S^-1 nu > change_gate`` is a change of intent:
 the intent restarts from the match (covariance ``R_T + J``: the step that holds the change is not periodic),
 the template error restarts from its prior (a new gait), the biases are kept. A kinematic innovation beyond
-``kinematic_gate`` is not used (a stumble, a turn, a CoM with its mean taken out); the step is then flagged.
+``kinematic_gate`` is tried as a change of intent the templates did not see as one (their error state took
+it): the intent restarts from the mean velocity with the biases known and is kept if the template agrees
+with it; otherwise the mean velocity is not used (a stumble, a turn, a CoM with its mean taken out) and the
+step is flagged.
 
 Without the templates a bias cannot be told from the intent: ``y`` has two components and the biases are two
 unknowns (the information matrix of one step has rank 2, :func:`step_information`). With them, the mean
@@ -132,20 +135,53 @@ class IntentFilter:
             self._restart_error(error_var)
         else:
             self._predict(error_var)
+            predicted = self.x.copy(), self.p.copy()
             if match is not None:
                 m = np.asarray(match, dtype=float)
                 nu = m - _H_T @ self.x
                 s = _H_T @ self.p @ _H_T.T + r_t
                 self.jumped = float(nu @ np.linalg.solve(s, nu)) > self._gate
                 if self.jumped:  # a new gait: intent from the match, widened (the step holds the change)
-                    self.x[_I] = m
-                    self.p[_I, :], self.p[:, _I] = 0.0, 0.0
-                    self.p[_I, _I] = r_t + self._jump
-                    self._restart_error(error_var)
+                    self._restart_intent(m, r_t + self._jump, error_var)
                 else:
                     self._kalman(nu, _H_T, r_t, s)
+            if mean_velocity is not None and r_k is not None and not self.jumped:
+                y = np.asarray(mean_velocity, dtype=float)
+                self.kinematics_used = self._kinematics(y, r_k)
+                if not self.kinematics_used:
+                    self._kinematic_jump(y, r_k, match, r_t, error_var, predicted)
+                return
         if mean_velocity is not None and r_k is not None:
             self.kinematics_used = self._kinematics(np.asarray(mean_velocity, dtype=float), r_k)
+
+    def _restart_intent(self, m: np.ndarray, cov: np.ndarray, error_var: np.ndarray) -> None:
+        self.x[_I] = m
+        self.p[_I, :], self.p[:, _I] = 0.0, 0.0
+        self.p[_I, _I] = cov
+        self._restart_error(error_var)
+
+    def _kinematic_jump(self, y: np.ndarray, r_k: np.ndarray, match: tuple[float, float] | None, r_t: np.ndarray,
+                        error_var: np.ndarray, predicted: tuple[np.ndarray, np.ndarray]) -> None:
+        """The mean velocity failed its gate: a change of intent the templates did not see as one (their error
+        state took it), or an outlier. Tried as a change: the intent restarts from the mean velocity with the
+        biases known, the template error from its prior, both measurements taken; kept if the template agrees
+        with the new intent within the change gate, else the step's state stays as it was (an outlier)."""
+        kept = self.x.copy(), self.p.copy()
+        self.x, self.p = predicted[0].copy(), predicted[1].copy()
+        bz, sc = float(self.x[2]), float(self.x[3])
+        vx, vz = y[0] / (1.0 + sc), y[1] - bz
+        self._restart_intent(np.array([math.hypot(vx, vz), math.atan2(vz, abs(vx))]), self._jump, error_var)
+        agrees = True
+        if match is not None:
+            nu = np.asarray(match, dtype=float) - _H_T @ self.x
+            s = _H_T @ self.p @ _H_T.T + r_t
+            agrees = float(nu @ np.linalg.solve(s, nu)) <= self._gate
+            if agrees:
+                self._kalman(nu, _H_T, r_t, s)
+        if agrees and self._kinematics(y, r_k):
+            self.jumped = self.kinematics_used = True
+        else:
+            self.x, self.p = kept
 
     def _restart_error(self, var: np.ndarray) -> None:
         """The template error from its prior, after the intent was set from a match ``m = x_I + e``: the intent

@@ -264,9 +264,10 @@ class TemplateBank:
             return Measurement(speed, slope, info, float(cost), self.nf - 2, (i, j), member)
         # The member is a nuisance: the information about (speed, slope) is the marginal one,
         # Cov = J^-1 + var(m) g g^T with g = d(speed, slope)/dm along the profile of best fits and
-        # var(m) = 2 / (d^2 chi2 / dm^2) from the parabola (one member spacing where it has no minimum).
+        # var(m) = 2 / (d^2 chi2 / dm^2) from the parabola (that of the family's whole range where it has no
+        # minimum, or the valley of equal fits along the member is flatter than that).
         g = np.array([fits[-1][2] - fits[0][2], fits[-1][3] - fits[0][3]]) / (fits[-1][0] - fits[0][0])
-        var_m = 1.0
+        var_m = wide = (nm - 1) ** 2 / 12.0  # no minimum among the three: anywhere in the family's range
         if len(fits) == 3 and kb == k:
             c0, c1, c2 = fits[0][1], fits[1][1], fits[2][1]
             curv = c0 - 2.0 * c1 + c2
@@ -275,7 +276,7 @@ class TemplateBank:
                 # member coordinate (reported as the cadence), but (speed, slope) stay the best member's, which
                 # leaves at most half a spacing, variance 1/12, to the covariance below.
                 member = k + min(max(0.5 * (c0 - c2) / curv, -0.5), 0.5)
-                var_m = min(max(2.0 / curv, 1.0 / 12.0), 1.0)
+                var_m = min(max(2.0 / curv, 1.0 / 12.0), wide)
         try:
             cov = np.linalg.inv(0.5 * (info + info.T)) + var_m * np.outer(g, g)
             info = np.linalg.inv(cov) if np.all(np.isfinite(cov)) else info
