@@ -29,18 +29,21 @@ from dualslip_ros.tools.accuracy.methods import (
 )
 from dualslip_ros.tools.accuracy.metrics import Score, score
 
-# What the estimator scored (slope RMSE deg, speed RMSE m/s) on these test walks, from `accuracy`.
+# What the estimator scored (slope RMSE deg, speed RMSE m/s) on these test walks, from `accuracy` (the
+# issue-14 estimator: templates and kinematics in one fit with CoM bias states).
 MEASURED = {
-    "family_offgrid_1.42_-5.3deg": (0.03, 0.001),
-    "family_slope_step_0to6_1.30": (0.05, 0.001),
-    "sensor_vz_bias_b": (1.01, 0.003),
-    "sensor_odometry_b": (0.21, 0.056),
-    "sensor_100hz_dropouts_b": (0.07, 0.001),
-    "human_decline": (0.11, 0.001),
+    "family_offgrid_1.42_-5.3deg": (0.35, 0.070),
+    "family_slope_step_0to6_1.30": (0.28, 0.0067),
+    "sensor_vz_bias_b": (0.81, 0.077),
+    "sensor_odometry_b": (0.32, 0.067),
+    "sensor_100hz_dropouts_b": (0.34, 0.071),
+    "human_decline": (0.15, 0.011),
 }
-MEASURED_SLOPE_SD_DEG = 5.1  # the largest median reported slope sd on the walks above
-# 2-sigma coverage measured (the sensor faults' is where the estimator is known to be overconfident).
-MEASURED_COVERAGE = {"sensor_odometry_b": 0.5}
+MEASURED_SLOPE_SD_DEG = 1.01  # the largest median reported slope sd on the walks above
+# 2-sigma coverage measured (below 85 % where the templates place base b, 1.42 m/s at +6 % step time, at
+# 1.35 m/s and +8 % within noise: the speed's coverage is 0 there).
+MEASURED_COVERAGE = {"sensor_odometry_b": 0.5, "family_offgrid_1.42_-5.3deg": 0.5, "sensor_vz_bias_b": 0.5,
+                     "sensor_100hz_dropouts_b": 0.5}
 FACTOR = 3.0
 
 
