@@ -92,6 +92,7 @@ class IntentEstimate:
     in_library: bool  # False: outside the library's range (clamped) or no library gait explains the step
     flags: tuple[str, ...]
     cadence: float = math.nan  # steps per minute of the matched gait (the family coordinate, a nuisance)
+    family_member: float = math.nan  # the matched gait's member coordinate (index units; NaN without a family)
     step_time: float = math.nan  # s, step duration measured from the gait events (touchdown to touchdown)
     reduced_chi2: float = math.nan  # of the step's template match
     velocity_bias: tuple[float, float] = (0.0, 0.0)  # estimated CoM velocity (vertical offset m/s, scale)

@@ -210,6 +210,7 @@ class IntentEstimator:
         t_end = members.interpolate(members.events, verdict.speed, verdict.slope, meas.member)[2] * sim.time
         return self._publish(stamp, verdict, cadence=60.0 / t_end if t_end > 0.0 else math.nan,
                              step_time=float(win.td_a_next - win.td_b), reduced_chi2=float(red),
+                             family_member=math.nan if self._member is None else float(self._member),
                              velocity_bias=(b_z * sim.speed, scale))
 
     def _misfit(self, information: np.ndarray, excess: float) -> np.ndarray:
