@@ -52,7 +52,7 @@ def test_midstance_matches_the_least_squares_chebyshev_fit(seed: int) -> None:
     t, v = _walk_velocity(rng)
     t0, t1 = t[20] + 1e-4, t[400]
     out = np.empty(SLOPES.size)
-    assert K.midstance(t, v, t0, t1, np.sin(SLOPES), np.cos(SLOPES), out, np.zeros(SLOPES.size))
+    assert K.midstance(t, v, t0, t1, np.sin(SLOPES), np.cos(SLOPES), out)
     np.testing.assert_allclose(out, _midstance_reference(t, v, t0, t1), rtol=0.0, atol=1e-9)
     assert np.all((out >= t0 - 1e-12) & (out <= t1 + 1e-12))  # up to rounding at the ends
 
@@ -61,26 +61,9 @@ def test_midstance_refuses_a_phase_with_too_few_samples() -> None:
     t, v = _walk_velocity(np.random.default_rng(3))
     out = np.full(SLOPES.size, -1.0)
     few = 2 * (K.MS_DEGREE + 1) - 1
-    assert not K.midstance(t, v, t[10], t[10 + few - 1], np.sin(SLOPES), np.cos(SLOPES), out, np.zeros(SLOPES.size))
-    assert not K.midstance(t, v, t[30], t[20], np.sin(SLOPES), np.cos(SLOPES), out, np.zeros(SLOPES.size))
+    assert not K.midstance(t, v, t[10], t[10 + few - 1], np.sin(SLOPES), np.cos(SLOPES), out)
+    assert not K.midstance(t, v, t[30], t[20], np.sin(SLOPES), np.cos(SLOPES), out)
     assert np.all(out == -1.0)  # nothing written on refusal
-
-
-def test_demeaned_midstance_is_blind_to_a_constant_velocity_offset() -> None:
-    rng = np.random.default_rng(7)
-    ct, cv = _walk_velocity(rng, 900)
-    ta = tb = ct
-    fa = fb = rng.normal([20.0, 600.0], 60.0, (ct.size, 2))
-    events = np.array([ct[40], ct[330], ct[450], ct[800]])
-    slopes = SLOPES[::8]
-    args = (np.sin(slopes), np.cos(slopes), 4, 3.1, 686.7, 0.32, 0.02, 0.02, 0.004)
-    shifted = cv + np.array([0.0, 0.025])  # an IMU's vertical offset
-    plain = K.observe(ct, cv, ta, fa, tb, fb, *events, *args, 0)[3]
-    moved = K.observe(ct, shifted, ta, fa, tb, fb, *events, *args, 0)[3]
-    blind = K.observe(ct, cv, ta, fa, tb, fb, *events, *args, 3)[3]
-    blind_moved = K.observe(ct, shifted, ta, fa, tb, fb, *events, *args, 3)[3]
-    assert np.max(np.abs(moved - plain)) > 5e-3  # the raw zero crossing moves by milliseconds
-    np.testing.assert_allclose(blind_moved, blind, atol=2e-4)
 
 
 def _bin_mean_reference(t: np.ndarray, sig: np.ndarray, edges: np.ndarray) -> np.ndarray:
@@ -105,8 +88,7 @@ def test_observe_features_are_rotated_bin_means_with_their_variances(seed: int) 
     nf = K.N_CHANNELS * 3 * bins + 3
     units = np.array([3.1, 686.7, 0.32])  # speed, weight, time units of a wearer
     noise = np.array([0.02, 0.02, 0.004])
-    ok, z, var, ms, mean_v = K.observe(ct, cv, ta, fa, tb, fb, *events, np.sin(slopes), np.cos(slopes), bins, *units, *noise,
-                                       0)
+    ok, z, var, ms, mean_v = K.observe(ct, cv, ta, fa, tb, fb, *events, np.sin(slopes), np.cos(slopes), bins, *units, *noise)
     assert ok and z.shape == var.shape == (nt, nf)
     lo_b_prev, td_b, lo_a, td_a_next = events
     ms_a = np.minimum(_midstance_reference(ct, cv, lo_b_prev, td_b)[::8], td_b - 1e-4)

@@ -17,7 +17,7 @@ per-call overhead takes for the same few thousand small operations:
 The array layouts are those of :mod:`dualslip_ros.estimator.matching`: features channel-major
 (``xdot, ydot, F_A,x, F_A,y, F_B,x, F_B,y`` by ``3 bins`` each, then the three phase durations).
 Inputs must be C-contiguous float64 (the wrappers there make them so), matching the types that
-:func:`warm_up` compiles for.
+:func:`dualslip_ros.estimator.matching._warm_up` compiles for.
 """
 
 from __future__ import annotations
@@ -114,10 +114,9 @@ def _chebyshev(x: float, out: np.ndarray) -> None:
 
 @_compiled()
 def midstance(
-    t: np.ndarray, v: np.ndarray, t0: float, t1: float, sin_s: np.ndarray, cos_s: np.ndarray, out: np.ndarray,
-    offset: np.ndarray,
+    t: np.ndarray, v: np.ndarray, t0: float, t1: float, sin_s: np.ndarray, cos_s: np.ndarray, out: np.ndarray
 ) -> bool:
-    """Per candidate slope ``j``, the instant in ``[t0, t1]`` where ``ydot_g - offset_j`` crosses zero downwards.
+    """Per candidate slope, the instant in ``[t0, t1]`` where ``ydot_g`` crosses zero downwards.
 
     Both world velocity components (columns of ``v``) are fitted by least squares with Chebyshev
     polynomials of degree MS_DEGREE on ``x = (t - mid) / half`` (normal equations, solved by
@@ -180,13 +179,13 @@ def midstance(
             sz += basis[p] * coef[p, 1]
         px[g], pz[g] = sx, sz
     for j in range(sin_s.size):
-        s, c, off = sin_s[j], cos_s[j], offset[j]
+        s, c = sin_s[j], cos_s[j]
         x_ms = math.nan
-        y1 = -s * px[0] + c * pz[0] - off
+        y1 = -s * px[0] + c * pz[0]
         best, best_abs = 0, abs(y1)
         for g in range(MS_POINTS - 1):
             y0 = y1
-            y1 = -s * px[g + 1] + c * pz[g + 1] - off
+            y1 = -s * px[g + 1] + c * pz[g + 1]
             if y0 > 0.0 and y1 <= 0.0:
                 frac = y0 / (y0 - y1) if y0 != y1 else 0.0
                 x_ms = -1.0 + g * dx + frac * dx
@@ -220,7 +219,6 @@ def observe(
     velocity_noise: float,
     grf_noise: float,
     event_time_noise: float,
-    demean_passes: int,
 ) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``(ok, z, var, ms, mean_v)``: features (nt, nf), their sensor variance, mid-stances (nt, 2), mean velocity.
 
@@ -232,11 +230,6 @@ def observe(
     event time contributes twice its jitter variance to a duration. ``ok`` is False (the arrays
     unfilled) when a mid-stance cannot be found. ``mean_v`` is the world CoM velocity averaged from
     ``ms_a`` to ``ms_b``.
-
-    Mid-stance is then found again ``demean_passes`` times with the step's mean normal velocity (over the
-    latest ``ms_a .. ms_b``) taken out: over a periodic step it is zero, so this makes mid-stance, and with it
-    every feature, blind to a constant offset of the CoM velocity (which the estimator's bias states model)
-    and to the step's mean velocity along any candidate ground (which the kinematic measurement carries).
     """
     nt = sin_s.size
     nbins = 3 * bins
@@ -247,28 +240,12 @@ def observe(
     mean_v = np.empty((nt, 2))
     ms_a = np.empty(nt)
     ms_b = np.empty(nt)
-    offset = np.zeros(nt)
-    if not midstance(ct, cv, lo_b_prev, td_b, sin_s, cos_s, ms_a, offset):
+    if not midstance(ct, cv, lo_b_prev, td_b, sin_s, cos_s, ms_a):
         return False, z, var, ms, mean_v
-    if not midstance(ct, cv, lo_a, td_a_next, sin_s, cos_s, ms_b, offset):
+    if not midstance(ct, cv, lo_a, td_a_next, sin_s, cos_s, ms_b):
         return False, z, var, ms, mean_v
     inv_speed, inv_weight = 1.0 / speed_unit, 1.0 / weight
     cum_v = cumulative(ct, cv)
-    hint_ms = np.zeros(2, dtype=np.int64)
-    for _ in range(demean_passes):
-        for j in range(nt):
-            ma = min(ms_a[j], td_b - _EPS)
-            mb = max(ms_b[j], lo_a + _EPS)
-            span = max(mb - ma, _EPS)
-            ka = hint_ms[0] = _locate(ct, ma, hint_ms[0])
-            kb = hint_ms[1] = _locate(ct, mb, hint_ms[1])
-            mx = (_integral(mb, ct, cv, cum_v, kb, 0) - _integral(ma, ct, cv, cum_v, ka, 0)) / span
-            mz = (_integral(mb, ct, cv, cum_v, kb, 1) - _integral(ma, ct, cv, cum_v, ka, 1)) / span
-            offset[j] = -sin_s[j] * mx + cos_s[j] * mz
-        if not midstance(ct, cv, lo_b_prev, td_b, sin_s, cos_s, ms_a, offset):
-            return False, z, var, ms, mean_v
-        if not midstance(ct, cv, lo_a, td_a_next, sin_s, cos_s, ms_b, offset):
-            return False, z, var, ms, mean_v
     cum_a = cumulative(ta, fa)
     cum_b = cumulative(tb, fb)
     rate_c = (ct.size - 1) / max(ct[ct.size - 1] - ct[0], 1e-9)
@@ -281,6 +258,7 @@ def observe(
     edges = np.empty(nbins + 1)
     sums = np.empty((6, nbins + 1))
     hints = np.zeros((3, nbins + 1), dtype=np.int64)
+    hint_ms = np.zeros(2, dtype=np.int64)
     for j in range(nt):
         ma = min(ms_a[j], td_b - _EPS)
         mb = max(ms_b[j], lo_a + _EPS)
@@ -509,27 +487,3 @@ def solve_near(
         return -1, -1, -1, -1, math.inf, 0.5, 0.5, np.zeros((2, 2))
     k, cost, u, v, info = solve_cells(z, var, model_var, features, cells[:n])
     return cells[k, 0], cells[k, 1], cells[k, 2], cells[k, 3], cost, u, v, info
-
-
-def warm_up() -> None:
-    """Compile (or load from numba's cache) every kernel for the types matching uses, on a toy step.
-
-    Called when a :class:`~dualslip_ros.estimator.matching.TemplateBank` is built, so that no step of a
-    running estimator waits for the compiler.
-    """
-    t = np.linspace(0.0, 1.0, 101)
-    v = np.stack([np.ones_like(t), np.cos(2.0 * np.pi * t)], axis=1)
-    slopes = np.zeros(2)
-    bins, nt = 2, 2
-    nf = N_CHANNELS * 3 * bins + 3
-    _, z, var, _, _ = observe(
-        t, v, t, v, t, v, 0.05, 0.3, 0.6, 0.95, np.sin(slopes), np.cos(slopes), bins, 1.0, 1.0, 1.0, 0.01, 0.01, 0.01, 1
-    )
-    features = np.zeros((2, nt, nf))
-    chi2 = chi2_grid(z, var + 1.0, np.ones(nf), features.astype(np.float32), np.ones((2, nt), dtype=np.bool_), 3.0)
-    chi2_window(z, var + 1.0, np.ones(nf), features.astype(np.float32), np.ones((2, nt), dtype=np.bool_), 3.0,
-                0, 1, 0, 1)
-    for prior in (np.zeros(0), np.ones(5)):
-        best_node(chi2, np.arange(2.0), np.arange(2.0), prior, 16.0)
-    solve_cells(z, var + 1.0, np.ones(nf), features, np.array([[0, 1, 0, 1]], dtype=np.int64))
-    solve_near(z, var + 1.0, np.ones(nf), features, np.ones((1, 1), dtype=np.bool_), 0, 0)

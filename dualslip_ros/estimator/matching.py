@@ -39,8 +39,6 @@ from dualslip_ros.library.gait_library import GaitLibrary
 N_CHANNELS = 6  # xdot, ydot, force_a_x, force_a_y, force_b_x, force_b_y
 _FLOOR = np.array([1e-3, 1e-3, 3e-3, 3e-3, 3e-3, 3e-3])  # model-error floors per channel (dimensionless)
 _DURATION_FLOOR = 2e-3
-DEMEAN_PASSES = 0  # 0: off. With it (2 passes) the templates lose the slope that mid-stance carries: on the
-# evaluation set's training walks their per-walk slope error grew from 3.7 to 5.7 deg rms (see doc/estimator.md)
 SEARCH_SPEEDS = 3  # speed rows either side of the default gaits' best node searched over every member
 SEARCH_SLOPES = 16  # slope columns either side (4 deg on the shipped 0.25 deg grid)
 
@@ -145,7 +143,7 @@ class TemplateBank:
         self._cos_slopes = np.ascontiguousarray(np.cos(lib.slopes), dtype=np.float64)
         self._sin_slopes = np.ascontiguousarray(np.sin(lib.slopes), dtype=np.float64)
         self._slopes = _c(lib.slopes)
-        _kernels.warm_up()  # compile now, not in the first step
+        _warm_up()  # compile now, not in the first step
 
     def _model_variance(self) -> np.ndarray:
         h = self.features
@@ -186,7 +184,7 @@ class TemplateBank:
             _c(ct), _c(cv), _c(grf_a[0]), _c(grf_a[1]), _c(grf_b[0]), _c(grf_b[1]),
             win.lo_b_prev, win.td_b, win.lo_a, win.td_a_next, self._sin_slopes, self._cos_slopes, self.bins,
             wearer.speed_unit, wearer.weight, wearer.time_unit,
-            noise.velocity_noise, noise.grf_noise, noise.event_time_noise, DEMEAN_PASSES,
+            noise.velocity_noise, noise.grf_noise, noise.event_time_noise,
         )  # fmt: skip
         if not ok:
             return None
@@ -336,6 +334,28 @@ class TemplateBank:
         if not (math.isfinite(meas.speed) and math.isfinite(meas.slope) and np.all(np.isfinite(meas.information))):
             return "step skipped: the match gave no finite estimate"
         return meas, obs
+
+
+def _warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel of :mod:`._match_kernels` for the types matching uses,
+    on a toy step, so that no step of a running estimator waits for the compiler."""
+    k = _kernels
+    t = np.linspace(0.0, 1.0, 101)
+    v = np.stack([np.ones_like(t), np.cos(2.0 * np.pi * t)], axis=1)
+    slopes = np.zeros(2)
+    bins, nt = 2, 2
+    nf = N_CHANNELS * 3 * bins + 3
+    _, z, var, _, _ = k.observe(
+        t, v, t, v, t, v, 0.05, 0.3, 0.6, 0.95, np.sin(slopes), np.cos(slopes), bins, 1.0, 1.0, 1.0, 0.01, 0.01, 0.01
+    )
+    features = np.zeros((2, nt, nf))
+    feasible = np.ones((2, nt), dtype=np.bool_)
+    chi2 = k.chi2_grid(z, var + 1.0, np.ones(nf), features.astype(np.float32), feasible, 3.0)
+    k.chi2_window(z, var + 1.0, np.ones(nf), features.astype(np.float32), feasible, 3.0, 0, 1, 0, 1)
+    for prior in (np.zeros(0), np.ones(5)):
+        k.best_node(chi2, np.arange(2.0), np.arange(2.0), prior, 16.0)
+    k.solve_cells(z, var + 1.0, np.ones(nf), features, np.array([[0, 1, 0, 1]], dtype=np.int64))
+    k.solve_near(z, var + 1.0, np.ones(nf), features, np.ones((1, 1), dtype=np.bool_), 0, 0)
 
 
 def spacing(grid: np.ndarray) -> float:
