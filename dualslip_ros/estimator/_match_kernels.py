@@ -9,7 +9,7 @@ per-call overhead takes for the same few thousand small operations:
   bin edges, the bin means of the CoM velocity and both GRFs from their trapezoidal running
   integrals, rotated into each candidate's ground frame, and the sensor-noise variance of each
   feature;
-* :func:`chi2_grid`: ``sum_f (z_jf - h_ijf)^2 / (s_jf^2 + m_f^2)`` over the whole grid, and
+* :func:`chi2_grid`: ``sum_f rho((z_jf - h_ijf)^2 / (s_jf^2 + m_f^2))`` (Huber) over the whole grid, and
   :func:`best_node`, its minimum with the estimator's prior added;
 * :func:`solve_cells`: Gauss-Newton on the bilinear residual ``r(u, v) = a + b u + c v + d u v`` of
   several grid cells, through the Gram matrix of ``(a, b, c, d)``.
@@ -17,7 +17,7 @@ per-call overhead takes for the same few thousand small operations:
 The array layouts are those of :mod:`dualslip_ros.estimator.matching`: features channel-major
 (``xdot, ydot, F_A,x, F_A,y, F_B,x, F_B,y`` by ``3 bins`` each, then the three phase durations).
 Inputs must be C-contiguous float64 (the wrappers there make them so), matching the types that
-:func:`warm_up` compiles for.
+:func:`dualslip_ros.estimator.matching._warm_up` compiles for.
 """
 
 from __future__ import annotations
@@ -311,28 +311,48 @@ def observe(
 
 @_compiled(fastmath={"reassoc", "contract"})  # reassociation lets the sum vectorise; no nnan/ninf
 def chi2_grid(
-    z: np.ndarray, var: np.ndarray, model_var: np.ndarray, features: np.ndarray, feasible: np.ndarray
+    z: np.ndarray, var: np.ndarray, model_var: np.ndarray, features: np.ndarray, feasible: np.ndarray,
+    huber: float,
 ) -> np.ndarray:
     """``chi2`` (ns, nt) of the observation against every cell; inf where infeasible or not finite.
+
+    :func:`chi2_window` over the whole grid.
+    """
+    return chi2_window(z, var, model_var, features, feasible, huber, 0, features.shape[0], 0, features.shape[1])
+
+
+@_compiled(fastmath={"reassoc", "contract"})  # reassociation lets the sum vectorise; no nnan/ninf
+def chi2_window(
+    z: np.ndarray, var: np.ndarray, model_var: np.ndarray, features: np.ndarray, feasible: np.ndarray,
+    huber: float, i_lo: int, i_hi: int, j_lo: int, j_hi: int,
+) -> np.ndarray:
+    """``chi2`` (ns, nt) of the observation against the cells ``i_lo <= i < i_hi``, ``j_lo <= j < j_hi``; inf
+    elsewhere, where infeasible or not finite.
+
+    Each feature's ``q = r^2 / (s^2 + m^2)`` counts as Huber's ``rho(q) = q`` for ``q <= c^2`` and
+    ``2 c sqrt(q) - c^2`` beyond (``c = huber``; inf: plain least squares), so that a transient no model
+    holds (a heel strike) pulls on the match with a bounded force.
 
     ``features`` may be float32 (half the memory traffic of the largest array of a step; its rounding,
     1e-7 of a feature, is far below the noise); the sums are accumulated in float64.
     """
     ns, nt, nf = features.shape
+    c2 = huber * huber
     inv = np.empty((nt, nf))
     for j in range(nt):
         for f in range(nf):
             inv[j, f] = 1.0 / (var[j, f] + model_var[f])
-    out = np.empty((ns, nt))
-    for i in range(ns):
-        for j in range(nt):
+    out = np.full((ns, nt), math.inf)
+    for i in range(max(i_lo, 0), min(i_hi, ns)):
+        for j in range(max(j_lo, 0), min(j_hi, nt)):
             if not feasible[i, j]:
                 out[i, j] = math.inf
                 continue
             acc = 0.0
             for f in range(nf):
                 r = z[j, f] - np.float64(features[i, j, f])
-                acc += r * r * inv[j, f]
+                q = r * r * inv[j, f]
+                acc += q if q <= c2 else 2.0 * huber * math.sqrt(q) - c2
             out[i, j] = acc if math.isfinite(acc) else math.inf
     return out
 
@@ -467,25 +487,3 @@ def solve_near(
         return -1, -1, -1, -1, math.inf, 0.5, 0.5, np.zeros((2, 2))
     k, cost, u, v, info = solve_cells(z, var, model_var, features, cells[:n])
     return cells[k, 0], cells[k, 1], cells[k, 2], cells[k, 3], cost, u, v, info
-
-
-def warm_up() -> None:
-    """Compile (or load from numba's cache) every kernel for the types matching uses, on a toy step.
-
-    Called when a :class:`~dualslip_ros.estimator.matching.TemplateBank` is built, so that no step of a
-    running estimator waits for the compiler.
-    """
-    t = np.linspace(0.0, 1.0, 101)
-    v = np.stack([np.ones_like(t), np.cos(2.0 * np.pi * t)], axis=1)
-    slopes = np.zeros(2)
-    bins, nt = 2, 2
-    nf = N_CHANNELS * 3 * bins + 3
-    _, z, var, _, _ = observe(
-        t, v, t, v, t, v, 0.05, 0.3, 0.6, 0.95, np.sin(slopes), np.cos(slopes), bins, 1.0, 1.0, 1.0, 0.01, 0.01, 0.01
-    )
-    features = np.zeros((2, nt, nf))
-    chi2 = chi2_grid(z, var + 1.0, np.ones(nf), features.astype(np.float32), np.ones((2, nt), dtype=np.bool_))
-    for prior in (np.zeros(0), np.ones(5)):
-        best_node(chi2, np.arange(2.0), np.arange(2.0), prior, 16.0)
-    solve_cells(z, var + 1.0, np.ones(nf), features, np.array([[0, 1, 0, 1]], dtype=np.int64))
-    solve_near(z, var + 1.0, np.ones(nf), features, np.ones((1, 1), dtype=np.bool_), 0, 0)

@@ -32,12 +32,15 @@ import numpy as np
 
 from dualslip_ros.estimator import _match_kernels as _kernels
 from dualslip_ros.estimator.gait_events import StepWindow
+from dualslip_ros.estimator.gait_members import GaitMembers
 from dualslip_ros.estimator.scaling import WearerScaling
 from dualslip_ros.library.gait_library import GaitLibrary
 
 N_CHANNELS = 6  # xdot, ydot, force_a_x, force_a_y, force_b_x, force_b_y
 _FLOOR = np.array([1e-3, 1e-3, 3e-3, 3e-3, 3e-3, 3e-3])  # model-error floors per channel (dimensionless)
 _DURATION_FLOOR = 2e-3
+SEARCH_SPEEDS = 3  # speed rows either side of the default gaits' best node searched over every member
+SEARCH_SLOPES = 16  # slope columns either side (4 deg on the shipped 0.25 deg grid)
 
 
 @dataclass(frozen=True)
@@ -70,24 +73,34 @@ class Measurement:
     chi2: float
     dof: int
     node: tuple[int, int]
+    member: float = 0.0  # continuous member coordinate of the gait family (index units; 0 without a family)
 
 
 class TemplateBank:
-    """The library's step features, computed once for the wearer's contact thresholds."""
+    """The library's step features, computed once for the wearer's contact thresholds.
+
+    Features are kept per member of the gait family (:mod:`dualslip_ros.estimator.gait_members`):
+    ``features`` (ns, nt, nm, nf). The grid search sees the members as extra rows, ``(i, k) -> i nm + k``
+    (the observation depends on the candidate slope only), the refinement runs per member near the best one.
+    """
 
     def __init__(
-        self, lib: GaitLibrary, threshold_on_bw: float, threshold_off_bw: float, bins: int, model_error_scale: float = 1.0
+        self, lib: GaitLibrary, threshold_on_bw: float, threshold_off_bw: float, bins: int, model_error_scale: float = 1.0,
+        huber: float = math.inf,
     ) -> None:
         self.lib = lib
+        self.members = members = GaitMembers.of(lib)
+        self.huber = float(huber)
         self.model_error_scale = float(model_error_scale)
         self.bins = int(bins)
         ns, nt = lib.shape
+        nm = members.count
         nf = N_CHANNELS * 3 * self.bins + 3
         self.nf = nf
-        self.feasible = lib.feasible.copy()
-        self.features = np.full((ns, nt, nf), np.nan)
+        self.feasible = members.feasible.copy()
+        self.features = np.full((ns, nt, nm, nf), np.nan)
         # Template instants where the detector would see TD of B and LO of A (library seconds).
-        self.threshold_events = np.full((ns, nt, 2), np.nan)
+        self.threshold_events = np.full((ns, nt, nm, 2), np.nan)
         ch = [lib.channel(c) for c in ("t", "xdot", "ydot", "force_a_x", "force_a_y", "force_b_x", "force_b_y")]
         n1, n2, _ = (int(v) for v in lib.template_phase_samples)
         weight = lib.mass * lib.gravity
@@ -95,31 +108,42 @@ class TemplateBank:
         tunit = math.sqrt(lib.nominal_length / lib.gravity)
         scale = np.array([vunit, vunit, weight, weight, weight, weight])[:, None]
         u = np.linspace(0.0, 1.0, self.bins + 1)
-        for i, j in zip(*np.nonzero(self.feasible)):
-            tm = lib.templates[i, j].astype(float)
+        for i, j, k in zip(*np.nonzero(self.feasible)):
+            tm = members.templates[i, j, k].astype(float)
             t = tm[ch[0]]
             sig = tm[ch[1:]] / scale
-            t_end = float(lib.events[i, j, 2])
+            t_end = float(members.events[i, j, k, 2])
             tau_td = _first_rise(t, sig[5], threshold_on_bw, n1, n1 + n2 + 1)
             tau_lo = _last_fall(t, sig[3], threshold_off_bw, n1 + n2 - 1)
             tau_lo = max(tau_lo, tau_td + 1e-4)
-            self.threshold_events[i, j] = (tau_td, tau_lo)
+            self.threshold_events[i, j, k] = (tau_td, tau_lo)
             edges = np.concatenate([tau_td * u, tau_td + (tau_lo - tau_td) * u[1:], tau_lo + (t_end - tau_lo) * u[1:]])
-            self.features[i, j, :-3] = _bin_means(t, sig, edges).reshape(-1)
-            self.features[i, j, -3:] = np.array([tau_td, tau_lo - tau_td, t_end - tau_lo]) / tunit
+            row = self.features[i, j, k]
+            row[:-3] = _bin_means(t, sig, edges).reshape(-1)
+            _centre_velocity(row[None], np.diff(edges)[None], self.bins)
+            row[-3:] = np.array([tau_td, tau_lo - tau_td, t_end - tau_lo]) / tunit
         self.model_var = self._model_variance()
-        self._features32 = self.features.astype(np.float32)  # what chi2() reads, see chi2_grid
-        # Per step constants, computed once: the candidate slopes' sines and cosines and the cells of
-        # refine() that are usable (all four corners feasible), indexed by their lower corner.
+        # The grid search's layout: members as rows (float32: half the memory traffic, rounding far below noise).
+        self._rows32 = np.ascontiguousarray(self.features.transpose(0, 2, 1, 3).reshape(ns * nm, nt, nf), np.float32)
+        self._rows_feasible = np.ascontiguousarray(self.feasible.transpose(0, 2, 1).reshape(ns * nm, nt))
+        self._row_speeds = _c(np.repeat(lib.speeds, nm))
+        self._default32 = np.ascontiguousarray(self.features[:, :, members.default], np.float32)
+        self._default_feasible = np.ascontiguousarray(self.feasible[:, :, members.default])
+        # Per member: contiguous features for refine() and its usable cells (all four corners feasible).
+        self._member_features = [_c(self.features[:, :, k]) for k in range(nm)]
+        self._cell_ok = []
+        for k in range(nm):
+            ok = np.zeros((max(ns - 1, 1), max(nt - 1, 1)), dtype=bool)
+            for i0 in range(ok.shape[0]):
+                for j0 in range(ok.shape[1]):
+                    i1, j1 = min(i0 + 1, ns - 1), min(j0 + 1, nt - 1)
+                    ok[i0, j0] = bool(self.feasible[[i0, i1, i0, i1], [j0, j0, j1, j1], k].all())
+            self._cell_ok.append(ok)
+        # Per step constants: the candidate slopes' sines and cosines.
         self._cos_slopes = np.ascontiguousarray(np.cos(lib.slopes), dtype=np.float64)
         self._sin_slopes = np.ascontiguousarray(np.sin(lib.slopes), dtype=np.float64)
-        self._speeds, self._slopes = _c(lib.speeds), _c(lib.slopes)  # best_node's grid, every step
-        self._cell_ok = np.zeros((max(ns - 1, 1), max(nt - 1, 1)), dtype=bool)
-        for i0 in range(self._cell_ok.shape[0]):
-            for j0 in range(self._cell_ok.shape[1]):
-                i1, j1 = min(i0 + 1, ns - 1), min(j0 + 1, nt - 1)
-                self._cell_ok[i0, j0] = bool(self.feasible[[i0, i1, i0, i1], [j0, j0, j1, j1]].all())
-        _kernels.warm_up()  # compile now, not in the first step
+        self._slopes = _c(lib.slopes)
+        _warm_up()  # compile now, not in the first step
 
     def _model_variance(self) -> np.ndarray:
         h = self.features
@@ -130,8 +154,9 @@ class TemplateBank:
             a = np.moveaxis(h, axis, 0)
             d2 = a[2:] - 2 * a[1:-1] + a[:-2]
             ok = np.isfinite(d2)
-            cnt = ok.sum(axis=(0, 1))
-            parts.append(np.where(cnt > 0, np.nansum(np.where(ok, d2 * d2, 0.0), axis=(0, 1)) / np.maximum(cnt, 1), 0.0))
+            cnt = ok.sum(axis=(0, 1, 2))
+            sq = np.nansum(np.where(ok, d2 * d2, 0.0), axis=(0, 1, 2))
+            parts.append(np.where(cnt > 0, sq / np.maximum(cnt, 1), 0.0))
         var = self.model_error_scale**2 * (sum(parts) / 6.0 if parts else np.zeros(self.nf))
         floor = np.concatenate([np.repeat(_FLOOR, 3 * self.bins), np.full(3, _DURATION_FLOOR)])
         return var + floor**2
@@ -163,53 +188,194 @@ class TemplateBank:
         )  # fmt: skip
         if not ok:
             return None
+        widths = np.repeat(
+            np.stack([win.td_b - ms[:, 0], np.full(ms.shape[0], win.lo_a - win.td_b), ms[:, 1] - win.lo_a], axis=1)
+            / self.bins, self.bins, axis=1,
+        )
+        _centre_velocity(z, widths, self.bins)
         return Observation(z=z, var=var, ms_a=ms[:, 0], ms_b=ms[:, 1], mean_velocity=mean_v)
 
     # ---- the likelihood over the grid ------------------------------------------------------
     def chi2(self, obs: Observation) -> np.ndarray:
-        """``chi2`` (ns, nt) of the observation against every cell; inf where infeasible."""
-        return _kernels.chi2_grid(obs.z, obs.var, self.model_var, self._features32, self.feasible)
+        """``chi2`` (ns nm, nt) of the observation against every gait (row ``i nm + k``); inf where infeasible."""
+        return _kernels.chi2_grid(obs.z, obs.var, self.model_var, self._rows32, self._rows_feasible, self.huber)
 
-    def best_node(
-        self, chi2_grid: np.ndarray, prior: tuple[float, float, Sequence[Sequence[float]]] | None, gate: float
+    def chi2_near(self, obs: Observation, prior: tuple[float, float, Sequence[Sequence[float]]] | None,
+                  gate: float) -> np.ndarray:
+        """:meth:`chi2` where the match can be, inf elsewhere: the default gaits' best node (with the prior)
+        first, then every member within ``SEARCH_SPEEDS`` speed rows and ``SEARCH_SLOPES`` slope columns of it
+        (another member of the family moves the default gaits' match by up to 4 deg, 16 columns). Without a
+        family this is :meth:`chi2` (one member)."""
+        nm = self.members.count
+        if nm == 1:
+            return self.chi2(obs)
+        coarse = _kernels.chi2_grid(obs.z, obs.var, self.model_var, self._default32, self._default_feasible, self.huber)
+        node = self.best_node_of(coarse, self.lib.speeds, prior, gate)
+        if node is None:
+            return self.chi2(obs)
+        i, j = node
+        return _kernels.chi2_window(obs.z, obs.var, self.model_var, self._rows32, self._rows_feasible, self.huber,
+                                    (i - SEARCH_SPEEDS) * nm, (i + SEARCH_SPEEDS + 1) * nm, j - SEARCH_SLOPES,
+                                    j + SEARCH_SLOPES + 1)
+
+    def best_node_of(
+        self, chi2_grid: np.ndarray, speeds: np.ndarray, prior: tuple[float, float, Sequence[Sequence[float]]] | None,
+        gate: float,
     ) -> tuple[int, int] | None:
-        """The node minimising ``chi2 + min(d^2, gate)``, ``d^2`` the Mahalanobis distance from the prior
-        ``(speed, slope, P^-1)`` (library units, ``P^-1`` a symmetric 2 x 2); None if no gait could be
-        compared."""
+        """:meth:`best_node` on a grid whose rows have the speeds ``speeds``."""
         if prior is None:
             packed = np.zeros(0)
         else:
             inv = prior[2]
             packed = np.array([prior[0], prior[1], inv[0][0], inv[0][1], inv[1][1]], dtype=np.float64)
-        i, j = _kernels.best_node(chi2_grid, self._speeds, self._slopes, packed, float(gate))
+        i, j = _kernels.best_node(chi2_grid, _c(speeds), self._slopes, packed, float(gate))
         return None if i < 0 else (int(i), int(j))
 
-    def refine(self, obs: Observation, node: tuple[int, int], chi2_grid: np.ndarray) -> Measurement:
-        """Continuous minimum of ``chi2`` over the bilinear features in the cells near ``node``.
+    def best_node(
+        self, chi2_grid: np.ndarray, prior: tuple[float, float, Sequence[Sequence[float]]] | None, gate: float
+    ) -> tuple[int, int] | None:
+        """The gait ``(row, j)`` minimising ``chi2 + min(d^2, gate)``, ``d^2`` the Mahalanobis distance of its
+        (speed, slope) from the prior ``(speed, slope, P^-1)`` (library units, ``P^-1`` a symmetric 2 x 2; the
+        member is not in the prior); None if no gait could be compared."""
+        return self.best_node_of(chi2_grid, self._row_speeds, prior, gate)
 
-        The cells searched span two speed rows and eight slope columns around the node: speed and
-        slope are correlated in the features, so the best grid node can sit a few slope cells away
-        from the cell that holds the continuous minimum.
+    def refine(self, obs: Observation, node: tuple[int, int], chi2_grid: np.ndarray) -> Measurement:
+        """Continuous minimum of ``chi2`` over speed, slope and the member coordinate near ``node``.
+
+        Per member ``k - 1, k, k + 1`` around the best one: the bilinear minimum over the cells that span two
+        speed rows and eight slope columns around the node (speed and slope are correlated in the features,
+        so the best grid node can sit a few slope cells away from the cell that holds the continuous
+        minimum). Across members: (speed, slope) are the best member's; the parabola through the three minima
+        gives the member coordinate ``m``. The information is the marginal one over the member (a nuisance):
+        the best member's, widened along the direction in which the best fit moves with the member by the
+        member's own variance (at least the 1/12 of a member spacing that picking a member leaves).
         """
+        nm = self.members.count
+        row, j = node
+        i, k = divmod(row, nm)
+        fits = [(kk, *self._refine_member(obs, i, j, kk, float(chi2_grid[i * nm + kk, j])))
+                for kk in (k - 1, k, k + 1) if 0 <= kk < nm]
+        best = min(fits, key=lambda f: f[1])
+        kb, cost, speed, slope, info = best
+        member = float(kb)
+        if len(fits) == 1:
+            return Measurement(speed, slope, info, float(cost), self.nf - 2, (i, j), member)
+        # The member is a nuisance: the information about (speed, slope) is the marginal one,
+        # Cov = J^-1 + var(m) g g^T with g = d(speed, slope)/dm along the profile of best fits and
+        # var(m) = 2 / (d^2 chi2 / dm^2) from the parabola (that of the family's whole range where it has no
+        # minimum, or the valley of equal fits along the member is flatter than that).
+        g = np.array([fits[-1][2] - fits[0][2], fits[-1][3] - fits[0][3]]) / (fits[-1][0] - fits[0][0])
+        var_m = wide = (nm - 1) ** 2 / 12.0  # no minimum among the three: anywhere in the family's range
+        if len(fits) == 3 and kb == k:
+            c0, c1, c2 = fits[0][1], fits[1][1], fits[2][1]
+            curv = c0 - 2.0 * c1 + c2
+            if curv > 0.0 and math.isfinite(curv):
+                # chi2 is far from quadratic over a member spacing (4 % of step time): the parabola places the
+                # member coordinate (reported as the cadence), but (speed, slope) stay the best member's, which
+                # leaves at most half a spacing, variance 1/12, to the covariance below.
+                member = k + min(max(0.5 * (c0 - c2) / curv, -0.5), 0.5)
+                var_m = min(max(2.0 / curv, 1.0 / 12.0), wide)
+        try:
+            cov = np.linalg.inv(0.5 * (info + info.T)) + var_m * np.outer(g, g)
+            info = np.linalg.inv(cov) if np.all(np.isfinite(cov)) else info
+        except np.linalg.LinAlgError:
+            pass
+        return Measurement(speed, slope, info, float(cost), self.nf - 3, (i, j), member)
+
+    def _refine_member(
+        self, obs: Observation, i: int, j: int, k: int, node_chi2: float
+    ) -> tuple[float, float, float, np.ndarray]:
+        """``(cost, speed, slope, information)`` of the bilinear minimum of member ``k`` near node ``(i, j)``
+        (``node_chi2``: the grid's chi2 there)."""
         lib = self.lib
-        i, j = node
+        features = self._member_features[k]
+        model_var = self.model_var
+        if math.isfinite(self.huber) and np.isfinite(features[i, j, 0]):
+            # Huber by reweighting (one IRLS pass): a feature beyond c sigma of the node's template counts with
+            # weight c / |u|, i.e. its total variance divided by that.
+            total = obs.var[j] + model_var
+            u_abs = np.abs(obs.z[j] - features[i, j]) / np.sqrt(total)
+            weight = np.where(u_abs > self.huber, self.huber / np.maximum(u_abs, 1e-300), 1.0)
+            model_var = np.ascontiguousarray(np.where(np.isfinite(weight), total / weight - obs.var[j], model_var))
         i0, i1, j0, j1, cost, u, v, jtj = _kernels.solve_near(
-            obs.z, obs.var, self.model_var, self.features, self._cell_ok, i, j
+            obs.z, obs.var, model_var, features, self._cell_ok[k], i, j
         )
         if i0 < 0:
             # No fully feasible cell near the node: the node itself, curvature from the spacing.
-            d = np.array([_spacing(lib.speeds), _spacing(lib.slopes)])
-            info = np.diag(1.0 / d**2)
-            return Measurement(float(lib.speeds[i]), float(lib.slopes[j]), info, float(chi2_grid[i, j]), self.nf - 2, node)
+            d = np.array([spacing(lib.speeds), spacing(lib.slopes)])
+            return node_chi2, float(lib.speeds[i]), float(lib.slopes[j]), np.diag(1.0 / d**2)
         s0, s1 = float(lib.speeds[i0]), float(lib.speeds[i1])
         t0, t1 = float(lib.slopes[j0]), float(lib.slopes[j1])
         ds, dt = (s1 - s0) or 1.0, (t1 - t0) or 1.0  # J^T J is per unit u, v of the cell
         info = np.array([[jtj[0, 0] / (ds * ds), jtj[0, 1] / (ds * dt)], [jtj[1, 0] / (ds * dt), jtj[1, 1] / (dt * dt)]])
-        return Measurement(s0 + u * (s1 - s0), t0 + v * (t1 - t0), info, float(cost), self.nf - 2, node)
+        return float(cost), s0 + u * (s1 - s0), t0 + v * (t1 - t0), info
+
+    def match(
+        self,
+        win: StepWindow,
+        com: tuple[np.ndarray, np.ndarray],
+        grf_a: tuple[np.ndarray, np.ndarray],
+        grf_b: tuple[np.ndarray, np.ndarray],
+        wearer: WearerScaling,
+        noise: NoiseModel,
+        prior: tuple[float, float, Sequence[Sequence[float]]] | None,
+        gate: float,
+    ) -> tuple[Measurement, Observation] | str:
+        """The step's measurement and observation (:meth:`observe`, :meth:`chi2`, :meth:`best_node`,
+        :meth:`refine`), or why there is none."""
+        obs = self.observe(win, com, grf_a, grf_b, wearer, noise)
+        if obs is None:
+            return f"step ending {win.td_a_next:.3f} s skipped: too few samples in it"
+        chi2 = self.chi2_near(obs, prior, gate)
+        node = self.best_node(chi2, prior, gate)
+        if node is None:
+            return "step skipped: no library gait could be compared"
+        meas = self.refine(obs, node, chi2)
+        if not (math.isfinite(meas.speed) and math.isfinite(meas.slope) and np.all(np.isfinite(meas.information))):
+            return "step skipped: the match gave no finite estimate"
+        return meas, obs
 
 
-def _spacing(grid: np.ndarray) -> float:
+def _warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel of :mod:`._match_kernels` for the types matching uses,
+    on a toy step, so that no step of a running estimator waits for the compiler."""
+    k = _kernels
+    t = np.linspace(0.0, 1.0, 101)
+    v = np.stack([np.ones_like(t), np.cos(2.0 * np.pi * t)], axis=1)
+    slopes = np.zeros(2)
+    bins, nt = 2, 2
+    nf = N_CHANNELS * 3 * bins + 3
+    _, z, var, _, _ = k.observe(
+        t, v, t, v, t, v, 0.05, 0.3, 0.6, 0.95, np.sin(slopes), np.cos(slopes), bins, 1.0, 1.0, 1.0, 0.01, 0.01, 0.01
+    )
+    features = np.zeros((2, nt, nf))
+    feasible = np.ones((2, nt), dtype=np.bool_)
+    chi2 = k.chi2_grid(z, var + 1.0, np.ones(nf), features.astype(np.float32), feasible, 3.0)
+    k.chi2_window(z, var + 1.0, np.ones(nf), features.astype(np.float32), feasible, 3.0, 0, 1, 0, 1)
+    for prior in (np.zeros(0), np.ones(5)):
+        k.best_node(chi2, np.arange(2.0), np.arange(2.0), prior, 16.0)
+    k.solve_cells(z, var + 1.0, np.ones(nf), features, np.array([[0, 1, 0, 1]], dtype=np.int64))
+    k.solve_near(z, var + 1.0, np.ones(nf), features, np.ones((1, 1), dtype=np.bool_), 0, 0)
+
+
+def spacing(grid: np.ndarray) -> float:
+    """The smallest spacing of a grid (1 for a single point)."""
     return float(np.min(np.diff(grid))) if grid.size > 1 else 1.0
+
+
+def _centre_velocity(z: np.ndarray, widths: np.ndarray, bins: int) -> None:
+    """Remove from the CoM velocity bins of each row of ``z`` (n, nf) their time-weighted mean over the step
+    (bin widths ``widths`` (n, 3 bins)), in place.
+
+    The step's mean CoM velocity is measured separately, with its own error model (the bias states of
+    :mod:`dualslip_ros.estimator.intent_filter`): the templates then see the velocity's fluctuation within
+    the step only, which no constant offset of the CoM velocity changes.
+    """
+    nb = 3 * bins
+    w = widths / np.sum(widths, axis=1, keepdims=True)
+    for ch in range(2):
+        block = z[:, ch * nb : (ch + 1) * nb]
+        block -= np.sum(block * w, axis=1, keepdims=True)
 
 
 def _cumulative(t: np.ndarray, v: np.ndarray) -> np.ndarray:

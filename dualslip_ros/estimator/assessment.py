@@ -1,0 +1,146 @@
+"""The assessment of an estimate: its flags, the confidence, and what is published when no gait explains it.
+
+Flags: ``outside_speed_range`` / ``outside_slope_range`` (the estimate, or the model-free kinematics of an
+interval that is not a step or of a step whose mean velocity the filter refused, beyond the library by more
+than half a grid cell), ``unlike_library`` (reduced chi2 above ``1 + fit_tolerance``: a flag, the
+estimate is still the fused one), ``kinematics_disagree`` (the step's mean CoM velocity failed the filter's
+gate and was not used), ``clamped`` (the estimate outside the feasible region by more than half a cell),
+``stiffness_mismatch``. ``in_library`` is False outside the range and when the fit is worse than
+``reject_fit`` (far worse than any walk of the evaluation set).
+
+The actuation may follow (``settled``) an in-library estimate after ``lock_steps`` steps, not on a step that
+was a change of intent, and only when its standard deviations are below ``settle_speed_sd`` and
+``settle_slope_sd_deg``.
+Model-free kinematics: over a whole periodic step the CoM returns to its height above the ground, so its
+mean velocity ``(vx, vz)`` lies along the ground: slope ``atan2(vz, |vx|)``, speed ``|v|``.
+
+Confidence ``= fit * steps * precision`` with ``fit = 1 / (1 + max(0, chi2/dof - 1) / fit_tolerance)``,
+``steps = min(1, n / lock_steps)``, ``precision = exp(-((sd_v / 0.05)^2 + (sd_theta / 1 deg)^2) / 2)``,
+at most 0.2 when the estimate is not in the library.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from dualslip_ros.estimator.config import EstimatorConfig, IntentEstimate
+from dualslip_ros.estimator.matching import spacing
+from dualslip_ros.estimator.scaling import Similarity
+from dualslip_ros.library.gait_library import GaitLibrary
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """What is published for a step (library units) and whether the actuation may follow it."""
+
+    speed: float
+    slope: float
+    covariance: np.ndarray
+    confidence: float
+    in_library: bool
+    flags: tuple[str, ...]
+    settled: bool  # locked: the actuation may follow this estimate
+
+
+class Assessment:
+    """Flags and confidence of estimates against one library (see the module docstring)."""
+
+    def __init__(self, lib: GaitLibrary, sim: Similarity, config: EstimatorConfig, stiffness_far: bool) -> None:
+        self._lib = lib
+        self._sim = sim
+        self._cfg = config
+        self._stiffness_far = stiffness_far
+        self.half_cell = (0.5 * spacing(lib.speeds), 0.5 * spacing(lib.slopes))
+
+    def kinematics(self, mean_velocity: np.ndarray) -> tuple[float, float]:
+        """Model-free speed (library units, negative when walking backwards) and slope (rad)."""
+        vx, vz = float(mean_velocity[0]), float(mean_velocity[1])
+        v = math.hypot(vx, vz)
+        if v < 0.1 * self._sim.speed:  # hardly moving: the direction is noise, call it level
+            return v / self._sim.speed, 0.0
+        return (v if vx > 0 else -v) / self._sim.speed, math.atan2(vz, abs(vx))
+
+    def range_flags(self, kin_speed: float, kin_slope: float, flags: list[str]) -> None:
+        lo, hi = self._lib.speed_range
+        if not (lo - self.half_cell[0] <= kin_speed <= hi + self.half_cell[0]):
+            flags.append("outside_speed_range")
+        s_lo, s_hi = self._lib.slope_range(kin_speed)
+        if not (s_lo - self.half_cell[1] <= kin_slope <= s_hi + self.half_cell[1]):
+            flags.append("outside_slope_range")
+
+    def step(self, mean: np.ndarray, cov: np.ndarray, red: float, steps: int, mean_velocity: np.ndarray,
+             kinematics_used: bool, jumped: bool) -> Verdict:
+        """The verdict on the filtered intent ``mean`` (cov) after a step of reduced chi2 ``red``, whose mean
+        CoM velocity (world, m/s) entered the update or not, and that was or was not a change of intent."""
+        cfg = self._cfg
+        flags: list[str] = []
+        self.range_flags(float(mean[0]), float(mean[1]), flags)
+        if not kinematics_used:  # a mean velocity the filter could not use: is the walk itself out of range?
+            self.range_flags(*self.kinematics(mean_velocity), flags)
+            flags = list(dict.fromkeys(flags))
+        if red > 1.0 + cfg.fit_tolerance:
+            flags.append("unlike_library")
+        if not kinematics_used:
+            flags.append("kinematics_disagree")
+        speed, slope, clamped = self._lib.clamp(float(mean[0]), float(mean[1]))
+        half = self.half_cell
+        if clamped and (abs(speed - mean[0]) > half[0] or abs(slope - mean[1]) > half[1]):
+            flags.append("clamped")
+        cov = cov.copy()
+        if clamped:  # the clamped estimate's covariance covers the unclamped one
+            cov = cov + np.diag([(speed - mean[0]) ** 2, (slope - mean[1]) ** 2])
+        in_library = not any(f.startswith("outside_") or f == "clamped" for f in flags) and red <= cfg.reject_fit
+        if self._stiffness_far:
+            flags.append("stiffness_mismatch")
+        conf = self.confidence(red, cov, in_library, steps)
+        sd_speed = math.sqrt(max(cov[0, 0], 0.0)) * self._sim.speed
+        sd_slope = math.degrees(math.sqrt(max(cov[1, 1], 0.0)))
+        settled = (in_library and steps >= cfg.lock_steps and not jumped and sd_speed < cfg.settle_speed_sd
+                   and sd_slope < cfg.settle_slope_sd_deg)
+        return Verdict(speed, slope, cov, conf, in_library, tuple(flags), settled)
+
+    def non_walk(self, flag: str, mean_velocity: np.ndarray) -> Verdict:
+        """A flagged, clamped, zero-confidence verdict for an interval that is not a walking step."""
+        kin_speed, kin_slope = self.kinematics(mean_velocity)
+        flags = [flag]
+        self.range_flags(kin_speed, kin_slope, flags)
+        speed, slope, _ = self._lib.clamp(kin_speed, kin_slope)
+        lo, hi = self._lib.speed_range
+        cov = np.diag([(kin_speed - speed) ** 2 + (0.5 * (hi - lo)) ** 2, (kin_slope - slope) ** 2 + math.radians(5) ** 2])
+        if self._stiffness_far:
+            flags.append("stiffness_mismatch")
+        return Verdict(speed, slope, cov, 0.0, False, tuple(flags), False)
+
+    def confidence(self, red: float, cov: np.ndarray, in_library: bool, steps: int) -> float:
+        cfg = self._cfg
+        fit = 1.0 / (1.0 + max(0.0, red - 1.0) / cfg.fit_tolerance)
+        count = min(1.0, steps / cfg.lock_steps)
+        sd_speed = math.sqrt(max(cov[0, 0], 0.0)) * self._sim.speed
+        sd_slope = math.sqrt(max(cov[1, 1], 0.0))
+        precision = math.exp(-0.5 * ((sd_speed / 0.05) ** 2 + (sd_slope / math.radians(1.0)) ** 2))
+        conf = fit * count * precision
+        if not in_library:
+            conf = min(conf, 0.2)
+        return float(min(max(conf, 0.0), 1.0)) if math.isfinite(conf) else 0.0
+
+    def publish(self, stamp: float, verdict: Verdict, steps: int, **extra: object) -> IntentEstimate:
+        """The verdict as an estimate in the wearer's units (``extra``: the estimate's diagnostic fields)."""
+        g = np.diag([self._sim.speed, 1.0])
+        c = g @ verdict.covariance @ g
+        if not np.all(np.isfinite(c)):
+            c = np.diag([1.0, 1.0])
+        return IntentEstimate(
+            stamp=float(stamp),
+            speed=float(verdict.speed * self._sim.speed),
+            slope=float(verdict.slope),
+            covariance=0.5 * (c + c.T),
+            confidence=verdict.confidence,
+            steps=steps,
+            in_library=verdict.in_library,
+            flags=verdict.flags,
+            **extra,  # type: ignore[arg-type]
+        )
+
