@@ -54,7 +54,10 @@ class EstimatorConfig:
     kinematic_noise: float = 0.002  # m/s: error of a step's mean CoM velocity beyond the sensor noise
     kinematic_gate: float = 25.0  # squared Mahalanobis distance beyond which a step's mean velocity is unused
     bias_vertical_sd: float = 0.02  # m/s: first sd of the vertical CoM velocity offset
-    bias_scale_sd: float = 0.05  # first sd of the relative horizontal CoM velocity scale error
+    # first sd of the relative horizontal CoM velocity scale error: 0.02 against 0.05 and 0.01 on the
+    # evaluation set's training split (mean speed RMSE 0.0051 against 0.0086 and 0.0044 m/s, max 0.015
+    # against 0.035 and 0.024; slope and coverage alike).
+    bias_scale_sd: float = 0.02
     bias_vertical_walk: float = 0.0003  # m/s per step: random walk of the vertical offset
     bias_scale_walk: float = 0.0003  # per step: random walk of the scale error
     lock_steps: int = 3  # steps before the actuation may follow the estimate

@@ -23,6 +23,7 @@ from nav_msgs.msg import Odometry
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from dualslip_ros.errors import CdrError, ParameterError
+from dualslip_ros.estimator.actuation import FreeLengthSchedule, free_length_bounds, step_schedule
 from dualslip_ros.estimator.scaling import Similarity
 
 if TYPE_CHECKING:  # types only: the estimator and library modules stay free of rclpy and vice versa
@@ -250,21 +251,12 @@ class ActuationGuard:
 
 
 def actuation_guard(library: GaitLibrary, wearer: WearerScaling) -> ActuationGuard:
-    """The :class:`ActuationGuard` of ``library`` for ``wearer`` (free lengths scale with leg length)."""
+    """The :class:`ActuationGuard` of ``library`` for ``wearer``: the free-length range of every feasible
+    gait of the family (:func:`~dualslip_ros.estimator.actuation.free_length_bounds`), scaled with leg
+    length. An empty range (no feasible gait) refuses everything."""
     scale = Similarity.between(wearer, library.mass, library.nominal_length, library.gravity).length
-    names = list(library.param_names)
-    columns = [names.index(n) for n in ("free_length_ms", "free_length_td", "free_length_lo")]
-    feasible = np.asarray(library.feasible, dtype=bool)
-    values = [np.asarray(library.params)[feasible][:, columns].ravel()]
-    channels = list(library.template_channels)
-    for name in ("free_length_a", "free_length_b"):
-        if name in channels:
-            values.append(np.asarray(library.templates)[feasible][:, channels.index(name), :].ravel())
-    lengths = np.concatenate(values).astype(np.float64)
-    lengths = lengths[np.isfinite(lengths)]
-    if lengths.size == 0:
-        return ActuationGuard(low=math.inf, high=-math.inf)  # refuses everything: no feasible gait
-    return ActuationGuard(low=float(lengths.min()) * scale, high=float(lengths.max()) * scale)
+    low, high = free_length_bounds(library)
+    return ActuationGuard(low=low * scale, high=high * scale)
 
 
 def _duration(seconds: float) -> Duration:
@@ -272,62 +264,17 @@ def _duration(seconds: float) -> Duration:
     return Duration(sec=int(whole), nanosec=min(round((seconds - whole) * 1e9), 999_999_999))
 
 
-@dataclass(frozen=True)
-class StepPreview:
-    """The free-length schedule of the next step (piecewise linear, Eqs 4, 9, 14, 15), wearer units.
-
-    ``times`` are from the start of the step (mid-stance of the stance leg A) to its end (mid-stance of
-    leg B): ``0, t_TD, t_LO, t_END``. Rows of ``lengths``/``rates`` follow ``times`` (the rate is the one
-    of the segment that starts there), columns are (leg A, leg B). In swing a leg's free length moves
-    linearly from ``free_length_lo`` to ``free_length_td`` over the swing ``t_END + t_TD - t_LO``, as in
-    the actuation.
-    """
-
-    times: tuple[float, ...]
-    lengths: tuple[tuple[float, float], ...]
-    rates: tuple[tuple[float, float], ...]
-
-
 def step_preview(
-    library: GaitLibrary, wearer: WearerScaling, speed: float, slope: float
-) -> StepPreview | None:
-    """The next step's schedule from the library's gait interpolated at (speed, slope), or None.
-
-    The wearer walks the library's gait by dynamic similarity
-    (:class:`~dualslip_ros.estimator.scaling.Similarity`):
-    lengths scale with ``L / L0``, times with ``sqrt(L / g) / sqrt(L0 / g0)``, speeds with
-    ``sqrt(g L) / sqrt(g0 L0)``. Leg A: ``l_MS + beta_A t`` (Eq 4) to ``l_LO`` at ``t_LO`` (Eq 14), then
-    swing.
-    Leg B: swing, ``l_TD`` at ``t_TD``, ``l_TD + beta_B (t - t_TD)`` (Eq 9) to ``l_MS`` at ``t_END`` (Eq 15).
-    """
-    if not np.asarray(library.feasible, dtype=bool).any():
-        return None
-    sim = Similarity.between(wearer, library.mass, library.nominal_length, library.gravity)
-    values = np.asarray(library.interpolate_params(speed / sim.speed, slope), dtype=np.float64)
-    p = {name: float(values[k]) for k, name in enumerate(library.param_names)}
-    events = np.asarray(library.interpolate_events(speed / sim.speed, slope), dtype=np.float64)
-    t_td, t_lo, t_end = (float(v) * sim.time for v in events)
-    l_ms, l_td, l_lo = (p[n] * sim.length for n in ("free_length_ms", "free_length_td", "free_length_lo"))
-    beta_a, beta_b = p["beta_a"] * sim.rate, p["beta_b"] * sim.rate
-    swing = t_end + t_td - t_lo
-    if not swing > 0.0:
-        return None
-    r_sw = (l_td - l_lo) / swing
-    l_swing_start = l_lo + r_sw * (t_end - t_lo)  # leg B at mid-stance of A = leg A at the end of the step
-    times = (0.0, t_td, t_lo, t_end)
-    lengths = (
-        (l_ms, l_swing_start),
-        (l_ms + beta_a * t_td, l_td),
-        (l_lo, l_td + beta_b * (t_lo - t_td)),
-        (l_swing_start, l_ms),
-    )
-    rates = ((beta_a, r_sw), (beta_a, beta_b), (r_sw, beta_b), (r_sw, beta_a))
-    if not all(math.isfinite(v) for v in (*times, *np.ravel(lengths), *np.ravel(rates))):
-        return None
-    return StepPreview(times=times, lengths=lengths, rates=rates)
+    library: GaitLibrary, wearer: WearerScaling, speed: float, slope: float, member: float | None = None
+) -> FreeLengthSchedule | None:
+    """The next step's free-length schedule (Eqs 4, 9, 14, 15: ``0, t_TD, t_LO, t_END`` from mid-stance of
+    the stance leg A; rows of lengths/rates per time, columns leg A, leg B) of the library's gait at
+    (speed, slope) and family member, in wearer units, or None
+    (:func:`~dualslip_ros.estimator.actuation.step_schedule`)."""
+    return step_schedule(library, wearer, speed, slope, member)
 
 
-def preview_message(preview: StepPreview, stance_side: str, stamp: Time) -> JointTrajectory:
+def preview_message(preview: FreeLengthSchedule, stance_side: str, stamp: Time) -> JointTrajectory:
     """``actuation/preview``: the schedule with joints ordered (left_leg, right_leg)."""
     msg = JointTrajectory()
     msg.header.stamp = stamp

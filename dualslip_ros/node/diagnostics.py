@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dualslip_ros.estimator.config import stiffness_message
+from dualslip_ros.estimator.config import stiffness_mismatch as estimator_stiffness_mismatch
 from dualslip_ros.estimator.intent_estimator import EstimatorStatus, IntentEstimate
 from dualslip_ros.library.gait_library import GaitLibrary
 
@@ -44,21 +46,15 @@ class DiagnosticsInput:
 
 
 def stiffness_mismatch(status: EstimatorStatus, tolerance: float) -> bool:
-    """Whether the wearer's ``k L / (m g)`` differs from the library's by more than ``tolerance``.
-
-    ``tolerance`` is relative: ``|k_wearer / k_library - 1| > tolerance``.
-    """
-    if not status.library_dimensionless_stiffness > 0.0:
-        return False
-    return abs(status.dimensionless_stiffness / status.library_dimensionless_stiffness - 1.0) > tolerance
+    """:func:`~dualslip_ros.estimator.config.stiffness_mismatch` on the estimator's status."""
+    return estimator_stiffness_mismatch(
+        status.dimensionless_stiffness, status.library_dimensionless_stiffness, tolerance
+    )
 
 
 def stiffness_text(status: EstimatorStatus) -> str:
     """The warning for :func:`stiffness_mismatch` (start log and diagnostics)."""
-    return (
-        f"wearer's dimensionless stiffness k L/(m g) = {status.dimensionless_stiffness:.3g} is far from the "
-        f"library's {status.library_dimensionless_stiffness:.3g}: the gaits may not match"
-    )
+    return stiffness_message(status.dimensionless_stiffness, status.library_dimensionless_stiffness)
 
 
 def wearer_library_command(
@@ -103,6 +99,11 @@ def diagnostics_content(d: DiagnosticsInput) -> tuple[bytes, str, list[tuple[str
         warns.append(stiffness_text(status))
     if estimate is not None and not estimate.in_library:
         warns.append(f"walk outside the library ({', '.join(estimate.flags) or 'clamped'})")
+    elif estimate is not None and "unlike_library" in estimate.flags:
+        warns.append(
+            f"walk unlike the library's gaits (reduced chi2 {_fmt(estimate.reduced_chi2, 1)}): "
+            "actuation follows the fused estimate"
+        )
     if errors:
         level, message = ERROR, "; ".join(errors + warns)
     elif warns:
@@ -119,6 +120,10 @@ def diagnostics_content(d: DiagnosticsInput) -> tuple[bytes, str, list[tuple[str
         ("confidence", _fmt(estimate.confidence if estimate else math.nan, 2)),
         ("in library", str(bool(estimate.in_library)) if estimate else "n/a"),
         ("flags", ", ".join(estimate.flags) if estimate else ""),
+        ("cadence [steps/min]", _fmt(estimate.cadence if estimate else math.nan, 1)),
+        ("step time [s]", _fmt(estimate.step_time if estimate else math.nan, 3)),
+        ("reduced chi2", _fmt(estimate.reduced_chi2 if estimate else math.nan, 1)),
+        ("CoM velocity bias (vertical [m/s], horizontal scale)", _bias(estimate)),
         ("steps seen", str(status.steps_seen)),
         ("estimator resets", str(status.resets)),
         ("library", d.library),
@@ -137,6 +142,13 @@ def diagnostics_content(d: DiagnosticsInput) -> tuple[bytes, str, list[tuple[str
         ("last problem", status.last_problem),
     ]
     return level, message, values
+
+
+def _bias(estimate: IntentEstimate | None) -> str:
+    if estimate is None:
+        return "n/a"
+    vertical, scale = estimate.velocity_bias
+    return f"{_fmt(vertical, 4)}, {_fmt(scale, 4)}"
 
 
 def _std(estimate: IntentEstimate | None, index: int) -> float:

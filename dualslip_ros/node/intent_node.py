@@ -310,7 +310,8 @@ class IntentNode(Node):
         left, right = reference.left.in_stance, reference.right.in_stance
         if left == right:
             return  # double support or flight at the step boundary: no single stance leg to preview from
-        preview = conv.step_preview(self._library, self._wearer(), estimate.speed, estimate.slope)
+        member = None if math.isnan(estimate.family_member) else estimate.family_member
+        preview = conv.step_preview(self._library, self._wearer(), estimate.speed, estimate.slope, member)
         if preview is not None:
             self._pub_preview.publish(conv.preview_message(preview, "left" if left else "right", stamp))
 
