@@ -20,16 +20,24 @@ def lib() -> GaitLibrary:
     return load_library()
 
 
-def test_members_interpolate_exactly_at_grid_gaits_and_agree_with_the_library_between(lib: GaitLibrary) -> None:
+def test_members_interpolate_exactly_at_grid_gaits_and_agree_with_the_library_between(
+    lib: GaitLibrary,
+) -> None:
     members = GaitMembers.of(lib)
     k = members.default
     i, j = 5, 56
-    np.testing.assert_allclose(members.interpolate(members.params, lib.speeds[i], lib.slopes[j], k),
-                               members.params[i, j, k], rtol=1e-12)
+    np.testing.assert_allclose(
+        members.interpolate(members.params, lib.speeds[i], lib.slopes[j], k),
+        members.params[i, j, k],
+        rtol=1e-12,
+    )
     if members.count == 1:  # without a family the view is the library's default gait
         for speed, slope in ((1.27, 3.6 * DEG), (1.12, -5.1 * DEG)):
-            np.testing.assert_allclose(members.interpolate(members.params, speed, slope, 0),
-                                       lib.interpolate_params(speed, slope), rtol=1e-12)
+            np.testing.assert_allclose(
+                members.interpolate(members.params, speed, slope, 0),
+                lib.interpolate_params(speed, slope),
+                rtol=1e-12,
+            )
 
 
 def test_corner_weights_are_a_partition_of_one_over_feasible_gaits(lib: GaitLibrary) -> None:
@@ -43,12 +51,15 @@ def test_corner_weights_are_a_partition_of_one_over_feasible_gaits(lib: GaitLibr
 
 
 @pytest.mark.parametrize(("speed", "slope_deg"), [(1.25, 4.0), (1.3, 0.0), (1.1, -6.3)])
-def test_the_schedule_meets_eqs_4_9_14_15_at_the_events(lib: GaitLibrary, speed: float, slope_deg: float) -> None:
+def test_the_schedule_meets_eqs_4_9_14_15_at_the_events(
+    lib: GaitLibrary, speed: float, slope_deg: float
+) -> None:
     sched = step_schedule(lib, WearerScaling(), speed, slope_deg * DEG)
     assert sched is not None
     p = dict(zip(lib.param_names, lib.interpolate_params(speed, slope_deg * DEG)))
     t_td, t_lo, t_end = sched.times[1:]
-    # leg A from l_MS at beta_A (Eq 4) reaches l_LO at t_LO (Eq 14); leg B from l_TD at beta_B reaches l_MS (Eq 15)
+    # leg A from l_MS at beta_A (Eq 4) reaches l_LO at t_LO (Eq 14); leg B from l_TD at beta_B reaches
+    # l_MS (Eq 15)
     assert sched.lengths[0][0] == pytest.approx(p["free_length_ms"])
     assert sched.lengths[2][0] == pytest.approx(p["free_length_lo"])
     assert sched.lengths[1][1] == pytest.approx(p["free_length_td"])

@@ -21,14 +21,26 @@ SD_K = 0.005  # m/s, a step's mean CoM velocity
 
 def _filter() -> IntentFilter:
     return IntentFilter(
-        process=np.diag([0.03, 0.5 * DEG]) ** 2, floor=np.diag([0.004, 0.08 * DEG]) ** 2, gate=16.0,
-        bias_prior=np.diag([0.03, 0.05]) ** 2, bias_process=np.diag([0.001, 0.001]) ** 2, kinematic_gate=25.0,
+        process=np.diag([0.03, 0.5 * DEG]) ** 2,
+        floor=np.diag([0.004, 0.08 * DEG]) ** 2,
+        gate=16.0,
+        bias_prior=np.diag([0.03, 0.05]) ** 2,
+        bias_process=np.diag([0.001, 0.001]) ** 2,
+        kinematic_gate=25.0,
         jump=np.diag([0.05, 1.0 * DEG]) ** 2,
     )
 
 
-def _walk(flt: IntentFilter, rng: np.random.Generator, steps: int, v: float, th: float, b_z: float, s: float,
-          template_bias: tuple[float, float] = (0.0, 0.0)) -> list[np.ndarray]:
+def _walk(
+    flt: IntentFilter,
+    rng: np.random.Generator,
+    steps: int,
+    v: float,
+    th: float,
+    b_z: float,
+    s: float,
+    template_bias: tuple[float, float] = (0.0, 0.0),
+) -> list[np.ndarray]:
     out = []
     for _ in range(steps):
         m = (v + template_bias[0] + rng.normal(0, SD_T[0]), th + template_bias[1] + rng.normal(0, SD_T[1]))

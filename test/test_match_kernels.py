@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from dualslip_ros.estimator import _match_kernels as K
+from dualslip_ros.estimator import _search_kernels as S
 
 SLOPES = np.radians(np.linspace(-10.0, 10.0, 81))
 
@@ -68,7 +69,9 @@ def test_midstance_refuses_a_phase_with_too_few_samples() -> None:
 
 def _bin_mean_reference(t: np.ndarray, sig: np.ndarray, edges: np.ndarray) -> np.ndarray:
     """Time averages over [edges[k], edges[k+1]] by np.interp of the trapezoidal running integral."""
-    cum = np.concatenate([np.zeros((1, sig.shape[1])), np.cumsum(0.5 * (sig[1:] + sig[:-1]) * np.diff(t)[:, None], 0)])
+    cum = np.concatenate(
+        [np.zeros((1, sig.shape[1])), np.cumsum(0.5 * (sig[1:] + sig[:-1]) * np.diff(t)[:, None], 0)]
+    )
     at = np.stack([np.interp(edges, t, cum[:, c]) for c in range(sig.shape[1])], axis=1)
     return np.diff(at, axis=0) / np.diff(edges)[:, None]
 
@@ -88,7 +91,9 @@ def test_observe_features_are_rotated_bin_means_with_their_variances(seed: int) 
     nf = K.N_CHANNELS * 3 * bins + 3
     units = np.array([3.1, 686.7, 0.32])  # speed, weight, time units of a wearer
     noise = np.array([0.02, 0.02, 0.004])
-    ok, z, var, ms, mean_v = K.observe(ct, cv, ta, fa, tb, fb, *events, np.sin(slopes), np.cos(slopes), bins, *units, *noise)
+    ok, z, var, ms, mean_v = K.observe(
+        ct, cv, ta, fa, tb, fb, *events, np.sin(slopes), np.cos(slopes), bins, *units, *noise
+    )
     assert ok and z.shape == var.shape == (nt, nf)
     lo_b_prev, td_b, lo_a, td_a_next = events
     ms_a = np.minimum(_midstance_reference(ct, cv, lo_b_prev, td_b)[::8], td_b - 1e-4)
@@ -98,8 +103,12 @@ def test_observe_features_are_rotated_bin_means_with_their_variances(seed: int) 
     rate_c = (ct.size - 1) / (ct[-1] - ct[0])
     rate_g = min((ta.size - 1) / (ta[-1] - ta[0]), (tb.size - 1) / (tb[-1] - tb[0]))
     for j, theta in enumerate(slopes):
-        edges = np.concatenate([ms_a[j] + (td_b - ms_a[j]) * u, td_b + (lo_a - td_b) * u[1:], lo_a + (ms_b[j] - lo_a) * u[1:]])
-        rot = np.array([[math.cos(theta), -math.sin(theta)], [math.sin(theta), math.cos(theta)]])  # world -> ground
+        edges = np.concatenate(
+            [ms_a[j] + (td_b - ms_a[j]) * u, td_b + (lo_a - td_b) * u[1:], lo_a + (ms_b[j] - lo_a) * u[1:]]
+        )
+        rot = np.array(
+            [[math.cos(theta), -math.sin(theta)], [math.sin(theta), math.cos(theta)]]
+        )  # world -> ground
         parts = []
         for tt, sig, unit in ((ct, cv, units[0]), (ta, fa, units[1]), (tb, fb, units[1])):
             g = _bin_mean_reference(tt, sig, edges) @ rot / unit
@@ -111,7 +120,9 @@ def test_observe_features_are_rotated_bin_means_with_their_variances(seed: int) 
         f_var = noise[1] ** 2 / np.maximum(width * rate_g, 1.0)
         t_var = np.full(3, 2.0 * (noise[2] / units[2]) ** 2)
         np.testing.assert_allclose(var[j], np.concatenate([v_var, v_var] + [f_var] * 4 + [t_var]), rtol=1e-12)
-        np.testing.assert_allclose(mean_v[j], _bin_mean_reference(ct, cv, np.array([ms_a[j], ms_b[j]]))[0], rtol=1e-9)
+        np.testing.assert_allclose(
+            mean_v[j], _bin_mean_reference(ct, cv, np.array([ms_a[j], ms_b[j]]))[0], rtol=1e-9
+        )
 
 
 def test_chi2_grid_is_the_weighted_sum_of_squares_with_infeasible_cells_infinite() -> None:
@@ -121,7 +132,7 @@ def test_chi2_grid_is_the_weighted_sum_of_squares_with_infeasible_cells_infinite
     feasible = rng.random((ns, nt)) > 0.25
     features[~feasible] = np.nan  # as in the library: no features where no gait
     z, var, model_var = rng.normal(size=(nt, nf)), rng.uniform(0.1, 1.0, (nt, nf)), rng.uniform(0.01, 0.1, nf)
-    got = K.chi2_grid(z, var, model_var, features, feasible, math.inf)
+    got = S.chi2_grid(z, var, model_var, features, feasible, math.inf)
     want = np.einsum("ijf,jf->ij", (z[None] - features) ** 2, 1.0 / (var + model_var))
     np.testing.assert_allclose(got[feasible], want[feasible], rtol=1e-12)
     assert np.all(np.isinf(got[~feasible]))
@@ -137,9 +148,9 @@ def test_chi2_grid_counts_large_residuals_by_hubers_rho() -> None:
     c = 2.5
     q = (z[None] - features) ** 2 / (var + model_var)
     rho = np.where(q <= c * c, q, 2.0 * c * np.sqrt(q) - c * c)
-    got = K.chi2_grid(z, var, model_var, features, feasible, c)
+    got = S.chi2_grid(z, var, model_var, features, feasible, c)
     np.testing.assert_allclose(got, rho.sum(axis=2), rtol=1e-12)
-    assert np.all(got < K.chi2_grid(z, var, model_var, features, feasible, math.inf))
+    assert np.all(got < S.chi2_grid(z, var, model_var, features, feasible, math.inf))
 
 
 def _cell_problem(rng: np.random.Generator, ns: int = 3, nt: int = 4, nf: int = 40) -> tuple[np.ndarray, ...]:
@@ -149,14 +160,24 @@ def _cell_problem(rng: np.random.Generator, ns: int = 3, nt: int = 4, nf: int = 
     return z, var, model_var, features
 
 
-def _residual(z: np.ndarray, var: np.ndarray, mv: np.ndarray, h: np.ndarray, cell: np.ndarray, u: np.ndarray,
-              v: np.ndarray) -> np.ndarray:
-    """Weighted residual of the bilinear template at (u, v) against the observation linear in v (broadcast)."""
+def _residual(
+    z: np.ndarray,
+    var: np.ndarray,
+    mv: np.ndarray,
+    h: np.ndarray,
+    cell: np.ndarray,
+    u: np.ndarray,
+    v: np.ndarray,
+) -> np.ndarray:
+    """Weighted residual of the bilinear template at (u, v) against the observation linear in v
+    (broadcast)."""
     i0, i1, j0, j1 = cell
     w = 1.0 / np.sqrt(0.5 * (var[j0] + var[j1]) + mv)
     u, v = u[..., None], v[..., None]
     obs = (1 - v) * z[j0] + v * z[j1]
-    tmpl = (1 - u) * (1 - v) * h[i0, j0] + u * (1 - v) * h[i1, j0] + (1 - u) * v * h[i0, j1] + u * v * h[i1, j1]
+    tmpl = (
+        (1 - u) * (1 - v) * h[i0, j0] + u * (1 - v) * h[i1, j0] + (1 - u) * v * h[i0, j1] + u * v * h[i1, j1]
+    )
     return w * (obs - tmpl)
 
 
@@ -171,7 +192,7 @@ def test_solve_cells_finds_an_exact_bilinear_minimum() -> None:
     d = rng.normal(size=z.shape[1])
     z[1] = t0 + v_true * d
     z[2] = t1 - (1 - v_true) * d
-    k, cost, u, v, _ = K.solve_cells(z, var, mv, h, np.array([cell], dtype=np.int64))
+    k, cost, u, v, _ = S.solve_cells(z, var, mv, h, np.array([cell], dtype=np.int64))
     assert k == 0
     assert cost < 1e-20
     assert u == pytest.approx(u_true, abs=1e-9) and v == pytest.approx(v_true, abs=1e-9)
@@ -188,7 +209,7 @@ def test_solve_cells_picks_the_best_cell_and_is_no_worse_than_a_grid_search(seed
     z[1] = (1 - uu) * h[0, 1] + uu * h[1, 1] + vv * d + 0.01 * rng.standard_normal(z.shape[1])
     z[2] = (1 - uu) * h[0, 2] + uu * h[1, 2] - (1 - vv) * d + 0.01 * rng.standard_normal(z.shape[1])
     cells = np.array([[0, 1, 0, 1], [0, 1, 1, 2], [1, 2, 1, 2], [0, 1, 2, 3]], dtype=np.int64)
-    k, cost, u, v, info = K.solve_cells(z, var, mv, h, cells)
+    k, cost, u, v, info = S.solve_cells(z, var, mv, h, cells)
     g = np.linspace(0.0, 1.0, 201)
     gu, gv = np.meshgrid(g, g, indexing="ij")
     brute = [np.min(np.sum(_residual(z, var, mv, h, c, gu, gv) ** 2, axis=-1)) for c in cells]
@@ -197,6 +218,7 @@ def test_solve_cells_picks_the_best_cell_and_is_no_worse_than_a_grid_search(seed
     assert u == pytest.approx(uu, abs=0.05) and v == pytest.approx(vv, abs=0.05)
     r = _residual(z, var, mv, h, cells[k], np.array(u), np.array(v))
     assert cost == pytest.approx(float(np.sum(r * r)), rel=1e-12)
+
     # J^T J of the residual in (u, v), by central differences.
     def r_at(du: float, dv: float) -> np.ndarray:
         return _residual(z, var, mv, h, cells[k], np.array(u + du), np.array(v + dv))
@@ -212,17 +234,19 @@ def test_solve_near_searches_the_usable_cells_around_the_node() -> None:
     z, var, mv, h = _cell_problem(rng, ns=6, nt=12)
     cell_ok = np.ones((5, 11), dtype=np.bool_)
     cell_ok[2, 5] = False  # a cell with an infeasible corner is never tried
-    i0, i1, j0, j1, cost, u, v, info = K.solve_near(z, var, mv, h, cell_ok, 3, 6)
+    i0, i1, j0, j1, cost, u, v, info = S.solve_near(z, var, mv, h, cell_ok, 3, 6)
     window = [(a, a + 1, b, b + 1) for a in range(1, 5) for b in range(2, 10) if cell_ok[a, b]]
-    k, best, bu, bv, binfo = K.solve_cells(z, var, mv, h, np.array(window, dtype=np.int64))
+    k, best, bu, bv, binfo = S.solve_cells(z, var, mv, h, np.array(window, dtype=np.int64))
     assert (i0, i1, j0, j1) == window[k] != (2, 3, 5, 6)
     assert (cost, u, v) == (best, bu, bv)
     np.testing.assert_array_equal(info, binfo)
     none_ok = np.zeros_like(cell_ok)
-    assert K.solve_near(z, var, mv, h, none_ok, 3, 6)[0] == -1
+    assert S.solve_near(z, var, mv, h, none_ok, 3, 6)[0] == -1
 
 
-def test_kernels_compile_without_a_cache_where_numba_has_nowhere_to_write_one(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_kernels_compile_without_a_cache_where_numba_has_nowhere_to_write_one(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     calls: list[dict[str, object]] = []
 
     def fake_njit(**options: object) -> object:

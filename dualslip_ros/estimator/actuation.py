@@ -92,8 +92,16 @@ class MatchedGait:
 
     @classmethod
     def at(
-        cls, lib: GaitLibrary, threshold_events: np.ndarray, speed: float, slope: float, sim: Similarity, stiffness: float,
-        member: float | None = None, members: GaitMembers | None = None, bounds: tuple[float, float] | None = None,
+        cls,
+        lib: GaitLibrary,
+        threshold_events: np.ndarray,
+        speed: float,
+        slope: float,
+        sim: Similarity,
+        stiffness: float,
+        member: float | None = None,
+        members: GaitMembers | None = None,
+        bounds: tuple[float, float] | None = None,
     ) -> MatchedGait:
         """Interpolate the library at ``(speed, slope)`` (library units) and the family's member coordinate
         (index units, None: the default gait) and scale to the wearer. ``threshold_events`` (ns, nt, nm, 2);
@@ -137,8 +145,16 @@ class MatchedGait:
 
     def schedule(self) -> FreeLengthSchedule | None:
         """The free-length schedule of one step of this gait (:func:`free_length_schedule`)."""
-        return free_length_schedule(self.free_length_ms, self.free_length_td, self.free_length_lo, self.beta_a,
-                                    self.beta_b, self.t_td, self.t_lo, self.t_end)
+        return free_length_schedule(
+            self.free_length_ms,
+            self.free_length_td,
+            self.free_length_lo,
+            self.beta_a,
+            self.beta_b,
+            self.t_td,
+            self.t_lo,
+            self.t_end,
+        )
 
     @property
     def stance_duration(self) -> float:
@@ -186,7 +202,8 @@ class FreeLengthSchedule:
     """The free-length schedule of one step (piecewise linear, Eqs 4, 9, 14, 15), wearer units.
 
     ``times`` from the start of the step (mid-stance of the stance leg A) to its end (mid-stance of leg B):
-    ``0, t_TD, t_LO, t_END``. Rows of ``lengths``/``rates`` follow ``times`` (the rate of the segment that starts
+    ``0, t_TD, t_LO, t_END``. Rows of ``lengths``/``rates`` follow ``times`` (the rate of the segment
+    that starts
     there), columns are (leg A, leg B). In swing a leg's free length moves linearly from ``free_length_lo`` to
     ``free_length_td`` over the swing ``t_END + t_TD - t_LO``, as in the actuation.
     """
@@ -197,10 +214,19 @@ class FreeLengthSchedule:
 
 
 def free_length_schedule(
-    l_ms: float, l_td: float, l_lo: float, beta_a: float, beta_b: float, t_td: float, t_lo: float, t_end: float
+    l_ms: float,
+    l_td: float,
+    l_lo: float,
+    beta_a: float,
+    beta_b: float,
+    t_td: float,
+    t_lo: float,
+    t_end: float,
 ) -> FreeLengthSchedule | None:
-    """The schedule of a step: leg A ``l_MS + beta_A t`` (Eq 4) to ``l_LO`` at ``t_LO`` (Eq 14), then swing; leg B
-    swing, ``l_TD`` at ``t_TD``, ``l_TD + beta_B (t - t_TD)`` (Eq 9) to ``l_MS`` at ``t_END`` (Eq 15). None when
+    """The schedule of a step: leg A ``l_MS + beta_A t`` (Eq 4) to ``l_LO`` at ``t_LO`` (Eq 14), then
+    swing; leg B
+    swing, ``l_TD`` at ``t_TD``, ``l_TD + beta_B (t - t_TD)`` (Eq 9) to ``l_MS`` at ``t_END`` (Eq 15).
+    None when
     the swing has no duration or a value is not finite."""
     swing = t_end + t_td - t_lo
     if not swing > 0.0:
@@ -232,16 +258,21 @@ def step_schedule(
     sim = Similarity.between(wearer, lib.mass, lib.nominal_length, lib.gravity)
     m = float(members.default if member is None else member)
     p = members.interpolate(members.params, speed / sim.speed, slope, m)
-    t_td, t_lo, t_end = (float(v) * sim.time for v in members.interpolate(members.events, speed / sim.speed, slope, m))
+    t_td, t_lo, t_end = (
+        float(v) * sim.time for v in members.interpolate(members.events, speed / sim.speed, slope, m)
+    )
     names = list(lib.param_names)
-    l_ms, l_td, l_lo = (float(p[names.index(n)]) * sim.length for n in ("free_length_ms", "free_length_td", "free_length_lo"))
+    l_ms, l_td, l_lo = (
+        float(p[names.index(n)]) * sim.length for n in ("free_length_ms", "free_length_td", "free_length_lo")
+    )
     beta_a, beta_b = (float(p[names.index(n)]) * sim.rate for n in ("beta_a", "beta_b"))
     return free_length_schedule(l_ms, l_td, l_lo, beta_a, beta_b, t_td, t_lo, t_end)
 
 
 def free_length_bounds(lib: GaitLibrary, members: GaitMembers | None = None) -> tuple[float, float]:
     """Lowest and highest free length (library m) of any feasible gait: its parameters (``free_length_ms``,
-    ``_td``, ``_lo``) and its templates' free lengths, over every member of the family. (inf, -inf) if none."""
+    ``_td``, ``_lo``) and its templates' free lengths, over every member of the family. (inf, -inf) if
+    none."""
     members = GaitMembers.of(lib) if members is None else members
     ok = members.feasible
     if not ok.any():
@@ -251,7 +282,9 @@ def free_length_bounds(lib: GaitLibrary, members: GaitMembers | None = None) -> 
     values = [members.params[ok][:, cols].ravel()]
     for name in ("free_length_a", "free_length_b"):
         if name in lib.template_channels:
-            values.append(np.asarray(members.templates[ok][:, lib.channel(name), :], dtype=np.float64).ravel())
+            values.append(
+                np.asarray(members.templates[ok][:, lib.channel(name), :], dtype=np.float64).ravel()
+            )
     v = np.concatenate(values)
     v = v[np.isfinite(v)]
     return (float(v.min()), float(v.max())) if v.size else (math.inf, -math.inf)

@@ -25,7 +25,12 @@ class ActuationLookup:
     """The matched gait of the latest settled estimate and its per-sample reference."""
 
     def __init__(
-        self, lib: GaitLibrary, members: GaitMembers, threshold_events: np.ndarray, sim: Similarity, stiffness: float,
+        self,
+        lib: GaitLibrary,
+        members: GaitMembers,
+        threshold_events: np.ndarray,
+        sim: Similarity,
+        stiffness: float,
         log: ProblemLog,
     ) -> None:
         self._lib = lib
@@ -40,7 +45,9 @@ class ActuationLookup:
     def clear(self) -> None:
         self.locked = False
         self._matched: MatchedGait | None = None
-        self._matched_at: tuple[float, float, float | None] | None = None  # (speed, slope, member) to interpolate
+        self._matched_at: tuple[float, float, float | None] | None = (
+            None  # (speed, slope, member) to interpolate
+        )
 
     def follow(self, speed: float, slope: float, settled: bool, member: float | None = None) -> None:
         """The estimate of the latest step (library units, the family's member coordinate or None for the
@@ -55,8 +62,17 @@ class ActuationLookup:
             speed, slope, member = self._matched_at
             self._matched_at = None
             try:
-                self._matched = MatchedGait.at(self._lib, self._threshold_events, speed, slope, self._sim,
-                                               self._stiffness, member, self._members, self._bounds)
+                self._matched = MatchedGait.at(
+                    self._lib,
+                    self._threshold_events,
+                    speed,
+                    slope,
+                    self._sim,
+                    self._stiffness,
+                    member,
+                    self._members,
+                    self._bounds,
+                )
             except Exception as exc:  # noqa: BLE001 - a bad interpolation must only cost the actuation
                 self.locked = False
                 self._log.note(f"matched gait unavailable ({exc})")
@@ -101,7 +117,14 @@ def _finite_reference(ref: ActuationReference) -> bool:
     finite values would also be refused, and such a reference is absurd anyway)."""
     left, right = ref.left, ref.right
     return math.isfinite(
-        ref.phase + ref.next_touchdown_angle + ref.next_free_length_td + ref.next_free_length_lo
-        + left.free_length + left.free_length_rate + left.axial_force
-        + right.free_length + right.free_length_rate + right.axial_force
+        ref.phase
+        + ref.next_touchdown_angle
+        + ref.next_free_length_td
+        + ref.next_free_length_lo
+        + left.free_length
+        + left.free_length_rate
+        + left.axial_force
+        + right.free_length
+        + right.free_length_rate
+        + right.axial_force
     )

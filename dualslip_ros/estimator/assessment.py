@@ -48,7 +48,9 @@ class Verdict:
 class Assessment:
     """Flags and confidence of estimates against one library (see the module docstring)."""
 
-    def __init__(self, lib: GaitLibrary, sim: Similarity, config: EstimatorConfig, stiffness_far: bool) -> None:
+    def __init__(
+        self, lib: GaitLibrary, sim: Similarity, config: EstimatorConfig, stiffness_far: bool
+    ) -> None:
         self._lib = lib
         self._sim = sim
         self._cfg = config
@@ -71,8 +73,16 @@ class Assessment:
         if not (s_lo - self.half_cell[1] <= kin_slope <= s_hi + self.half_cell[1]):
             flags.append("outside_slope_range")
 
-    def step(self, mean: np.ndarray, cov: np.ndarray, red: float, steps: int, mean_velocity: np.ndarray,
-             kinematics_used: bool, jumped: bool) -> Verdict:
+    def step(
+        self,
+        mean: np.ndarray,
+        cov: np.ndarray,
+        red: float,
+        steps: int,
+        mean_velocity: np.ndarray,
+        kinematics_used: bool,
+        jumped: bool,
+    ) -> Verdict:
         """The verdict on the filtered intent ``mean`` (cov) after a step of reduced chi2 ``red``, whose mean
         CoM velocity (world, m/s) entered the update or not, and that was or was not a change of intent."""
         cfg = self._cfg
@@ -92,14 +102,21 @@ class Assessment:
         cov = cov.copy()
         if clamped:  # the clamped estimate's covariance covers the unclamped one
             cov = cov + np.diag([(speed - mean[0]) ** 2, (slope - mean[1]) ** 2])
-        in_library = not any(f.startswith("outside_") or f == "clamped" for f in flags) and red <= cfg.reject_fit
+        in_library = (
+            not any(f.startswith("outside_") or f == "clamped" for f in flags) and red <= cfg.reject_fit
+        )
         if self._stiffness_far:
             flags.append("stiffness_mismatch")
         conf = self.confidence(red, cov, in_library, steps)
         sd_speed = math.sqrt(max(cov[0, 0], 0.0)) * self._sim.speed
         sd_slope = math.degrees(math.sqrt(max(cov[1, 1], 0.0)))
-        settled = (in_library and steps >= cfg.lock_steps and not jumped and sd_speed < cfg.settle_speed_sd
-                   and sd_slope < cfg.settle_slope_sd_deg)
+        settled = (
+            in_library
+            and steps >= cfg.lock_steps
+            and not jumped
+            and sd_speed < cfg.settle_speed_sd
+            and sd_slope < cfg.settle_slope_sd_deg
+        )
         return Verdict(speed, slope, cov, conf, in_library, tuple(flags), settled)
 
     def non_walk(self, flag: str, mean_velocity: np.ndarray) -> Verdict:
@@ -109,7 +126,12 @@ class Assessment:
         self.range_flags(kin_speed, kin_slope, flags)
         speed, slope, _ = self._lib.clamp(kin_speed, kin_slope)
         lo, hi = self._lib.speed_range
-        cov = np.diag([(kin_speed - speed) ** 2 + (0.5 * (hi - lo)) ** 2, (kin_slope - slope) ** 2 + math.radians(5) ** 2])
+        cov = np.diag(
+            [
+                (kin_speed - speed) ** 2 + (0.5 * (hi - lo)) ** 2,
+                (kin_slope - slope) ** 2 + math.radians(5) ** 2,
+            ]
+        )
         if self._stiffness_far:
             flags.append("stiffness_mismatch")
         return Verdict(speed, slope, cov, 0.0, False, tuple(flags), False)
@@ -143,4 +165,3 @@ class Assessment:
             flags=verdict.flags,
             **extra,  # type: ignore[arg-type]
         )
-

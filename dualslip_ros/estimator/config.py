@@ -1,6 +1,7 @@
 """The estimator's settings, its results, the input streams it expects and the wearer/library stiffness check.
 
-One home for what the node imports alongside :class:`~dualslip_ros.estimator.intent_estimator.IntentEstimator`:
+One home for what the node imports alongside
+:class:`~dualslip_ros.estimator.intent_estimator.IntentEstimator`:
 ``STREAMS`` (the three inputs, in the order the node counts them) and :func:`stiffness_mismatch` /
 :func:`stiffness_message`, the check that the wearer's dimensionless stiffness ``k L / (m g)`` is close enough
 to the library's for its gaits to be the wearer's (dynamic similarity, :mod:`dualslip_ros.estimator.scaling`).
@@ -41,13 +42,19 @@ class EstimatorConfig:
     process_speed: float = 0.03  # m/s per step: random-walk std of the intended speed
     process_slope_deg: float = 0.5  # deg per step: random-walk std of the slope
     change_gate: float = 16.0  # squared Mahalanobis distance that is a change of intent
-    jump_speed_sd: float = 0.05  # m/s: uncertainty added to the match of the step that holds a change of intent
+    jump_speed_sd: float = (
+        0.05  # m/s: uncertainty added to the match of the step that holds a change of intent
+    )
     jump_slope_deg: float = 1.0  # deg: the same for the slope
     speed_floor: float = 0.004  # m/s, floor on the per-step measurement std
-    model_error_speed: float = 0.017  # m/s: the templates' per-walk error at chi2/dof near 1 (rms on the training walks)
+    model_error_speed: float = (
+        0.017  # m/s: the templates' per-walk error at chi2/dof near 1 (rms on the training walks)
+    )
     model_error_slope_deg: float = 1.6  # deg: the same for the slope
     model_error_memory: float = 10.0  # steps: correlation time of the templates' error
-    model_error_misfit: float = 1.0  # kappa: share of the worst-case shift a misfit explains, J^-1 (chi2 - dof)
+    model_error_misfit: float = (
+        1.0  # kappa: share of the worst-case shift a misfit explains, J^-1 (chi2 - dof)
+    )
     slope_floor_deg: float = 0.08  # deg, floor on the per-step measurement std
     fit_tolerance: float = 4.0  # reduced chi2 above 1 + this: the walk is unlike the library (a flag)
     reject_fit: float = 400.0  # reduced chi2 above this: no gait explains the step, no actuation follows it
@@ -62,8 +69,12 @@ class EstimatorConfig:
     bias_scale_walk: float = 0.0003  # per step: random walk of the scale error
     lock_steps: int = 3  # steps before the actuation may follow the estimate
     settle_speed_sd: float = 0.08  # m/s: the actuation follows only an estimate this sure of the speed
-    settle_slope_sd_deg: float = 1.25  # deg: ... and of the slope (set on the training walks, see doc/estimator.md)
-    stiffness_tolerance: float = STIFFNESS_TOLERANCE  # relative difference of k L/(m g) to the library's, flagged
+    settle_slope_sd_deg: float = (
+        1.25  # deg: ... and of the slope (set on the training walks, see doc/estimator.md)
+    )
+    stiffness_tolerance: float = (
+        STIFFNESS_TOLERANCE  # relative difference of k L/(m g) to the library's, flagged
+    )
     max_force_bw: float = 10.0  # GRF components above this many body weights are rejected
     max_pull_bw: float = 0.5  # GRF normal components below minus this many body weights are rejected
     max_velocity: float = 15.0  # m/s; faster CoM samples are rejected
@@ -95,7 +106,9 @@ class IntentEstimate:
     in_library: bool  # False: outside the library's range (clamped) or no library gait explains the step
     flags: tuple[str, ...]
     cadence: float = math.nan  # steps per minute of the matched gait (the family coordinate, a nuisance)
-    family_member: float = math.nan  # the matched gait's member coordinate (index units; NaN without a family)
+    family_member: float = (
+        math.nan
+    )  # the matched gait's member coordinate (index units; NaN without a family)
     step_time: float = math.nan  # s, step duration measured from the gait events (touchdown to touchdown)
     reduced_chi2: float = math.nan  # of the step's template match
     velocity_bias: tuple[float, float] = (0.0, 0.0)  # estimated CoM velocity (vertical offset m/s, scale)
@@ -116,7 +129,9 @@ class EstimatorStatus:
     velocity_bias: tuple[float, float] = (0.0, 0.0)  # estimated CoM velocity (vertical offset m/s, scale)
 
 
-def stiffness_mismatch(wearer_stiffness: float, library_stiffness: float, tolerance: float = STIFFNESS_TOLERANCE) -> bool:
+def stiffness_mismatch(
+    wearer_stiffness: float, library_stiffness: float, tolerance: float = STIFFNESS_TOLERANCE
+) -> bool:
     """Whether the wearer's dimensionless stiffness differs from the library's by more than ``tolerance``
     (relative); False when the library's is not a positive number (nothing to compare with)."""
     if not library_stiffness > 0.0:

@@ -6,7 +6,8 @@ member ``nm // 2`` the cell's default gait). Without a family the view has one m
 everything downstream is the two-dimensional (speed, slope) case.
 
 Continuous coordinates: the speed and slope of the grid, and the member coordinate ``m`` in index units
-(``0 .. nm - 1``; ``relative_step_time`` is linear in it). :meth:`GaitMembers.corners` gives the feasible corners
+(``0 .. nm - 1``; ``relative_step_time`` is linear in it). :meth:`GaitMembers.corners` gives the feasible
+corners
 of the cell around a point and their trilinear weights, renormalised over the feasible corners.
 """
 
@@ -37,16 +38,31 @@ class GaitMembers:
     def of(cls, lib: GaitLibrary) -> GaitMembers:
         family = getattr(lib, "family", None)
         if family is None:
-            return cls(lib.speeds, lib.slopes, np.zeros(1), lib.params[:, :, None], lib.events[:, :, None],
-                       lib.feasible[:, :, None], lib.templates[:, :, None])
-        out = cls(lib.speeds, lib.slopes, np.asarray(family.relative_step_time, dtype=float),
-                  np.asarray(family.params), np.asarray(family.events), np.asarray(family.feasible, dtype=bool),
-                  np.asarray(family.templates))
+            return cls(
+                lib.speeds,
+                lib.slopes,
+                np.zeros(1),
+                lib.params[:, :, None],
+                lib.events[:, :, None],
+                lib.feasible[:, :, None],
+                lib.templates[:, :, None],
+            )
+        out = cls(
+            lib.speeds,
+            lib.slopes,
+            np.asarray(family.relative_step_time, dtype=float),
+            np.asarray(family.params),
+            np.asarray(family.events),
+            np.asarray(family.feasible, dtype=bool),
+            np.asarray(family.templates),
+        )
         want = (*lib.shape, out.count)
         for name in ("params", "events", "feasible", "templates"):
             if getattr(out, name).shape[:3] != want:
-                raise LibraryError(f"{lib.source}: family.{name} has shape {getattr(out, name).shape}, "
-                                   f"not (speeds, slopes, members) = {want}")
+                raise LibraryError(
+                    f"{lib.source}: family.{name} has shape {getattr(out, name).shape}, "
+                    f"not (speeds, slopes, members) = {want}"
+                )
         return out
 
     @property
@@ -65,7 +81,9 @@ class GaitMembers:
             return float(self.relative_step_time[0])
         return float(np.interp(member, np.arange(self.count), self.relative_step_time))
 
-    def corners(self, speed: float, slope: float, member: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def corners(
+        self, speed: float, slope: float, member: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Feasible corners ``(i, j, k)`` around ``(speed, slope, member)`` and their trilinear weights.
 
         The point is clamped to the grid; weights are renormalised over the feasible corners; if none is
@@ -89,7 +107,9 @@ class GaitMembers:
         ii, jj, kk = np.nonzero(self.feasible)
         if ii.size == 0:
             raise LibraryError("the library has no feasible gait")
-        d = ((self.speeds[ii] - speed) / _step(self.speeds)) ** 2 + ((self.slopes[jj] - slope) / _step(self.slopes)) ** 2
+        d = ((self.speeds[ii] - speed) / _step(self.speeds)) ** 2 + (
+            (self.slopes[jj] - slope) / _step(self.slopes)
+        ) ** 2
         n = int(np.argmin(d + (kk - member) ** 2))
         return ii[n : n + 1], jj[n : n + 1], kk[n : n + 1], np.ones(1)
 
@@ -104,7 +124,8 @@ def _step(grid: np.ndarray) -> float:
 
 
 def _bracket(grid: np.ndarray, value: float) -> tuple[int, float]:
-    """Index ``i`` and fraction ``u`` with ``value = grid[i] + u (grid[i+1] - grid[i])``, clamped to the grid."""
+    """Index ``i`` and fraction ``u`` with ``value = grid[i] + u (grid[i+1] - grid[i])``, clamped to the
+    grid."""
     if grid.size == 1 or not math.isfinite(value):
         return 0, 0.0
     x = min(max(float(value), float(grid[0])), float(grid[-1]))

@@ -22,7 +22,8 @@ ComSample = tuple[float, float, float, float, float]  # (t, px, pz, vx, vz), wor
 
 
 class ProblemLog:
-    """The last problem met by any part of the estimator (for diagnostics), and how many samples were refused."""
+    """The last problem met by any part of the estimator (for diagnostics), and how many samples were
+    refused."""
 
     def __init__(self) -> None:
         self.last = ""
@@ -62,8 +63,11 @@ class InputGate:
         self._com_jump: ComSample | None = None  # last com sample refused as a jump
 
     # ---- samples -----------------------------------------------------------------------------
-    def grf(self, stamp: float, side: str, force: Sequence[float], cos: float, sin: float) -> tuple[float, float, float, float] | None:
-        """``(t, fx, fz, f_n)`` of a plausible GRF sample (``f_n`` normal to the ground ``(cos, sin)``), else None."""
+    def grf(
+        self, stamp: float, side: str, force: Sequence[float], cos: float, sin: float
+    ) -> tuple[float, float, float, float] | None:
+        """``(t, fx, fz, f_n)`` of a plausible GRF sample (``f_n`` normal to the ground ``(cos, sin)``),
+        else None."""
         t = float(stamp)
         if len(force) != 3:
             self._log.reject(f"grf/{side}: force needs 3 components, got {len(force)}")
@@ -75,12 +79,16 @@ class InputGate:
             self._log.reject(f"grf/{side}: non-finite sample")
             return None
         if abs(fx) > limit or abs(fz) > limit:
-            self._log.reject(f"grf/{side}: force ({fx:.0f}, {fz:.0f}) N beyond {cfg.max_force_bw:g} body weights")
+            self._log.reject(
+                f"grf/{side}: force ({fx:.0f}, {fz:.0f}) N beyond {cfg.max_force_bw:g} body weights"
+            )
             return None
         f_n = -fx * sin + fz * cos
         if f_n < -cfg.max_pull_bw * self._weight:
-            self._log.reject(f"grf/{side}: normal force {f_n:.0f} N pulls into the ground "
-                             f"(below -{cfg.max_pull_bw:g} body weights)")
+            self._log.reject(
+                f"grf/{side}: normal force {f_n:.0f} N pulls into the ground "
+                f"(below -{cfg.max_pull_bw:g} body weights)"
+            )
             return None
         return t, fx, fz, f_n
 
@@ -108,8 +116,10 @@ class InputGate:
             again = self._position_error(self._com_jump, sample)
             if again is None or again > cfg.max_position_jump:
                 self._com_jump = sample
-                self._log.reject(f"com: position ({px:.2f}, {pz:.2f}) m is {jump:.2f} m from where the "
-                                 f"previous sample and the velocities put it (limit {cfg.max_position_jump:g} m)")
+                self._log.reject(
+                    f"com: position ({px:.2f}, {pz:.2f}) m is {jump:.2f} m from where the "
+                    f"previous sample and the velocities put it (limit {cfg.max_position_jump:g} m)"
+                )
                 return None
         return sample
 
@@ -137,8 +147,13 @@ class InputGate:
             return Stamp.OK, ""
         if t <= last:
             if last - t > self._cfg.backwards_reset:
-                return Stamp.RESET, f"stamps of {stream} jumped back {last - t:.3f} s (a looped or restarted source)"
-            self._log.reject(f"{stream}: stamp {t:.6f} not after the previous {last:.6f} (out of order or duplicate)")
+                return (
+                    Stamp.RESET,
+                    f"stamps of {stream} jumped back {last - t:.3f} s (a looped or restarted source)",
+                )
+            self._log.reject(
+                f"{stream}: stamp {t:.6f} not after the previous {last:.6f} (out of order or duplicate)"
+            )
             return Stamp.REJECT, ""
         if t - last > self._cfg.gap_reset:
             return Stamp.GAP, f"{stream} was silent for {t - last:.3f} s"
@@ -154,7 +169,8 @@ class InputGate:
         return first
 
     def stale_streams(self, now: float) -> tuple[str, ...]:
-        """Streams silent for more than ``stale_timeout`` at ``now`` (never-seen ones count from the first sample)."""
+        """Streams silent for more than ``stale_timeout`` at ``now`` (never-seen ones count from the
+        first sample)."""
         try:
             now = float(now)
         except (TypeError, ValueError):

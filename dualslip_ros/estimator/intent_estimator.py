@@ -43,8 +43,14 @@ from dualslip_ros.estimator.segmenter import NonWalk, StepSegmenter
 from dualslip_ros.library.gait_library import GaitLibrary
 
 __all__ = [
-    "STREAMS", "ActuationReference", "EstimatorConfig", "EstimatorStatus", "IntentEstimate", "IntentEstimator",
-    "LegActuation", "WearerScaling",
+    "STREAMS",
+    "ActuationReference",
+    "EstimatorConfig",
+    "EstimatorStatus",
+    "IntentEstimate",
+    "IntentEstimator",
+    "LegActuation",
+    "WearerScaling",
 ]
 
 
@@ -59,8 +65,14 @@ class IntentEstimator:
         self.library = library
         self._sim = sim = Similarity.between(wearer, library.mass, library.nominal_length, library.gravity)
         on = cfg.contact_threshold / wearer.weight
-        self._bank = TemplateBank(library, on, on * cfg.contact_hysteresis, cfg.bins_per_phase, cfg.model_error_scale,
-                                  cfg.outlier_threshold)
+        self._bank = TemplateBank(
+            library,
+            on,
+            on * cfg.contact_hysteresis,
+            cfg.bins_per_phase,
+            cfg.model_error_scale,
+            cfg.outlier_threshold,
+        )
         self._noise = NoiseModel(cfg.grf_noise, cfg.velocity_noise, cfg.event_time_noise)
         self._log = ProblemLog()
         self._gate = InputGate(cfg, wearer.weight, self._log)
@@ -70,20 +82,34 @@ class IntentEstimator:
         bias0 = np.diag([cfg.bias_vertical_sd / sim.speed, cfg.bias_scale_sd]) ** 2
         bias_q = np.diag([cfg.bias_vertical_walk / sim.speed, cfg.bias_scale_walk]) ** 2
         jump = np.diag([cfg.jump_speed_sd / sim.speed, math.radians(cfg.jump_slope_deg)]) ** 2
-        model_error = np.diag([cfg.model_error_speed / sim.speed, math.radians(cfg.model_error_slope_deg)]) ** 2
-        self._filter = IntentFilter(q, floor, cfg.change_gate, bias0, bias_q, cfg.kinematic_gate, jump, model_error,
-                                    cfg.model_error_memory)
+        model_error = (
+            np.diag([cfg.model_error_speed / sim.speed, math.radians(cfg.model_error_slope_deg)]) ** 2
+        )
+        self._filter = IntentFilter(
+            q,
+            floor,
+            cfg.change_gate,
+            bias0,
+            bias_q,
+            cfg.kinematic_gate,
+            jump,
+            model_error,
+            cfg.model_error_memory,
+        )
         k_w, k_l = wearer.dimensionless_stiffness, library.dimensionless_stiffness
         far = stiffness_mismatch(k_w, k_l, cfg.stiffness_tolerance)
         self._assess = Assessment(library, sim, cfg, far)
-        self._lookup = ActuationLookup(library, self._bank.members, self._bank.threshold_events, sim,
-                                       wearer.leg_stiffness, self._log)
+        self._lookup = ActuationLookup(
+            library, self._bank.members, self._bank.threshold_events, sim, wearer.leg_stiffness, self._log
+        )
         self._com = SampleBuffer(4, cfg.buffer_samples)
         self._grf = {s: SampleBuffer(2, cfg.buffer_samples) for s in SIDES}
         self._resets = self._steps_seen = 0
         if far:
-            self._log.note(f"wearer's dimensionless stiffness k L/(m g) = {k_w:.1f} is far from the library's "
-                           f"{k_l:.1f}: the library's gaits may not be the wearer's")
+            self._log.note(
+                f"wearer's dimensionless stiffness k L/(m g) = {k_w:.1f} is far from the library's "
+                f"{k_l:.1f}: the library's gaits may not be the wearer's"
+            )
         self._clear()
 
     def _clear(self) -> None:
@@ -112,15 +138,25 @@ class IntentEstimator:
         elif gate.stale_streams(gate.latest):
             state = "stale"
         else:
-            state = "locked" if self._lookup.locked else ("tracking" if self.estimate is not None else "waiting")
+            state = (
+                "locked" if self._lookup.locked else ("tracking" if self.estimate is not None else "waiting")
+            )
         est = self.estimate
-        return EstimatorStatus(state, self._steps_seen, self._log.rejected, self._resets, self._log.last,
-                               self.wearer.dimensionless_stiffness, self.library.dimensionless_stiffness,
-                               est.cadence if est is not None else math.nan,
-                               est.velocity_bias if est is not None else (0.0, 0.0))
+        return EstimatorStatus(
+            state,
+            self._steps_seen,
+            self._log.rejected,
+            self._resets,
+            self._log.last,
+            self.wearer.dimensionless_stiffness,
+            self.library.dimensionless_stiffness,
+            est.cadence if est is not None else math.nan,
+            est.velocity_bias if est is not None else (0.0, 0.0),
+        )
 
     def stale_streams(self, now: float) -> tuple[str, ...]:
-        """Streams silent for more than ``stale_timeout`` at ``now`` (never-seen ones count from the first sample)."""
+        """Streams silent for more than ``stale_timeout`` at ``now`` (never-seen ones count from the
+        first sample)."""
         return self._gate.stale_streams(now)
 
     # ---- input -------------------------------------------------------------------------------
@@ -154,7 +190,9 @@ class IntentEstimator:
         except Exception as exc:  # noqa: BLE001 - the safety net: a bad sample must never stop the node
             self._log.reject(f"grf: sample dropped ({type(exc).__name__}: {exc})")
 
-    def add_com(self, stamp: float, position: Sequence[float], velocity: Sequence[float]) -> IntentEstimate | None:
+    def add_com(
+        self, stamp: float, position: Sequence[float], velocity: Sequence[float]
+    ) -> IntentEstimate | None:
         """One CoM sample (world frame); returns the new estimate if this sample completed a step."""
         try:
             sample = self._gate.com(stamp, position, velocity)
@@ -183,9 +221,16 @@ class IntentEstimator:
         b_z, scale, _, _ = self._filter.bias
         vel = cv[:, 2:4] - np.array([0.0, b_z * self._sim.speed])
         vel[:, 0] /= 1.0 + scale
-        got = self._bank.match(win, (ct, vel), self._grf[win.side_a].window(lo, hi),
-                               self._grf[win.side_b].window(lo, hi), self.wearer, self._noise,
-                               self._filter.prior(), self.config.change_gate)
+        got = self._bank.match(
+            win,
+            (ct, vel),
+            self._grf[win.side_a].window(lo, hi),
+            self._grf[win.side_b].window(lo, hi),
+            self.wearer,
+            self._noise,
+            self._filter.prior(),
+            self.config.change_gate,
+        )
         if isinstance(got, str):
             self._log.note(got)
             return None
@@ -197,21 +242,39 @@ class IntentEstimator:
         j = int(np.argmin(np.abs(self.library.slopes - meas.slope)))
         mean_v = obs.mean_velocity[j] * np.array([1.0 + scale, 1.0]) + np.array([0.0, b_z * self._sim.speed])
         samples = max(np.count_nonzero((ct >= obs.ms_a[j]) & (ct <= obs.ms_b[j])), 1)
-        r_k = np.eye(2) * ((self.config.velocity_noise**2 / samples + self.config.kinematic_noise**2) / sim.speed**2)
+        r_k = np.eye(2) * (
+            (self.config.velocity_noise**2 / samples + self.config.kinematic_noise**2) / sim.speed**2
+        )
         edge = self._at_edge(meas.speed, meas.slope)
-        flt.update(None if edge else (meas.speed, meas.slope),
-                   flt.template_covariance(meas.information, max(1.0, red)), mean_v / sim.speed, r_k,
-                   self._misfit(meas.information, meas.chi2 - meas.dof))
-        verdict = self._assess.step(flt.mean, flt.cov, red, flt.steps, mean_v, flt.kinematics_used,  # type: ignore[arg-type]
-                                    flt.jumped)
+        flt.update(
+            None if edge else (meas.speed, meas.slope),
+            flt.template_covariance(meas.information, max(1.0, red)),
+            mean_v / sim.speed,
+            r_k,
+            self._misfit(meas.information, meas.chi2 - meas.dof),
+        )
+        verdict = self._assess.step(
+            flt.mean,
+            flt.cov,
+            red,
+            flt.steps,
+            mean_v,
+            flt.kinematics_used,  # type: ignore[arg-type]
+            flt.jumped,
+        )
         b_z, scale, _, _ = flt.bias
         members = self._bank.members
         self._member = meas.member if members.count > 1 else None
         t_end = members.interpolate(members.events, verdict.speed, verdict.slope, meas.member)[2] * sim.time
-        return self._publish(stamp, verdict, cadence=60.0 / t_end if t_end > 0.0 else math.nan,
-                             step_time=float(win.td_a_next - win.td_b), reduced_chi2=float(red),
-                             family_member=math.nan if self._member is None else float(self._member),
-                             velocity_bias=(b_z * sim.speed, scale))
+        return self._publish(
+            stamp,
+            verdict,
+            cadence=60.0 / t_end if t_end > 0.0 else math.nan,
+            step_time=float(win.td_a_next - win.td_b),
+            reduced_chi2=float(red),
+            family_member=math.nan if self._member is None else float(self._member),
+            velocity_bias=(b_z * sim.speed, scale),
+        )
 
     def _misfit(self, information: np.ndarray, excess: float) -> np.ndarray:
         """``kappa diag(J^-1) max(0, chi2 - dof)``: how far a misfit of that chi2 can move the match."""

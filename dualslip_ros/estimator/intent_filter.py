@@ -1,4 +1,5 @@
-"""The intent filter: intent, CoM-velocity bias and template-error states, updated per step by both measurements.
+"""The intent filter: intent, CoM-velocity bias and template-error states, updated per step by both
+measurements.
 
 State ``x = (v, theta, b_z, s, e_v, e_theta)`` (library units): the intended speed along the ground and the
 slope; a vertical offset ``b_z`` of the CoM velocity and a relative scale error ``s`` of its horizontal
@@ -24,7 +25,8 @@ Gaussian model is the same as one joint fit):
 * the step's mean CoM velocity ``y = h(x) + n_K`` (world frame; for a periodic step it lies along the ground):
   ``h = ((1 + s) v cos theta, v sin theta + b_z)`` (iterated EKF from the state after the template update).
 
-Kalman update for either: ``S = H P H^T + R``, ``K = P H^T S^-1``, ``x += K nu``, ``P = (I - K H) P (I - K H)^T
+Kalman update for either: ``S = H P H^T + R``, ``K = P H^T S^-1``, ``x += K nu``, ``P = (I - K H) P (I -
+K H)^T
 + K R K^T`` (Joseph form). A template innovation beyond ``nu^T S^-1 nu > change_gate`` is a change of intent:
 the intent restarts from the match (covariance ``R_T + J``: the step that holds the change is not periodic),
 the template error restarts from its prior (a new gait), the biases are kept. A kinematic innovation beyond
@@ -56,8 +58,16 @@ class IntentFilter:
     """Mean and covariance of ``(v, theta, b_z, s, e_v, e_theta)`` (see the module docstring)."""
 
     def __init__(
-        self, process: np.ndarray, floor: np.ndarray, gate: float, bias_prior: np.ndarray, bias_process: np.ndarray,
-        kinematic_gate: float, jump: np.ndarray, model_error: np.ndarray | None = None, memory: float = 10.0,
+        self,
+        process: np.ndarray,
+        floor: np.ndarray,
+        gate: float,
+        bias_prior: np.ndarray,
+        bias_process: np.ndarray,
+        kinematic_gate: float,
+        jump: np.ndarray,
+        model_error: np.ndarray | None = None,
+        memory: float = 10.0,
     ) -> None:
         """``process`` (2, 2) and ``bias_process`` (2, 2): ``Q`` of the intent and of the biases per step;
         ``floor`` (2, 2): added to every template covariance; ``bias_prior`` (2, 2): the biases' first
@@ -73,7 +83,9 @@ class IntentFilter:
         self._gate = float(gate)
         self._bias_prior = np.asarray(bias_prior, dtype=float)
         self._kin_gate = float(kinematic_gate)
-        self._model_error = np.zeros(2) if model_error is None else np.diag(np.asarray(model_error, dtype=float))
+        self._model_error = (
+            np.zeros(2) if model_error is None else np.diag(np.asarray(model_error, dtype=float))
+        )
         self.reset()
 
     def reset(self) -> None:
@@ -98,7 +110,12 @@ class IntentFilter:
     @property
     def bias(self) -> tuple[float, float, float, float]:
         """``(b_z, s, sd b_z, sd s)``."""
-        return float(self.x[2]), float(self.x[3]), math.sqrt(max(self.p[2, 2], 0.0)), math.sqrt(max(self.p[3, 3], 0.0))
+        return (
+            float(self.x[2]),
+            float(self.x[3]),
+            math.sqrt(max(self.p[2, 2], 0.0)),
+            math.sqrt(max(self.p[3, 3], 0.0)),
+        )
 
     def prior(self) -> Prior | None:
         """The predicted intent and the inverse of its covariance ``P + Q`` (None before the first step)."""
@@ -112,8 +129,14 @@ class IntentFilter:
         j = 0.5 * (information + information.T) + 1e-12 * np.eye(2)
         return np.linalg.inv(j) * scale + self._floor
 
-    def update(self, match: tuple[float, float] | None, r_t: np.ndarray, mean_velocity: np.ndarray | None,
-               r_k: np.ndarray | None, misfit: np.ndarray | None = None) -> None:
+    def update(
+        self,
+        match: tuple[float, float] | None,
+        r_t: np.ndarray,
+        mean_velocity: np.ndarray | None,
+        r_k: np.ndarray | None,
+        misfit: np.ndarray | None = None,
+    ) -> None:
         """One step: predict, update by the template match ``(v, theta)`` (covariance ``r_t``; None: the match
         sits on the library's edge, a bound rather than a measurement), then by the step's mean CoM velocity
         (library units, world (vx, vz), covariance ``r_k``) when given. ``misfit`` (2,): this step's
@@ -121,7 +144,11 @@ class IntentFilter:
         self.steps += 1
         self.kinematics_used = False
         self.jumped = False
-        c = np.zeros(2) if misfit is None else np.where(np.isfinite(misfit), np.asarray(misfit, dtype=float), 0.0)
+        c = (
+            np.zeros(2)
+            if misfit is None
+            else np.where(np.isfinite(misfit), np.asarray(misfit, dtype=float), 0.0)
+        )
         self._misfit = c if not self.started else self._phi * self._misfit + (1.0 - self._phi) * c
         error_var = self._model_error + self._misfit
         if not self.started:
@@ -160,8 +187,15 @@ class IntentFilter:
         self.p[_I, _I] = cov
         self._restart_error(error_var)
 
-    def _kinematic_jump(self, y: np.ndarray, r_k: np.ndarray, match: tuple[float, float] | None, r_t: np.ndarray,
-                        error_var: np.ndarray, predicted: tuple[np.ndarray, np.ndarray]) -> None:
+    def _kinematic_jump(
+        self,
+        y: np.ndarray,
+        r_k: np.ndarray,
+        match: tuple[float, float] | None,
+        r_t: np.ndarray,
+        error_var: np.ndarray,
+        predicted: tuple[np.ndarray, np.ndarray],
+    ) -> None:
         """The mean velocity failed its gate: a change of intent the templates did not see as one (their error
         state took it), or an outlier. Tried as a change: the intent restarts from the mean velocity with the
         biases known, the template error from its prior, both measurements taken; kept if the template agrees
@@ -184,7 +218,8 @@ class IntentFilter:
             self.x, self.p = kept
 
     def _restart_error(self, var: np.ndarray) -> None:
-        """The template error from its prior, after the intent was set from a match ``m = x_I + e``: the intent
+        """The template error from its prior, after the intent was set from a match ``m = x_I + e``: the
+        intent
         then carries the error's variance too, anticorrelated with it."""
         self.x[_E] = 0.0
         self.p[_E, :], self.p[:, _E] = 0.0, 0.0
@@ -238,7 +273,8 @@ class IntentFilter:
 
 
 def _kinematic_model(x: np.ndarray) -> np.ndarray:
-    """``h(x) = ((1 + s) v cos theta, v sin theta + b_z)``: the step's mean CoM velocity the state predicts."""
+    """``h(x) = ((1 + s) v cos theta, v sin theta + b_z)``: the step's mean CoM velocity the state
+    predicts."""
     v, th, bz, sc = (float(a) for a in x[:4])
     return np.array([(1.0 + sc) * v * math.cos(th), v * math.sin(th) + bz])
 
@@ -254,7 +290,8 @@ def _kinematic_jacobian(v: float, th: float, sc: float) -> np.ndarray:
 def step_information(r_t: np.ndarray | None, x: np.ndarray, r_k: np.ndarray) -> np.ndarray:
     """Fisher information (4, 4) of one step about ``(v, theta, b_z, s)`` at ``x`` (the template error known):
     ``H_T^T R_T^-1 H_T`` of the template match (None: no template) plus ``H_K^T R_K^-1 H_K`` of the mean CoM
-    velocity. Without the template its rank is 2: the mean velocity alone cannot tell a bias from an intent."""
+    velocity. Without the template its rank is 2: the mean velocity alone cannot tell a bias from an
+    intent."""
     jac = _kinematic_jacobian(float(x[0]), float(x[1]), float(x[3]))[:, :4]
     info = jac.T @ np.linalg.solve(r_k, jac)
     if r_t is not None:

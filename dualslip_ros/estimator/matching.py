@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dualslip_ros.estimator import _match_kernels as _kernels
+from dualslip_ros.estimator import _search_kernels as _search
 from dualslip_ros.estimator.gait_events import StepWindow
 from dualslip_ros.estimator.gait_members import GaitMembers
 from dualslip_ros.estimator.scaling import WearerScaling
@@ -85,7 +86,12 @@ class TemplateBank:
     """
 
     def __init__(
-        self, lib: GaitLibrary, threshold_on_bw: float, threshold_off_bw: float, bins: int, model_error_scale: float = 1.0,
+        self,
+        lib: GaitLibrary,
+        threshold_on_bw: float,
+        threshold_off_bw: float,
+        bins: int,
+        model_error_scale: float = 1.0,
         huber: float = math.inf,
     ) -> None:
         self.lib = lib
@@ -101,7 +107,9 @@ class TemplateBank:
         self.features = np.full((ns, nt, nm, nf), np.nan)
         # Template instants where the detector would see TD of B and LO of A (library seconds).
         self.threshold_events = np.full((ns, nt, nm, 2), np.nan)
-        ch = [lib.channel(c) for c in ("t", "xdot", "ydot", "force_a_x", "force_a_y", "force_b_x", "force_b_y")]
+        ch = [
+            lib.channel(c) for c in ("t", "xdot", "ydot", "force_a_x", "force_a_y", "force_b_x", "force_b_y")
+        ]
         n1, n2, _ = (int(v) for v in lib.template_phase_samples)
         weight = lib.mass * lib.gravity
         vunit = math.sqrt(lib.gravity * lib.nominal_length)
@@ -117,14 +125,19 @@ class TemplateBank:
             tau_lo = _last_fall(t, sig[3], threshold_off_bw, n1 + n2 - 1)
             tau_lo = max(tau_lo, tau_td + 1e-4)
             self.threshold_events[i, j, k] = (tau_td, tau_lo)
-            edges = np.concatenate([tau_td * u, tau_td + (tau_lo - tau_td) * u[1:], tau_lo + (t_end - tau_lo) * u[1:]])
+            edges = np.concatenate(
+                [tau_td * u, tau_td + (tau_lo - tau_td) * u[1:], tau_lo + (t_end - tau_lo) * u[1:]]
+            )
             row = self.features[i, j, k]
             row[:-3] = _bin_means(t, sig, edges).reshape(-1)
             _centre_velocity(row[None], np.diff(edges)[None], self.bins)
             row[-3:] = np.array([tau_td, tau_lo - tau_td, t_end - tau_lo]) / tunit
         self.model_var = self._model_variance()
-        # The grid search's layout: members as rows (float32: half the memory traffic, rounding far below noise).
-        self._rows32 = np.ascontiguousarray(self.features.transpose(0, 2, 1, 3).reshape(ns * nm, nt, nf), np.float32)
+        # The grid search's layout: members as rows (float32: half the memory traffic, rounding far below
+        # noise).
+        self._rows32 = np.ascontiguousarray(
+            self.features.transpose(0, 2, 1, 3).reshape(ns * nm, nt, nf), np.float32
+        )
         self._rows_feasible = np.ascontiguousarray(self.feasible.transpose(0, 2, 1).reshape(ns * nm, nt))
         self._row_speeds = _c(np.repeat(lib.speeds, nm))
         self._default32 = np.ascontiguousarray(self.features[:, :, members.default], np.float32)
@@ -173,7 +186,8 @@ class TemplateBank:
     ) -> Observation | None:
         """Features of the step in ``win`` for every candidate slope; None if the data are too thin.
 
-        The work is one call of :func:`dualslip_ros.estimator._match_kernels.observe` (see there for the maths).
+        The work is one call of :func:`dualslip_ros.estimator._match_kernels.observe` (see there for the
+        maths).
         """
         ct, cv = com
         if ct.size < 12 or grf_a[0].size < 6 or grf_b[0].size < 6:
@@ -189,19 +203,27 @@ class TemplateBank:
         if not ok:
             return None
         widths = np.repeat(
-            np.stack([win.td_b - ms[:, 0], np.full(ms.shape[0], win.lo_a - win.td_b), ms[:, 1] - win.lo_a], axis=1)
-            / self.bins, self.bins, axis=1,
+            np.stack(
+                [win.td_b - ms[:, 0], np.full(ms.shape[0], win.lo_a - win.td_b), ms[:, 1] - win.lo_a], axis=1
+            )
+            / self.bins,
+            self.bins,
+            axis=1,
         )
         _centre_velocity(z, widths, self.bins)
         return Observation(z=z, var=var, ms_a=ms[:, 0], ms_b=ms[:, 1], mean_velocity=mean_v)
 
     # ---- the likelihood over the grid ------------------------------------------------------
     def chi2(self, obs: Observation) -> np.ndarray:
-        """``chi2`` (ns nm, nt) of the observation against every gait (row ``i nm + k``); inf where infeasible."""
-        return _kernels.chi2_grid(obs.z, obs.var, self.model_var, self._rows32, self._rows_feasible, self.huber)
+        """``chi2`` (ns nm, nt) of the observation against every gait (row ``i nm + k``); inf where
+        infeasible."""
+        return _search.chi2_grid(
+            obs.z, obs.var, self.model_var, self._rows32, self._rows_feasible, self.huber
+        )
 
-    def chi2_near(self, obs: Observation, prior: tuple[float, float, Sequence[Sequence[float]]] | None,
-                  gate: float) -> np.ndarray:
+    def chi2_near(
+        self, obs: Observation, prior: tuple[float, float, Sequence[Sequence[float]]] | None, gate: float
+    ) -> np.ndarray:
         """:meth:`chi2` where the match can be, inf elsewhere: the default gaits' best node (with the prior)
         first, then every member within ``SEARCH_SPEEDS`` speed rows and ``SEARCH_SLOPES`` slope columns of it
         (another member of the family moves the default gaits' match by up to 4 deg, 16 columns). Without a
@@ -209,17 +231,31 @@ class TemplateBank:
         nm = self.members.count
         if nm == 1:
             return self.chi2(obs)
-        coarse = _kernels.chi2_grid(obs.z, obs.var, self.model_var, self._default32, self._default_feasible, self.huber)
+        coarse = _search.chi2_grid(
+            obs.z, obs.var, self.model_var, self._default32, self._default_feasible, self.huber
+        )
         node = self.best_node_of(coarse, self.lib.speeds, prior, gate)
         if node is None:
             return self.chi2(obs)
         i, j = node
-        return _kernels.chi2_window(obs.z, obs.var, self.model_var, self._rows32, self._rows_feasible, self.huber,
-                                    (i - SEARCH_SPEEDS) * nm, (i + SEARCH_SPEEDS + 1) * nm, j - SEARCH_SLOPES,
-                                    j + SEARCH_SLOPES + 1)
+        return _search.chi2_window(
+            obs.z,
+            obs.var,
+            self.model_var,
+            self._rows32,
+            self._rows_feasible,
+            self.huber,
+            (i - SEARCH_SPEEDS) * nm,
+            (i + SEARCH_SPEEDS + 1) * nm,
+            j - SEARCH_SLOPES,
+            j + SEARCH_SLOPES + 1,
+        )
 
     def best_node_of(
-        self, chi2_grid: np.ndarray, speeds: np.ndarray, prior: tuple[float, float, Sequence[Sequence[float]]] | None,
+        self,
+        chi2_grid: np.ndarray,
+        speeds: np.ndarray,
+        prior: tuple[float, float, Sequence[Sequence[float]]] | None,
         gate: float,
     ) -> tuple[int, int] | None:
         """:meth:`best_node` on a grid whose rows have the speeds ``speeds``."""
@@ -228,7 +264,7 @@ class TemplateBank:
         else:
             inv = prior[2]
             packed = np.array([prior[0], prior[1], inv[0][0], inv[0][1], inv[1][1]], dtype=np.float64)
-        i, j = _kernels.best_node(chi2_grid, _c(speeds), self._slopes, packed, float(gate))
+        i, j = _search.best_node(chi2_grid, _c(speeds), self._slopes, packed, float(gate))
         return None if i < 0 else (int(i), int(j))
 
     def best_node(
@@ -253,8 +289,11 @@ class TemplateBank:
         nm = self.members.count
         row, j = node
         i, k = divmod(row, nm)
-        fits = [(kk, *self._refine_member(obs, i, j, kk, float(chi2_grid[i * nm + kk, j])))
-                for kk in (k - 1, k, k + 1) if 0 <= kk < nm]
+        fits = [
+            (kk, *self._refine_member(obs, i, j, kk, float(chi2_grid[i * nm + kk, j])))
+            for kk in (k - 1, k, k + 1)
+            if 0 <= kk < nm
+        ]
         best = min(fits, key=lambda f: f[1])
         kb, cost, speed, slope, info = best
         member = float(kb)
@@ -271,7 +310,8 @@ class TemplateBank:
             curv = c0 - 2.0 * c1 + c2
             if curv > 0.0 and math.isfinite(curv):
                 # chi2 is far from quadratic over a member spacing (4 % of step time): the parabola places the
-                # member coordinate (reported as the cadence), but (speed, slope) stay the best member's, which
+                # member coordinate (reported as the cadence), but (speed, slope) stay the best member's,
+                # which
                 # leaves at most half a spacing, variance 1/12, to the covariance below.
                 member = k + min(max(0.5 * (c0 - c2) / curv, -0.5), 0.5)
                 var_m = min(max(2.0 / curv, 1.0 / 12.0), wide)
@@ -291,13 +331,16 @@ class TemplateBank:
         features = self._member_features[k]
         model_var = self.model_var
         if math.isfinite(self.huber) and np.isfinite(features[i, j, 0]):
-            # Huber by reweighting (one IRLS pass): a feature beyond c sigma of the node's template counts with
+            # Huber by reweighting (one IRLS pass): a feature beyond c sigma of the node's template
+            # counts with
             # weight c / |u|, i.e. its total variance divided by that.
             total = obs.var[j] + model_var
             u_abs = np.abs(obs.z[j] - features[i, j]) / np.sqrt(total)
             weight = np.where(u_abs > self.huber, self.huber / np.maximum(u_abs, 1e-300), 1.0)
-            model_var = np.ascontiguousarray(np.where(np.isfinite(weight), total / weight - obs.var[j], model_var))
-        i0, i1, j0, j1, cost, u, v, jtj = _kernels.solve_near(
+            model_var = np.ascontiguousarray(
+                np.where(np.isfinite(weight), total / weight - obs.var[j], model_var)
+            )
+        i0, i1, j0, j1, cost, u, v, jtj = _search.solve_near(
             obs.z, obs.var, model_var, features, self._cell_ok[k], i, j
         )
         if i0 < 0:
@@ -307,7 +350,9 @@ class TemplateBank:
         s0, s1 = float(lib.speeds[i0]), float(lib.speeds[i1])
         t0, t1 = float(lib.slopes[j0]), float(lib.slopes[j1])
         ds, dt = (s1 - s0) or 1.0, (t1 - t0) or 1.0  # J^T J is per unit u, v of the cell
-        info = np.array([[jtj[0, 0] / (ds * ds), jtj[0, 1] / (ds * dt)], [jtj[1, 0] / (ds * dt), jtj[1, 1] / (dt * dt)]])
+        info = np.array(
+            [[jtj[0, 0] / (ds * ds), jtj[0, 1] / (ds * dt)], [jtj[1, 0] / (ds * dt), jtj[1, 1] / (dt * dt)]]
+        )
         return float(cost), s0 + u * (s1 - s0), t0 + v * (t1 - t0), info
 
     def match(
@@ -331,14 +376,17 @@ class TemplateBank:
         if node is None:
             return "step skipped: no library gait could be compared"
         meas = self.refine(obs, node, chi2)
-        if not (math.isfinite(meas.speed) and math.isfinite(meas.slope) and np.all(np.isfinite(meas.information))):
+        if not (
+            math.isfinite(meas.speed) and math.isfinite(meas.slope) and np.all(np.isfinite(meas.information))
+        ):
             return "step skipped: the match gave no finite estimate"
         return meas, obs
 
 
 def _warm_up() -> None:
-    """Compile (or load from numba's cache) every kernel of :mod:`._match_kernels` for the types matching uses,
-    on a toy step, so that no step of a running estimator waits for the compiler."""
+    """Compile (or load from numba's cache) every kernel of :mod:`._match_kernels` and
+    :mod:`._search_kernels` for the types matching uses, on a toy step, so that no step of a running
+    estimator waits for the compiler."""
     k = _kernels
     t = np.linspace(0.0, 1.0, 101)
     v = np.stack([np.ones_like(t), np.cos(2.0 * np.pi * t)], axis=1)
@@ -346,16 +394,34 @@ def _warm_up() -> None:
     bins, nt = 2, 2
     nf = N_CHANNELS * 3 * bins + 3
     _, z, var, _, _ = k.observe(
-        t, v, t, v, t, v, 0.05, 0.3, 0.6, 0.95, np.sin(slopes), np.cos(slopes), bins, 1.0, 1.0, 1.0, 0.01, 0.01, 0.01
+        t,
+        v,
+        t,
+        v,
+        t,
+        v,
+        0.05,
+        0.3,
+        0.6,
+        0.95,
+        np.sin(slopes),
+        np.cos(slopes),
+        bins,
+        1.0,
+        1.0,
+        1.0,
+        0.01,
+        0.01,
+        0.01,
     )
     features = np.zeros((2, nt, nf))
     feasible = np.ones((2, nt), dtype=np.bool_)
-    chi2 = k.chi2_grid(z, var + 1.0, np.ones(nf), features.astype(np.float32), feasible, 3.0)
-    k.chi2_window(z, var + 1.0, np.ones(nf), features.astype(np.float32), feasible, 3.0, 0, 1, 0, 1)
+    chi2 = _search.chi2_grid(z, var + 1.0, np.ones(nf), features.astype(np.float32), feasible, 3.0)
+    _search.chi2_window(z, var + 1.0, np.ones(nf), features.astype(np.float32), feasible, 3.0, 0, 1, 0, 1)
     for prior in (np.zeros(0), np.ones(5)):
-        k.best_node(chi2, np.arange(2.0), np.arange(2.0), prior, 16.0)
-    k.solve_cells(z, var + 1.0, np.ones(nf), features, np.array([[0, 1, 0, 1]], dtype=np.int64))
-    k.solve_near(z, var + 1.0, np.ones(nf), features, np.ones((1, 1), dtype=np.bool_), 0, 0)
+        _search.best_node(chi2, np.arange(2.0), np.arange(2.0), prior, 16.0)
+    _search.solve_cells(z, var + 1.0, np.ones(nf), features, np.array([[0, 1, 0, 1]], dtype=np.int64))
+    _search.solve_near(z, var + 1.0, np.ones(nf), features, np.ones((1, 1), dtype=np.bool_), 0, 0)
 
 
 def spacing(grid: np.ndarray) -> float:
@@ -422,5 +488,6 @@ def _last_fall(t: np.ndarray, f: np.ndarray, level: float, last: int) -> float:
 
 
 def _c(a: np.ndarray) -> np.ndarray:
-    """``a`` as C-contiguous float64 (the kernels are compiled for that layout); no copy when it already is."""
+    """``a`` as C-contiguous float64 (the kernels are compiled for that layout); no copy when it already
+    is."""
     return np.ascontiguousarray(a, dtype=np.float64)

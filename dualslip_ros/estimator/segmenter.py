@@ -48,7 +48,9 @@ class StepSegmenter:
         self._cfg = config
         self._log = log
         on = config.contact_threshold
-        self.detector = {s: ContactDetector(s, on, on * config.contact_hysteresis, config.debounce_samples) for s in SIDES}
+        self.detector = {
+            s: ContactDetector(s, on, on * config.contact_hysteresis, config.debounce_samples) for s in SIDES
+        }
         self.last_step_end: float | None = None
         self.restart()
 
@@ -63,7 +65,8 @@ class StepSegmenter:
         self._queue: dict[str, deque[tuple[float, float]]] = {s: deque() for s in SIDES}
 
     def add(self, side: str, t: float, f_n: float, t_left: float | None, t_right: float | None) -> None:
-        """Queue leg ``side``'s normal force ``f_n`` at ``t`` and release what is ready (``t_left``, ``t_right``:
+        """Queue leg ``side``'s normal force ``f_n`` at ``t`` and release what is ready (``t_left``,
+        ``t_right``:
         the streams' latest stamps)."""
         self._queue[side].append((t, f_n))
         left, right = self._queue["left"], self._queue["right"]
@@ -140,7 +143,9 @@ class StepSegmenter:
         """Each leg's latest contact event and the latest touchdown time (-inf if none), cached until the
         events change: the actuation asks for them at every com sample."""
         if self._summary is None:
-            latest = {side: next((e for e in reversed(self.events) if e.side == side), None) for side in SIDES}
+            latest = {
+                side: next((e for e in reversed(self.events) if e.side == side), None) for side in SIDES
+            }
             last_td = max((e.time for e in self.events if e.kind == TOUCHDOWN), default=-math.inf)
             self._summary = (latest, last_td)
         return self._summary
