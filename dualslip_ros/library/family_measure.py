@@ -12,22 +12,32 @@ would need one of order ``eps``), and the projected point is again a gait (inequ
 The extent in step duration is the family continuation (:func:`.family.family_sweep`) run on a wide
 grid of relative durations until it stops.
 
-Run ``python -m dualslip_ros.library.family_measure`` for the table of doc/gait_family.md.
+The reach of the long side (:func:`measure_reach`), at cells whose continuation stops before the
+grid's longest member: (1) the longest step on the branch the continuation is on, by steepest ascent
+of ``t_END`` on the zero-cost set from the last member reached (:func:`longest_step`), and which
+constraint ends it; (2)
+whether the missing members exist elsewhere in the family: the full optimiser (SLSQP, 200 iterations)
+with ``t_END`` fixed, seeded from the member of equal relative duration of the nearest cells that hold
+one.
+
+Run ``python -m dualslip_ros.library.family_measure`` for the tables of doc/gait_family.md
+(``--reach N`` for the reach table at ``N`` sampled cells).
 """
 
 from __future__ import annotations
 
+import argparse
 import math
-import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from dualslip_ros.library.family import family_sweep
+from dualslip_ros.errors import GaitNotFound
+from dualslip_ros.library.family import FAMILY_RESIDUAL_TOLERANCE, family_sweep
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
 from dualslip_ros.model import _kernels as K
-from dualslip_ros.model.dual_slip import DualSlipModel, simulate_step
-from dualslip_ros.model.optimiser import PARAM_SCALE, OptimiserSettings
+from dualslip_ros.model.dual_slip import DualSlipModel, GaitParameters, simulate_step
+from dualslip_ros.model.optimiser import PARAM_SCALE, OptimiserSettings, solve_gait
 
 SAMPLE_CELLS: tuple[tuple[float, float], ...] = (
     (1.0, 0.0),
@@ -141,8 +151,201 @@ def measure_library(
     return out
 
 
+@dataclass(frozen=True)
+class LongSideReach:
+    """The long side of one cell's family (relative durations ``r`` are of the cell's ``T_0``)."""
+
+    speed: float
+    slope: float  # rad
+    last_reached: float  # r of the longest member of the library's family
+    longest: float  # r of the longest step on that branch (:func:`longest_step`)
+    longest_ms_margin: float  # mid-stance inequality there (m)
+    longest_edge: str  # what ends the branch there (:func:`longest_step`)
+    missing: tuple[float, ...]  # r of the grid members the library lacks on the long side
+    restarted: tuple[float, ...]  # those of them the full optimiser found from neighbouring cells' members
+
+
+_ZERO_COST_ROWS = [1, 2, 3, 4, 5, 6, 8, 9]
+
+
+def _why_not_gait(model: DualSlipModel, speed: float, slope: float, x: np.ndarray, rows: list[int]) -> str:
+    """``""`` when ``x`` is a gait on ``rows`` (to 1e-9, normal GRF >= 0), else what it breaks."""
+    out = np.empty(K.N_EVAL)
+    status = K.evaluate(x, model.consts(slope), speed, model.step_size, model.t_max, out)
+    if status != K.OK or np.max(np.abs(out[rows])) >= FAMILY_RESIDUAL_TOLERANCE:
+        return "event order"  # the step ends in another sequence of events, or is no longer periodic
+    if out[7] < -1e-10:
+        return "mid-stance"
+    if simulate_step(model, x, slope).min_normal_grf_margin < -1e-9:
+        return "GRF"
+    return ""
+
+
+def longest_step(
+    model: DualSlipModel, speed: float, slope: float, p: np.ndarray, max_steps: int = 200
+) -> tuple[np.ndarray, str]:
+    """The longest step of the branch through the zero-cost gait ``p``, and what ends the branch there.
+
+    Steepest ascent of ``t_END`` on the zero-cost set: each step moves ``eps`` (``PARAM_SCALE`` units)
+    along the gradient of ``t_END`` projected onto the null space of the active rows (the equalities,
+    TD and LO, and the mid-stance inequality once it is below 1e-4 m), then back onto them by
+    Gauss-Newton; a step whose result is no gait (constraints to 1e-9, normal GRF >= 0) is halved,
+    one that succeeds grows 1.5-fold. It ends as ``"mid-stance"`` where the projected gradient
+    vanishes with the mid-stance inequality held (a maximum on that boundary), ``"fold"`` where it
+    vanishes with it free (``t_END`` stationary on the family), and ``"GRF"`` (a leg in tension) or
+    ``"event order"`` (the projected step is no periodic step with TD, LO, MS in order) after which
+    the smallest step, 1e-4, still fails.
+    """
+    x = np.asarray(p, dtype=float).copy()
+    eps = 1e-2
+    why = ""
+    for _ in range(max_steps):
+        val = _values(model, x, slope, speed)
+        rows = _ZERO_COST_ROWS + ([7] if val[7] < 1e-4 else [])
+        jac = _jacobian(model, x, slope, speed)
+        grad = jac[10]
+        tangent = grad - np.linalg.pinv(jac[rows]) @ (jac[rows] @ grad)
+        if np.linalg.norm(tangent) < 1e-3 * np.linalg.norm(grad):
+            return x, "mid-stance" if 7 in rows else "fold"
+        direction = tangent / np.linalg.norm(tangent) * PARAM_SCALE
+        while eps >= 1e-4:
+            trial = _project(model, x + eps * direction, rows, slope, speed)
+            why = _why_not_gait(model, speed, slope, trial, rows)
+            if not why and _values(model, trial, slope, speed)[10] > val[10]:
+                x, eps = trial, min(1.5 * eps, 3e-2)
+                break
+            eps *= 0.5
+        else:
+            return x, why or "no longer step"
+    return x, "step limit"
+
+
+def _restart(lib: GaitLibrary, model: DualSlipModel, i: int, j: int, k: int, seeds: int) -> bool:
+    """Member ``k`` of cell ``(i, j)`` from the ``seeds`` nearest cells' members ``k`` (full SLSQP)."""
+    fam = lib.family
+    assert fam is not None
+    settings = replace(OptimiserSettings(), residual_tolerance=FAMILY_RESIDUAL_TOLERANCE)
+    t0 = float(fam.step_time[i, j, fam.default_member])
+    target = t0 * (1.0 + float(fam.relative_step_time[k]))
+    holders = np.argwhere(fam.feasible[..., k])
+    # One speed step is 5 slope steps: neighbours along slope first, as the slope continuation goes.
+    distance = 5 * np.abs(holders[:, 0] - i) + np.abs(holders[:, 1] - j)
+    for a, b in holders[np.argsort(distance, kind="stable")[:seeds]]:
+        seed = GaitParameters.from_array(fam.params[a, b, k])
+        try:
+            sol = solve_gait(model, float(lib.speeds[i]), float(lib.slopes[j]), seed, settings, target)
+        except GaitNotFound:
+            continue
+        step = simulate_step(model, sol.params, float(lib.slopes[j]))
+        if abs(step.t_end - target) < FAMILY_RESIDUAL_TOLERANCE and step.min_normal_grf_margin > -1e-9:
+            return True
+    return False
+
+
+def early_stopping_cells(lib: GaitLibrary, n: int, seed: int = 0) -> list[tuple[int, int]]:
+    """``n`` random feasible cells (indices) whose family lacks its longest member."""
+    fam = lib.family
+    if fam is None:
+        return []
+    early = np.argwhere(lib.feasible & ~np.asarray(fam.feasible)[..., -1])
+    pick = np.random.default_rng(seed).choice(len(early), min(n, len(early)), replace=False)
+    return [(int(a), int(b)) for a, b in early[np.sort(pick)]]
+
+
+def measure_reach(lib: GaitLibrary, cells: list[tuple[int, int]], seeds: int = 3) -> list[LongSideReach]:
+    """The long side's reach at ``cells`` (indices into the library's grid): see the module docstring."""
+    fam = lib.family
+    if fam is None:
+        return []
+    model = DualSlipModel(lib.mass, lib.stiffness, lib.gravity, lib.nominal_length)
+    r = np.asarray(fam.relative_step_time)
+    out = []
+    for i, j in cells:
+        speed, slope = float(lib.speeds[i]), float(lib.slopes[j])
+        last = int(np.flatnonzero(fam.feasible[i, j]).max())
+        t0 = float(fam.step_time[i, j, fam.default_member])
+        p = np.asarray(fam.params[i, j, last])
+        x, edge = longest_step(model, speed, slope, p)
+        v = _values(model, x, slope, speed)
+        longest, ms = float(v[10] / t0 - 1.0), float(v[7])
+        missing = list(range(last + 1, r.size))
+        found = [k for k in missing if _restart(lib, model, i, j, k, seeds)]
+        out.append(
+            LongSideReach(
+                speed,
+                slope,
+                float(r[last]),
+                longest,
+                ms,
+                edge,
+                tuple(float(r[k]) for k in missing),
+                tuple(float(r[k]) for k in found),
+            )
+        )
+    return out
+
+
+def family_shares(lib: GaitLibrary, members: int = 5, span: float = 0.10) -> dict[str, float]:
+    """Shares of the feasible cells whose family holds at least ``members`` members, reaches the grid's
+    shortest and longest member, and spans ``-span .. +span`` of ``T_0`` (issue 12's criterion)."""
+    fam = lib.family
+    if fam is None:
+        return {}
+    cells = np.asarray(lib.feasible)
+    f = np.asarray(fam.feasible)[cells]
+    r = np.asarray(fam.relative_step_time)
+    short = f[:, r <= -span + 1e-12].any(axis=1)
+    long = f[:, r >= span - 1e-12].any(axis=1)
+    return {
+        "cells": float(cells.sum()),
+        f">= {members} members": float(np.mean(f.sum(axis=1) >= members)),
+        f"reach {100 * r[0]:+.0f} %": float(np.mean(f[:, 0])),
+        f"reach {100 * r[-1]:+.0f} %": float(np.mean(f[:, -1])),
+        f"span +-{100 * span:.0f} %": float(np.mean(short & long)),
+    }
+
+
+def _print_reach(results: list[LongSideReach]) -> None:
+    print(
+        "| speed (m/s) | slope (deg) | last member | longest step on its branch "
+        "| mid-stance margin there (m) | ends by "
+        "| missing members found by restarts |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    for m in results:
+        found = ", ".join(f"{100 * x:+.0f} %" for x in m.restarted) or "none"
+        print(
+            f"| {m.speed:.2f} | {math.degrees(m.slope):+.2f} | {100 * m.last_reached:+.0f} % | "
+            f"{100 * m.longest:+.1f} % | {m.longest_ms_margin:.1e} | {m.longest_edge} | "
+            f"{found} of {len(m.missing)} |"
+        )
+    below = sum(1 for m in results if m.longest < m.missing[0] - 1e-9)
+    ends: dict[str, int] = {}
+    for m in results:
+        ends[m.longest_edge] = ends.get(m.longest_edge, 0) + 1
+    print(
+        f"\n{len(results)} cells; the branch's longest step is below the next grid member "
+        f"at {below}; it ends by: {', '.join(f'{k} {v}' for k, v in sorted(ends.items()))}; "
+        f"missing members found by restarts: {sum(len(m.restarted) for m in results)} "
+        f"of {sum(len(m.missing) for m in results)}"
+    )
+
+
 def main() -> int:
-    lib = load_library(sys.argv[1] if len(sys.argv) > 1 else None)
+    parser = argparse.ArgumentParser(description="Dimension, extent and long-side reach of the gait family")
+    parser.add_argument("library", nargs="?", default=None, help="library file (default: the shipped one)")
+    parser.add_argument("--reach", type=int, default=0, metavar="N", help="reach table at N early cells")
+    parser.add_argument("--seed", type=int, default=0, help="random seed of the cell sample")
+    parser.add_argument("--shares", action="store_true", help="issue 12's shares of the library's family")
+    args = parser.parse_args()
+    lib = load_library(args.library)
+    if args.shares:
+        for name, value in family_shares(lib).items():
+            print(f"{name}: {value:.0f}" if name == "cells" else f"{name}: {100 * value:.1f} %")
+        return 0
+    if args.reach > 0:
+        _print_reach(measure_reach(lib, early_stopping_cells(lib, args.reach, args.seed)))
+        return 0
     print(
         "| speed (m/s) | slope (deg) | active rows | rank | dimension | smallest singular value | "
         "correction ratio eps/(eps/10) | null steps feasible | step duration extent |"
@@ -159,4 +362,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())
