@@ -13,6 +13,9 @@ it is halved, down to ``min_increment`` (after a success it doubles again, up to
 past that the family's feasible range ends for this continuation and the members beyond are
 infeasible (NaN). The other two dimensions of the family are left to the warm start,
 which selects the member nearest the seed, as the slope continuation does for the default gaits.
+On the long side that stop is the edge of the branch itself (mid-stance inequality, a fold, a leg in
+tension), to within one grid step, at 137 of 140 sampled cells: a steepest ascent of ``t_END`` in all
+three dimensions gets no further (:func:`.family_measure.longest_step`, doc/gait_family.md).
 """
 
 from __future__ import annotations

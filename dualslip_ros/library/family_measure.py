@@ -193,8 +193,9 @@ def longest_step(
     one that succeeds grows 1.5-fold. It ends as ``"mid-stance"`` where the projected gradient
     vanishes with the mid-stance inequality held (a maximum on that boundary), ``"fold"`` where it
     vanishes with it free (``t_END`` stationary on the family), and ``"GRF"`` (a leg in tension) or
-    ``"event order"`` (the projected step is no periodic step with TD, LO, MS in order) after which
-    the smallest step, 1e-4, still fails.
+    ``"event order"`` (the projected step is no periodic step with TD, LO, MS in order) when the
+    smallest step, 1e-4, still breaks that; ``"stalled"`` when it is a gait but no longer a longer
+    step (a fold to the ascent's resolution).
     """
     x = np.asarray(p, dtype=float).copy()
     eps = 1e-2
@@ -216,7 +217,7 @@ def longest_step(
                 break
             eps *= 0.5
         else:
-            return x, why or "no longer step"
+            return x, why or "stalled"
     return x, "step limit"
 
 
@@ -269,7 +270,7 @@ def measure_reach(lib: GaitLibrary, cells: list[tuple[int, int]], seeds: int = 3
         v = _values(model, x, slope, speed)
         longest, ms = float(v[10] / t0 - 1.0), float(v[7])
         missing = list(range(last + 1, r.size))
-        found = [k for k in missing if _restart(lib, model, i, j, k, seeds)]
+        found = [k for k in missing if seeds > 0 and _restart(lib, model, i, j, k, seeds)]
         out.append(
             LongSideReach(
                 speed,
@@ -305,7 +306,7 @@ def family_shares(lib: GaitLibrary, members: int = 5, span: float = 0.10) -> dic
     }
 
 
-def _print_reach(results: list[LongSideReach]) -> None:
+def _print_reach(results: list[LongSideReach], restarts: bool) -> None:
     print(
         "| speed (m/s) | slope (deg) | last member | longest step on its branch "
         "| mid-stance margin there (m) | ends by "
@@ -314,10 +315,11 @@ def _print_reach(results: list[LongSideReach]) -> None:
     print("|---|---|---|---|---|---|---|")
     for m in results:
         found = ", ".join(f"{100 * x:+.0f} %" for x in m.restarted) or "none"
+        found = f"{found} of {len(m.missing)}" if restarts else f"not tried ({len(m.missing)} missing)"
         print(
             f"| {m.speed:.2f} | {math.degrees(m.slope):+.2f} | {100 * m.last_reached:+.0f} % | "
             f"{100 * m.longest:+.1f} % | {m.longest_ms_margin:.1e} | {m.longest_edge} | "
-            f"{found} of {len(m.missing)} |"
+            f"{found} |"
         )
     below = sum(1 for m in results if m.longest < m.missing[0] - 1e-9)
     ends: dict[str, int] = {}
@@ -326,8 +328,12 @@ def _print_reach(results: list[LongSideReach]) -> None:
     print(
         f"\n{len(results)} cells; the branch's longest step is below the next grid member "
         f"at {below}; it ends by: {', '.join(f'{k} {v}' for k, v in sorted(ends.items()))}; "
-        f"missing members found by restarts: {sum(len(m.restarted) for m in results)} "
-        f"of {sum(len(m.missing) for m in results)}"
+        + (
+            f"missing members found by restarts: {sum(len(m.restarted) for m in results)} "
+            f"of {sum(len(m.missing) for m in results)}"
+            if restarts
+            else f"{sum(len(m.missing) for m in results)} members missing (no restarts)"
+        )
     )
 
 
@@ -336,6 +342,9 @@ def main() -> int:
     parser.add_argument("library", nargs="?", default=None, help="library file (default: the shipped one)")
     parser.add_argument("--reach", type=int, default=0, metavar="N", help="reach table at N early cells")
     parser.add_argument("--seed", type=int, default=0, help="random seed of the cell sample")
+    parser.add_argument(
+        "--restart-seeds", type=int, default=3, metavar="K", help="restarts per missing member (0: none)"
+    )
     parser.add_argument("--shares", action="store_true", help="issue 12's shares of the library's family")
     args = parser.parse_args()
     lib = load_library(args.library)
@@ -344,7 +353,10 @@ def main() -> int:
             print(f"{name}: {value:.0f}" if name == "cells" else f"{name}: {100 * value:.1f} %")
         return 0
     if args.reach > 0:
-        _print_reach(measure_reach(lib, early_stopping_cells(lib, args.reach, args.seed)))
+        _print_reach(
+            measure_reach(lib, early_stopping_cells(lib, args.reach, args.seed), args.restart_seeds),
+            args.restart_seeds > 0,
+        )
         return 0
     print(
         "| speed (m/s) | slope (deg) | active rows | rank | dimension | smallest singular value | "
