@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any, TypeVar
 
 import numpy as np
 from numba import njit
@@ -29,14 +30,16 @@ MS_DEGREE = 7  # single support lasts up to half a second: a cubic misplaces mid
 MS_POINTS = 161  # where the fitted velocity is evaluated, evenly on [-1, 1]
 N_CHANNELS = 6
 _EPS = 1e-4  # s: mid-stance is kept this far inside its single-support phase
+# A kernel keeps its Python signature for the callers' type checks (numba's dispatcher has the same one).
+_F = TypeVar("_F", bound=Callable[..., Any])
 
 
-def _compiled(**options: object) -> Callable[[Callable[..., object]], Callable[..., object]]:
+def _compiled(**options: object) -> Callable[[_F], _F]:
     """``njit`` with numba's on-disk cache where there is a writable place for it (beside this file, or
     the user's cache directory), else without: a read-only install run by a user without a home then
     compiles at every start (about 4 s) instead of failing to import."""
 
-    def wrap(function: Callable[..., object]) -> Callable[..., object]:
+    def wrap(function: _F) -> _F:
         try:
             return njit(cache=True, **options)(function)
         except RuntimeError:  # numba: "cannot cache function ...: no locator available for file ..."

@@ -241,7 +241,7 @@ class IntentEstimator:
         flt, sim = self._filter, self._sim
         j = int(np.argmin(np.abs(self.library.slopes - meas.slope)))
         mean_v = obs.mean_velocity[j] * np.array([1.0 + scale, 1.0]) + np.array([0.0, b_z * self._sim.speed])
-        samples = max(np.count_nonzero((ct >= obs.ms_a[j]) & (ct <= obs.ms_b[j])), 1)
+        samples = max(int(np.count_nonzero((ct >= obs.ms_a[j]) & (ct <= obs.ms_b[j]))), 1)
         r_k = np.eye(2) * (
             (self.config.velocity_noise**2 / samples + self.config.kinematic_noise**2) / sim.speed**2
         )
@@ -253,13 +253,14 @@ class IntentEstimator:
             r_k,
             self._misfit(meas.information, meas.chi2 - meas.dof),
         )
+        assert flt.mean is not None  # update() has set the state
         verdict = self._assess.step(
             flt.mean,
             flt.cov,
             red,
             flt.steps,
             mean_v,
-            flt.kinematics_used,  # type: ignore[arg-type]
+            flt.kinematics_used,
             flt.jumped,
         )
         b_z, scale, _, _ = flt.bias
