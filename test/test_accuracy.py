@@ -32,18 +32,17 @@ from dualslip_ros.tools.accuracy.metrics import Score, score
 # What the estimator scored (slope RMSE deg, speed RMSE m/s) on these test walks, from `accuracy` (the
 # issue-14 estimator: templates and kinematics in one fit with CoM bias states).
 MEASURED = {
-    "family_offgrid_1.42_-5.3deg": (0.234, 0.0568),
-    "family_slope_step_0to6_1.30": (0.281, 0.0057),
-    "sensor_vz_bias_b": (0.903, 0.0628),
-    "sensor_odometry_b": (0.124, 0.0447),
-    "sensor_100hz_dropouts_b": (0.211, 0.0519),
-    "human_decline": (0.114, 0.0022),
+    "family_offgrid_1.42_-5.3deg": (0.271, 0.0561),
+    "family_slope_step_0to6_1.30": (0.043, 0.0051),
+    "sensor_vz_bias_b": (0.841, 0.0617),
+    "sensor_odometry_b": (0.202, 0.0434),
+    "sensor_100hz_dropouts_b": (0.072, 0.0016),
+    "human_decline": (0.100, 0.0007),
 }
-MEASURED_SLOPE_SD_DEG = 1.01  # the largest median reported slope sd on the walks above
+MEASURED_SLOPE_SD_DEG = 0.97  # the largest median reported slope sd on the walks above
 # 2-sigma coverage measured (below 85 % where the templates place base b, 1.42 m/s at +6 % step time, at
 # 1.35 m/s and +8 % within noise: the speed's coverage is 0 there).
-MEASURED_COVERAGE = {"sensor_odometry_b": 0.5, "family_offgrid_1.42_-5.3deg": 0.5, "sensor_vz_bias_b": 0.5,
-                     "sensor_100hz_dropouts_b": 0.5}
+MEASURED_COVERAGE = {"sensor_odometry_b": 0.5, "family_offgrid_1.42_-5.3deg": 0.5, "sensor_vz_bias_b": 0.5}
 FACTOR = 3.0
 
 

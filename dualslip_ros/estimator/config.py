@@ -52,9 +52,13 @@ class EstimatorConfig:
     )
     model_error_slope_deg: float = 1.6  # deg: the same for the slope
     model_error_memory: float = 10.0  # steps: correlation time of the templates' error
-    model_error_misfit: float = (
-        1.0  # kappa: share of the worst-case shift a misfit explains, J^-1 (chi2 - dof)
-    )
+    # kappa of the misfit term kappa J^-1 (chi2 - dof): 30 against 1, 4, 10 and 100 on the training split
+    # (mean slope RMSE 0.143 against 0.174, 0.151, 0.145 and 0.143 deg; human_incline 0.045 against 0.35)
+    model_error_misfit: float = 30.0
+    # member spacings: least sd of the family coordinate in the marginal match (the templates' speed is
+    # marginalised over the member: 2 against 0, 1 and 3 on the training split, mean speed RMSE 0.0034
+    # against 0.0051, 0.0039 and 0.0033 m/s, max 0.008 against 0.015; 3 costs the vertical-bias walk 0.07 deg)
+    member_sd: float = 2.0
     slope_floor_deg: float = 0.08  # deg, floor on the per-step measurement std
     fit_tolerance: float = 4.0  # reduced chi2 above 1 + this: the walk is unlike the library (a flag)
     reject_fit: float = 400.0  # reduced chi2 above this: no gait explains the step, no actuation follows it

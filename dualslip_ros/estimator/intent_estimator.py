@@ -72,6 +72,7 @@ class IntentEstimator:
             cfg.bins_per_phase,
             cfg.model_error_scale,
             cfg.outlier_threshold,
+            cfg.member_sd,
         )
         self._noise = NoiseModel(cfg.grf_noise, cfg.velocity_noise, cfg.event_time_noise)
         self._log = ProblemLog()

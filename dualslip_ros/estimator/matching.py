@@ -93,8 +93,10 @@ class TemplateBank:
         bins: int,
         model_error_scale: float = 1.0,
         huber: float = math.inf,
+        member_sd: float = 0.0,
     ) -> None:
         self.lib = lib
+        self.member_var_floor = float(member_sd) ** 2
         self.members = members = GaitMembers.of(lib)
         self.huber = float(huber)
         self.model_error_scale = float(model_error_scale)
@@ -315,6 +317,7 @@ class TemplateBank:
                 # leaves at most half a spacing, variance 1/12, to the covariance below.
                 member = k + min(max(0.5 * (c0 - c2) / curv, -0.5), 0.5)
                 var_m = min(max(2.0 / curv, 1.0 / 12.0), wide)
+        var_m = max(var_m, self.member_var_floor)
         try:
             cov = np.linalg.inv(0.5 * (info + info.T)) + var_m * np.outer(g, g)
             info = np.linalg.inv(cov) if np.all(np.isfinite(cov)) else info
