@@ -56,8 +56,9 @@ class EstimatorConfig:
     # (mean slope RMSE 0.143 against 0.174, 0.151, 0.145 and 0.143 deg; human_incline 0.045 against 0.35)
     model_error_misfit: float = 30.0
     # member spacings: least sd of the family coordinate in the marginal match (the templates' speed is
-    # marginalised over the member: 2 against 0, 1 and 3 on the training split, mean speed RMSE 0.0034
-    # against 0.0051, 0.0039 and 0.0033 m/s, max 0.008 against 0.015; 3 costs the vertical-bias walk 0.07 deg)
+    # marginalised over the member). A trade-off on the training split (kappa 30): 0, 1, 2, 3 give mean slope
+    # RMSE 0.086, 0.080, 0.074, 0.067 deg on its 9 walks with an unbiased CoM (speed 0.0021-0.0022 m/s)
+    # against 0.47, 0.50, 0.56, 0.63 deg on the vertical-bias walk (baseline 1.12)
     member_sd: float = 2.0
     slope_floor_deg: float = 0.08  # deg, floor on the per-step measurement std
     fit_tolerance: float = 4.0  # reduced chi2 above 1 + this: the walk is unlike the library (a flag)
