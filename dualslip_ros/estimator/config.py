@@ -52,9 +52,14 @@ class EstimatorConfig:
     )
     model_error_slope_deg: float = 1.6  # deg: the same for the slope
     model_error_memory: float = 10.0  # steps: correlation time of the templates' error
-    model_error_misfit: float = (
-        1.0  # kappa: share of the worst-case shift a misfit explains, J^-1 (chi2 - dof)
-    )
+    # kappa of the misfit term kappa J^-1 (chi2 - dof): 30 against 1, 4, 10 and 100 on the training split
+    # (mean slope RMSE 0.143 against 0.174, 0.151, 0.145 and 0.143 deg; human_incline 0.045 against 0.35)
+    model_error_misfit: float = 30.0
+    # member spacings: least sd of the family coordinate in the marginal match (the templates' speed is
+    # marginalised over the member). A trade-off on the training split (kappa 30): 0, 1, 2, 3 give mean slope
+    # RMSE 0.086, 0.080, 0.074, 0.067 deg on its 9 walks with an unbiased CoM (speed 0.0021-0.0022 m/s)
+    # against 0.47, 0.50, 0.56, 0.63 deg on the vertical-bias walk (baseline 1.12)
+    member_sd: float = 2.0
     slope_floor_deg: float = 0.08  # deg, floor on the per-step measurement std
     fit_tolerance: float = 4.0  # reduced chi2 above 1 + this: the walk is unlike the library (a flag)
     reject_fit: float = 400.0  # reduced chi2 above this: no gait explains the step, no actuation follows it
