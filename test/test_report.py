@@ -12,27 +12,16 @@ import numpy as np
 import pytest
 
 from dualslip_ros.errors import ParameterError
-from dualslip_ros.library.gait_library import load_library
+from dualslip_ros.library.gait_library import REQUIRED_CHANNELS, load_library
 from dualslip_ros.model.dual_slip import PARAM_NAMES
 from dualslip_ros.tools import report, report_checks, report_cli, report_render
 
-CHANNELS = (
-    "t",
-    "x",
-    "y",
-    "xdot",
-    "ydot",
-    "force_a_x",
-    "force_a_y",
-    "force_b_x",
-    "force_b_y",
-    "free_length_a",
-    "free_length_b",
-    "length_a",
-    "length_b",
-)
+CHANNELS = REQUIRED_CHANNELS
 PHASES = (40, 30, 40)
-REFERENCE = pathlib.Path("/work/shared/reference/paper_regression_tables.csv")
+# The shared reference beside the checkout (CI lays shared/ there), else the repository's copy of it.
+_SHARED = pathlib.Path(__file__).resolve().parents[2] / "shared" / "reference" / "paper_regression_tables.csv"
+_COPY = pathlib.Path(__file__).parent / "data" / "paper_regression_tables.csv"
+REFERENCE = _SHARED if _SHARED.is_file() else _COPY
 PACKAGED = pathlib.Path(report.__file__).parents[1] / "data" / "paper_tables.csv"
 
 # Known laws in slope (deg), per speed v: value = rate(v) * deg + offset(v).
@@ -225,8 +214,6 @@ def test_csv_columns_match_the_reference_exactly(library_file: pathlib.Path) -> 
 def test_packaged_copy_has_the_reference_numbers() -> None:
     packaged = report.read_reference(PACKAGED)
     assert len(packaged) == 52 and {r.table for r in packaged} == {2, 3, 4, 5}
-    if not REFERENCE.is_file():
-        pytest.skip("reference CSV not present")
     assert packaged == report.read_reference(REFERENCE)
 
 

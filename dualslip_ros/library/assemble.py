@@ -19,27 +19,14 @@ from dualslip_ros import __version__
 from dualslip_ros.errors import DualSlipError
 from dualslip_ros.library.checkpoint import SpeedCheckpoint, checkpoint_path
 from dualslip_ros.library.family import FAMILY_RESIDUAL_TOLERANCE, GaitFamily
-from dualslip_ros.library.gait_library import FORMAT_VERSION, GaitLibrary
+from dualslip_ros.library.gait_library import FORMAT_VERSION, REQUIRED_CHANNELS, GaitLibrary
 from dualslip_ros.library.spec import BuildSpec
 from dualslip_ros.model import _kernels as K
 from dualslip_ros.model.continuation import LevelGait
 from dualslip_ros.model.dual_slip import PARAM_NAMES, DualSlipModel, simulate_step, trajectory
 
-TEMPLATE_CHANNELS = (
-    "t",
-    "x",
-    "y",
-    "xdot",
-    "ydot",
-    "force_a_x",
-    "force_a_y",
-    "force_b_x",
-    "force_b_y",
-    "free_length_a",
-    "free_length_b",
-    "length_a",
-    "length_b",
-)
+# The channels a library must hold are the templates this build writes.
+TEMPLATE_CHANNELS = REQUIRED_CHANNELS
 TEMPLATE_PHASE_SAMPLES = (40, 30, 40)
 
 
