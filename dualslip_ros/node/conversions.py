@@ -1,6 +1,6 @@
 """Conversions between the estimator's numpy/dataclass results and the node's ROS messages.
 
-Conventions (doc/node.md, /work/shared/interface.md): world frame with ``x`` forward and ``z`` up;
+Conventions (doc/node.md, ../shared/interface.md): world frame with ``x`` forward and ``z`` up;
 the intended velocity is ``(v cos theta, 0, v sin theta)`` with ``v`` the paper's average speed along the
 ground ``xdot_avg`` and ``theta`` the slope (positive uphill). Leg free lengths follow the paper's linear
 actuation: ``l_A = l_MS + beta_A t`` (Eq 4) from mid-stance to lift-off and ``l_B = l_TD + beta_B (t - t_TD)``
