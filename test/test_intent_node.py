@@ -30,7 +30,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 import dualslip_ros.estimator.intent_estimator as est
 from dualslip_ros.errors import ParameterError
-from dualslip_ros.library.gait_library import GaitLibrary, save_library
+from dualslip_ros.library.gait_library import REQUIRED_CHANNELS, GaitLibrary, save_library
 from dualslip_ros.model.dual_slip import PARAM_NAMES
 from dualslip_ros.node import conversions as conv
 from dualslip_ros.node.intent_node import IntentNode
@@ -176,21 +176,7 @@ def tiny_library(source: str = "<tiny test library>") -> GaitLibrary:
         "touchdown_angle": 1.2,
     }
     params = np.broadcast_to(np.array([values[n] for n in PARAM_NAMES]), (ns, nt, 11)).copy()
-    channels = (
-        "t",
-        "x",
-        "y",
-        "xdot",
-        "ydot",
-        "force_a_x",
-        "force_a_y",
-        "force_b_x",
-        "force_b_y",
-        "free_length_a",
-        "free_length_b",
-        "length_a",
-        "length_b",
-    )
+    channels = REQUIRED_CHANNELS
     phases = (40, 30, 40)
     t = np.concatenate(
         [

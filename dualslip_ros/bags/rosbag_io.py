@@ -1,21 +1,7 @@
 """rosbag2-compatible MCAP bags, written and read in pure Python (the ``mcap`` package + rclpy's CDR).
 
-A bag written here is what ``ros2 bag record`` on Jazzy writes with the MCAP storage plugin:
-
-* MCAP header profile ``ros2``; one schema per message type, name ``pkg/msg/Type``, encoding ``ros2msg``,
-  data = the *complete* message definition: the type's ``.msg`` text, then for every type it depends on
-  (recursively, each once, dependencies of a type in sorted order) a line of 80 ``=``, a line
-  ``MSG: pkg/Type`` and that type's ``.msg`` text -- the rosbag2 ``LocalMessageDefinitionSource`` layout;
-* one channel per topic, message encoding ``cdr``, channel metadata ``offered_qos_profiles`` (the YAML that
-  rosbag2 >= Jazzy writes, policy names as strings) and ``topic_type_hash`` when the type hash is known;
-* chunked data (zstd by default) with message indexes, summary and footer, so seeking readers work;
-* a metadata record ``rosbag2`` with ``serialized_metadata`` (the bag's ``metadata.yaml``, version 9), and
-  the caller's provenance metadata record (default name ``dualslip_ros``), written first so that even a
-  truncated file says how it was made.
-
-The reader walks the file record by record (never trusting the summary), so a bag whose last chunk is cut
-off or which has a corrupt record still yields every message before the damage, then raises
-:class:`~dualslip_ros.errors.BagDamaged` naming the file and byte offset.
+The layout (what ``ros2 bag record`` on Jazzy writes with the MCAP storage plugin) and how damage is
+reported are described in :mod:`.bag_format`.
 
 This module is the bags' public interface; the work is done in :mod:`.bag_format` (the layout's constants),
 :mod:`.message_types` (names, classes, definitions, hashes), :mod:`.qos`, :mod:`.bag_writer` and
