@@ -2,8 +2,8 @@
 :mod:`dualslip_ros.estimator.matching`; the observation it searches with is :mod:`._match_kernels`'.
 
 * :func:`chi2_grid` and :func:`chi2_window`: ``sum_f rho((z_jf - h_ijf)^2 / (s_jf^2 + m_f^2))`` (Huber)
-  over the whole grid or a window of it, and :func:`best_node`, its minimum with the estimator's prior
-  added;
+  over the whole grid or a window of it (every column, or every ``j_step``-th), and :func:`best_node`, its
+  minimum with the estimator's prior added;
 * :func:`solve_cells` and :func:`solve_near`: Gauss-Newton on the bilinear residual
   ``r(u, v) = a + b u + c v + d u v`` of several grid cells, through the Gram matrix of ``(a, b, c, d)``.
 
@@ -33,7 +33,7 @@ def chi2_grid(
     :func:`chi2_window` over the whole grid.
     """
     return chi2_window(
-        z, var, model_var, features, feasible, huber, 0, features.shape[0], 0, features.shape[1]
+        z, var, model_var, features, feasible, huber, 0, features.shape[0], 0, features.shape[1], 1
     )
 
 
@@ -49,9 +49,11 @@ def chi2_window(
     i_hi: int,
     j_lo: int,
     j_hi: int,
+    j_step: int,
 ) -> np.ndarray:
-    """``chi2`` (ns, nt) of the observation against the cells ``i_lo <= i < i_hi``, ``j_lo <= j < j_hi``; inf
-    elsewhere, where infeasible or not finite.
+    """``chi2`` (ns, nt) of the observation against the cells ``i_lo <= i < i_hi``, ``j_lo <= j < j_hi`` with
+    ``j`` a multiple of ``j_step`` from ``max(j_lo, 0)`` (1: every column); inf elsewhere, where infeasible
+    or not finite.
 
     Each feature's ``q = r^2 / (s^2 + m^2)`` counts as Huber's ``rho(q) = q`` for ``q <= c^2`` and
     ``2 c sqrt(q) - c^2`` beyond (``c = huber``; inf: plain least squares), so that a transient no model
@@ -68,7 +70,7 @@ def chi2_window(
             inv[j, f] = 1.0 / (var[j, f] + model_var[f])
     out = np.full((ns, nt), math.inf)
     for i in range(max(i_lo, 0), min(i_hi, ns)):
-        for j in range(max(j_lo, 0), min(j_hi, nt)):
+        for j in range(max(j_lo, 0), min(j_hi, nt), max(j_step, 1)):
             if not feasible[i, j]:
                 out[i, j] = math.inf
                 continue

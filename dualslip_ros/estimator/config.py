@@ -47,19 +47,19 @@ class EstimatorConfig:
     )
     jump_slope_deg: float = 1.0  # deg: the same for the slope
     speed_floor: float = 0.004  # m/s, floor on the per-step measurement std
-    model_error_speed: float = (
-        0.017  # m/s: the templates' per-walk error at chi2/dof near 1 (rms on the training walks)
-    )
-    model_error_slope_deg: float = 1.6  # deg: the same for the slope
+    # m/s: the templates' per-walk error at chi2/dof near 1 (rms on the training walks, measured by
+    # python -m dualslip_ros.tools.accuracy.calibration)
+    model_error_speed: float = 0.019
+    model_error_slope_deg: float = 0.26  # deg: the same for the slope
     model_error_memory: float = 10.0  # steps: correlation time of the templates' error
     # kappa of the misfit term kappa J^-1 (chi2 - dof): 30 against 1, 4, 10 and 100 on the training split
-    # (mean slope RMSE 0.143 against 0.174, 0.151, 0.145 and 0.143 deg; human_incline 0.045 against 0.35)
+    # (mean slope RMSE 0.143 against 0.174, 0.151, 0.145 and 0.143 deg; human_incline 0.045 against 0.35);
+    # since the search holds every member, 10, 30 and 100 give 0.096, 0.095 and 0.094 deg there
     model_error_misfit: float = 30.0
-    # member spacings: least sd of the family coordinate in the marginal match (the templates' speed is
-    # marginalised over the member). A trade-off on the training split (kappa 30): 0, 1, 2, 3 give mean slope
-    # RMSE 0.086, 0.080, 0.074, 0.067 deg on its 9 walks with an unbiased CoM (speed 0.0021-0.0022 m/s)
-    # against 0.47, 0.50, 0.56, 0.63 deg on the vertical-bias walk (baseline 1.12)
-    member_sd: float = 2.0
+    # member spacings: least sd of the family coordinate in the marginal match. A trade-off on the training
+    # split (E 0.26 deg): 0.3, 1 and 2 give mean slope RMSE 0.095, 0.088 and 0.084 deg on its 9 walks with an
+    # unbiased CoM against 0.45, 0.58 and 0.77 deg on the vertical-bias walk (baseline 1.12)
+    member_sd: float = 0.3
     slope_floor_deg: float = 0.08  # deg, floor on the per-step measurement std
     fit_tolerance: float = 4.0  # reduced chi2 above 1 + this: the walk is unlike the library (a flag)
     reject_fit: float = 400.0  # reduced chi2 above this: no gait explains the step, no actuation follows it
@@ -116,6 +116,10 @@ class IntentEstimate:
     )  # the matched gait's member coordinate (index units; NaN without a family)
     step_time: float = math.nan  # s, step duration measured from the gait events (touchdown to touchdown)
     reduced_chi2: float = math.nan  # of the step's template match
+    # the step's template match alone (m/s, rad; NaN: none, or on the library's edge): what the GRF, the gait
+    # timing and the CoM velocity's fluctuation say before the filter fuses the mean CoM velocity
+    template_speed: float = math.nan
+    template_slope: float = math.nan
     velocity_bias: tuple[float, float] = (0.0, 0.0)  # estimated CoM velocity (vertical offset m/s, scale)
 
 

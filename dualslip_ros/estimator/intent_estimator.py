@@ -276,6 +276,8 @@ class IntentEstimator:
             reduced_chi2=float(red),
             family_member=math.nan if self._member is None else float(self._member),
             velocity_bias=(b_z * sim.speed, scale),
+            template_speed=math.nan if edge else float(meas.speed * sim.speed),
+            template_slope=math.nan if edge else float(meas.slope),
         )
 
     def _misfit(self, information: np.ndarray, excess: float) -> np.ndarray:

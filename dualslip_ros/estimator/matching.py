@@ -40,8 +40,9 @@ from dualslip_ros.library.gait_library import GaitLibrary
 N_CHANNELS = 6  # xdot, ydot, force_a_x, force_a_y, force_b_x, force_b_y
 _FLOOR = np.array([1e-3, 1e-3, 3e-3, 3e-3, 3e-3, 3e-3])  # model-error floors per channel (dimensionless)
 _DURATION_FLOOR = 2e-3
-SEARCH_SPEEDS = 3  # speed rows either side of the default gaits' best node searched over every member
-SEARCH_SLOPES = 16  # slope columns either side (4 deg on the shipped 0.25 deg grid)
+COARSE_STRIDE = 4  # slope columns between the coarse search's (1 deg on the shipped 0.25 deg grid)
+FINE_SPEEDS = 1  # speed rows either side of the coarse search's best node searched in full
+FINE_SLOPES = 6  # slope columns either side (1.5 deg on the shipped grid: the coarse stride and a half)
 
 
 @dataclass(frozen=True)
@@ -142,8 +143,6 @@ class TemplateBank:
         )
         self._rows_feasible = np.ascontiguousarray(self.feasible.transpose(0, 2, 1).reshape(ns * nm, nt))
         self._row_speeds = _c(np.repeat(lib.speeds, nm))
-        self._default32 = np.ascontiguousarray(self.features[:, :, members.default], np.float32)
-        self._default_feasible = np.ascontiguousarray(self.feasible[:, :, members.default])
         # Per member: contiguous features for refine() and its usable cells (all four corners feasible).
         self._member_features = [_c(self.features[:, :, k]) for k in range(nm)]
         self._cell_ok = []
@@ -226,32 +225,31 @@ class TemplateBank:
     def chi2_near(
         self, obs: Observation, prior: tuple[float, float, Sequence[Sequence[float]]] | None, gate: float
     ) -> np.ndarray:
-        """:meth:`chi2` where the match can be, inf elsewhere: the default gaits' best node (with the prior)
-        first, then every member within ``SEARCH_SPEEDS`` speed rows and ``SEARCH_SLOPES`` slope columns of it
-        (another member of the family moves the default gaits' match by up to 4 deg, 16 columns). Without a
-        family this is :meth:`chi2` (one member)."""
+        """:meth:`chi2` where the match can be, inf elsewhere (coarse to fine): every member and speed row at
+        every ``COARSE_STRIDE``-th slope column first, its best node with the prior; then every member within
+        ``FINE_SPEEDS`` speed rows and ``FINE_SLOPES`` slope columns of it, every column.
+
+        Every member enters the coarse stage: members a few rows apart differ by thousands in ``chi2`` at one
+        (speed, slope), so a first search over the default gaits alone lands up to 3.5 deg off on another
+        member's walk (``family_level_1.30``: 527 against 54 at the truth) and the window around it misses
+        the walk's member. Without a family (one member) this is :meth:`chi2`.
+        """
         nm = self.members.count
         if nm == 1:
             return self.chi2(obs)
-        coarse = _search.chi2_grid(
-            obs.z, obs.var, self.model_var, self._default32, self._default_feasible, self.huber
-        )
-        node = self.best_node_of(coarse, self.lib.speeds, prior, gate)
+        ns, nt = self._rows_feasible.shape
+        coarse = _search.chi2_window(
+            obs.z, obs.var, self.model_var, self._rows32, self._rows_feasible, self.huber,
+            0, ns, 0, nt, COARSE_STRIDE,
+        )  # fmt: skip
+        node = self.best_node(coarse, prior, gate)
         if node is None:
             return self.chi2(obs)
-        i, j = node
+        i, j = node[0] // nm, node[1]
         return _search.chi2_window(
-            obs.z,
-            obs.var,
-            self.model_var,
-            self._rows32,
-            self._rows_feasible,
-            self.huber,
-            (i - SEARCH_SPEEDS) * nm,
-            (i + SEARCH_SPEEDS + 1) * nm,
-            j - SEARCH_SLOPES,
-            j + SEARCH_SLOPES + 1,
-        )
+            obs.z, obs.var, self.model_var, self._rows32, self._rows_feasible, self.huber,
+            (i - FINE_SPEEDS) * nm, (i + FINE_SPEEDS + 1) * nm, j - FINE_SLOPES, j + FINE_SLOPES + 1, 1,
+        )  # fmt: skip
 
     def best_node_of(
         self,
@@ -420,7 +418,7 @@ def _warm_up() -> None:
     features = np.zeros((2, nt, nf))
     feasible = np.ones((2, nt), dtype=np.bool_)
     chi2 = _search.chi2_grid(z, var + 1.0, np.ones(nf), features.astype(np.float32), feasible, 3.0)
-    _search.chi2_window(z, var + 1.0, np.ones(nf), features.astype(np.float32), feasible, 3.0, 0, 1, 0, 1)
+    _search.chi2_window(z, var + 1.0, np.ones(nf), features.astype(np.float32), feasible, 3.0, 0, 1, 0, 1, 1)
     for prior in (np.zeros(0), np.ones(5)):
         _search.best_node(chi2, np.arange(2.0), np.arange(2.0), prior, 16.0)
     _search.solve_cells(z, var + 1.0, np.ones(nf), features, np.array([[0, 1, 0, 1]], dtype=np.int64))

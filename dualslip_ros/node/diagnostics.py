@@ -123,6 +123,8 @@ def diagnostics_content(d: DiagnosticsInput) -> tuple[bytes, str, list[tuple[str
         ("cadence [steps/min]", _fmt(estimate.cadence if estimate else math.nan, 1)),
         ("step time [s]", _fmt(estimate.step_time if estimate else math.nan, 3)),
         ("reduced chi2", _fmt(estimate.reduced_chi2 if estimate else math.nan, 1)),
+        ("template speed [m/s]", _fmt(estimate.template_speed if estimate else math.nan, 3)),
+        ("template slope [deg]", _fmt(math.degrees(estimate.template_slope) if estimate else math.nan, 2)),
         ("CoM velocity bias (vertical [m/s], horizontal scale)", _bias(estimate)),
         ("steps seen", str(status.steps_seen)),
         ("estimator resets", str(status.resets)),

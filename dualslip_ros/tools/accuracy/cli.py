@@ -92,7 +92,24 @@ def markdown(scores: list[Score]) -> str:
             lines.append(
                 f"| {kind} | {method} | {_fmt(slope, 3)} | {_fmt(speed, 4)} | {act} | {beats} | {close} |"
             )
+    lines += ["", _pooled_coverage(scores)]
     return "\n".join(lines) + "\n"
+
+
+def _pooled_coverage(scores: list[Score]) -> str:
+    """The estimator's 2-sigma coverage over the scored steps of all walks, and of each split."""
+
+    def pooled(rows: list[Score]) -> str:
+        rows = [r for r in rows if not math.isnan(r.coverage_2sigma)]
+        n = sum(r.n_scored for r in rows)
+        return f"{100 * sum(r.coverage_2sigma * r.n_scored for r in rows) / n:.0f} %" if n else "-"
+
+    est = [s for s in scores if s.method == "estimator"]
+    return (
+        f"Estimator 2-sigma coverage pooled over the scored steps: {pooled(est)} "
+        f"(train {pooled([s for s in est if s.split == 'train'])}, "
+        f"test {pooled([s for s in est if s.split == 'test'])})."
+    )
 
 
 def _versus(rows: list[Score], base: dict[str, Score], factor: float) -> int:

@@ -1,7 +1,10 @@
-"""The three methods run on one evaluation walk, each returning per-step estimates.
+"""The four methods run on one evaluation walk, each returning per-step estimates.
 
 * ``estimator``: the :class:`~dualslip_ros.estimator.intent_estimator.IntentEstimator` as the node runs it,
   every sample fed in stamp order (GRF before CoM at one stamp), ``actuation()`` asked at every CoM sample;
+* ``templates``: the same run of the estimator, each step's template match alone (``template_speed``,
+  ``template_slope``: GRF, gait timing and the velocity's fluctuation, before the mean CoM velocity is
+  fused); no uncertainty, no actuation; steps whose match lies on the library's edge are left out;
 * ``grf_only``: the same estimator, its CoM velocity input with each step's mean replaced by one fixed
   velocity, the library's middle speed on level ground, for every walk (the position integrated from
   it): GRF, gait timing and the velocity's fluctuation within the step are kept, so whatever it gets
@@ -26,12 +29,13 @@ from dualslip_ros.estimator.kinematic_baseline import stride_velocities, touchdo
 from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk
 
-METHODS = ("estimator", "grf_only", "kinematic_baseline")
+METHODS = ("estimator", "templates", "grf_only", "kinematic_baseline")
 
 
 @dataclass(frozen=True)
 class StepEstimate:
-    """One published estimate: stamp (s), speed (m/s), slope (rad), their standard deviations, flags."""
+    """One published estimate: stamp (s), speed (m/s), slope (rad), their standard deviations, flags; the
+    step's template match alone and its reduced chi2 (NaN where the method has none)."""
 
     stamp: float
     speed: float
@@ -39,6 +43,9 @@ class StepEstimate:
     speed_sd: float
     slope_sd: float
     flags: tuple[str, ...]
+    template_speed: float = math.nan
+    template_slope: float = math.nan
+    reduced_chi2: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -56,6 +63,14 @@ def run_method(
     """Run ``method`` (one of :data:`METHODS`) on ``walk``."""
     if method == "estimator":
         return _run_estimator(walk.walk, library, config or EstimatorConfig(), method)
+    if method == "templates":
+        run = _run_estimator(walk.walk, library, config or EstimatorConfig(), method)
+        alone = tuple(
+            StepEstimate(e.stamp, e.template_speed, e.template_slope, math.nan, math.nan, e.flags)
+            for e in run.estimates
+            if math.isfinite(e.template_speed) and math.isfinite(e.template_slope)
+        )
+        return MethodResult(method, alone, math.nan)
     if method == "grf_only":
         mid = 0.5 * (library.speeds[0] + library.speeds[-1])
         return _run_estimator(
@@ -92,6 +107,9 @@ def _run_estimator(
                     math.sqrt(max(cov[0, 0], 0.0)),
                     math.sqrt(max(cov[1, 1], 0.0)),
                     tuple(e.flags),
+                    float(e.template_speed),
+                    float(e.template_slope),
+                    float(e.reduced_chi2),
                 )
             )
         ref = est.actuation(t)

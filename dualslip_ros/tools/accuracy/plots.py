@@ -12,6 +12,7 @@ from dualslip_ros.tools.accuracy.methods import MethodResult
 
 STYLE = {
     "estimator": ("tab:blue", "o"),
+    "templates": ("tab:purple", "x"),
     "grf_only": ("tab:orange", "s"),
     "kinematic_baseline": ("tab:green", "^"),
 }

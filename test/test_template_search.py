@@ -1,0 +1,68 @@
+"""The step matching's coarse-to-fine search finds the whole grid's best gait on other members' walks.
+
+The walks are the evaluation set's training walks of other family members (solved by the scipy baseline,
+never seeded by the library), so the library's templates are tested against gaits they do not hold.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dualslip_ros.estimator import matching
+from dualslip_ros.library.gait_library import GaitLibrary, load_library
+from dualslip_ros.tools.accuracy import metrics
+from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk, evaluation_set
+from dualslip_ros.tools.accuracy.methods import run_method
+
+WALKS = ("family_level_1.30", "family_offgrid_1.27_3.6deg")
+
+
+@pytest.fixture(scope="module")
+def lib() -> GaitLibrary:
+    return load_library(None)
+
+
+def _walk(name: str) -> EvalWalk:
+    return next(w for w in evaluation_set("train") if w.name == name)
+
+
+@pytest.mark.parametrize("name", WALKS)
+def test_windowed_search_finds_the_whole_grids_minimum(
+    lib: GaitLibrary, name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    seen: list[tuple[float, float]] = []
+    search = matching.TemplateBank.chi2_near
+
+    def checked(self, obs, prior, gate):  # type: ignore[no-untyped-def]
+        near = search(self, obs, prior, gate)
+        seen.append((float(np.min(near)), float(np.min(self.chi2(obs)))))
+        return near
+
+    monkeypatch.setattr(matching.TemplateBank, "chi2_near", checked)
+    run_method(_walk(name), "estimator", lib)
+    assert len(seen) >= 15
+    near, full = np.array(seen).T
+    # The prior may keep a change of intent out of the first node; beyond that the window holds the minimum.
+    assert np.mean(near <= full * (1.0 + 1e-9)) >= 0.9, np.round(near / full, 2)
+
+
+@pytest.mark.parametrize("name", WALKS)
+def test_template_match_alone_lands_near_the_truth(lib: GaitLibrary, name: str) -> None:
+    """The templates alone (no mean CoM velocity) within 0.3 deg / 0.03 m/s of the walk's intent; the
+    search that started from the default gaits alone placed ``family_level_1.30`` 3.4 deg off."""
+    walk = _walk(name)
+    est = run_method(walk, "estimator", lib).estimates
+    k = metrics.step_of(walk, np.array([e.stamp for e in est]))
+    first = metrics.segments(walk)
+    conds = walk.walk.conditions
+    err = [
+        (e.template_speed - conds[i].speed, math.degrees(e.template_slope - conds[i].slope))
+        for e, i in zip(est, k, strict=True)
+        if 0 <= i < len(conds) and i - first[i] >= metrics.SETTLE_STEPS and math.isfinite(e.template_slope)
+    ]
+    assert len(err) >= 10
+    dv, dt = np.mean(err, axis=0)
+    assert abs(dt) < 0.3 and abs(dv) < 0.03, (dv, dt)
