@@ -46,7 +46,7 @@ demo: install
 bench: install
 	$(RUN)bench
 
-# Accuracy on the evaluation set (walks no library gait made, doc/accuracy.md), three methods each:
+# Accuracy on the evaluation set (walks no library gait made, doc/accuracy.md), four methods each:
 # out/accuracy/accuracy.{csv,md} and a PNG per walk.
 accuracy: install
 	$(RUN)accuracy --output out/accuracy
