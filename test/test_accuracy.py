@@ -30,18 +30,19 @@ from dualslip_ros.tools.accuracy.methods import (
 from dualslip_ros.tools.accuracy.metrics import Score, score
 
 # What the estimator scored (slope RMSE deg, speed RMSE m/s) on these test walks, from `accuracy` (the
-# issue-14 estimator: templates and kinematics in one fit with CoM bias states, the search over every member).
+# issue-14 estimator: templates and kinematics in one fit with CoM bias states, the search over every member,
+# the match's coupling to the bias modelled).
 MEASURED = {
-    "family_offgrid_1.42_-5.3deg": (0.587, 0.0541),
-    "family_slope_step_0to6_1.30": (0.040, 0.0055),
-    "sensor_vz_bias_b": (0.825, 0.0598),
-    "sensor_odometry_b": (0.545, 0.0400),
-    "sensor_100hz_dropouts_b": (0.082, 0.0120),
+    "family_offgrid_1.42_-5.3deg": (0.586, 0.0528),
+    "family_slope_step_0to6_1.30": (0.074, 0.0054),
+    "sensor_vz_bias_b": (0.814, 0.0583),
+    "sensor_odometry_b": (0.551, 0.0377),
+    "sensor_100hz_dropouts_b": (0.076, 0.0070),
     "human_decline": (0.100, 0.0007),
 }
 MEASURED_SLOPE_SD_DEG = 0.97  # the largest median reported slope sd on the walks above
 # Walks on base gait b (1.42 m/s, -5.3 deg, +6 % step time), which the templates fit well at 1.35 m/s and
-# -5.9 deg: the estimate is overconfident there (2-sigma coverage measured 3 %, 0 % and 12 %), so their
+# -5.9 deg: the estimate is overconfident there (2-sigma coverage measured 19 %, 0 % and 31 %), so their
 # coverage is not held to 85 %; the others' is.
 OVERCONFIDENT = {"family_offgrid_1.42_-5.3deg", "sensor_vz_bias_b", "sensor_odometry_b"}
 FACTOR = 3.0

@@ -103,3 +103,49 @@ def test_without_templates_the_bias_cannot_be_told_from_the_intent() -> None:
     # With the templates every state has a finite bound; the slope's is the template's, barely widened.
     assert math.sqrt(cov[1, 1]) < 1.1 * SD_T[1]
     assert math.sqrt(cov[2, 2]) < 2 * math.hypot(SD_K, 1.25 * SD_T[1])
+
+
+def test_a_template_that_moves_with_the_bias_as_the_kinematics_do_cannot_tell_it_from_the_slope() -> None:
+    v, th = 1.27, 0.0
+    x = np.array([v, th, 0.0, 0.0])
+    r_k = np.eye(2) * SD_K**2
+    r_t = np.diag(SD_T**2)
+    rank = {}
+    cases = (("none", None), ("partial", np.array([0.0, 0.65 / v])), ("full", np.array([0.0, 1.0 / v])))
+    for name, c in cases:
+        info = step_information(r_t, x, r_k, c)
+        rank[name] = int(np.linalg.matrix_rank(info, tol=1e-9 * np.abs(info).max()))
+        if name == "partial":
+            sd_bz = math.sqrt(np.linalg.inv(info)[2, 2])
+            # what the template's own noise leaves once 65 % of its slope moves with the bias: 1/0.35 times
+            # the bound without the coupling
+            assert sd_bz == pytest.approx(math.hypot(SD_K, v * SD_T[1]) / 0.35, rel=0.15)
+    assert rank == {"none": 4, "partial": 4, "full": 3}
+
+
+@pytest.mark.parametrize("modelled", [True, False])
+def test_with_the_coupling_modelled_the_reported_slope_sd_is_the_real_one(modelled: bool) -> None:
+    """Truth: 1.27 m/s, +3 deg, a 0.025 m/s vertical offset; the match moves by 0.65 of the offset left after
+    the filter's correction (as measured on the evaluation set). Both filters resolve the offset (the
+    correction is fed back); only the one that models the coupling reports how well: over 40 walks its slope
+    sd is the spread of its errors and covers 2 sigma as it should, the other's is 0.6 of it."""
+    v, th, b_z, c_theta = 1.27, 3.0 * DEG, 0.025, 0.65 / 1.27
+    errs, sds = [], []
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        flt = _filter()
+        for _ in range(30):
+            left = b_z - flt.x[2]  # the offset the match sees, after the bias correction it was made with
+            m = (v + rng.normal(0, SD_T[0]), th + c_theta * left + rng.normal(0, SD_T[1]))
+            y = np.array([v * math.cos(th), v * math.sin(th) + b_z]) + rng.normal(0, SD_K, 2)
+            coupling = np.array([0.0, c_theta]) if modelled else None
+            flt.update(m, np.diag(SD_T**2), y, np.eye(2) * SD_K**2, coupling=coupling)
+        errs.append(flt.x[1] - th)
+        sds.append(math.sqrt(flt.cov[1, 1]))
+    rms, sd = math.sqrt(float(np.mean(np.square(errs)))), float(np.mean(sds))
+    coverage = float(np.mean(np.abs(errs) <= 2.0 * np.array(sds)))
+    assert rms < 0.25 * DEG  # the naive kinematics are 1.13 deg off
+    if modelled:
+        assert sd == pytest.approx(rms, rel=0.25) and coverage >= 0.85, (sd / DEG, rms / DEG, coverage)
+    else:
+        assert sd < 0.7 * rms and coverage < 0.8, (sd / DEG, rms / DEG, coverage)

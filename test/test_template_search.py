@@ -66,3 +66,27 @@ def test_template_match_alone_lands_near_the_truth(lib: GaitLibrary, name: str) 
     assert len(err) >= 10
     dv, dt = np.mean(err, axis=0)
     assert abs(dt) < 0.3 and abs(dv) < 0.03, (dv, dt)
+
+
+def test_the_match_moves_with_a_vertical_velocity_offset_by_a_measured_share(
+    lib: GaitLibrary, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The coupling the filter is given: the match's slope moves with a vertical CoM velocity offset by a
+    share of what the mean velocity's direction does (``v cos theta dtheta/db_z``), measured between 0.4 and
+    0.9 (0.6 on this walk when written), never 1 (then no bias could be told from a slope) nor 0."""
+    from dualslip_ros.estimator import intent_estimator as ie
+
+    seen: list[float] = []
+    measure = ie.IntentEstimator._coupling
+
+    def recorded(self, win, ct, vel, lo, hi, meas):  # type: ignore[no-untyped-def]
+        c = measure(self, win, ct, vel, lo, hi, meas)
+        if c is not None:
+            seen.append(float(c[1]) * meas.speed * math.cos(meas.slope))
+        return c
+
+    monkeypatch.setattr(ie.IntentEstimator, "_coupling", recorded)
+    run_method(_walk("family_offgrid_1.27_3.6deg"), "estimator", lib)
+    share = np.array(seen)
+    assert share.size >= 15
+    assert np.all((share > 0.4) & (share < 0.9)), np.round(share, 2)

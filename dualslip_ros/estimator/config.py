@@ -49,17 +49,18 @@ class EstimatorConfig:
     speed_floor: float = 0.004  # m/s, floor on the per-step measurement std
     # m/s: the templates' per-walk error at chi2/dof near 1 (rms on the training walks, measured by
     # python -m dualslip_ros.tools.accuracy.calibration)
-    model_error_speed: float = 0.019
-    model_error_slope_deg: float = 0.26  # deg: the same for the slope
+    model_error_speed: float = 0.020
+    model_error_slope_deg: float = 0.22  # deg: the same for the slope
     model_error_memory: float = 10.0  # steps: correlation time of the templates' error
     # kappa of the misfit term kappa J^-1 (chi2 - dof): 30 against 1, 4, 10 and 100 on the training split
     # (mean slope RMSE 0.143 against 0.174, 0.151, 0.145 and 0.143 deg; human_incline 0.045 against 0.35);
-    # since the search holds every member, 10, 30 and 100 give 0.096, 0.095 and 0.094 deg there
+    # since the search holds every member, 10, 30 and 100 give 0.096, 0.095 and 0.094 deg over its 9 walks
+    # with an unbiased CoM
     model_error_misfit: float = 30.0
-    # member spacings: least sd of the family coordinate in the marginal match. A trade-off on the training
-    # split (E 0.26 deg): 0.3, 1 and 2 give mean slope RMSE 0.095, 0.088 and 0.084 deg on its 9 walks with an
-    # unbiased CoM against 0.45, 0.58 and 0.77 deg on the vertical-bias walk (baseline 1.12)
-    member_sd: float = 0.3
+    # member spacings: least sd of the family coordinate in the marginal match, chosen on the training split
+    # (E 0.22 deg, the match's coupling to the CoM bias modelled): 0.3, 0.6 and 1 give a mean slope RMSE over
+    # its 11 walks of 0.140, 0.130 and 0.132 deg (0.60 deg of it on the vertical-bias walk, baseline 1.12)
+    member_sd: float = 0.6
     slope_floor_deg: float = 0.08  # deg, floor on the per-step measurement std
     fit_tolerance: float = 4.0  # reduced chi2 above 1 + this: the walk is unlike the library (a flag)
     reject_fit: float = 400.0  # reduced chi2 above this: no gait explains the step, no actuation follows it

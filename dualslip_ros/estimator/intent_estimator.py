@@ -7,7 +7,8 @@ The facade fed sample by sample (``add_grf``, ``add_com``) over six parts, each 
   leg A to mid-stance of leg B, leg A = the leg that lifts off);
 * :mod:`.matching` - the step against every library gait: a continuous measurement ``(speed, slope)``
   with covariance ``R = (J^T J)^-1 max(1, chi2/dof)`` plus a floor;
-* :mod:`.intent_filter` - the random-walk intent, its Kalman update and the change-of-intent gate;
+* :mod:`.intent_filter` - the random-walk intent, its Kalman update and the change-of-intent gate, the CoM
+  bias states and how the match moves with them (``coupling``);
 * :mod:`.assessment` - flags, confidence, what is published for walks no gait explains;
 * :mod:`.actuation_lookup` - the matched gait's reference actuation.
 
@@ -36,11 +37,14 @@ from dualslip_ros.estimator.config import (
 from dualslip_ros.estimator.gait_events import SIDES, StepWindow
 from dualslip_ros.estimator.input_gate import InputGate, ProblemLog, Stamp
 from dualslip_ros.estimator.intent_filter import IntentFilter
-from dualslip_ros.estimator.matching import NoiseModel, TemplateBank
+from dualslip_ros.estimator.matching import Measurement, NoiseModel, TemplateBank
 from dualslip_ros.estimator.sample_buffer import SampleBuffer
 from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.estimator.segmenter import NonWalk, StepSegmenter
 from dualslip_ros.library.gait_library import GaitLibrary
+
+COUPLING_STEP = 0.01  # m/s: the vertical offset by which the match's dependence on the CoM bias is measured
+COUPLING_EVERY = 4  # steps between two measurements of that dependence
 
 __all__ = [
     "STREAMS",
@@ -123,6 +127,7 @@ class IntentEstimator:
         self._lookup.clear()
         self.estimate: IntentEstimate | None = None
         self._member: float | None = None  # the family's member coordinate of the latest match
+        self._coupling_at: tuple[int, np.ndarray] | None = None  # (step, d match / d b_z) last measured
         self._cos, self._sin = 1.0, 0.0
 
     def reset(self, reason: str) -> None:
@@ -253,6 +258,7 @@ class IntentEstimator:
             mean_v / sim.speed,
             r_k,
             self._misfit(meas.information, meas.chi2 - meas.dof),
+            None if edge else self._coupling(win, ct, vel, lo, hi, meas),
         )
         assert flt.mean is not None  # update() has set the state
         verdict = self._assess.step(
@@ -279,6 +285,34 @@ class IntentEstimator:
             template_speed=math.nan if edge else float(meas.speed * sim.speed),
             template_slope=math.nan if edge else float(meas.slope),
         )
+
+    def _coupling(
+        self, win: StepWindow, ct: np.ndarray, vel: np.ndarray, lo: float, hi: float, meas: Measurement
+    ) -> np.ndarray | None:
+        """``d (speed, slope) / d b_z`` of the match (library units): the step observed again with the CoM
+        velocity offset vertically by ``COUPLING_STEP`` and refined near the same node (mid-stance, where the
+        ground-normal velocity crosses zero, moves with an offset; no other feature does). It changes with
+        the gait only, so it is measured every ``COUPLING_EVERY`` steps and after a change of intent
+        (0.3-0.5 ms each) and kept in between."""
+        due = (
+            self._coupling_at is None
+            or self._filter.jumped
+            or self._steps_seen - self._coupling_at[0] >= COUPLING_EVERY
+        )
+        if not due:
+            return self._coupling_at[1] if self._coupling_at is not None else None
+        shifted = vel.copy()
+        shifted[:, 1] += COUPLING_STEP
+        obs = self._bank.observe(
+            win, (ct, shifted), self._grf[win.side_a].window(lo, hi), self._grf[win.side_b].window(lo, hi),
+            self.wearer, self._noise,
+        )  # fmt: skip
+        if obs is None:
+            return None
+        speed, slope = self._bank.refit(obs, meas)
+        value = np.array([speed - meas.speed, slope - meas.slope]) * (self._sim.speed / COUPLING_STEP)
+        self._coupling_at = (self._steps_seen, value)
+        return value
 
     def _misfit(self, information: np.ndarray, excess: float) -> np.ndarray:
         """``kappa diag(J^-1) max(0, chi2 - dof)``: how far a misfit of that chi2 can move the match."""

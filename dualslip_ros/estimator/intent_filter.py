@@ -20,8 +20,13 @@ the tens or hundreds) does not, and the mean velocity carries the intent there.
 A step gives two measurements of the one state, taken in one update (sequentially, which for a linearised
 Gaussian model is the same as one joint fit):
 
-* the template match ``m = (v + e_v, theta + e_theta) + n_T``, ``n_T ~ N(0, R_T)``, from the step's GRF, gait
-  timing and the CoM velocity's fluctuation within the step (:mod:`dualslip_ros.estimator.matching`);
+* the template match ``m = (v + e_v, theta + e_theta) + c (b_z - b_z,used) + n_T``, ``n_T ~ N(0, R_T)``,
+  from the step's GRF, gait timing and the CoM velocity's fluctuation within the step
+  (:mod:`dualslip_ros.estimator.matching`), made on the CoM velocity corrected by the bias estimate
+  ``b_z,used`` of the time; ``c = d m / d b_z`` (the ``coupling``) because mid-stance, where the ground-normal
+  velocity crosses zero, moves with the offset left. The innovation is the same as without ``c`` (the
+  prediction has ``b_z = b_z,used``); its Jacobian is not, so the filter knows that the match's error and the
+  bias move together;
 * the step's mean CoM velocity ``y = h(x) + n_K`` (world frame; for a periodic step it lies along the ground):
   ``h = ((1 + s) v cos theta, v sin theta + b_z)`` (iterated EKF from the state after the template update).
 
@@ -91,6 +96,7 @@ class IntentFilter:
     def reset(self) -> None:
         self.x = np.zeros(N)
         self.p = np.zeros((N, N))
+        self._h_t = _H_T.copy()
         self.p[_B, _B] = self._bias_prior
         self.started = False
         self.steps = 0
@@ -136,11 +142,17 @@ class IntentFilter:
         mean_velocity: np.ndarray | None,
         r_k: np.ndarray | None,
         misfit: np.ndarray | None = None,
+        coupling: np.ndarray | None = None,
     ) -> None:
         """One step: predict, update by the template match ``(v, theta)`` (covariance ``r_t``; None: the match
         sits on the library's edge, a bound rather than a measurement), then by the step's mean CoM velocity
         (library units, world (vx, vz), covariance ``r_k``) when given. ``misfit`` (2,): this step's
-        ``kappa diag(J^-1) max(0, chi2 - dof)``."""
+        ``kappa diag(J^-1) max(0, chi2 - dof)``; ``coupling`` (2,): how the match moves per unit of the
+        vertical CoM velocity offset left after the bias correction it was made with, ``d m / d b_z``
+        (None: it does not)."""
+        self._h_t = _H_T.copy()
+        if coupling is not None and np.all(np.isfinite(coupling)):
+            self._h_t[:, 2] = coupling
         self.steps += 1
         self.kinematics_used = False
         self.jumped = False
@@ -166,12 +178,12 @@ class IntentFilter:
             if match is not None:
                 m = np.asarray(match, dtype=float)
                 nu = m - _H_T @ self.x
-                s = _H_T @ self.p @ _H_T.T + r_t
+                s = self._h_t @ self.p @ self._h_t.T + r_t
                 self.jumped = float(nu @ np.linalg.solve(s, nu)) > self._gate
                 if self.jumped:  # a new gait: intent from the match, widened (the step holds the change)
                     self._restart_intent(m, r_t + self._jump, error_var)
                 else:
-                    self._kalman(nu, _H_T, r_t, s)
+                    self._kalman(nu, self._h_t, r_t, s)
             if mean_velocity is not None and r_k is not None and not self.jumped:
                 y = np.asarray(mean_velocity, dtype=float)
                 self.kinematics_used = self._kinematics(y, r_k)
@@ -208,10 +220,10 @@ class IntentFilter:
         agrees = True
         if match is not None:
             nu = np.asarray(match, dtype=float) - _H_T @ self.x
-            s = _H_T @ self.p @ _H_T.T + r_t
+            s = self._h_t @ self.p @ self._h_t.T + r_t
             agrees = float(nu @ np.linalg.solve(s, nu)) <= self._gate
             if agrees:
-                self._kalman(nu, _H_T, r_t, s)
+                self._kalman(nu, self._h_t, r_t, s)
         if agrees and self._kinematics(y, r_k):
             self.jumped = self.kinematics_used = True
         else:
@@ -287,14 +299,19 @@ def _kinematic_jacobian(v: float, th: float, sc: float) -> np.ndarray:
     return jac
 
 
-def step_information(r_t: np.ndarray | None, x: np.ndarray, r_k: np.ndarray) -> np.ndarray:
+def step_information(
+    r_t: np.ndarray | None, x: np.ndarray, r_k: np.ndarray, coupling: np.ndarray | None = None
+) -> np.ndarray:
     """Fisher information (4, 4) of one step about ``(v, theta, b_z, s)`` at ``x`` (the template error known):
     ``H_T^T R_T^-1 H_T`` of the template match (None: no template) plus ``H_K^T R_K^-1 H_K`` of the mean CoM
-    velocity. Without the template its rank is 2: the mean velocity alone cannot tell a bias from an
-    intent."""
+    velocity. ``coupling`` (2,): ``d m / d b_z`` of the match (its ``H_T`` column of ``b_z``). Without the
+    template its rank is 2: the mean velocity alone cannot tell a bias from an intent; nor can a template that
+    moves with the bias as the mean velocity does (``sin theta c_v + v cos theta c_theta = 1``: rank 3)."""
     jac = _kinematic_jacobian(float(x[0]), float(x[1]), float(x[3]))[:, :4]
     info = jac.T @ np.linalg.solve(r_k, jac)
     if r_t is not None:
-        h = _H_T[:, :4]
+        h = _H_T[:, :4].copy()
+        if coupling is not None:
+            h[:, 2] = coupling
         info = info + h.T @ np.linalg.solve(r_t, h)
     return info

@@ -76,6 +76,7 @@ class Measurement:
     dof: int
     node: tuple[int, int]
     member: float = 0.0  # continuous member coordinate of the gait family (index units; 0 without a family)
+    member_index: int = 0  # the member whose fit (speed, slope) are
 
 
 class TemplateBank:
@@ -298,7 +299,7 @@ class TemplateBank:
         kb, cost, speed, slope, info = best
         member = float(kb)
         if len(fits) == 1:
-            return Measurement(speed, slope, info, float(cost), self.nf - 2, (i, j), member)
+            return Measurement(speed, slope, info, float(cost), self.nf - 2, (i, j), member, kb)
         # The member is a nuisance: the information about (speed, slope) is the marginal one,
         # Cov = J^-1 + var(m) g g^T with g = d(speed, slope)/dm along the profile of best fits and
         # var(m) = 2 / (d^2 chi2 / dm^2) from the parabola (that of the family's whole range where it has no
@@ -321,7 +322,13 @@ class TemplateBank:
             info = np.linalg.inv(cov) if np.all(np.isfinite(cov)) else info
         except np.linalg.LinAlgError:
             pass
-        return Measurement(speed, slope, info, float(cost), self.nf - 3, (i, j), member)
+        return Measurement(speed, slope, info, float(cost), self.nf - 3, (i, j), member, kb)
+
+    def refit(self, obs: Observation, meas: Measurement) -> tuple[float, float]:
+        """``(speed, slope)`` of ``meas``'s member refined again near its node on another observation of the
+        same step (no search: how the match moves with a change of the observation)."""
+        _, speed, slope, _ = self._refine_member(obs, *meas.node, meas.member_index, meas.chi2)
+        return speed, slope
 
     def _refine_member(
         self, obs: Observation, i: int, j: int, k: int, node_chi2: float

@@ -5,8 +5,11 @@ template match of a walk's steps is off by however many steps are averaged
 (:mod:`dualslip_ros.estimator.intent_filter`).
 Per training walk, over its scored steps (as :mod:`.metrics` scores them), the mean of the step's template
 match alone (``template_speed``, ``template_slope``) minus the truth; ``E`` is the root mean square of those
-means over the walks the templates fit (median reduced chi2 at most ``1 + fit_tolerance``). Walks fitted worse
-(a human walk) are the misfit term's (``model_error_misfit``) and are listed, not counted.
+means over the walks the templates fit (median reduced chi2 at most ``1 + fit_tolerance``) with an unbiased
+CoM velocity. Walks fitted worse (a human walk) are the misfit term's (``model_error_misfit``); on a walk
+whose CoM velocity has a vertical offset the match moves with the offset left after the filter's bias
+correction, which the filter models (its ``coupling``), so that error is not the templates'. Both are
+listed, not counted.
 
 Run: ``python -m dualslip_ros.tools.accuracy.calibration`` (about 15 s).
 """
@@ -25,6 +28,9 @@ from dualslip_ros.library.gait_library import GaitLibrary, load_library
 from dualslip_ros.tools.accuracy import metrics
 from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk, evaluation_set
 from dualslip_ros.tools.accuracy.methods import run_method
+
+# Walks whose CoM velocity has a vertical offset (doc/accuracy.md): their template error is the coupling's.
+VERTICAL_OFFSET = frozenset({"sensor_vz_bias_a", "sensor_vz_bias_b"})
 
 
 @dataclass(frozen=True)
@@ -57,9 +63,15 @@ def template_error(walk: EvalWalk, library: GaitLibrary, config: EstimatorConfig
     return TemplateError(walk.name, float(np.mean(dv)), float(np.mean(dt)), float(np.median(chi)), len(dv))
 
 
+def counted(error: TemplateError, fit_tolerance: float) -> bool:
+    """Whether ``error``'s walk measures the model error: fitted, with an unbiased CoM velocity."""
+    fitted = bool(error.steps) and error.reduced_chi2 <= 1.0 + fit_tolerance
+    return fitted and error.walk not in VERTICAL_OFFSET
+
+
 def model_error(errors: Sequence[TemplateError], fit_tolerance: float) -> tuple[float, float]:
-    """``(E_speed m/s, E_slope deg)``: the rms of the walks' mean errors over the walks the templates fit."""
-    fit = [e for e in errors if e.steps and e.reduced_chi2 <= 1.0 + fit_tolerance]
+    """``(E_speed m/s, E_slope deg)``: the rms of the walks' mean errors over the walks that measure it."""
+    fit = [e for e in errors if counted(e, fit_tolerance)]
     if not fit:
         return math.nan, math.nan
     return (
@@ -77,11 +89,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     errors = [template_error(w, library, config) for w in evaluation_set(args.split)]
     print(f"{'walk':32s} {'speed (m/s)':>12s} {'slope (deg)':>12s} {'chi2/dof':>9s} steps")
     for e in errors:
-        used = e.steps and e.reduced_chi2 <= 1.0 + config.fit_tolerance
-        print(
-            f"{e.walk:32s} {e.speed:+12.4f} {e.slope_deg:+12.3f} {e.reduced_chi2:9.1f} {e.steps:5d}"
-            + ("" if used else "  (fitted worse: the misfit term's)")
-        )
+        why = ""
+        if e.walk in VERTICAL_OFFSET:
+            why = "  (CoM velocity offset: the coupling's)"
+        elif not counted(e, config.fit_tolerance):
+            why = "  (fitted worse: the misfit term's)"
+        print(f"{e.walk:32s} {e.speed:+12.4f} {e.slope_deg:+12.3f} {e.reduced_chi2:9.1f} {e.steps:5d}{why}")
     e_v, e_t = model_error(errors, config.fit_tolerance)
     print(f"E on the {args.split} split: {e_v:.4f} m/s, {e_t:.3f} deg")
     return 0
