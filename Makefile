@@ -36,6 +36,7 @@ test: lint
 
 lint: install
 	$(RUN)ruff check dualslip_ros test
+	$(RUN)ruff format --check dualslip_ros test
 	$(RUN)mypy
 	DUALSLIP_FAIL_ON_SKIP=1 $(RUN)pytest $(LINT_TESTS) -q -p no:cacheprovider
 

@@ -45,8 +45,14 @@ def corner(lib: GaitLibrary) -> GaitLibrary:
         elif isinstance(v, np.ndarray) and v.ndim >= 2 and v.shape[:2] == lib.shape:
             v = v[i, j]
         elif f.name == "family" and v is not None:  # the gait family's arrays over (speed, slope, member)
-            v = dataclasses.replace(v, **{g.name: getattr(v, g.name)[i, j] for g in dataclasses.fields(v)
-                                          if np.ndim(getattr(v, g.name)) >= 3})
+            v = dataclasses.replace(
+                v,
+                **{
+                    g.name: getattr(v, g.name)[i, j]
+                    for g in dataclasses.fields(v)
+                    if np.ndim(getattr(v, g.name)) >= 3
+                },
+            )
         kw[f.name] = v
     return GaitLibrary(**kw)
 

@@ -53,11 +53,19 @@ class SpeedCheckpoint:
                 pass
 
     def save(self) -> None:
-        atomic_write_npz(self.path, {
-            "version": np.array(CHECKPOINT_VERSION), "digest": np.array(self.digest),
-            "params": self.params, "solved": self.solved, "done": self.done, "limits": self.limits,
-            "family_params": self.family_params, "family_done": self.family_done,
-        })
+        atomic_write_npz(
+            self.path,
+            {
+                "version": np.array(CHECKPOINT_VERSION),
+                "digest": np.array(self.digest),
+                "params": self.params,
+                "solved": self.solved,
+                "done": self.done,
+                "limits": self.limits,
+                "family_params": self.family_params,
+                "family_done": self.family_done,
+            },
+        )
         self.dirty = False
 
 
