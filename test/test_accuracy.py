@@ -151,6 +151,9 @@ def test_accuracy_command_writes_the_table_and_plots(tmp_path) -> None:
     assert len(rows) == 1 + 2 * 4
     methods = {"estimator", "templates", "grf_only", "kinematic_baseline"}
     assert {r.split(",")[3] for r in rows[1:]} == methods
-    assert "| human_incline | train | kinematic_baseline |" in (out / "accuracy.md").read_text()
+    md = (out / "accuracy.md").read_text()
+    assert "| human_incline | train | kinematic_baseline |" in md
+    assert "| human_incline | train | templates |" in md
+    assert "Estimator 2-sigma coverage pooled over the scored steps: " in md
     assert (out / "human_incline.png").stat().st_size > 10000
     assert main(["--output", str(out), "--walks", "no_such_walk"]) == 1

@@ -153,6 +153,23 @@ def test_chi2_grid_counts_large_residuals_by_hubers_rho() -> None:
     assert np.all(got < S.chi2_grid(z, var, model_var, features, feasible, math.inf))
 
 
+def test_chi2_window_with_a_column_step_is_the_grid_on_those_columns_only() -> None:
+    rng = np.random.default_rng(8)
+    ns, nt, nf = 5, 11, 21
+    features = rng.normal(size=(ns, nt, nf))
+    feasible = np.ones((ns, nt), dtype=bool)
+    z, var, model_var = rng.normal(size=(nt, nf)), rng.uniform(0.1, 1.0, (nt, nf)), rng.uniform(0.01, 0.1, nf)
+    full = S.chi2_grid(z, var, model_var, features, feasible, 3.0)
+    got = S.chi2_window(z, var, model_var, features, feasible, 3.0, 1, 4, 2, 11, 4)
+    cols = np.zeros(nt, dtype=bool)
+    cols[[2, 6, 10]] = True  # every 4th from the window's first column
+    rows = np.zeros(ns, dtype=bool)
+    rows[1:4] = True
+    inside = rows[:, None] & cols[None, :]
+    np.testing.assert_array_equal(got[inside], full[inside])
+    assert np.all(np.isinf(got[~inside]))
+
+
 def _cell_problem(rng: np.random.Generator, ns: int = 3, nt: int = 4, nf: int = 40) -> tuple[np.ndarray, ...]:
     features = rng.normal(size=(ns, nt, nf))
     z = rng.normal(size=(nt, nf))
