@@ -17,7 +17,7 @@ def test_model_error_is_the_rms_over_fitted_walks_with_an_unbiased_com() -> None
         TemplateError("family_a", 0.03, 0.3, 0.5, 16),
         TemplateError("family_b", -0.04, -0.4, 2.0, 16),
         TemplateError("human_incline", -0.2, -5.0, 12.0, 20),  # fitted worse: the misfit term's
-        TemplateError("sensor_vz_bias_a", 0.0, 2.0, 0.3, 16),  # CoM offset: the coupling's
+        TemplateError("sensor_vz_bias_a", 0.0, 2.0, 0.3, 16, 0.025),  # CoM offset: the coupling's
         TemplateError("empty", math.nan, math.nan, math.nan, 0),
     ]
     e_v, e_t = model_error(errors, fit_tolerance=4.0)

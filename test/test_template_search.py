@@ -79,8 +79,8 @@ def test_the_match_moves_with_a_vertical_velocity_offset_by_a_measured_share(
     seen: list[float] = []
     measure = ie.IntentEstimator._coupling
 
-    def recorded(self, win, ct, vel, lo, hi, meas):  # type: ignore[no-untyped-def]
-        c = measure(self, win, ct, vel, lo, hi, meas)
+    def recorded(self, win, ct, vel, grf, meas):  # type: ignore[no-untyped-def]
+        c = measure(self, win, ct, vel, grf, meas)
         if c is not None:
             seen.append(float(c[1]) * meas.speed * math.cos(meas.slope))
         return c

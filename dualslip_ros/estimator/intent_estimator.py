@@ -227,11 +227,11 @@ class IntentEstimator:
         b_z, scale, _, _ = self._filter.bias
         vel = cv[:, 2:4] - np.array([0.0, b_z * self._sim.speed])
         vel[:, 0] /= 1.0 + scale
+        grf = self._grf[win.side_a].window(lo, hi), self._grf[win.side_b].window(lo, hi)
         got = self._bank.match(
             win,
             (ct, vel),
-            self._grf[win.side_a].window(lo, hi),
-            self._grf[win.side_b].window(lo, hi),
+            *grf,
             self.wearer,
             self._noise,
             self._filter.prior(),
@@ -258,7 +258,7 @@ class IntentEstimator:
             mean_v / sim.speed,
             r_k,
             self._misfit(meas.information, meas.chi2 - meas.dof),
-            None if edge else self._coupling(win, ct, vel, lo, hi, meas),
+            None if edge else self._coupling(win, ct, vel, grf, meas),
         )
         assert flt.mean is not None  # update() has set the state
         verdict = self._assess.step(
@@ -287,7 +287,12 @@ class IntentEstimator:
         )
 
     def _coupling(
-        self, win: StepWindow, ct: np.ndarray, vel: np.ndarray, lo: float, hi: float, meas: Measurement
+        self,
+        win: StepWindow,
+        ct: np.ndarray,
+        vel: np.ndarray,
+        grf: tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]],
+        meas: Measurement,
     ) -> np.ndarray | None:
         """``d (speed, slope) / d b_z`` of the match (library units): the step observed again with the CoM
         velocity offset vertically by ``COUPLING_STEP`` and refined near the same node (mid-stance, where the
@@ -303,10 +308,7 @@ class IntentEstimator:
             return self._coupling_at[1] if self._coupling_at is not None else None
         shifted = vel.copy()
         shifted[:, 1] += COUPLING_STEP
-        obs = self._bank.observe(
-            win, (ct, shifted), self._grf[win.side_a].window(lo, hi), self._grf[win.side_b].window(lo, hi),
-            self.wearer, self._noise,
-        )  # fmt: skip
+        obs = self._bank.observe(win, (ct, shifted), *grf, self.wearer, self._noise)
         if obs is None:
             return None
         speed, slope = self._bank.refit(obs, meas)

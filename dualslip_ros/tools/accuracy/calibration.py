@@ -29,19 +29,18 @@ from dualslip_ros.tools.accuracy import metrics
 from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk, evaluation_set
 from dualslip_ros.tools.accuracy.methods import run_method
 
-# Walks whose CoM velocity has a vertical offset (doc/accuracy.md): their template error is the coupling's.
-VERTICAL_OFFSET = frozenset({"sensor_vz_bias_a", "sensor_vz_bias_b"})
-
 
 @dataclass(frozen=True)
 class TemplateError:
-    """One walk's mean template error over its scored steps (m/s, deg) and median reduced chi2."""
+    """One walk's mean template error over its scored steps (m/s, deg), median reduced chi2, and the vertical
+    offset of its CoM velocity (m/s)."""
 
     walk: str
     speed: float
     slope_deg: float
     reduced_chi2: float
     steps: int
+    com_vertical_offset: float = 0.0
 
 
 def template_error(walk: EvalWalk, library: GaitLibrary, config: EstimatorConfig) -> TemplateError:
@@ -59,14 +58,21 @@ def template_error(walk: EvalWalk, library: GaitLibrary, config: EstimatorConfig
             dt.append(math.degrees(e.template_slope - conds[i].slope))
             chi.append(e.reduced_chi2)
     if not dv:
-        return TemplateError(walk.name, math.nan, math.nan, math.nan, 0)
-    return TemplateError(walk.name, float(np.mean(dv)), float(np.mean(dt)), float(np.median(chi)), len(dv))
+        return TemplateError(walk.name, math.nan, math.nan, math.nan, 0, walk.com_vertical_offset)
+    return TemplateError(
+        walk.name,
+        float(np.mean(dv)),
+        float(np.mean(dt)),
+        float(np.median(chi)),
+        len(dv),
+        walk.com_vertical_offset,
+    )
 
 
 def counted(error: TemplateError, fit_tolerance: float) -> bool:
     """Whether ``error``'s walk measures the model error: fitted, with an unbiased CoM velocity."""
     fitted = bool(error.steps) and error.reduced_chi2 <= 1.0 + fit_tolerance
-    return fitted and error.walk not in VERTICAL_OFFSET
+    return fitted and error.com_vertical_offset == 0.0
 
 
 def model_error(errors: Sequence[TemplateError], fit_tolerance: float) -> tuple[float, float]:
@@ -90,7 +96,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"{'walk':32s} {'speed (m/s)':>12s} {'slope (deg)':>12s} {'chi2/dof':>9s} steps")
     for e in errors:
         why = ""
-        if e.walk in VERTICAL_OFFSET:
+        if e.com_vertical_offset != 0.0:
             why = "  (CoM velocity offset: the coupling's)"
         elif not counted(e, config.fit_tolerance):
             why = "  (fitted worse: the misfit term's)"

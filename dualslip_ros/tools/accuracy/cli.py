@@ -20,7 +20,7 @@ from dualslip_ros.errors import DualSlipError, ParameterError
 from dualslip_ros.library.gait_library import load_library
 from dualslip_ros.tools.accuracy.evaluation_set import KINDS, all_specs, evaluation_set
 from dualslip_ros.tools.accuracy.family import solve_all
-from dualslip_ros.tools.accuracy.methods import METHODS, run_method
+from dualslip_ros.tools.accuracy.methods import METHODS, MethodResult, run_method, templates_of
 from dualslip_ros.tools.accuracy.metrics import COLUMNS, Score, score
 from dualslip_ros.tools.accuracy.plots import plot_walk
 
@@ -145,15 +145,19 @@ def run(
     scores: list[Score] = []
     done = 0
     for walk in walks:
-        results = []
+        results: dict[str, MethodResult] = {}
         for method in METHODS:
             progress(done, total, f"{walk.name} {method}", start)
-            res = run_method(walk, method, library)
-            results.append(res)
+            # The template matches come from the estimator's own run on the walk (METHODS lists it first).
+            if method == "templates" and "estimator" in results:
+                res = templates_of(results["estimator"])
+            else:
+                res = run_method(walk, method, library)
+            results[method] = res
             scores.append(score(walk, res))
             done += 1
         if plots:
-            plot_walk(walk, results, output / f"{walk.name}.png")
+            plot_walk(walk, list(results.values()), output / f"{walk.name}.png")
     progress(done, total, "done", start)
     with open(output / "accuracy.csv", "w", newline="") as fh:
         writer = csv.writer(fh)

@@ -43,6 +43,7 @@ RATE_HZ = 500.0
 GRF_NOISE_BW = 0.01
 COM_NOISE = 0.01
 CRITICAL_DAMPING_SHARE = 0.04  # leg damping as a share of 2 sqrt(k m)
+VERTICAL_BIAS = 0.025  # m/s: the vertical CoM velocity offset of the sensor_vz_bias walks (an IMU's)
 
 
 @dataclass(frozen=True)
@@ -54,6 +55,7 @@ class EvalWalk:
     split: str
     how_made: str
     walk: SynthesisedWalk = field(repr=False)
+    com_vertical_offset: float = 0.0  # m/s added to the CoM's vertical velocity by the walk's fault
 
 
 @dataclass(frozen=True)
@@ -75,6 +77,7 @@ class _Recipe:
     drop_fraction: float = 0.0
     human: str = ""
     seed: int = 0
+    com_vertical_offset: float = 0.0  # m/s, the vertical CoM velocity offset ``fault`` adds
 
 
 def _const(v: float, th: float, delta: float | None, steps: int = 20, **kw: float) -> tuple[_Segment, ...]:
@@ -209,10 +212,11 @@ def recipes(library: GaitLibrary) -> tuple[_Recipe, ...]:
                 f"sensor_vz_bias_{label}",
                 "sensor",
                 split,
-                f"{where}; CoM vertical velocity +0.025 m/s, height drifting with it",
+                f"{where}; CoM vertical velocity +{VERTICAL_BIAS} m/s, height drifting with it",
                 base(),
-                fault=lambda w: faults.vertical_velocity_bias(w, 0.025),
+                fault=lambda w: faults.vertical_velocity_bias(w, VERTICAL_BIAS),
                 seed=seed + 1,
+                com_vertical_offset=VERTICAL_BIAS,
             ),
             _Recipe(
                 f"sensor_odometry_{label}",
@@ -304,7 +308,7 @@ def build(recipe: _Recipe, library: GaitLibrary, shipped: dict[str, list[float]]
     if recipe.fault is not None:
         clean = recipe.fault(clean)
     walk = faults.measured(clean, recipe.grf_noise_bw, COM_NOISE, recipe.drop_fraction, recipe.seed)
-    return EvalWalk(recipe.name, recipe.kind, recipe.split, recipe.how_made, walk)
+    return EvalWalk(recipe.name, recipe.kind, recipe.split, recipe.how_made, walk, recipe.com_vertical_offset)
 
 
 @functools.lru_cache(maxsize=4)

@@ -64,13 +64,7 @@ def run_method(
     if method == "estimator":
         return _run_estimator(walk.walk, library, config or EstimatorConfig(), method)
     if method == "templates":
-        run = _run_estimator(walk.walk, library, config or EstimatorConfig(), method)
-        alone = tuple(
-            StepEstimate(e.stamp, e.template_speed, e.template_slope, math.nan, math.nan, e.flags)
-            for e in run.estimates
-            if math.isfinite(e.template_speed) and math.isfinite(e.template_slope)
-        )
-        return MethodResult(method, alone, math.nan)
+        return templates_of(_run_estimator(walk.walk, library, config or EstimatorConfig(), "estimator"))
     if method == "grf_only":
         mid = 0.5 * (library.speeds[0] + library.speeds[-1])
         return _run_estimator(
@@ -79,6 +73,16 @@ def run_method(
     if method == "kinematic_baseline":
         return MethodResult(method, kinematic_baseline(walk.walk), math.nan)
     raise ParameterError(f"method {method!r}: choose from {', '.join(METHODS)}")
+
+
+def templates_of(estimator: MethodResult) -> MethodResult:
+    """The ``templates`` method from a run of the ``estimator`` method: its steps' template matches alone."""
+    alone = tuple(
+        StepEstimate(e.stamp, e.template_speed, e.template_slope, math.nan, math.nan, e.flags)
+        for e in estimator.estimates
+        if math.isfinite(e.template_speed) and math.isfinite(e.template_slope)
+    )
+    return MethodResult("templates", alone, math.nan)
 
 
 def _run_estimator(
