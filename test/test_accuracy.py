@@ -31,20 +31,23 @@ from dualslip_ros.tools.accuracy.metrics import Score, score
 
 # What the estimator scored (slope RMSE deg, speed RMSE m/s) on these test walks, from `accuracy` (the
 # issue-14 estimator: templates and kinematics in one fit with CoM bias states, the search over every member,
-# the match's coupling to the bias modelled).
+# the match's coupling to the bias modelled, the model error E measured over the training split's 19 family
+# walks).
 MEASURED = {
-    "family_offgrid_1.42_-5.3deg": (0.586, 0.0528),
-    "family_slope_step_0to6_1.30": (0.074, 0.0054),
-    "sensor_vz_bias_b": (0.814, 0.0583),
-    "sensor_odometry_b": (0.551, 0.0377),
-    "sensor_100hz_dropouts_b": (0.076, 0.0070),
+    "family_offgrid_1.42_-5.3deg": (0.424, 0.0401),
+    "family_slope_step_0to6_1.30": (0.063, 0.0042),
+    "sensor_vz_bias_b": (0.854, 0.0447),
+    "sensor_odometry_b": (0.352, 0.0162),
+    "sensor_100hz_dropouts_b": (0.073, 0.0036),
     "human_decline": (0.100, 0.0007),
 }
 MEASURED_SLOPE_SD_DEG = 0.97  # the largest median reported slope sd on the walks above
-# Walks on base gait b (1.42 m/s, -5.3 deg, +6 % step time), which the templates fit well at 1.35 m/s and
-# -5.9 deg: the estimate is overconfident there (2-sigma coverage measured 19 %, 0 % and 31 %), so their
-# coverage is not held to 85 %; the others' is.
-OVERCONFIDENT = {"family_offgrid_1.42_-5.3deg", "sensor_vz_bias_b", "sensor_odometry_b"}
+# Base gait b (1.42 m/s, -5.3 deg, +6 % step time), which the templates fit well (chi2/dof 0.5) at 1.35 m/s
+# and -5.9 deg: 2-sigma coverage measured 66 % clean and 53 % with the vertical bias, so these two are not
+# held to 85 %; the others' is.
+OVERCONFIDENT = {"family_offgrid_1.42_-5.3deg", "sensor_vz_bias_b"}
+# ``drift_free`` (the estimator told the CoM has no bias) as `accuracy` printed it on two of the walks
+MEASURED_DRIFT_FREE = {"family_offgrid_1.42_-5.3deg": (0.023, 0.0005), "sensor_vz_bias_b": (1.010, 0.0028)}
 FACTOR = 3.0
 
 
@@ -58,7 +61,10 @@ def scored(lib: GaitLibrary) -> dict[str, tuple[EvalWalk, dict[str, MethodResult
     out = {}
     for w in evaluation_set("test"):
         if w.name in MEASURED:
-            res = {m: run_method(w, m, lib) for m in ("estimator", "kinematic_baseline")}
+            methods = ("estimator", "kinematic_baseline")
+            if w.name in MEASURED_DRIFT_FREE:
+                methods += ("drift_free",)
+            res = {m: run_method(w, m, lib) for m in methods}
             out[w.name] = (w, res, {m: score(w, r) for m, r in res.items()})
     assert set(out) == set(MEASURED)
     return out
@@ -77,6 +83,22 @@ def test_estimator_accuracy_on_a_test_walk(scored, name: str) -> None:
     assert est.slope_rmse_deg <= FACTOR * slope, beside
     assert est.speed_rmse_mps <= max(FACTOR * speed, 0.003), beside
     assert base.n_scored >= 10 and math.isfinite(base.slope_rmse_deg)
+
+
+def test_the_bias_states_trade_clean_walks_for_biased_ones(scored) -> None:
+    """Told the CoM is drift-free the estimator is the kinematics' equal on a clean walk; with its bias states
+    (the default) it beats them where the CoM has a vertical offset, and pays on the clean walk."""
+    clean = scored["family_offgrid_1.42_-5.3deg"][2]
+    biased = scored["sensor_vz_bias_b"][2]
+    for name, s in (("family_offgrid_1.42_-5.3deg", clean), ("sensor_vz_bias_b", biased)):
+        free, base = s["drift_free"], s["kinematic_baseline"]
+        slope, speed = MEASURED_DRIFT_FREE[name]
+        beside = f"{name}: drift_free {free.slope_rmse_deg:.3f} deg, baseline {base.slope_rmse_deg:.3f} deg"
+        assert free.slope_rmse_deg <= FACTOR * slope, beside
+        assert free.speed_rmse_mps <= max(FACTOR * speed, 0.003), beside
+        assert free.slope_rmse_deg <= 1.5 * base.slope_rmse_deg + 0.01, beside
+    assert biased["estimator"].slope_rmse_deg < 0.95 * biased["kinematic_baseline"].slope_rmse_deg
+    assert biased["estimator"].slope_rmse_deg < biased["drift_free"].slope_rmse_deg
 
 
 def test_slope_step_is_followed_within_two_steps(scored) -> None:
@@ -148,8 +170,8 @@ def test_accuracy_command_writes_the_table_and_plots(tmp_path) -> None:
     assert rows[0].startswith(
         "walk,kind,split,method,slope_rmse_deg,speed_rmse_mps,slope_bias_deg,speed_bias_mps,coverage_2sigma"
     )
-    assert len(rows) == 1 + 2 * 4
-    methods = {"estimator", "templates", "grf_only", "kinematic_baseline"}
+    assert len(rows) == 1 + 2 * 5
+    methods = {"estimator", "templates", "drift_free", "grf_only", "kinematic_baseline"}
     assert {r.split(",")[3] for r in rows[1:]} == methods
     md = (out / "accuracy.md").read_text()
     assert "| human_incline | train | kinematic_baseline |" in md

@@ -34,3 +34,10 @@ def test_template_error_of_a_training_walk_and_the_command(capsys: pytest.Captur
     assert main(["--split", "train"]) == 0
     out = capsys.readouterr().out
     assert "E on the train split:" in out and "(fitted worse: the misfit term's)" in out
+    # The defaults are this measurement: a change of the set or the templates that moves E by more than
+    # 10 % asks for the config to be measured again.
+    line = next(x for x in out.splitlines() if x.startswith("E on the train split:"))
+    e_v, e_t = (float(x.split()[0]) for x in line.split(":")[1].split(","))
+    cfg = EstimatorConfig()
+    assert e_v == pytest.approx(cfg.model_error_speed, rel=0.1)
+    assert e_t == pytest.approx(cfg.model_error_slope_deg, rel=0.1)

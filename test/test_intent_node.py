@@ -627,6 +627,19 @@ def test_out_of_range_parameters_are_refused_with_the_range(rig: Rig) -> None:
     assert kv["rejected wrong frame"] == "0" and kv["world frame"] == "map"
 
 
+def test_com_bias_parameters_reach_the_estimator(rig: Rig) -> None:
+    node = rig.node
+    assert node.estimator.config.bias_vertical_sd == pytest.approx(0.02)
+    assert not node.set_parameters([Parameter("com_offset_sd", value=-0.01)])[0].successful
+    # a drift-free CoM source: the bias states are held at zero (no prior, no random walk)
+    assert node.set_parameters([Parameter("com_offset_sd", value=0.0)])[0].successful
+    cfg = node.estimator.config
+    assert cfg.bias_vertical_sd == 0.0 and cfg.bias_vertical_walk == 0.0
+    assert cfg.bias_scale_sd == pytest.approx(0.02) and cfg.bias_scale_walk > 0.0
+    assert node.set_parameters([Parameter("com_scale_sd", value=0.05)])[0].successful
+    assert node.estimator.config.bias_scale_sd == pytest.approx(0.05)
+
+
 def test_runtime_library_change_is_refused_when_the_file_is_bad(rig: Rig, tmp_path: pathlib.Path) -> None:
     from dualslip_ros.library.gait_library import load_library
 

@@ -20,6 +20,11 @@ STREAMS: tuple[str, str, str] = ("com", "grf/left", "grf/right")
 STIFFNESS_TOLERANCE = 0.25  # relative difference of k L/(m g) that is flagged (EstimatorConfig's default)
 
 
+# The CoM-velocity bias priors may be zero: a drift-free CoM source (motion capture, a treadmill's belt speed)
+# has no offset to estimate, and the states then stay at zero.
+MAY_BE_ZERO = frozenset({"bias_vertical_sd", "bias_scale_sd", "bias_vertical_walk", "bias_scale_walk"})
+
+
 @dataclass(frozen=True)
 class EstimatorConfig:
     """Tuning of the estimator (SI units; ``*_deg`` in degrees)."""
@@ -47,10 +52,12 @@ class EstimatorConfig:
     )
     jump_slope_deg: float = 1.0  # deg: the same for the slope
     speed_floor: float = 0.004  # m/s, floor on the per-step measurement std
-    # m/s: the templates' per-walk error at chi2/dof near 1 (rms on the training walks, measured by
-    # python -m dualslip_ros.tools.accuracy.calibration)
-    model_error_speed: float = 0.020
-    model_error_slope_deg: float = 0.22  # deg: the same for the slope
+    # m/s: the templates' per-walk error at chi2/dof near 1 (rms over the training walks with an unbiased
+    # CoM that they fit, 19 of them family walks spread over the range; measured by
+    # python -m dualslip_ros.tools.accuracy.calibration; the 8 training walks of earlier versions gave
+    # 0.020 m/s and 0.22 deg, which the test split's base gait b, 0.073 m/s and 0.55 deg off, showed short)
+    model_error_speed: float = 0.030
+    model_error_slope_deg: float = 0.64  # deg: the same for the slope
     model_error_memory: float = 10.0  # steps: correlation time of the templates' error
     # kappa of the misfit term kappa J^-1 (chi2 - dof): 30 against 1, 4, 10 and 100 on the training split
     # (mean slope RMSE 0.143 against 0.174, 0.151, 0.145 and 0.143 deg; human_incline 0.045 against 0.35);
@@ -58,9 +65,10 @@ class EstimatorConfig:
     # with an unbiased CoM
     model_error_misfit: float = 30.0
     # member spacings: least sd of the family coordinate in the marginal match, chosen on the training split
-    # (E 0.22 deg, the match's coupling to the CoM bias modelled): 0.3, 0.6 and 1 give a mean slope RMSE over
-    # its 11 walks of 0.140, 0.130 and 0.132 deg (0.60 deg of it on the vertical-bias walk, baseline 1.12)
-    member_sd: float = 0.6
+    # (E measured over its 19 family walks, see model_error_speed): 0.3, 0.6 and 1 give a mean slope RMSE
+    # over its 22 walks with an unbiased CoM of 0.183, 0.188 and 0.176 deg (0.93, 0.89, 0.89 deg on the
+    # vertical-bias walk, whose baseline is 1.12)
+    member_sd: float = 1.0
     slope_floor_deg: float = 0.08  # deg, floor on the per-step measurement std
     fit_tolerance: float = 4.0  # reduced chi2 above 1 + this: the walk is unlike the library (a flag)
     reject_fit: float = 400.0  # reduced chi2 above this: no gait explains the step, no actuation follows it
@@ -91,8 +99,16 @@ class EstimatorConfig:
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise ParameterError(f"EstimatorConfig.{f.name} must be a positive finite number, got {v!r}")
+            zero_ok = f.name in MAY_BE_ZERO
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float))
+                or not math.isfinite(v)
+                or v < 0
+                or (v == 0 and not zero_ok)
+            ):
+                what = "non-negative" if zero_ok else "positive"
+                raise ParameterError(f"EstimatorConfig.{f.name} must be a {what} finite number, got {v!r}")
         if self.contact_hysteresis >= 1.0:
             raise ParameterError("EstimatorConfig.contact_hysteresis must be below 1")
         if self.buffer_samples < 256:

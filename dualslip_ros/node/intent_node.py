@@ -167,7 +167,14 @@ class IntentNode(Node):
     def _build_estimator(self) -> None:
         s = self._settings
         config = dataclasses.replace(
-            EstimatorConfig(), contact_threshold=s.contact_threshold, stale_timeout=s.stale_timeout
+            EstimatorConfig(),
+            contact_threshold=s.contact_threshold,
+            stale_timeout=s.stale_timeout,
+            bias_vertical_sd=s.com_offset_sd,
+            bias_scale_sd=s.com_scale_sd,
+            # a drift-free source does not drift either
+            bias_vertical_walk=EstimatorConfig.bias_vertical_walk if s.com_offset_sd > 0.0 else 0.0,
+            bias_scale_walk=EstimatorConfig.bias_scale_walk if s.com_scale_sd > 0.0 else 0.0,
         )
         wearer = self._wearer()
         self._config = config
@@ -195,7 +202,8 @@ class IntentNode(Node):
             f"inputs com, grf/left, grf/right in frame '{s.world_frame}' (sensor-data QoS, depth "
             f"{INPUT_QUEUE_DEPTH}, header stamps); "
             f"outputs intent, actuation{', actuation/preview' if s.publish_preview else ''}, diagnostics; "
-            f"contact_threshold {s.contact_threshold:g} N, stale_timeout {s.stale_timeout:g} s"
+            f"contact_threshold {s.contact_threshold:g} N, stale_timeout {s.stale_timeout:g} s; CoM velocity "
+            f"offset sd {s.com_offset_sd:g} m/s, scale sd {s.com_scale_sd:g}"
         )
 
     # ----------------------------------------------------------------------------------------- inputs
@@ -429,6 +437,8 @@ class IntentNode(Node):
             "leg_stiffness",
             "contact_threshold",
             "stale_timeout",
+            "com_offset_sd",
+            "com_scale_sd",
         )
         changed = [f for f in estimator_fields if getattr(old, f) != getattr(self._settings, f)]
         if changed:

@@ -60,10 +60,29 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
         0.01,
         5.0,
     ),
+    ParameterSpec(
+        "com_offset_sd",
+        0.02,
+        "expected vertical offset of the CoM velocity source (IMU-integrated: about 0.02; drift-free, "
+        "e.g. motion capture: 0, the mean CoM velocity then carries the slope)",
+        "m/s",
+        0.0,
+        0.5,
+    ),
+    ParameterSpec(
+        "com_scale_sd",
+        0.02,
+        "expected relative scale error of the CoM's horizontal velocity (odometry: about 0.02; "
+        "drift-free: 0)",
+        "",
+        0.0,
+        0.5,
+    ),
     ParameterSpec("diagnostics_period", 1.0, "period of the diagnostics message", "s", 0.1, 10.0),
     ParameterSpec("publish_preview", True, "publish actuation/preview (next step's free-length schedule)"),
 )
-"""All parameters of ``intent_node`` in declaration order (doc/node.md has the same table)."""
+"""All parameters of ``intent_node`` in declaration order (the README's Parameters section has the same
+table)."""
 
 SPECS_BY_NAME: dict[str, ParameterSpec] = {spec.name: spec for spec in NODE_PARAMETERS}
 
@@ -125,6 +144,8 @@ class NodeSettings:
     world_frame: str
     contact_threshold: float
     stale_timeout: float
+    com_offset_sd: float
+    com_scale_sd: float
     diagnostics_period: float
     publish_preview: bool
 

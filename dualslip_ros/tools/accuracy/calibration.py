@@ -4,14 +4,17 @@
 template match of a walk's steps is off by however many steps are averaged
 (:mod:`dualslip_ros.estimator.intent_filter`).
 Per training walk, over its scored steps (as :mod:`.metrics` scores them), the mean of the step's template
-match alone (``template_speed``, ``template_slope``) minus the truth; ``E`` is the root mean square of those
-means over the walks the templates fit (median reduced chi2 at most ``1 + fit_tolerance``) with an unbiased
-CoM velocity. Walks fitted worse (a human walk) are the misfit term's (``model_error_misfit``); on a walk
-whose CoM velocity has a vertical offset the match moves with the offset left after the filter's bias
-correction, which the filter models (its ``coupling``), so that error is not the templates'. Both are
+match alone (``template_speed``, ``template_slope``) minus the truth, the estimator run with its CoM-bias
+states held at zero (:func:`.methods.drift_free`: the counted walks' CoM is unbiased, and a bias estimate
+fed back into the match would measure the filter, not the templates). ``E`` is the root mean square of
+those means over the walks the templates fit (median reduced chi2 at most ``1 + fit_tolerance``) with an
+unbiased CoM velocity: on the training split 19 family walks spread over the library's range, 2 of the
+model-mismatch walks and 3 of the sensor-fault walks. Walks fitted worse (a human walk) are the misfit
+term's (``model_error_misfit``); on a walk whose CoM velocity has a vertical offset the match moves with
+the offset, which the filter models (its ``coupling``), so that error is not the templates'. Both are
 listed, not counted.
 
-Run: ``python -m dualslip_ros.tools.accuracy.calibration`` (about 15 s).
+Run: ``python -m dualslip_ros.tools.accuracy.calibration`` (about 25 s).
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from dualslip_ros.estimator.config import EstimatorConfig
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
 from dualslip_ros.tools.accuracy import metrics
 from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk, evaluation_set
-from dualslip_ros.tools.accuracy.methods import run_method
+from dualslip_ros.tools.accuracy.methods import drift_free, run_method
 
 
 @dataclass(frozen=True)
@@ -44,8 +47,8 @@ class TemplateError:
 
 
 def template_error(walk: EvalWalk, library: GaitLibrary, config: EstimatorConfig) -> TemplateError:
-    """The mean error of the template match alone on ``walk``'s scored steps."""
-    est = run_method(walk, "estimator", library, config).estimates
+    """The mean error of the template match alone on ``walk``'s scored steps (biases held at zero)."""
+    est = run_method(walk, "estimator", library, drift_free(config)).estimates
     conds = walk.walk.conditions
     first = metrics.segments(walk)
     k = metrics.step_of(walk, np.array([e.stamp for e in est]))

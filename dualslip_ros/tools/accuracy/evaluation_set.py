@@ -96,6 +96,47 @@ def _base_b() -> tuple[_Segment, ...]:
     return _const(1.42, -5.3, 0.06)  # off grid, test
 
 
+# Training gaits spread over the library's range, for measuring the templates' model error (``calibration``):
+# a Latin hypercube of 16 (speed, slope) in 1.05-1.55 m/s x -8..+8 deg (numpy default_rng(2026)), step-time
+# offsets of 5-9 % alternating in sign, redrawn until no point is within 0.06 m/s and 1.5 deg of a test
+# walk's constant condition. Three of the longer steps at 1.07-1.15 m/s had no solution; they take the
+# offset's opposite sign.
+SPREAD = (
+    (1.53, -7.5, -0.05),
+    (1.39, -1.3, 0.08),
+    (1.47, -0.6, -0.07),
+    (1.50, 5.3, 0.06),
+    (1.23, 1.7, -0.08),
+    (1.14, 2.2, -0.07),  # +7 % has no solution
+    (1.11, -5.7, -0.08),
+    (1.15, 7.5, -0.09),  # +9 % has no solution
+    (1.32, -3.2, -0.06),
+    (1.07, 3.6, -0.06),  # +6 % has no solution
+    (1.25, -6.8, -0.08),
+    (1.44, 0.9, 0.08),
+    (1.29, 4.4, -0.06),
+    (1.18, -4.9, 0.06),
+    (1.38, 6.7, -0.07),
+    (1.36, -2.2, 0.09),
+)
+SPREAD_STEPS = 16
+
+
+def _spread() -> tuple[_Recipe, ...]:
+    return tuple(
+        _Recipe(
+            f"family_spread_{v:.2f}_{th:+.1f}deg",
+            "family",
+            "train",
+            f"spread over the range: {v:.2f} m/s {th:+.1f} deg, step time {100 * d:+.0f} %, "
+            f"{SPREAD_STEPS} steps",
+            _const(v, th, d, SPREAD_STEPS),
+            seed=60 + i,
+        )
+        for i, (v, th, d) in enumerate(SPREAD)
+    )
+
+
 def recipes(library: GaitLibrary) -> tuple[_Recipe, ...]:
     """Every walk's recipe (the set is fixed; the library enters only through its model and timing)."""
     c = _damping(library)
@@ -274,7 +315,7 @@ def recipes(library: GaitLibrary) -> tuple[_Recipe, ...]:
             seed=52,
         ),
     )
-    return (*fam, *mis, *sens, *hum)
+    return (*fam, *_spread(), *mis, *sens, *hum)
 
 
 def all_specs(library: GaitLibrary) -> list[GaitSpec]:

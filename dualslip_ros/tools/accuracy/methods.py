@@ -1,7 +1,10 @@
-"""The four methods run on one evaluation walk, each returning per-step estimates.
+"""The five methods run on one evaluation walk, each returning per-step estimates.
 
 * ``estimator``: the :class:`~dualslip_ros.estimator.intent_estimator.IntentEstimator` as the node runs it,
   every sample fed in stamp order (GRF before CoM at one stamp), ``actuation()`` asked at every CoM sample;
+* ``drift_free``: the same, told that the CoM velocity has no offset or scale error (:func:`drift_free`:
+  the node's ``com_offset_sd`` and ``com_scale_sd`` at 0, what a motion-capture CoM is run with). On a walk
+  whose CoM is biased it is told wrong, on purpose: it shows what the bias states buy;
 * ``templates``: the same run of the estimator, each step's template match alone (``template_speed``,
   ``template_slope``: GRF, gait timing and the velocity's fluctuation, before the mean CoM velocity is
   fused); no uncertainty, no actuation; steps whose match lies on the library's edge are left out;
@@ -29,7 +32,7 @@ from dualslip_ros.estimator.kinematic_baseline import stride_velocities, touchdo
 from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk
 
-METHODS = ("estimator", "templates", "grf_only", "kinematic_baseline")
+METHODS = ("estimator", "templates", "drift_free", "grf_only", "kinematic_baseline")
 
 
 @dataclass(frozen=True)
@@ -63,6 +66,8 @@ def run_method(
     """Run ``method`` (one of :data:`METHODS`) on ``walk``."""
     if method == "estimator":
         return _run_estimator(walk.walk, library, config or EstimatorConfig(), method)
+    if method == "drift_free":
+        return _run_estimator(walk.walk, library, drift_free(config or EstimatorConfig()), method)
     if method == "templates":
         return templates_of(_run_estimator(walk.walk, library, config or EstimatorConfig(), "estimator"))
     if method == "grf_only":
@@ -73,6 +78,13 @@ def run_method(
     if method == "kinematic_baseline":
         return MethodResult(method, kinematic_baseline(walk.walk), math.nan)
     raise ParameterError(f"method {method!r}: choose from {', '.join(METHODS)}")
+
+
+def drift_free(config: EstimatorConfig) -> EstimatorConfig:
+    """``config`` for a drift-free CoM source: the velocity-bias states held at zero (no prior, no walk)."""
+    return replace(
+        config, bias_vertical_sd=0.0, bias_vertical_walk=0.0, bias_scale_sd=0.0, bias_scale_walk=0.0
+    )
 
 
 def templates_of(estimator: MethodResult) -> MethodResult:

@@ -13,6 +13,7 @@ from dualslip_ros.tools.accuracy.methods import MethodResult
 STYLE = {
     "estimator": ("tab:blue", "o"),
     "templates": ("tab:purple", "x"),
+    "drift_free": ("tab:cyan", "D"),
     "grf_only": ("tab:orange", "s"),
     "kinematic_baseline": ("tab:green", "^"),
 }
