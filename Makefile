@@ -52,10 +52,12 @@ bench: install
 accuracy: install
 	$(RUN)accuracy --output out/accuracy
 
-# Rebuild the shipped default library with its gait family (the progress bar shows the time taken).
+# Rebuild the shipped default library with its gait family (the progress bar shows the time taken), then
+# add the family's tangents (about 35 s).
 library: install
 	$(RUN)build_library --speeds 1.0:1.6:0.05 --slopes -10:10:0.25 --jobs 2 \
 		--output dualslip_ros/data/gait_library.npz
+	$(RUN)python -m dualslip_ros.library.family_tangents dualslip_ros/data/gait_library.npz --jobs 2
 
 report: install
 	$(RUN)report --output out/report

@@ -31,23 +31,23 @@ from dualslip_ros.tools.accuracy.metrics import Score, score
 
 # What the estimator scored (slope RMSE deg, speed RMSE m/s) on these test walks, from `accuracy` (the
 # issue-14 estimator: templates and kinematics in one fit with CoM bias states, the search over every member,
-# the match's coupling to the bias modelled, the model error E measured over the training split's 19 family
-# walks).
+# the family's two unsampled directions fitted in the match, the match's coupling to the bias modelled, the
+# model error E measured over the training split).
 MEASURED = {
-    "family_offgrid_1.42_-5.3deg": (0.424, 0.0401),
-    "family_slope_step_0to6_1.30": (0.063, 0.0042),
-    "sensor_vz_bias_b": (0.854, 0.0447),
-    "sensor_odometry_b": (0.352, 0.0162),
-    "sensor_100hz_dropouts_b": (0.073, 0.0036),
-    "human_decline": (0.100, 0.0007),
+    "family_offgrid_1.42_-5.3deg": (0.062, 0.0018),
+    "family_slope_step_0to6_1.30": (0.121, 0.0014),
+    "sensor_vz_bias_b": (0.930, 0.0043),
+    "sensor_odometry_b": (0.154, 0.0015),
+    "sensor_100hz_dropouts_b": (0.140, 0.0014),
+    "human_decline": (0.101, 0.0008),
 }
-MEASURED_SLOPE_SD_DEG = 0.97  # the largest median reported slope sd on the walks above
-# Base gait b (1.42 m/s, -5.3 deg, +6 % step time), which the templates fit well (chi2/dof 0.5) at 1.35 m/s
-# and -5.9 deg: 2-sigma coverage measured 66 % clean and 53 % with the vertical bias, so these two are not
-# held to 85 %; the others' is.
-OVERCONFIDENT = {"family_offgrid_1.42_-5.3deg", "sensor_vz_bias_b"}
+MEASURED_SLOPE_SD_DEG = 0.87  # the largest median reported slope sd on the walks above
+# The vertical-bias walk: the templates move with the offset by 0.9 of what the mean velocity does, so the
+# bias is known to about 0.8 deg of slope per walk and the slope's 2-sigma coverage is 0 % there (the
+# speed's 100 %): not held to 85 %; the others' is.
+OVERCONFIDENT = {"sensor_vz_bias_b"}
 # ``drift_free`` (the estimator told the CoM has no bias) as `accuracy` printed it on two of the walks
-MEASURED_DRIFT_FREE = {"family_offgrid_1.42_-5.3deg": (0.023, 0.0005), "sensor_vz_bias_b": (1.010, 0.0028)}
+MEASURED_DRIFT_FREE = {"family_offgrid_1.42_-5.3deg": (0.030, 0.0004), "sensor_vz_bias_b": (0.993, 0.0026)}
 FACTOR = 3.0
 
 

@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from dualslip_ros.library.family_measure import _values, family_shares, longest_step
+from dualslip_ros.library.family_measure import family_shares, longest_step, problem_values
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
 from dualslip_ros.model.dual_slip import DualSlipModel, GaitParameters, simulate_step
 from dualslip_ros.model.optimiser import OptimiserSettings, solve_gait
@@ -56,7 +56,7 @@ def test_longest_step_of_a_branch_is_a_gait_the_optimiser_confirms(shipped: Gait
     speed, slope = float(shipped.speeds[i]), float(shipped.slopes[j])
     t0 = float(fam.step_time[i, j, fam.default_member])
     x, edge = longest_step(model, speed, slope, fam.params[i, j, last])
-    values = _values(model, x, slope, speed)
+    values = problem_values(model, x, slope, speed)
     longest = float(values[10])
     assert edge == "mid-stance" and values[7] < 1e-4
     # Longer than the last member reached, shorter than the next grid member.

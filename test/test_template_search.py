@@ -51,7 +51,8 @@ def test_windowed_search_finds_the_whole_grids_minimum(
 
 @pytest.mark.parametrize("name", WALKS)
 def test_template_match_alone_lands_near_the_truth(lib: GaitLibrary, name: str) -> None:
-    """The templates alone (no mean CoM velocity) within 0.3 deg / 0.03 m/s of the walk's intent; the
+    """The templates alone (no mean CoM velocity) within 0.1 deg / 0.01 m/s of the walk's intent (measured
+    0.03 deg and 0.002 m/s with the family's unsampled directions fitted, 0.1-0.3 deg without them); the
     search that started from the default gaits alone placed ``family_level_1.30`` 3.4 deg off."""
     walk = _walk(name)
     est = run_method(walk, "estimator", lib).estimates
@@ -65,15 +66,17 @@ def test_template_match_alone_lands_near_the_truth(lib: GaitLibrary, name: str) 
     ]
     assert len(err) >= 10
     dv, dt = np.mean(err, axis=0)
-    assert abs(dt) < 0.3 and abs(dv) < 0.03, (dv, dt)
+    assert abs(dt) < 0.1 and abs(dv) < 0.01, (dv, dt)
 
 
 def test_the_match_moves_with_a_vertical_velocity_offset_by_a_measured_share(
     lib: GaitLibrary, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The coupling the filter is given: the match's slope moves with a vertical CoM velocity offset by a
-    share of what the mean velocity's direction does (``v cos theta dtheta/db_z``), measured between 0.4 and
-    0.9 (0.6 on this walk when written), never 1 (then no bias could be told from a slope) nor 0."""
+    share of what the mean velocity's direction does (``v cos theta dtheta/db_z``): 0.89-0.91 on this walk
+    with the family's unsampled directions fitted (0.6 without them: the single-member templates' slope
+    information that did not move with the bias was partly the member's own error), never 1 (then no bias
+    could be told from a slope) nor 0."""
     from dualslip_ros.estimator import intent_estimator as ie
 
     seen: list[float] = []
@@ -89,4 +92,4 @@ def test_the_match_moves_with_a_vertical_velocity_offset_by_a_measured_share(
     run_method(_walk("family_offgrid_1.27_3.6deg"), "estimator", lib)
     share = np.array(seen)
     assert share.size >= 15
-    assert np.all((share > 0.4) & (share < 0.9)), np.round(share, 2)
+    assert np.all((share > 0.8) & (share < 0.98)), np.round(share, 2)

@@ -213,3 +213,87 @@ def solve_near(
         return -1, -1, -1, -1, math.inf, 0.5, 0.5, np.zeros((2, 2))
     k, cost, u, v, info = solve_cells(z, var, model_var, features, cells[:n])
     return cells[k, 0], cells[k, 1], cells[k, 2], cells[k, 3], cost, u, v, info
+
+
+@_compiled(fastmath={"reassoc", "contract"})  # reassociation lets the sums vectorise; no nnan/ninf
+def family_profile(
+    z: np.ndarray,
+    var: np.ndarray,
+    weight: np.ndarray,
+    model_var: np.ndarray,
+    features: np.ndarray,
+    directions: np.ndarray,
+    feasible: np.ndarray,
+    prior: np.ndarray,
+    i_lo: int,
+    i_hi: int,
+    j_lo: int,
+    j_hi: int,
+    k_lo: int,
+    k_hi: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``chi2`` (ni, nj, nk) of the nodes ``i_lo <= i < i_hi``, ``j_lo <= j < j_hi``, ``k_lo <= k < k_hi``
+    minimised over the three nuisance coordinates ``a`` of the template ``h + D^T a`` with the prior
+    ``a^T P a``, and the minimising ``a`` (ni, nj, nk, 3); inf where infeasible.
+
+    Per node, with ``w_f = weight_jf / (s_jf^2 + m_f^2)`` and ``r = z_j - h``: ``chi2 = sum w r^2 - g^T
+    (A + P)^-1 g``, ``g = sum w D r``, ``A = sum w D D^T`` (:mod:`dualslip_ros.estimator.family_fit`).
+    ``directions`` (ns, nt, nm, 3, nf), ``prior`` (3, 3) symmetric positive definite.
+    """
+    ni, nj, nk = i_hi - i_lo, j_hi - j_lo, k_hi - k_lo
+    nf = z.shape[1]
+    out = np.full((ni, nj, nk), np.inf)
+    coef = np.zeros((ni, nj, nk, 3))
+    for a in range(ni):
+        i = i_lo + a
+        for b in range(nj):
+            j = j_lo + b
+            for c in range(nk):
+                k = k_lo + c
+                if not feasible[i, j, k]:
+                    continue
+                s = 0.0
+                g0 = g1 = g2 = 0.0
+                a00, a01, a02 = prior[0, 0], prior[0, 1], prior[0, 2]
+                a11, a12, a22 = prior[1, 1], prior[1, 2], prior[2, 2]
+                for f in range(nf):
+                    h = features[i, j, k, f]
+                    zz = z[j, f]
+                    w = weight[j, f] / (var[j, f] + model_var[f])
+                    if not (math.isfinite(h) and math.isfinite(zz) and math.isfinite(w)):
+                        continue
+                    r = zz - h
+                    wr = w * r
+                    d0 = directions[i, j, k, 0, f]
+                    d1 = directions[i, j, k, 1, f]
+                    d2 = directions[i, j, k, 2, f]
+                    s += wr * r
+                    g0 += d0 * wr
+                    g1 += d1 * wr
+                    g2 += d2 * wr
+                    a00 += w * d0 * d0
+                    a01 += w * d0 * d1
+                    a02 += w * d0 * d2
+                    a11 += w * d1 * d1
+                    a12 += w * d1 * d2
+                    a22 += w * d2 * d2
+                # (A + P)^-1 g by the adjugate of the symmetric 3 x 3
+                c00 = a11 * a22 - a12 * a12
+                c01 = a02 * a12 - a01 * a22
+                c02 = a01 * a12 - a02 * a11
+                c11 = a00 * a22 - a02 * a02
+                c12 = a01 * a02 - a00 * a12
+                c22 = a00 * a11 - a01 * a01
+                det = a00 * c00 + a01 * c01 + a02 * c02
+                if not det > 0.0:
+                    continue
+                x0 = (c00 * g0 + c01 * g1 + c02 * g2) / det
+                x1 = (c01 * g0 + c11 * g1 + c12 * g2) / det
+                x2 = (c02 * g0 + c12 * g1 + c22 * g2) / det
+                chi2 = s - (g0 * x0 + g1 * x1 + g2 * x2)
+                if math.isfinite(chi2):
+                    out[a, b, c] = chi2
+                    coef[a, b, c, 0] = x0
+                    coef[a, b, c, 1] = x1
+                    coef[a, b, c, 2] = x2
+    return out, coef

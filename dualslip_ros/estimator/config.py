@@ -21,8 +21,11 @@ STIFFNESS_TOLERANCE = 0.25  # relative difference of k L/(m g) that is flagged (
 
 
 # The CoM-velocity bias priors may be zero: a drift-free CoM source (motion capture, a treadmill's belt speed)
-# has no offset to estimate, and the states then stay at zero.
-MAY_BE_ZERO = frozenset({"bias_vertical_sd", "bias_scale_sd", "bias_vertical_walk", "bias_scale_walk"})
+# has no offset to estimate, and the states then stay at zero. tangent_sd 0 matches without the family's
+# unsampled directions.
+MAY_BE_ZERO = frozenset(
+    {"bias_vertical_sd", "bias_scale_sd", "bias_vertical_walk", "bias_scale_walk", "tangent_sd"}
+)
 
 
 @dataclass(frozen=True)
@@ -52,23 +55,27 @@ class EstimatorConfig:
     )
     jump_slope_deg: float = 1.0  # deg: the same for the slope
     speed_floor: float = 0.004  # m/s, floor on the per-step measurement std
-    # m/s: the templates' per-walk error at chi2/dof near 1 (rms over the training walks with an unbiased
+    # m/s: the templates' per-walk error at chi2/dof near 1 (rms over the 24 training walks with an unbiased
     # CoM that they fit, 19 of them family walks spread over the range; measured by
-    # python -m dualslip_ros.tools.accuracy.calibration; the 8 training walks of earlier versions gave
-    # 0.020 m/s and 0.22 deg, which the test split's base gait b, 0.073 m/s and 0.55 deg off, showed short)
-    model_error_speed: float = 0.030
-    model_error_slope_deg: float = 0.64  # deg: the same for the slope
+    # python -m dualslip_ros.tools.accuracy.calibration with the family's directions fitted; single
+    # members gave 0.030 m/s and 0.64 deg, and the 8 training walks of earlier versions 0.020 and 0.22)
+    model_error_speed: float = 0.011
+    model_error_slope_deg: float = 0.080  # deg: the same for the slope
     model_error_memory: float = 10.0  # steps: correlation time of the templates' error
     # kappa of the misfit term kappa J^-1 (chi2 - dof): 30 against 1, 4, 10 and 100 on the training split
     # (mean slope RMSE 0.143 against 0.174, 0.151, 0.145 and 0.143 deg; human_incline 0.045 against 0.35);
     # since the search holds every member, 10, 30 and 100 give 0.096, 0.095 and 0.094 deg over its 9 walks
     # with an unbiased CoM
     model_error_misfit: float = 30.0
-    # member spacings: least sd of the family coordinate in the marginal match, chosen on the training split
-    # (E measured over its 19 family walks, see model_error_speed): 0.3, 0.6 and 1 give a mean slope RMSE
-    # over its 22 walks with an unbiased CoM of 0.183, 0.188 and 0.176 deg (0.93, 0.89, 0.89 deg on the
-    # vertical-bias walk, whose baseline is 1.12)
+    # member spacings: least sd of the family coordinate in the marginal match and the member offset's prior
+    # sd in the family fit, chosen on the training split: 0.3, 0.6 and 1 give a mean slope RMSE over its 22
+    # walks with an unbiased CoM of 0.056, 0.055 and 0.055 deg with the family's directions fitted (0.183,
+    # 0.188 and 0.176 deg with single members)
     member_sd: float = 1.0
+    # scaled parameter units: prior sd of the gait family's two directions the library does not sample, fitted
+    # in every step's match where the library has their tangents (estimator/family_fit.py; 0: not fitted);
+    # 0.3, 1 and 3 give 0.069, 0.055 and 0.072 deg over the same 22 training walks
+    tangent_sd: float = 1.0
     slope_floor_deg: float = 0.08  # deg, floor on the per-step measurement std
     fit_tolerance: float = 4.0  # reduced chi2 above 1 + this: the walk is unlike the library (a flag)
     reject_fit: float = 400.0  # reduced chi2 above this: no gait explains the step, no actuation follows it

@@ -77,6 +77,7 @@ class IntentEstimator:
             cfg.model_error_scale,
             cfg.outlier_threshold,
             cfg.member_sd,
+            cfg.tangent_sd,
         )
         self._noise = NoiseModel(cfg.grf_noise, cfg.velocity_noise, cfg.event_time_noise)
         self._log = ProblemLog()
@@ -222,10 +223,11 @@ class IntentEstimator:
     def _step(self, win: StepWindow, stamp: float) -> IntentEstimate | None:
         lo, hi = win.lo_b_prev, win.td_a_next
         ct, cv = self._com.window(lo, hi)
-        # The templates see the CoM velocity corrected by the bias estimate (mid-stance, where the velocity
-        # normal to the ground crosses zero, moves with a vertical offset).
+        # The templates see the CoM velocity as measured in the vertical (the filter models how the match
+        # moves with the offset, its coupling, whole: a fed-back bias estimate would close a loop that, with
+        # the coupling near 1, hardly restores a wrong estimate) and corrected by the scale estimate.
         b_z, scale, _, _ = self._filter.bias
-        vel = cv[:, 2:4] - np.array([0.0, b_z * self._sim.speed])
+        vel = cv[:, 2:4].copy()
         vel[:, 0] /= 1.0 + scale
         grf = self._grf[win.side_a].window(lo, hi), self._grf[win.side_b].window(lo, hi)
         got = self._bank.match(
@@ -246,7 +248,7 @@ class IntentEstimator:
         red = meas.chi2 / max(meas.dof, 1)
         flt, sim = self._filter, self._sim
         j = int(np.argmin(np.abs(self.library.slopes - meas.slope)))
-        mean_v = obs.mean_velocity[j] * np.array([1.0 + scale, 1.0]) + np.array([0.0, b_z * self._sim.speed])
+        mean_v = obs.mean_velocity[j] * np.array([1.0 + scale, 1.0])  # the measured mean again
         samples = max(int(np.count_nonzero((ct >= obs.ms_a[j]) & (ct <= obs.ms_b[j]))), 1)
         r_k = np.eye(2) * (
             (self.config.velocity_noise**2 / samples + self.config.kinematic_noise**2) / sim.speed**2
@@ -258,7 +260,12 @@ class IntentEstimator:
             mean_v / sim.speed,
             r_k,
             self._misfit(meas.information, meas.chi2 - meas.dof),
-            None if edge else self._coupling(win, ct, vel, grf, meas),
+            # A step the templates do not explain (a stumble, a half step between dropouts) tells nothing of
+            # the CoM's bias: its match may move the intent, not the bias states.
+            None
+            if edge or red > 1.0 + self.config.fit_tolerance
+            else self._coupling(win, ct, vel, grf, meas),
+            bias_used=0.0,
         )
         assert flt.mean is not None  # update() has set the state
         verdict = self._assess.step(

@@ -22,11 +22,11 @@ Gaussian model is the same as one joint fit):
 
 * the template match ``m = (v + e_v, theta + e_theta) + c (b_z - b_z,used) + n_T``, ``n_T ~ N(0, R_T)``,
   from the step's GRF, gait timing and the CoM velocity's fluctuation within the step
-  (:mod:`dualslip_ros.estimator.matching`), made on the CoM velocity corrected by the bias estimate
-  ``b_z,used`` of the time; ``c = d m / d b_z`` (the ``coupling``) because mid-stance, where the ground-normal
-  velocity crosses zero, moves with the offset left. The innovation is the same as without ``c`` (the
-  prediction has ``b_z = b_z,used``); its Jacobian is not, so the filter knows that the match's error and the
-  bias move together;
+  (:mod:`dualslip_ros.estimator.matching`), made on the CoM velocity corrected by a vertical offset
+  ``b_z,used`` (the estimator passes 0: the velocity as measured, so that no bias estimate is fed back into
+  the match); ``c = d m / d b_z`` (the ``coupling``) because mid-stance, where the ground-normal velocity
+  crosses zero, moves with the offset left. The prediction and the Jacobian both carry ``c``, so the filter
+  knows that the match's error and the bias move together;
 * the step's mean CoM velocity ``y = h(x) + n_K`` (world frame; for a periodic step it lies along the ground):
   ``h = ((1 + s) v cos theta, v sin theta + b_z)`` (iterated EKF from the state after the template update).
 
@@ -97,6 +97,7 @@ class IntentFilter:
         self.x = np.zeros(N)
         self.p = np.zeros((N, N))
         self._h_t = _H_T.copy()
+        self._b_used = 0.0
         self.p[_B, _B] = self._bias_prior
         self.started = False
         self.steps = 0
@@ -143,13 +144,17 @@ class IntentFilter:
         r_k: np.ndarray | None,
         misfit: np.ndarray | None = None,
         coupling: np.ndarray | None = None,
+        bias_used: float | None = None,
     ) -> None:
         """One step: predict, update by the template match ``(v, theta)`` (covariance ``r_t``; None: the match
         sits on the library's edge, a bound rather than a measurement), then by the step's mean CoM velocity
         (library units, world (vx, vz), covariance ``r_k``) when given. ``misfit`` (2,): this step's
         ``kappa diag(J^-1) max(0, chi2 - dof)``; ``coupling`` (2,): how the match moves per unit of the
         vertical CoM velocity offset left after the bias correction it was made with, ``d m / d b_z``
-        (None: it does not)."""
+        (None: it does not); ``bias_used``: the vertical offset (library units) the match's CoM velocity was
+        corrected by (None: the filter's present estimate; 0: the raw velocity, so that no estimate of the
+        bias is fed back into the match and the prediction of the match carries ``c b_z`` whole)."""
+        self._b_used = float(self.x[2]) if bias_used is None else float(bias_used)
         self._h_t = _H_T.copy()
         if coupling is not None and np.all(np.isfinite(coupling)):
             self._h_t[:, 2] = coupling
@@ -177,7 +182,7 @@ class IntentFilter:
             predicted = self.x.copy(), self.p.copy()
             if match is not None:
                 m = np.asarray(match, dtype=float)
-                nu = m - _H_T @ self.x
+                nu = m - self._match_prediction()
                 s = self._h_t @ self.p @ self._h_t.T + r_t
                 self.jumped = float(nu @ np.linalg.solve(s, nu)) > self._gate
                 if self.jumped:  # a new gait: intent from the match, widened (the step holds the change)
@@ -192,6 +197,10 @@ class IntentFilter:
                 return
         if mean_velocity is not None and r_k is not None:
             self.kinematics_used = self._kinematics(np.asarray(mean_velocity, dtype=float), r_k)
+
+    def _match_prediction(self) -> np.ndarray:
+        """``(v + e_v, theta + e_theta) + c (b_z - b_z,used)``: the template match the state predicts."""
+        return self._h_t @ self.x - self._h_t[:, 2] * self._b_used
 
     def _restart_intent(self, m: np.ndarray, cov: np.ndarray, error_var: np.ndarray) -> None:
         self.x[_I] = m
@@ -219,7 +228,7 @@ class IntentFilter:
         self._restart_intent(np.array([math.hypot(vx, vz), math.atan2(vz, abs(vx))]), self._jump, error_var)
         agrees = True
         if match is not None:
-            nu = np.asarray(match, dtype=float) - _H_T @ self.x
+            nu = np.asarray(match, dtype=float) - self._match_prediction()
             s = self._h_t @ self.p @ self._h_t.T + r_t
             agrees = float(nu @ np.linalg.solve(s, nu)) <= self._gate
             if agrees:

@@ -32,12 +32,19 @@ import numpy as np
 
 from dualslip_ros.estimator import _match_kernels as _kernels
 from dualslip_ros.estimator import _search_kernels as _search
+from dualslip_ros.estimator.family_fit import FamilyFit
 from dualslip_ros.estimator.gait_events import StepWindow
 from dualslip_ros.estimator.gait_members import GaitMembers
 from dualslip_ros.estimator.scaling import WearerScaling
 from dualslip_ros.library.gait_library import GaitLibrary
+from dualslip_ros.library.template_features import (
+    FEATURE_CHANNELS,
+    FeatureUnits,
+    centre_velocity,
+    feature_count,
+    template_features,
+)
 
-N_CHANNELS = 6  # xdot, ydot, force_a_x, force_a_y, force_b_x, force_b_y
 _FLOOR = np.array([1e-3, 1e-3, 3e-3, 3e-3, 3e-3, 3e-3])  # model-error floors per channel (dimensionless)
 _DURATION_FLOOR = 2e-3
 COARSE_STRIDE = 4  # slope columns between the coarse search's (1 deg on the shipped 0.25 deg grid)
@@ -96,7 +103,10 @@ class TemplateBank:
         model_error_scale: float = 1.0,
         huber: float = math.inf,
         member_sd: float = 0.0,
+        tangent_sd: float = 0.0,
     ) -> None:
+        """``tangent_sd`` > 0: the match fits the gait family's two unsampled directions too (prior sd in
+        scaled parameter units, :mod:`.family_fit`) where the library has their tangents for ``bins``."""
         self.lib = lib
         self.member_var_floor = float(member_sd) ** 2
         self.members = members = GaitMembers.of(lib)
@@ -105,38 +115,47 @@ class TemplateBank:
         self.bins = int(bins)
         ns, nt = lib.shape
         nm = members.count
-        nf = N_CHANNELS * 3 * self.bins + 3
+        nf = feature_count(self.bins)
         self.nf = nf
         self.feasible = members.feasible.copy()
         self.features = np.full((ns, nt, nm, nf), np.nan)
         # Template instants where the detector would see TD of B and LO of A (library seconds).
         self.threshold_events = np.full((ns, nt, nm, 2), np.nan)
-        ch = [
-            lib.channel(c) for c in ("t", "xdot", "ydot", "force_a_x", "force_a_y", "force_b_x", "force_b_y")
-        ]
-        n1, n2, _ = (int(v) for v in lib.template_phase_samples)
-        weight = lib.mass * lib.gravity
-        vunit = math.sqrt(lib.gravity * lib.nominal_length)
-        tunit = math.sqrt(lib.nominal_length / lib.gravity)
-        scale = np.array([vunit, vunit, weight, weight, weight, weight])[:, None]
-        u = np.linspace(0.0, 1.0, self.bins + 1)
+        ch = [lib.channel(c) for c in FEATURE_CHANNELS]
+        phases = tuple(int(v) for v in lib.template_phase_samples)
+        units = FeatureUnits.of(lib.mass, lib.gravity, lib.nominal_length)
         for i, j, k in zip(*np.nonzero(self.feasible)):
-            tm = members.templates[i, j, k].astype(float)
-            t = tm[ch[0]]
-            sig = tm[ch[1:]] / scale
-            t_end = float(members.events[i, j, k, 2])
-            tau_td = _first_rise(t, sig[5], threshold_on_bw, n1, n1 + n2 + 1)
-            tau_lo = _last_fall(t, sig[3], threshold_off_bw, n1 + n2 - 1)
-            tau_lo = max(tau_lo, tau_td + 1e-4)
-            self.threshold_events[i, j, k] = (tau_td, tau_lo)
-            edges = np.concatenate(
-                [tau_td * u, tau_td + (tau_lo - tau_td) * u[1:], tau_lo + (t_end - tau_lo) * u[1:]]
+            self.features[i, j, k], self.threshold_events[i, j, k] = template_features(
+                members.templates[i, j, k][ch],
+                float(members.events[i, j, k, 2]),
+                phases,
+                units,
+                threshold_on_bw,
+                threshold_off_bw,
+                self.bins,
             )
-            row = self.features[i, j, k]
-            row[:-3] = _bin_means(t, sig, edges).reshape(-1)
-            _centre_velocity(row[None], np.diff(edges)[None], self.bins)
-            row[-3:] = np.array([tau_td, tau_lo - tau_td, t_end - tau_lo]) / tunit
         self.model_var = self._model_variance()
+        fam = lib.family
+        self.family_fit: FamilyFit | None = None
+        if (
+            tangent_sd > 0.0
+            and nm > 1
+            and fam is not None
+            and fam.tangents is not None
+            and fam.tangent_setup is not None
+            and int(fam.tangent_setup[0]) == self.bins
+        ):
+            self.family_fit = FamilyFit(
+                self.features,
+                self.feasible,
+                np.asarray(fam.tangents, dtype=float),
+                self.model_var,
+                _c(lib.speeds),
+                _c(lib.slopes),
+                tangent_sd,
+                max(member_sd, 0.5),
+                self.huber,
+            )
         # The grid search's layout: members as rows (float32: half the memory traffic, rounding far below
         # noise).
         self._rows32 = np.ascontiguousarray(
@@ -212,7 +231,7 @@ class TemplateBank:
             self.bins,
             axis=1,
         )
-        _centre_velocity(z, widths, self.bins)
+        centre_velocity(z, widths, self.bins)
         return Observation(z=z, var=var, ms_a=ms[:, 0], ms_b=ms[:, 1], mean_velocity=mean_v)
 
     # ---- the likelihood over the grid ------------------------------------------------------
@@ -327,8 +346,24 @@ class TemplateBank:
     def refit(self, obs: Observation, meas: Measurement) -> tuple[float, float]:
         """``(speed, slope)`` of ``meas``'s member refined again near its node on another observation of the
         same step (no search: how the match moves with a change of the observation)."""
+        if self.family_fit is not None:
+            got = self.family_fit.fit(obs.z, obs.var, meas.node, meas.member_index)
+            if got is not None:
+                return got[0], got[1]
         _, speed, slope, _ = self._refine_member(obs, *meas.node, meas.member_index, meas.chi2)
         return speed, slope
+
+    def fit_node(self, obs: Observation, node: tuple[int, int], chi2_grid: np.ndarray) -> Measurement:
+        """The continuous match near the grid search's best ``node`` (row ``i nm + k``, column): over the
+        family's unsampled directions too (:mod:`.family_fit`) where the library has their tangents, else
+        (or without a usable minimum there) :meth:`refine`."""
+        if self.family_fit is not None:
+            i, k = divmod(node[0], self.members.count)
+            got = self.family_fit.fit(obs.z, obs.var, (i, node[1]), k)
+            if got is not None:
+                speed, slope, info, chi2, cell, kb, m = got
+                return Measurement(speed, slope, info, chi2, self.nf - 5, cell, m, kb)
+        return self.refine(obs, node, chi2_grid)
 
     def _refine_member(
         self, obs: Observation, i: int, j: int, k: int, node_chi2: float
@@ -374,8 +409,8 @@ class TemplateBank:
         prior: tuple[float, float, Sequence[Sequence[float]]] | None,
         gate: float,
     ) -> tuple[Measurement, Observation] | str:
-        """The step's measurement and observation (:meth:`observe`, :meth:`chi2`, :meth:`best_node`,
-        :meth:`refine`), or why there is none."""
+        """The step's measurement and observation (:meth:`observe`, :meth:`chi2_near`, :meth:`best_node`,
+        :meth:`fit_node`), or why there is none."""
         obs = self.observe(win, com, grf_a, grf_b, wearer, noise)
         if obs is None:
             return f"step ending {win.td_a_next:.3f} s skipped: too few samples in it"
@@ -383,7 +418,7 @@ class TemplateBank:
         node = self.best_node(chi2, prior, gate)
         if node is None:
             return "step skipped: no library gait could be compared"
-        meas = self.refine(obs, node, chi2)
+        meas = self.fit_node(obs, node, chi2)
         if not (
             math.isfinite(meas.speed) and math.isfinite(meas.slope) and np.all(np.isfinite(meas.information))
         ):
@@ -400,7 +435,7 @@ def _warm_up() -> None:
     v = np.stack([np.ones_like(t), np.cos(2.0 * np.pi * t)], axis=1)
     slopes = np.zeros(2)
     bins, nt = 2, 2
-    nf = N_CHANNELS * 3 * bins + 3
+    nf = feature_count(bins)
     _, z, var, _, _ = k.observe(
         t,
         v,
@@ -430,69 +465,15 @@ def _warm_up() -> None:
         _search.best_node(chi2, np.arange(2.0), np.arange(2.0), prior, 16.0)
     _search.solve_cells(z, var + 1.0, np.ones(nf), features, np.array([[0, 1, 0, 1]], dtype=np.int64))
     _search.solve_near(z, var + 1.0, np.ones(nf), features, np.ones((1, 1), dtype=np.bool_), 0, 0)
+    _search.family_profile(
+        z, var + 1.0, np.ones_like(z), np.ones(nf), features[:, :, None, :], np.zeros((2, nt, 1, 3, nf)),
+        np.ones((2, nt, 1), dtype=np.bool_), np.eye(3), 0, 2, 0, nt, 0, 1,
+    )  # fmt: skip
 
 
 def spacing(grid: np.ndarray) -> float:
     """The smallest spacing of a grid (1 for a single point)."""
     return float(np.min(np.diff(grid))) if grid.size > 1 else 1.0
-
-
-def _centre_velocity(z: np.ndarray, widths: np.ndarray, bins: int) -> None:
-    """Remove from the CoM velocity bins of each row of ``z`` (n, nf) their time-weighted mean over the step
-    (bin widths ``widths`` (n, 3 bins)), in place.
-
-    The step's mean CoM velocity is measured separately, with its own error model (the bias states of
-    :mod:`dualslip_ros.estimator.intent_filter`): the templates then see the velocity's fluctuation within
-    the step only, which no constant offset of the CoM velocity changes.
-    """
-    nb = 3 * bins
-    w = widths / np.sum(widths, axis=1, keepdims=True)
-    for ch in range(2):
-        block = z[:, ch * nb : (ch + 1) * nb]
-        block -= np.sum(block * w, axis=1, keepdims=True)
-
-
-def _cumulative(t: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Trapezoidal running integral of each column of ``v`` (n, k) over ``t``."""
-    out = np.zeros_like(v, dtype=float)
-    out[1:] = np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t)[:, None], axis=0)
-    return out
-
-
-def _bin_means(t: np.ndarray, sig: np.ndarray, edges: np.ndarray) -> np.ndarray:
-    """Time averages of each row of ``sig`` (k, n) over the bins between ``edges`` (nb+1,); returns (k, nb).
-
-    Zero-width sample intervals (a repeated instant, as at the template's phase boundaries) add
-    nothing, so a jump in the signal is integrated exactly.
-    """
-    cum = _cumulative(t, sig.T)
-    width = np.maximum(np.diff(edges), 1e-12)
-    return np.stack([np.diff(np.interp(edges, t, cum[:, k])) / width for k in range(sig.shape[0])])
-
-
-def _first_rise(t: np.ndarray, f: np.ndarray, level: float, start: int, stop: int) -> float:
-    """First instant in samples ``[start, stop)`` where ``f`` reaches ``level`` (interpolated)."""
-    seg = f[start:stop]
-    above = np.nonzero(seg >= level)[0]
-    if above.size == 0:
-        return float(t[min(stop, t.size) - 1])
-    k = start + int(above[0])
-    if k == start or f[k] == f[k - 1]:
-        return float(t[k])
-    x = (level - f[k - 1]) / (f[k] - f[k - 1])
-    return float(t[k - 1] + x * (t[k] - t[k - 1]))
-
-
-def _last_fall(t: np.ndarray, f: np.ndarray, level: float, last: int) -> float:
-    """Last instant up to sample ``last`` where ``f`` is still at ``level`` (interpolated)."""
-    above = np.nonzero(f[: last + 1] >= level)[0]
-    if above.size == 0:
-        return float(t[0])
-    k = int(above[-1])
-    if k == last or f[k + 1] == f[k]:
-        return float(t[k])
-    x = (f[k] - level) / (f[k] - f[k + 1])
-    return float(t[k] + x * (t[k + 1] - t[k]))
 
 
 def _c(a: np.ndarray) -> np.ndarray:

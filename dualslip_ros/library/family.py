@@ -26,6 +26,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from dualslip_ros.errors import GaitNotFound, LibraryError, ParameterError
+from dualslip_ros.library.template_features import feature_count
 from dualslip_ros.model.dual_slip import DualSlipModel, GaitParameters, simulate_step
 from dualslip_ros.model.optimiser import OptimiserSettings, solve_gait
 
@@ -46,6 +47,9 @@ class GaitFamily:
     in s (NaN where infeasible); ``params`` (ns, nt, nf, 11); ``feasible`` (ns, nt, nf);
     ``events`` (ns, nt, nf, 3) ``(t_td, t_lo, t_end)``; ``step_length`` (ns, nt, nf) in m;
     ``templates`` (ns, nt, nf, nc, n) float32, channels and phase samples as the library's templates.
+    Optional (:mod:`.family_tangents`): ``tangents`` (ns, nt, nf, 2, n_features) float32, the step
+    features' derivatives along the family's two other directions, and ``tangent_setup`` (4,), the
+    features' ``(bins, threshold_on_bw, threshold_off_bw)`` and the difference step they were taken with.
     """
 
     relative_step_time: np.ndarray
@@ -55,6 +59,8 @@ class GaitFamily:
     events: np.ndarray
     step_length: np.ndarray
     templates: np.ndarray
+    tangents: np.ndarray | None = None
+    tangent_setup: np.ndarray | None = None
 
     @property
     def size(self) -> int:
@@ -76,7 +82,9 @@ FAMILY_ARRAYS: tuple[str, ...] = (
     "step_length",
     "templates",
 )
-"""Field names of :class:`GaitFamily`; in the file each is prefixed ``family_``."""
+"""Field names of :class:`GaitFamily` every family has; in the file each is prefixed ``family_``."""
+OPTIONAL_FAMILY_ARRAYS: tuple[str, ...] = ("tangents", "tangent_setup")
+"""Fields a family may have (both or neither), prefixed ``family_`` in the file."""
 
 
 def relative_step_time_grid(
@@ -172,6 +180,9 @@ def family_to_arrays(family: GaitFamily) -> dict[str, np.ndarray]:
         else:
             a = a.astype(np.float64)
         out[f"family_{name}"] = a
+    if family.tangents is not None and family.tangent_setup is not None:
+        out["family_tangents"] = np.asarray(family.tangents, dtype=np.float32)
+        out["family_tangent_setup"] = np.asarray(family.tangent_setup, dtype=np.float64)
     return out
 
 
@@ -183,7 +194,12 @@ def family_from_arrays(arrays: dict[str, np.ndarray]) -> GaitFamily | None:
     missing = [f"family_{n}" for n in FAMILY_ARRAYS if n not in present]
     if missing:
         raise LibraryError(f"missing arrays {', '.join(missing)}")
-    return GaitFamily(**{n: np.asarray(arrays[f"family_{n}"]) for n in FAMILY_ARRAYS})
+    optional = [n for n in OPTIONAL_FAMILY_ARRAYS if f"family_{n}" in arrays]
+    if optional and len(optional) != len(OPTIONAL_FAMILY_ARRAYS):
+        missing = [f"family_{n}" for n in OPTIONAL_FAMILY_ARRAYS if n not in optional]
+        raise LibraryError(f"missing arrays {', '.join(missing)} (family_{optional[0]} needs them)")
+    names = (*FAMILY_ARRAYS, *optional)
+    return GaitFamily(**{n: np.asarray(arrays[f"family_{n}"]) for n in names})
 
 
 def family_problem(family: GaitFamily, ns: int, nt: int, nc: int, n: int) -> str | None:
@@ -220,4 +236,12 @@ def family_problem(family: GaitFamily, ns: int, nt: int, nc: int, n: int) -> str
         return "family_step_time differs from t_end of family_events"
     if np.any(np.asarray(family.step_length)[f] <= 0):
         return "family_step_length must be positive in feasible members"
+    if family.tangents is not None:
+        setup = np.asarray(family.tangent_setup, dtype=float).reshape(-1)
+        if setup.size != 4 or not np.all(np.isfinite(setup)) or setup[0] < 1 or setup[0] != int(setup[0]):
+            return "family_tangent_setup must be (bins >= 1, threshold_on_bw, threshold_off_bw, step)"
+        nfeat = feature_count(int(setup[0]))
+        tan = np.asarray(family.tangents)
+        if tan.shape != (ns, nt, nf, 2, nfeat):
+            return f"family_tangents has shape {tan.shape}, expected {(ns, nt, nf, 2, nfeat)}"
     return None

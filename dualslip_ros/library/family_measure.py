@@ -65,27 +65,31 @@ class FamilyMeasure:
     extent: tuple[float, float]  # lowest and highest relative step duration reached
 
 
-def _values(model: DualSlipModel, p: np.ndarray, slope: float, speed: float) -> np.ndarray:
+def problem_values(model: DualSlipModel, p: np.ndarray, slope: float, speed: float) -> np.ndarray:
     out = np.empty(K.N_EVAL)
     K.evaluate(p, model.consts(slope), speed, model.step_size, model.t_max, out)
     return out
 
 
-def _jacobian(model: DualSlipModel, p: np.ndarray, slope: float, speed: float, h: float = 1e-6) -> np.ndarray:
+def problem_jacobian(
+    model: DualSlipModel, p: np.ndarray, slope: float, speed: float, h: float = 1e-6
+) -> np.ndarray:
     jac = np.empty((K.N_EVAL, 11))
     for k in range(11):
         e = np.zeros(11)
         e[k] = h * PARAM_SCALE[k]
-        jac[:, k] = (_values(model, p + e, slope, speed) - _values(model, p - e, slope, speed)) / (2 * h)
+        jac[:, k] = (
+            problem_values(model, p + e, slope, speed) - problem_values(model, p - e, slope, speed)
+        ) / (2 * h)
     return jac
 
 
 def _project(model: DualSlipModel, x: np.ndarray, rows: list[int], slope: float, speed: float) -> np.ndarray:
     for _ in range(10):
-        r = _values(model, x, slope, speed)[rows]
+        r = problem_values(model, x, slope, speed)[rows]
         if np.max(np.abs(r)) < 1e-13:
             break
-        jac = _jacobian(model, x, slope, speed)[rows]
+        jac = problem_jacobian(model, x, slope, speed)[rows]
         x = x + np.linalg.lstsq(jac, -r, rcond=None)[0] * PARAM_SCALE
     return x
 
@@ -100,9 +104,9 @@ def measure_cell(
     extent_grid: np.ndarray | None = None,
 ) -> FamilyMeasure:
     """Dimension and extent of the family at the zero-cost gait ``p`` of ``(speed, slope)``."""
-    val = _values(model, p, slope, speed)
+    val = problem_values(model, p, slope, speed)
     rows = [1, 2, 3, 4, 5, 6] + [7 + k for k in range(3) if val[7 + k] < 1e-7]
-    jac = _jacobian(model, p, slope, speed)[rows]
+    jac = problem_jacobian(model, p, slope, speed)[rows]
     _, sv, vt = np.linalg.svd(jac)
     rank = int(np.sum(sv > 1e-6 * sv[0]))
     null = vt[rank:]
@@ -113,7 +117,7 @@ def measure_cell(
             start = p + e * n * PARAM_SCALE
             end = _project(model, start, rows, slope, speed)
             corrections.append(float(np.linalg.norm((end - start) / PARAM_SCALE)))
-            out = _values(model, end, slope, speed)
+            out = problem_values(model, end, slope, speed)
             step = simulate_step(model, end, slope)
             feasible &= bool(
                 np.min(out[7:10]) > -1e-10 and abs(out[0]) < 1e-10 and step.min_normal_grf_margin > -1e-9
@@ -201,9 +205,9 @@ def longest_step(
     eps = 1e-2
     why = ""
     for _ in range(max_steps):
-        val = _values(model, x, slope, speed)
+        val = problem_values(model, x, slope, speed)
         rows = _ZERO_COST_ROWS + ([7] if val[7] < 1e-4 else [])
-        jac = _jacobian(model, x, slope, speed)
+        jac = problem_jacobian(model, x, slope, speed)
         grad = jac[10]
         tangent = grad - np.linalg.pinv(jac[rows]) @ (jac[rows] @ grad)
         if np.linalg.norm(tangent) < 1e-3 * np.linalg.norm(grad):
@@ -212,7 +216,7 @@ def longest_step(
         while eps >= 1e-4:
             trial = _project(model, x + eps * direction, rows, slope, speed)
             why = _why_not_gait(model, speed, slope, trial, rows)
-            if not why and _values(model, trial, slope, speed)[10] > val[10]:
+            if not why and problem_values(model, trial, slope, speed)[10] > val[10]:
                 x, eps = trial, min(1.5 * eps, 3e-2)
                 break
             eps *= 0.5
@@ -267,7 +271,7 @@ def measure_reach(lib: GaitLibrary, cells: list[tuple[int, int]], seeds: int = 3
         t0 = float(fam.step_time[i, j, fam.default_member])
         p = np.asarray(fam.params[i, j, last])
         x, edge = longest_step(model, speed, slope, p)
-        v = _values(model, x, slope, speed)
+        v = problem_values(model, x, slope, speed)
         longest, ms = float(v[10] / t0 - 1.0), float(v[7])
         missing = list(range(last + 1, r.size))
         found = [k for k in missing if seeds > 0 and _restart(lib, model, i, j, k, seeds)]

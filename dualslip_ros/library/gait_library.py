@@ -31,6 +31,7 @@ import numpy as np
 from dualslip_ros.errors import LibraryError
 from dualslip_ros.library.family import (
     FAMILY_ARRAYS,
+    OPTIONAL_FAMILY_ARRAYS,
     GaitFamily,
     family_from_arrays,
     family_problem,
@@ -225,7 +226,7 @@ class GaitLibrary:
 
 _KNOWN_ARRAYS = frozenset(
     [f.name for f in fields(GaitLibrary) if f.name not in ("source", "family")]
-    + [f"family_{n}" for n in FAMILY_ARRAYS]
+    + [f"family_{n}" for n in (*FAMILY_ARRAYS, *OPTIONAL_FAMILY_ARRAYS)]
 )
 
 

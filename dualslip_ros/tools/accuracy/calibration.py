@@ -11,8 +11,9 @@ those means over the walks the templates fit (median reduced chi2 at most ``1 + 
 unbiased CoM velocity: on the training split 19 family walks spread over the library's range, 2 of the
 model-mismatch walks and 3 of the sensor-fault walks. Walks fitted worse (a human walk) are the misfit
 term's (``model_error_misfit``); on a walk whose CoM velocity has a vertical offset the match moves with
-the offset, which the filter models (its ``coupling``), so that error is not the templates'. Both are
-listed, not counted.
+the offset, which the filter models (its ``coupling``), and one with a horizontal scale error (odometry)
+scales the velocity the templates see, which the scale state corrects: those errors are not the
+templates'. All are listed, not counted.
 
 Run: ``python -m dualslip_ros.tools.accuracy.calibration`` (about 25 s).
 """
@@ -44,6 +45,7 @@ class TemplateError:
     reduced_chi2: float
     steps: int
     com_vertical_offset: float = 0.0
+    com_scale_error: float = 0.0
 
 
 def template_error(walk: EvalWalk, library: GaitLibrary, config: EstimatorConfig) -> TemplateError:
@@ -61,7 +63,9 @@ def template_error(walk: EvalWalk, library: GaitLibrary, config: EstimatorConfig
             dt.append(math.degrees(e.template_slope - conds[i].slope))
             chi.append(e.reduced_chi2)
     if not dv:
-        return TemplateError(walk.name, math.nan, math.nan, math.nan, 0, walk.com_vertical_offset)
+        return TemplateError(
+            walk.name, math.nan, math.nan, math.nan, 0, walk.com_vertical_offset, walk.com_scale_error
+        )
     return TemplateError(
         walk.name,
         float(np.mean(dv)),
@@ -69,13 +73,15 @@ def template_error(walk: EvalWalk, library: GaitLibrary, config: EstimatorConfig
         float(np.median(chi)),
         len(dv),
         walk.com_vertical_offset,
+        walk.com_scale_error,
     )
 
 
 def counted(error: TemplateError, fit_tolerance: float) -> bool:
-    """Whether ``error``'s walk measures the model error: fitted, with an unbiased CoM velocity."""
+    """Whether ``error``'s walk measures the model error: fitted, with an unbiased CoM velocity (no vertical
+    offset, no scale error)."""
     fitted = bool(error.steps) and error.reduced_chi2 <= 1.0 + fit_tolerance
-    return fitted and error.com_vertical_offset == 0.0
+    return fitted and error.com_vertical_offset == 0.0 and error.com_scale_error == 0.0
 
 
 def model_error(errors: Sequence[TemplateError], fit_tolerance: float) -> tuple[float, float]:
@@ -101,6 +107,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         why = ""
         if e.com_vertical_offset != 0.0:
             why = "  (CoM velocity offset: the coupling's)"
+        elif e.com_scale_error != 0.0:
+            why = "  (CoM velocity scale error: the scale state's)"
         elif not counted(e, config.fit_tolerance):
             why = "  (fitted worse: the misfit term's)"
         print(f"{e.walk:32s} {e.speed:+12.4f} {e.slope_deg:+12.3f} {e.reduced_chi2:9.1f} {e.steps:5d}{why}")

@@ -44,6 +44,7 @@ GRF_NOISE_BW = 0.01
 COM_NOISE = 0.01
 CRITICAL_DAMPING_SHARE = 0.04  # leg damping as a share of 2 sqrt(k m)
 VERTICAL_BIAS = 0.025  # m/s: the vertical CoM velocity offset of the sensor_vz_bias walks (an IMU's)
+ODOMETRY_ERROR = 0.04  # the horizontal CoM scale error of the sensor_odometry walks
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,7 @@ class EvalWalk:
     how_made: str
     walk: SynthesisedWalk = field(repr=False)
     com_vertical_offset: float = 0.0  # m/s added to the CoM's vertical velocity by the walk's fault
+    com_scale_error: float = 0.0  # relative error of the CoM's horizontal velocity by the walk's fault
 
 
 @dataclass(frozen=True)
@@ -78,6 +80,7 @@ class _Recipe:
     human: str = ""
     seed: int = 0
     com_vertical_offset: float = 0.0  # m/s, the vertical CoM velocity offset ``fault`` adds
+    com_scale_error: float = 0.0  # the horizontal CoM velocity's relative error ``fault`` makes
 
 
 def _const(v: float, th: float, delta: float | None, steps: int = 20, **kw: float) -> tuple[_Segment, ...]:
@@ -263,10 +266,11 @@ def recipes(library: GaitLibrary) -> tuple[_Recipe, ...]:
                 f"sensor_odometry_{label}",
                 "sensor",
                 split,
-                f"{where}; horizontal CoM x and vx scaled by 1.04",
+                f"{where}; horizontal CoM x and vx scaled by {1.0 + ODOMETRY_ERROR:g}",
                 base(),
-                fault=lambda w: faults.odometry_scale(w, 1.04),
+                fault=lambda w: faults.odometry_scale(w, 1.0 + ODOMETRY_ERROR),
                 seed=seed + 2,
+                com_scale_error=ODOMETRY_ERROR,
             ),
             _Recipe(
                 f"sensor_100hz_dropouts_{label}",
@@ -349,7 +353,15 @@ def build(recipe: _Recipe, library: GaitLibrary, shipped: dict[str, list[float]]
     if recipe.fault is not None:
         clean = recipe.fault(clean)
     walk = faults.measured(clean, recipe.grf_noise_bw, COM_NOISE, recipe.drop_fraction, recipe.seed)
-    return EvalWalk(recipe.name, recipe.kind, recipe.split, recipe.how_made, walk, recipe.com_vertical_offset)
+    return EvalWalk(
+        recipe.name,
+        recipe.kind,
+        recipe.split,
+        recipe.how_made,
+        walk,
+        recipe.com_vertical_offset,
+        recipe.com_scale_error,
+    )
 
 
 @functools.lru_cache(maxsize=4)

@@ -1,0 +1,192 @@
+"""The step's match over the whole gait family: the two directions the library does not sample, and the
+member coordinate, as nuisances of a linear fit at every grid node near the match.
+
+The periodic gaits at one (speed, slope) form a three-dimensional family (:mod:`dualslip_ros.library
+.family_measure`); the library samples one coordinate of it, the step duration (its members). A walker's
+gait lies anywhere in the other two, and there its features differ from every member's by more than the
+difference a change of speed or slope makes: the match of :meth:`.matching.TemplateBank.refine` then lands
+at another (speed, slope) whose member happens to look alike (the evaluation's base gait b, 1.42 m/s and
+-5.3 deg, at 1.35 m/s and -5.9 deg). With the library's tangents (:mod:`dualslip_ros.library
+.family_tangents`: ``D``, the features' derivatives along the two directions at every member) and the
+derivative along the member axis (central differences of neighbouring members), the template at node ``n``
+is ``h_n + D_n^T a`` with ``a`` = (the two tangent coordinates, the member offset) and the prior
+``a ~ N(0, diag(s_t^2, s_t^2, s_m^2))``. Per node the minimum over ``a`` is linear least squares:
+
+    chi2_n = r^T W r - g^T (A + P)^-1 g,   r = z - h_n,  g = D_n W r,  A = D_n W D_n^T,  P = prior^-1
+
+with ``W`` the features' inverse variances (sensor noise of the bin averages plus the library's model
+error; Huber weights from the centre node's residuals, one IRLS pass). The window is the plain match's
+node +-``WINDOW_SPEEDS`` speed rows, +-``WINDOW_SLOPES`` slope columns and its member +-1; the member is
+profiled out (the least ``chi2`` at each (speed, slope)). From the best node one Gauss-Newton step over
+(speed, slope) and the nuisances jointly, the residual's derivatives in speed and slope taken between
+neighbouring nodes, gives the continuous estimate; the information is the Schur complement of its normal
+matrix on (speed, slope), the marginal information over the nuisances, so it carries their correlation
+with the slope and speed. A best node on the window's border moves the window once.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from dualslip_ros.estimator import _search_kernels as _search
+
+WINDOW_SPEEDS = 2  # speed rows either side of the plain match's node
+WINDOW_SLOPES = 8  # slope columns either side (2 deg on the shipped 0.25 deg grid)
+
+
+class FamilyFit:
+    """The linear fit over the family's nuisance directions near a node (see the module docstring)."""
+
+    def __init__(
+        self,
+        features: np.ndarray,
+        feasible: np.ndarray,
+        tangents: np.ndarray,
+        model_var: np.ndarray,
+        speeds: np.ndarray,
+        slopes: np.ndarray,
+        tangent_sd: float,
+        member_sd: float,
+        huber: float,
+    ) -> None:
+        """``features`` (ns, nt, nm, nf) and ``feasible`` (ns, nt, nm) of every member; ``tangents``
+        (ns, nt, nm, 2, nf) the features' derivatives along the family's two other directions (NaN: none
+        there); ``tangent_sd`` (scaled parameter units) and ``member_sd`` (member spacings) the prior sds."""
+        ns, nt, nm, nf = features.shape
+        member = np.zeros((ns, nt, nm, nf))
+        ok = feasible[..., None] & np.isfinite(features)
+        f = np.where(ok, features, 0.0)
+        for k in range(nm):
+            lo, hi = max(k - 1, 0), min(k + 1, nm - 1)
+            both = ok[:, :, lo] & ok[:, :, hi] & (hi > lo)
+            member[:, :, k] = np.where(both, (f[:, :, hi] - f[:, :, lo]) / max(hi - lo, 1), 0.0)
+        directions = np.concatenate([np.nan_to_num(tangents, nan=0.0), member[:, :, :, None, :]], axis=3)
+        self.directions = _c(directions)  # (ns, nt, nm, 3, nf)
+        self.features = _c(features)
+        self.feasible = np.ascontiguousarray(feasible, dtype=np.bool_)
+        self.model_var = _c(model_var)
+        self.speeds = speeds
+        self.slopes = slopes
+        self.prior = _c(np.diag([1.0 / tangent_sd**2, 1.0 / tangent_sd**2, 1.0 / max(member_sd, 1e-3) ** 2]))
+        self.huber = float(huber)
+
+    def profile(
+        self, z: np.ndarray, var: np.ndarray, rows: range, cols: range, members: range, weight: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``chi2`` profiled over the nuisances and the member: (len(rows), len(cols)), with the member index
+        and the fitted member offset at each node (inf where no member is feasible). The per-node fit is
+        :func:`._search_kernels.family_profile`."""
+        chi2, coef = _search.family_profile(
+            _c(z), _c(var), _c(weight), self.model_var,
+            self.features, self.directions, self.feasible, self.prior,
+            rows.start, rows.stop, cols.start, cols.stop, members.start, members.stop,
+        )  # fmt: skip
+        best = np.argmin(chi2, axis=2)
+        take = np.take_along_axis
+        return (
+            take(chi2, best[..., None], axis=2)[..., 0],
+            best + members.start,
+            take(coef[..., 2], best[..., None], axis=2)[..., 0],
+        )
+
+    def fit(
+        self, z: np.ndarray, var: np.ndarray, node: tuple[int, int], member: int
+    ) -> tuple[float, float, np.ndarray, float, tuple[int, int], int, float] | None:
+        """``(speed, slope, information (2, 2), chi2, node, member index, member coordinate)`` of the fit near
+        ``node`` = (speed row, slope column) and ``member`` (library units); None without a usable minimum.
+        ``z``, ``var`` (nt, nf): the observation's features and their sensor variances per candidate slope."""
+        ns, nt, nm = self.feasible.shape
+        i0, j0 = node
+        weight = self._huber_weight(z, var, i0, j0, member)
+        for _ in range(2):
+            rows = range(max(i0 - WINDOW_SPEEDS, 0), min(i0 + WINDOW_SPEEDS + 1, ns))
+            cols = range(max(j0 - WINDOW_SLOPES, 0), min(j0 + WINDOW_SLOPES + 1, nt))
+            members = range(max(member - 1, 0), min(member + 2, nm))
+            chi2, best_member, offset = self.profile(z, var, rows, cols, members, weight)
+            if not np.any(np.isfinite(chi2)):
+                return None
+            a, b = np.unravel_index(int(np.argmin(chi2)), chi2.shape)
+            i, j = rows.start + int(a), cols.start + int(b)
+            inner = rows.start < i < rows.stop - 1 or i in (0, ns - 1)
+            inner &= cols.start < j < cols.stop - 1 or j in (0, nt - 1)
+            if inner:
+                break
+            i0, j0, member = i, j, int(best_member[a, b])
+        k = int(best_member[a, b])
+        got = self._gauss_newton(z, var, weight, i, j, k)
+        if got is None:
+            return None
+        speed, slope, info, offset_m, cost = got
+        m = k + float(np.clip(offset_m, -0.5, 0.5))
+        return speed, slope, info, min(cost, float(chi2[a, b])), (i, j), k, m
+
+    def _gauss_newton(
+        self, z: np.ndarray, var: np.ndarray, weight: np.ndarray, i: int, j: int, k: int
+    ) -> tuple[float, float, np.ndarray, float, float] | None:
+        """One Gauss-Newton step from node ``(i, j)`` of member ``k`` over ``x = (speed, slope, a)``:
+        ``r(x) = r_0 + J_v dv + J_t dt - D^T a`` (``J`` central differences of the residual ``z_j - h_ij``
+        between the neighbouring nodes, one-sided at a border), minimising ``r^T W r + a^T P a``. Returns
+        ``(speed, slope, information, member offset, chi2)``: the step limited to one grid spacing, the
+        information the Schur complement of the normal matrix on (speed, slope), i.e. marginal over the
+        nuisances, ``chi2`` the linearised minimum's (inf when the step was limited)."""
+        ns, nt, _ = self.feasible.shape
+
+        def resid(ii: int, jj: int) -> np.ndarray | None:
+            if not (0 <= ii < ns and 0 <= jj < nt and self.feasible[ii, jj, k]):
+                return None
+            return z[jj] - self.features[ii, jj, k]
+
+        r0 = resid(i, j)
+        if r0 is None:
+            return None
+        cols = []
+        for step, (lo, hi), grid in (
+            (0, (resid(i - 1, j), resid(i + 1, j)), self.speeds),
+            (1, (resid(i, j - 1), resid(i, j + 1)), self.slopes),
+        ):
+            at = i if step == 0 else j
+            if lo is not None and hi is not None:
+                cols.append((hi - lo) / (grid[at + 1] - grid[at - 1]))
+            elif hi is not None:
+                cols.append((hi - r0) / (grid[at + 1] - grid[at]))
+            elif lo is not None:
+                cols.append((r0 - lo) / (grid[at] - grid[at - 1]))
+            else:
+                return None
+        m = np.column_stack([*cols, -self.directions[i, j, k].T])  # (nf, 5)
+        w = weight[j] / (var[j] + self.model_var)
+        ok = np.isfinite(r0) & np.isfinite(w) & np.all(np.isfinite(m), axis=1)
+        mw = m[ok] * w[ok, None]
+        normal = m[ok].T @ mw
+        normal[2:, 2:] += self.prior
+        grad = mw.T @ r0[ok]
+        try:
+            x = -np.linalg.solve(normal, grad)
+            schur = normal[:2, :2] - normal[:2, 2:] @ np.linalg.solve(normal[2:, 2:], normal[2:, :2])
+        except np.linalg.LinAlgError:
+            return None
+        if not (np.all(np.isfinite(x)) and schur[0, 0] > 0.0 and np.linalg.det(schur) > 0.0):
+            return None
+        ds = float(self.speeds[min(i + 1, ns - 1)] - self.speeds[max(i - 1, 0)]) / 2.0
+        dt = float(self.slopes[min(j + 1, nt - 1)] - self.slopes[max(j - 1, 0)]) / 2.0
+        speed = float(self.speeds[i] + np.clip(x[0], -ds, ds))
+        slope = float(self.slopes[j] + np.clip(x[1], -dt, dt))
+        inside = abs(x[0]) <= ds and abs(x[1]) <= dt
+        cost = max(float(r0[ok] @ (w[ok] * r0[ok]) + grad @ x), 0.0) if inside else math.inf
+        return speed, slope, 0.5 * (schur + schur.T), float(x[4]), cost
+
+    def _huber_weight(self, z: np.ndarray, var: np.ndarray, i: int, j: int, k: int) -> np.ndarray:
+        """Per candidate slope and feature, Huber's weight ``min(1, c / |u|)`` of the residual ``u`` (in
+        sigmas) against the centre node's template (one IRLS pass; ones without Huber)."""
+        weight = np.ones_like(z)
+        if not math.isfinite(self.huber) or not self.feasible[i, j, k]:
+            return weight
+        u = np.abs(z - self.features[i, j, k][None, :]) / np.sqrt(var + self.model_var)
+        return np.where(np.isfinite(u) & (u > self.huber), self.huber / np.maximum(u, 1e-300), 1.0)
+
+
+def _c(a: np.ndarray) -> np.ndarray:
+    """``a`` as C-contiguous float64 (the kernel's layout)."""
+    return np.ascontiguousarray(a, dtype=np.float64)

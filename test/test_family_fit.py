@@ -1,0 +1,100 @@
+"""The match over the gait family's unsampled directions: the compiled per-node fit against numpy, and the
+fit recovering a known speed, slope and nuisance on features that are linear in them."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dualslip_ros.estimator import _search_kernels as S
+from dualslip_ros.estimator.family_fit import FamilyFit
+
+
+def _reference(z, var, weight, model_var, features, directions, feasible, prior):
+    """``family_profile`` in numpy: per node the least squares over the nuisances in closed form."""
+    w = weight[None, :, None, :] / (var[None, :, None, :] + model_var)
+    r = z[None, :, None, :] - features
+    ok = np.isfinite(r) & np.isfinite(w)
+    w, r = np.where(ok, w, 0.0), np.where(ok, r, 0.0)
+    g = np.einsum("abckf,abcf->abck", directions, w * r)
+    a = np.einsum("abckf,abclf->abckl", directions * w[..., None, :], directions) + prior
+    x = np.linalg.solve(a, g[..., None])[..., 0]
+    chi2 = np.einsum("abcf,abcf->abc", w * r, r) - np.einsum("abck,abck->abc", g, x)
+    return np.where(feasible, chi2, np.inf), x
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_compiled_profile_is_the_closed_form(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    ns, nt, nm, nf = 3, 4, 2, 13
+    z = rng.normal(size=(nt, nf))
+    z[1, 3] = np.nan  # a feature the observation lacks
+    var = rng.uniform(0.1, 1.0, size=(nt, nf))
+    weight = rng.uniform(0.5, 1.0, size=(nt, nf))
+    model_var = rng.uniform(0.01, 0.1, size=nf)
+    features = rng.normal(size=(ns, nt, nm, nf))
+    directions = rng.normal(size=(ns, nt, nm, 3, nf))
+    feasible = rng.uniform(size=(ns, nt, nm)) > 0.2
+    prior = np.diag([1.0, 4.0, 0.5])
+    chi2, coef = S.family_profile(
+        z, var, weight, model_var, features, directions, feasible, prior, 0, ns, 0, nt, 0, nm
+    )
+    ref, x = _reference(z, var, weight, model_var, features, directions, feasible, prior)
+    np.testing.assert_allclose(chi2, ref, rtol=1e-10)
+    np.testing.assert_allclose(coef[feasible], x[feasible], rtol=1e-9, atol=1e-12)
+    # a window is the same numbers
+    sub, _ = S.family_profile(
+        z, var, weight, model_var, features, directions, feasible, prior, 1, 3, 1, 3, 1, 2
+    )
+    np.testing.assert_allclose(sub, ref[1:3, 1:3, 1:2], rtol=1e-10)
+
+
+def test_fit_recovers_speed_slope_and_the_nuisance_of_linear_features() -> None:
+    """Features linear in speed, slope and the nuisances (an exact model): the fit lands on the truth between
+    grid nodes, with the nuisance's coordinate, whichever node it starts from."""
+    rng = np.random.default_rng(3)
+    speeds, slopes = np.linspace(1.0, 1.6, 13), np.radians(np.linspace(-4.0, 4.0, 33))
+    ns, nt, nm, nf = speeds.size, slopes.size, 3, 40
+    a_v, a_t, a_m = rng.normal(size=nf), rng.normal(size=nf) * 20.0, rng.normal(size=nf)
+    base = rng.normal(size=nf)
+    tang = rng.normal(size=(2, nf)) * 0.5
+    vv, tt, mm = np.meshgrid(speeds, slopes, np.arange(nm), indexing="ij")
+    features = base + vv[..., None] * a_v + tt[..., None] * a_t + mm[..., None] * a_m
+    tangents = np.broadcast_to(tang, (ns, nt, nm, 2, nf)).copy()
+    feasible = np.ones((ns, nt, nm), dtype=bool)
+    truth_v, truth_t, eta = 1.33, math.radians(1.1), np.array([0.4, -0.3])
+    z_row = base + truth_v * a_v + truth_t * a_t + 1.0 * a_m + eta @ tang  # member 1 exactly
+    z = np.broadcast_to(z_row, (nt, nf)).copy()  # the observation does not depend on the candidate slope
+    var = np.full((nt, nf), 1e-4)
+    fit = FamilyFit(features, feasible, tangents, np.full(nf, 1e-6), speeds, slopes, 100.0, 100.0, math.inf)
+    for start in ((6, 16), (5, 12), (8, 20)):
+        got = fit.fit(z, var, start, 1)
+        assert got is not None
+        speed, slope, info, chi2, node, k, m = got
+        assert speed == pytest.approx(truth_v, abs=1e-6)
+        assert slope == pytest.approx(truth_t, abs=1e-7)
+        assert k == 1 and m == pytest.approx(1.0, abs=1e-6)
+        assert chi2 == pytest.approx(0.0, abs=1e-4)  # the prior's share: eta^T P eta = 3e-5
+        cov = np.linalg.inv(info)
+        assert np.all(np.linalg.eigvalsh(cov) > 0)
+    # the profile's nuisance estimate is the truth at the node nearest it
+    chi2, best, offset = fit.profile(z, var, range(6, 7), range(20, 21), range(0, 3), np.ones_like(z))
+    assert best[0, 0] == 1
+
+
+def test_fit_without_a_feasible_node_is_none() -> None:
+    ns, nt, nm, nf = 3, 3, 1, 8
+    fit = FamilyFit(
+        np.zeros((ns, nt, nm, nf)),
+        np.zeros((ns, nt, nm), dtype=bool),
+        np.zeros((ns, nt, nm, 2, nf)),
+        np.ones(nf),
+        np.linspace(1.0, 1.2, ns),
+        np.linspace(-0.1, 0.1, nt),
+        1.0,
+        1.0,
+        3.0,
+    )
+    assert fit.fit(np.zeros((nt, nf)), np.ones((nt, nf)), (1, 1), 0) is None
