@@ -4,6 +4,9 @@
 * :mod:`.family` - the gait family of a cell (:class:`~.family.GaitFamily`) and its continuation in step
   duration;
 * :mod:`.family_measure` - the family's dimension and extent at sample cells (doc/gait_family.md);
+* :mod:`.family_tangents` - the family's two directions the library does not sample, and the step
+  features' derivatives along them;
+* :mod:`.template_features` - the step features of one template (what the estimator compares);
 * :mod:`.spec` - what determines a library's numbers (:class:`~.spec.BuildSpec`);
 * :mod:`.tasks` - the build's units of work, pure functions run in any worker;
 * :mod:`.checkpoint` - per-speed checkpoints of a build;
