@@ -98,3 +98,14 @@ def test_fit_without_a_feasible_node_is_none() -> None:
         3.0,
     )
     assert fit.fit(np.zeros((nt, nf)), np.ones((nt, nf)), (1, 1), 0) is None
+
+
+def test_the_bank_fits_the_family_only_where_the_library_has_matching_tangents() -> None:
+    from dualslip_ros.estimator.matching import TemplateBank
+    from dualslip_ros.library.gait_library import load_library
+
+    lib = load_library(None)
+    on = 60.0 / (lib.mass * lib.gravity)
+    assert TemplateBank(lib, on, 0.5 * on, 10, tangent_sd=1.0).family_fit is not None
+    assert TemplateBank(lib, on, 0.5 * on, 10, tangent_sd=0.0).family_fit is None  # asked not to
+    assert TemplateBank(lib, on, 0.5 * on, 8, tangent_sd=1.0).family_fit is None  # tangents are of 10 bins
