@@ -10,10 +10,14 @@ import numpy as np
 import pytest
 
 from dualslip_ros.errors import LibraryError
+from dualslip_ros.estimator.config import EstimatorConfig
 from dualslip_ros.library.assemble import TEMPLATE_CHANNELS, resimulate
 from dualslip_ros.library.family import family_to_arrays
-from dualslip_ros.library.family_measure import problem_jacobian, problem_values
+from dualslip_ros.library.family_measure import active_rows, problem_values, project
 from dualslip_ros.library.family_tangents import (
+    DEFAULT_BINS,
+    DEFAULT_HYSTERESIS,
+    DEFAULT_THRESHOLD_N,
     TANGENT_STEP,
     default_setup,
     feature_tangents,
@@ -54,20 +58,6 @@ def _features(lib: GaitLibrary, p: np.ndarray, speed: float, slope: float) -> np
     ]
 
 
-def _project(
-    model: DualSlipModel, x: np.ndarray, speed: float, slope: float, rows: list[int], target: np.ndarray
-):
-    for _ in range(10):
-        r = problem_values(model, x, slope, speed)[rows] - target
-        if np.max(np.abs(r)) < 1e-12:
-            break
-        x = (
-            x
-            + np.linalg.lstsq(problem_jacobian(model, x, slope, speed)[rows], -r, rcond=None)[0] * PARAM_SCALE
-        )
-    return x
-
-
 def test_tangents_are_orthonormal_and_keep_the_constraints(shipped: GaitLibrary) -> None:
     speed, slope, p = _gait(shipped)
     model = _model(shipped)
@@ -75,7 +65,7 @@ def test_tangents_are_orthonormal_and_keep_the_constraints(shipped: GaitLibrary)
     assert basis.shape == (2, 11) and np.all(np.isfinite(basis))
     np.testing.assert_allclose(basis @ basis.T, np.eye(2), atol=1e-10)
     val = problem_values(model, p, slope, speed)
-    rows = [1, 2, 3, 4, 5, 6] + [7 + k for k in range(3) if val[7 + k] < 1e-7] + [10]
+    rows = active_rows(val, duration=True)
     # A step along a tangent leaves the active constraints and the step duration off by O(eps^2) only: ten
     # times smaller a step, a hundred times smaller a violation (a direction out of the set: ten times).
     violation = []
@@ -83,6 +73,16 @@ def test_tangents_are_orthonormal_and_keep_the_constraints(shipped: GaitLibrary)
         moved = problem_values(model, p + eps * basis[0] * PARAM_SCALE, slope, speed)
         violation.append(float(np.max(np.abs(moved[rows] - val[rows]))))
     assert violation[0] / violation[1] > 50.0
+
+
+def test_the_tangents_setup_is_the_estimators_default() -> None:
+    """The library layer cannot import the estimator's config: its copies of the defaults must agree."""
+    cfg = EstimatorConfig()
+    assert (
+        cfg.contact_threshold,
+        cfg.contact_hysteresis,
+        cfg.bins_per_phase,
+    ) == (DEFAULT_THRESHOLD_N, DEFAULT_HYSTERESIS, DEFAULT_BINS)
 
 
 def test_shipped_tangents_are_what_the_module_computes(shipped: GaitLibrary) -> None:
@@ -110,9 +110,9 @@ def test_features_follow_the_tangents_linearly(shipped: GaitLibrary) -> None:
     assert fam is not None and fam.tangents is not None
     basis = tangent_basis(model, speed, slope, p)
     val = problem_values(model, p, slope, speed)
-    rows = [1, 2, 3, 4, 5, 6] + [7 + k for k in range(3) if val[7 + k] < 1e-7] + [10]
+    rows = active_rows(val, duration=True)
     eta = np.array([0.1, -0.05])
-    moved = _project(model, p + (eta @ basis) * PARAM_SCALE, speed, slope, rows, val[rows])
+    moved = project(model, p + (eta @ basis) * PARAM_SCALE, rows, slope, speed, val[rows])
     f0, f1 = _features(shipped, p, speed, slope), _features(shipped, moved, speed, slope)
     predicted = f0 + eta @ fam.tangents[CELL].astype(float)
     assert np.linalg.norm(f1 - predicted) < 0.05 * np.linalg.norm(f1 - f0)

@@ -138,12 +138,17 @@ def test_chi2_grid_is_the_weighted_sum_of_squares_with_infeasible_cells_infinite
     assert np.all(np.isinf(got[~feasible]))
 
 
-def test_chi2_grid_counts_large_residuals_by_hubers_rho() -> None:
-    rng = np.random.default_rng(6)
-    ns, nt, nf = 3, 4, 25
+def _grid_problem(seed: int, ns: int, nt: int, nf: int) -> tuple[np.ndarray, ...]:
+    """Random features (ns, nt, nf) of an all-feasible grid, and an observation (z, var, model_var)."""
+    rng = np.random.default_rng(seed)
     features = rng.normal(size=(ns, nt, nf))
     feasible = np.ones((ns, nt), dtype=bool)
     z, var, model_var = rng.normal(size=(nt, nf)), rng.uniform(0.1, 1.0, (nt, nf)), rng.uniform(0.01, 0.1, nf)
+    return features, feasible, z, var, model_var
+
+
+def test_chi2_grid_counts_large_residuals_by_hubers_rho() -> None:
+    features, feasible, z, var, model_var = _grid_problem(6, 3, 4, 25)
     z[:, 3] += 40.0  # an outlier in one feature
     c = 2.5
     q = (z[None] - features) ** 2 / (var + model_var)
@@ -154,11 +159,8 @@ def test_chi2_grid_counts_large_residuals_by_hubers_rho() -> None:
 
 
 def test_chi2_window_with_a_column_step_is_the_grid_on_those_columns_only() -> None:
-    rng = np.random.default_rng(8)
-    ns, nt, nf = 5, 11, 21
-    features = rng.normal(size=(ns, nt, nf))
-    feasible = np.ones((ns, nt), dtype=bool)
-    z, var, model_var = rng.normal(size=(nt, nf)), rng.uniform(0.1, 1.0, (nt, nf)), rng.uniform(0.01, 0.1, nf)
+    ns, nt = 5, 11
+    features, feasible, z, var, model_var = _grid_problem(8, ns, nt, 21)
     full = S.chi2_grid(z, var, model_var, features, feasible, 3.0)
     got = S.chi2_window(z, var, model_var, features, feasible, 3.0, 1, 4, 2, 11, 4)
     cols = np.zeros(nt, dtype=bool)

@@ -183,8 +183,14 @@ class FamilyFit:
         weight = np.ones_like(z)
         if not math.isfinite(self.huber) or not self.feasible[i, j, k]:
             return weight
-        u = np.abs(z - self.features[i, j, k][None, :]) / np.sqrt(var + self.model_var)
-        return np.where(np.isfinite(u) & (u > self.huber), self.huber / np.maximum(u, 1e-300), 1.0)
+        return huber_weight(
+            np.abs(z - self.features[i, j, k][None, :]) / np.sqrt(var + self.model_var), self.huber
+        )
+
+
+def huber_weight(u: np.ndarray, c: float) -> np.ndarray:
+    """Huber's IRLS weight ``min(1, c / |u|)`` of residuals ``u`` in sigmas (1 where ``u`` is not finite)."""
+    return np.where(np.isfinite(u) & (u > c), c / np.maximum(u, 1e-300), 1.0)
 
 
 def _c(a: np.ndarray) -> np.ndarray:

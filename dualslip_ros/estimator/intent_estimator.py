@@ -226,7 +226,7 @@ class IntentEstimator:
         # The templates see the CoM velocity as measured in the vertical (the filter models how the match
         # moves with the offset, its coupling, whole: a fed-back bias estimate would close a loop that, with
         # the coupling near 1, hardly restores a wrong estimate) and corrected by the scale estimate.
-        b_z, scale, _, _ = self._filter.bias
+        scale = self._filter.bias[1]
         vel = cv[:, 2:4].copy()
         vel[:, 0] /= 1.0 + scale
         grf = self._grf[win.side_a].window(lo, hi), self._grf[win.side_b].window(lo, hi)

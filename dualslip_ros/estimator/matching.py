@@ -32,7 +32,7 @@ import numpy as np
 
 from dualslip_ros.estimator import _match_kernels as _kernels
 from dualslip_ros.estimator import _search_kernels as _search
-from dualslip_ros.estimator.family_fit import FamilyFit
+from dualslip_ros.estimator.family_fit import FamilyFit, huber_weight
 from dualslip_ros.estimator.gait_events import StepWindow
 from dualslip_ros.estimator.gait_members import GaitMembers
 from dualslip_ros.estimator.scaling import WearerScaling
@@ -50,6 +50,9 @@ _DURATION_FLOOR = 2e-3
 COARSE_STRIDE = 4  # slope columns between the coarse search's (1 deg on the shipped 0.25 deg grid)
 FINE_SPEEDS = 1  # speed rows either side of the coarse search's best node searched in full
 FINE_SLOPES = 6  # slope columns either side (1.5 deg on the shipped grid: the coarse stride and a half)
+# member spacings: least prior sd of the member offset in the family fit, so that a small member_sd (the
+# single-member match's floor) does not pin the fit to one member
+FAMILY_MEMBER_SD_FLOOR = 0.5
 
 
 @dataclass(frozen=True)
@@ -153,7 +156,7 @@ class TemplateBank:
                 _c(lib.speeds),
                 _c(lib.slopes),
                 tangent_sd,
-                max(member_sd, 0.5),
+                max(member_sd, FAMILY_MEMBER_SD_FLOOR),
                 self.huber,
             )
         # The grid search's layout: members as rows (float32: half the memory traffic, rounding far below
@@ -378,8 +381,7 @@ class TemplateBank:
             # counts with
             # weight c / |u|, i.e. its total variance divided by that.
             total = obs.var[j] + model_var
-            u_abs = np.abs(obs.z[j] - features[i, j]) / np.sqrt(total)
-            weight = np.where(u_abs > self.huber, self.huber / np.maximum(u_abs, 1e-300), 1.0)
+            weight = huber_weight(np.abs(obs.z[j] - features[i, j]) / np.sqrt(total), self.huber)
             model_var = np.ascontiguousarray(
                 np.where(np.isfinite(weight), total / weight - obs.var[j], model_var)
             )

@@ -84,9 +84,30 @@ def problem_jacobian(
     return jac
 
 
-def _project(model: DualSlipModel, x: np.ndarray, rows: list[int], slope: float, speed: float) -> np.ndarray:
+ACTIVE = 1e-7  # an inequality of Eq 16 below this is active at a zero-cost gait
+
+
+def active_rows(values: np.ndarray, duration: bool = False) -> list[int]:
+    """Rows of :func:`problem_values` that hold at a zero-cost gait: the six equalities, the inequalities at
+    zero, and with ``duration`` the step duration ``t_END`` (held fixed along the family's other
+    directions)."""
+    return (
+        [1, 2, 3, 4, 5, 6] + [7 + k for k in range(3) if values[7 + k] < ACTIVE] + ([10] if duration else [])
+    )
+
+
+def project(
+    model: DualSlipModel,
+    x: np.ndarray,
+    rows: list[int],
+    slope: float,
+    speed: float,
+    target: np.ndarray | None = None,
+) -> np.ndarray:
+    """``x`` moved back onto ``problem_values(...)[rows] = target`` (zeros without) by Gauss-Newton."""
+    goal = np.zeros(len(rows)) if target is None else target
     for _ in range(10):
-        r = problem_values(model, x, slope, speed)[rows]
+        r = problem_values(model, x, slope, speed)[rows] - goal
         if np.max(np.abs(r)) < 1e-13:
             break
         jac = problem_jacobian(model, x, slope, speed)[rows]
@@ -105,7 +126,7 @@ def measure_cell(
 ) -> FamilyMeasure:
     """Dimension and extent of the family at the zero-cost gait ``p`` of ``(speed, slope)``."""
     val = problem_values(model, p, slope, speed)
-    rows = [1, 2, 3, 4, 5, 6] + [7 + k for k in range(3) if val[7 + k] < 1e-7]
+    rows = active_rows(val)
     jac = problem_jacobian(model, p, slope, speed)[rows]
     _, sv, vt = np.linalg.svd(jac)
     rank = int(np.sum(sv > 1e-6 * sv[0]))
@@ -115,7 +136,7 @@ def measure_cell(
         corrections = []
         for e in (eps, eps / 10):
             start = p + e * n * PARAM_SCALE
-            end = _project(model, start, rows, slope, speed)
+            end = project(model, start, rows, slope, speed)
             corrections.append(float(np.linalg.norm((end - start) / PARAM_SCALE)))
             out = problem_values(model, end, slope, speed)
             step = simulate_step(model, end, slope)
@@ -214,7 +235,7 @@ def longest_step(
             return x, "mid-stance" if 7 in rows else "fold"
         direction = tangent / np.linalg.norm(tangent) * PARAM_SCALE
         while eps >= 1e-4:
-            trial = _project(model, x + eps * direction, rows, slope, speed)
+            trial = project(model, x + eps * direction, rows, slope, speed)
             why = _why_not_gait(model, speed, slope, trial, rows)
             if not why and problem_values(model, trial, slope, speed)[10] > val[10]:
                 x, eps = trial, min(1.5 * eps, 3e-2)

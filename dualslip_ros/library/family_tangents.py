@@ -36,7 +36,7 @@ import numpy as np
 from dualslip_ros.errors import DualSlipError, StepFailure
 from dualslip_ros.library.assemble import TEMPLATE_CHANNELS, resimulate
 from dualslip_ros.library.family import GaitFamily
-from dualslip_ros.library.family_measure import problem_jacobian, problem_values
+from dualslip_ros.library.family_measure import active_rows, problem_jacobian, problem_values
 from dualslip_ros.library.gait_library import GaitLibrary, load_library, save_library
 from dualslip_ros.library.template_features import (
     FEATURE_CHANNELS,
@@ -51,7 +51,6 @@ TANGENT_STEP = 1e-3  # scaled parameter units: the central difference's half ste
 DEFAULT_THRESHOLD_N = 60.0  # the estimator's default contact threshold (EstimatorConfig.contact_threshold)
 DEFAULT_HYSTERESIS = 0.5  # and its contact_hysteresis
 DEFAULT_BINS = 10  # and its bins_per_phase
-ACTIVE = 1e-7  # an inequality below this is active
 DIRECTIONS = 2
 
 
@@ -60,7 +59,7 @@ def tangent_basis(model: DualSlipModel, speed: float, slope: float, p: np.ndarra
     ``PARAM_SCALE`` units; NaN rows where the null space has fewer than two dimensions. With more (an
     inequality not active), the two of the smallest singular values."""
     val = problem_values(model, p, slope, speed)
-    rows = [1, 2, 3, 4, 5, 6] + [7 + k for k in range(3) if val[7 + k] < ACTIVE] + [10]
+    rows = active_rows(val, duration=True)
     jac = problem_jacobian(model, p, slope, speed)[rows]
     _, sv, vt = np.linalg.svd(jac)
     rank = int(np.sum(sv > 1e-6 * sv[0]))
