@@ -32,12 +32,12 @@ from dualslip_ros.tools.accuracy.metrics import Score, score
 # What the estimator scored (slope RMSE deg, speed RMSE m/s) on these test walks, from `accuracy` (the
 # issue-14 estimator: templates and kinematics in one fit with CoM bias states, the search over every member,
 # the family's two unsampled directions fitted in the match, the match's coupling to the bias modelled, the
-# model error E measured over the training split).
+# model error E measured over the training split, the family fit one-sided at the family's last member).
 MEASURED = {
-    "family_offgrid_1.42_-5.3deg": (0.062, 0.0018),
-    "family_slope_step_0to6_1.30": (0.121, 0.0014),
-    "sensor_vz_bias_b": (0.930, 0.0043),
-    "sensor_odometry_b": (0.154, 0.0015),
+    "family_offgrid_1.42_-5.3deg": (0.066, 0.0016),
+    "family_slope_step_0to6_1.30": (0.122, 0.0018),
+    "sensor_vz_bias_b": (0.932, 0.0063),
+    "sensor_odometry_b": (0.152, 0.0054),
     "sensor_100hz_dropouts_b": (0.140, 0.0014),
     "human_decline": (0.101, 0.0008),
 }

@@ -27,13 +27,18 @@ def _walk_velocity(rng: np.random.Generator, n: int = 700) -> tuple[np.ndarray, 
     return t, np.stack([vx, vz], axis=1)
 
 
-def _midstance_reference(t: np.ndarray, v: np.ndarray, t0: float, t1: float) -> np.ndarray:
+def _midstance_reference(
+    t: np.ndarray, v: np.ndarray, t0: float, t1: float, mean: np.ndarray | None = None
+) -> np.ndarray:
+    """Downward zeros of ``ydot_g`` of the velocity less ``mean`` (world, zero if None) per slope."""
     sel = (t >= t0) & (t <= t1)
     mid, half = 0.5 * (t0 + t1), 0.5 * (t1 - t0)
     x = (t[sel] - mid) / half
     coef = np.polynomial.chebyshev.chebfit(x, v[sel], K.MS_DEGREE)
     grid = np.linspace(-1.0, 1.0, K.MS_POINTS)
     p = np.polynomial.chebyshev.chebval(grid, coef)  # (2, points)
+    if mean is not None:
+        p = p - np.asarray(mean, dtype=float)[:, None]
     out = np.empty(SLOPES.size)
     for j, theta in enumerate(SLOPES):
         y = -math.sin(theta) * p[0] + math.cos(theta) * p[1]
@@ -76,8 +81,8 @@ def _bin_mean_reference(t: np.ndarray, sig: np.ndarray, edges: np.ndarray) -> np
     return np.diff(at, axis=0) / np.diff(edges)[:, None]
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_observe_features_are_rotated_bin_means_with_their_variances(seed: int) -> None:
+@pytest.mark.parametrize(("seed", "offset_free"), [(0, False), (1, False), (2, True)])
+def test_observe_features_are_rotated_bin_means_with_their_variances(seed: int, offset_free: bool) -> None:
     rng = np.random.default_rng(seed)
     ct, cv = _walk_velocity(rng, 900)
     # GRF streams with their own, different stamps (the kernel must not assume shared stamps).
@@ -92,12 +97,14 @@ def test_observe_features_are_rotated_bin_means_with_their_variances(seed: int) 
     units = np.array([3.1, 686.7, 0.32])  # speed, weight, time units of a wearer
     noise = np.array([0.02, 0.02, 0.004])
     ok, z, var, ms, mean_v = K.observe(
-        ct, cv, ta, fa, tb, fb, *events, np.sin(slopes), np.cos(slopes), bins, *units, *noise
+        ct, cv, ta, fa, tb, fb, *events, np.sin(slopes), np.cos(slopes), bins, *units, *noise, offset_free
     )
     assert ok and z.shape == var.shape == (nt, nf)
     lo_b_prev, td_b, lo_a, td_a_next = events
-    ms_a = np.minimum(_midstance_reference(ct, cv, lo_b_prev, td_b)[::8], td_b - 1e-4)
-    ms_b = np.maximum(_midstance_reference(ct, cv, lo_a, td_a_next)[::8], lo_a + 1e-4)
+    # offset_free: mid-stance on the fluctuation about the mean over one step period (TD_B to the next TD_A)
+    step_mean = _bin_mean_reference(ct, cv, np.array([td_b, td_a_next]))[0] if offset_free else None
+    ms_a = np.minimum(_midstance_reference(ct, cv, lo_b_prev, td_b, step_mean)[::8], td_b - 1e-4)
+    ms_b = np.maximum(_midstance_reference(ct, cv, lo_a, td_a_next, step_mean)[::8], lo_a + 1e-4)
     np.testing.assert_allclose(ms, np.stack([ms_a, ms_b], axis=1), atol=1e-9)
     u = np.linspace(0.0, 1.0, bins + 1)
     rate_c = (ct.size - 1) / (ct[-1] - ct[0])
@@ -123,6 +130,35 @@ def test_observe_features_are_rotated_bin_means_with_their_variances(seed: int) 
         np.testing.assert_allclose(
             mean_v[j], _bin_mean_reference(ct, cv, np.array([ms_a[j], ms_b[j]]))[0], rtol=1e-9
         )
+
+
+def test_offset_free_features_hold_no_constant_com_velocity_offset() -> None:
+    """With ``offset_free`` an IMU-integrated CoM's offset (here 0.03 m/s vertical, 0.05 m/s horizontal)
+    leaves mid-stance, the bins and the durations where they were (the velocity bins shift by the offset,
+    which their centring removes); only ``mean_v``, the kinematic measurement, carries it. Without, the
+    offset moves mid-stance."""
+    rng = np.random.default_rng(7)
+    ct, cv = _walk_velocity(rng, 900)
+    ta = tb = ct
+    fa = rng.normal([20.0, 600.0], 60.0, (ct.size, 2))
+    fb = rng.normal([-30.0, 500.0], 60.0, (ct.size, 2))
+    events = (ct[40], ct[330], ct[450], ct[800])
+    args = (np.sin(SLOPES), np.cos(SLOPES), 4, 3.1, 686.7, 0.32, 0.02, 0.02, 0.004)
+    offset = np.array([0.05, 0.03])
+    ok0, z0, var0, ms0, mv0 = K.observe(ct, cv, ta, fa, tb, fb, *events, *args, True)
+    ok1, z1, var1, ms1, mv1 = K.observe(ct, cv + offset, ta, fa, tb, fb, *events, *args, True)
+    assert ok0 and ok1
+    _, _, _, ms_measured, _ = K.observe(ct, cv, ta, fa, tb, fb, *events, *args, False)
+    _, _, _, ms_offset, _ = K.observe(ct, cv + offset, ta, fa, tb, fb, *events, *args, False)
+    assert np.max(np.abs(ms_offset - ms_measured)) > 1e-3  # s: the offset moves the plain mid-stance
+    np.testing.assert_allclose(ms1, ms0, rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(var1, var0, rtol=1e-12)
+    nb = 3 * 4
+    np.testing.assert_allclose(z1[:, 2 * nb :], z0[:, 2 * nb :], rtol=1e-12, atol=1e-12)  # GRF, durations
+    # the velocity bins shift by the rotated offset, which their centring removes (matching.observe)
+    shift = np.stack([offset @ [math.cos(a), math.sin(a)] for a in SLOPES]) / 3.1
+    np.testing.assert_allclose(z1[:, :nb] - z0[:, :nb], np.repeat(shift[:, None], nb, axis=1), atol=1e-12)
+    np.testing.assert_allclose(mv1 - mv0, np.broadcast_to(offset, mv0.shape), atol=1e-12)
 
 
 def test_chi2_grid_is_the_weighted_sum_of_squares_with_infeasible_cells_infinite() -> None:

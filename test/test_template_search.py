@@ -93,3 +93,46 @@ def test_the_match_moves_with_a_vertical_velocity_offset_by_a_measured_share(
     share = np.array(seen)
     assert share.size >= 15
     assert np.all((share > 0.8) & (share < 0.98)), np.round(share, 2)
+
+
+@pytest.mark.parametrize("offset_free", [False, True])
+def test_offset_free_templates_do_not_move_with_a_vertical_velocity_offset(
+    lib: GaitLibrary, monkeypatch: pytest.MonkeyPatch, offset_free: bool
+) -> None:
+    """``IntentEstimator(offset_free=True)`` (``accuracy``'s ``grf_only``): every step of a real walk observed
+    again with its CoM velocity offset by 0.025 m/s vertically (an IMU-integrated CoM's) gives the same
+    features and the same match; the estimator's own templates (mid-stance on the measured velocity) move."""
+    from dualslip_ros.estimator.intent_estimator import IntentEstimator
+
+    steps: list[tuple[object, ...]] = []
+    match = matching.TemplateBank.match
+
+    def recorded(self, win, com, grf_a, grf_b, wearer, noise, prior, gate):  # type: ignore[no-untyped-def]
+        steps.append((win, com, grf_a, grf_b, wearer, noise, prior, gate))
+        return match(self, win, com, grf_a, grf_b, wearer, noise, prior, gate)
+
+    monkeypatch.setattr(matching.TemplateBank, "match", recorded)
+    walk = _walk("family_offgrid_1.27_3.6deg").walk
+    est = IntentEstimator(lib, walk.wearer, offset_free=offset_free)
+    for i in range(walk.t.size):
+        t = float(walk.t[i])
+        est.add_grf(t, "left", walk.grf_left[i])
+        est.add_grf(t, "right", walk.grf_right[i])
+        est.add_com(t, walk.com_position[i], walk.com_velocity[i])
+    assert len(steps) >= 15
+    monkeypatch.undo()
+    bank = est._bank
+    moved = []
+    for win, (ct, cv), grf_a, grf_b, wearer, noise, prior, gate in steps:
+        shifted = cv.copy()
+        shifted[:, 1] += 0.025
+        a = bank.match(win, (ct, cv), grf_a, grf_b, wearer, noise, prior, gate)
+        b = bank.match(win, (ct, shifted), grf_a, grf_b, wearer, noise, prior, gate)
+        assert not isinstance(a, str) and not isinstance(b, str)
+        if offset_free:
+            np.testing.assert_allclose(b[1].z, a[1].z, rtol=0.0, atol=1e-12)
+            assert (b[0].speed, b[0].slope) == pytest.approx((a[0].speed, a[0].slope), abs=1e-9)
+        moved.append(math.degrees(b[0].slope - a[0].slope))
+    if not offset_free:
+        # about 0.9 of the 1.1 deg the offset makes of the mean velocity's direction at 1.27 m/s
+        assert np.median(moved) > 0.5, np.round(moved, 2)

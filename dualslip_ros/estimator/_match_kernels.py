@@ -5,7 +5,8 @@ single call, so a step costs a few hundred microseconds instead of the milliseco
 per-call overhead takes for the same few thousand small operations:
 
 * :func:`observe`: mid-stance per candidate slope (degree-7 Chebyshev least squares of the world
-  CoM velocity over a single-support phase, downward zero of ``ydot_g = -vx sin + vz cos``), the
+  CoM velocity over a single-support phase, downward zero of ``ydot_g = -vx sin + vz cos``, or of its
+  fluctuation about the step period's mean, which no constant CoM velocity offset moves), the
   bin edges, the bin means of the CoM velocity and both GRFs from their trapezoidal running
   integrals, rotated into each candidate's ground frame, and the sensor-noise variance of each
   feature;
@@ -114,16 +115,24 @@ def _chebyshev(x: float, out: np.ndarray) -> None:
 
 @_compiled()
 def midstance(
-    t: np.ndarray, v: np.ndarray, t0: float, t1: float, sin_s: np.ndarray, cos_s: np.ndarray, out: np.ndarray
+    t: np.ndarray,
+    v: np.ndarray,
+    t0: float,
+    t1: float,
+    sin_s: np.ndarray,
+    cos_s: np.ndarray,
+    out: np.ndarray,
+    mean_x: float = 0.0,
+    mean_z: float = 0.0,
 ) -> bool:
     """Per candidate slope, the instant in ``[t0, t1]`` where ``ydot_g`` crosses zero downwards.
 
     Both world velocity components (columns of ``v``) are fitted by least squares with Chebyshev
     polynomials of degree MS_DEGREE on ``x = (t - mid) / half`` (normal equations, solved by
     Cholesky: the basis is well conditioned on [-1, 1]); the fit is evaluated on MS_POINTS points
-    and the first downward crossing of ``-vx sin(theta_j) + vz cos(theta_j)`` is interpolated
-    linearly. Without a downward crossing the point of smallest ``|ydot_g|`` is used. False when the
-    phase holds fewer than ``2 (MS_DEGREE + 1)`` samples.
+    and the first downward crossing of ``-vx sin(theta_j) + vz cos(theta_j)``, the fitted velocity less
+    ``(mean_x, mean_z)``, is interpolated linearly. Without a downward crossing the point of smallest
+    ``|ydot_g|`` is used. False when the phase holds fewer than ``2 (MS_DEGREE + 1)`` samples.
     """
     nb = MS_DEGREE + 1
     if not t1 > t0:
@@ -177,7 +186,7 @@ def midstance(
         for p in range(nb):
             sx += basis[p] * coef[p, 0]
             sz += basis[p] * coef[p, 1]
-        px[g], pz[g] = sx, sz
+        px[g], pz[g] = sx - mean_x, sz - mean_z
     for j in range(sin_s.size):
         s, c = sin_s[j], cos_s[j]
         x_ms = math.nan
@@ -219,12 +228,18 @@ def observe(
     velocity_noise: float,
     grf_noise: float,
     event_time_noise: float,
+    offset_free: bool,
 ) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``(ok, z, var, ms, mean_v)``: features (nt, nf), their sensor variance, mid-stances (nt, 2), mean
     velocity.
 
     The events are the step's ``lo_b_prev, td_b, lo_a, td_a_next``; units and noise are the wearer's
     (speed, weight, time) and the assumed standard deviations (velocity, GRF / body weight, event time).
+    Mid-stance is where the ground-normal velocity crosses zero; with ``offset_free`` where its fluctuation
+    about its mean over ``td_b .. td_a_next`` does: over one step period a periodic gait's ground-normal
+    velocity averages zero (the CoM returns to its height above the ground), so on the model's own gait
+    that is the same instant, and an offset of the measured velocity (an IMU-integrated CoM's) moves it
+    nowhere: with the velocity bins centred (the caller's), no feature then holds the offset.
     Per candidate slope ``j`` the phases are cut at ``ms_a, td_b, lo_a, ms_b`` into ``bins`` equal bins
     each; a bin's mean is the difference of the running integral at its edges over its width, the
     variance of a bin mean is the sample variance over the samples in the bin (at least one), and each
@@ -241,12 +256,18 @@ def observe(
     mean_v = np.empty((nt, 2))
     ms_a = np.empty(nt)
     ms_b = np.empty(nt)
-    if not midstance(ct, cv, lo_b_prev, td_b, sin_s, cos_s, ms_a):
+    cum_v = cumulative(ct, cv)
+    step_x = step_z = 0.0
+    if offset_free:
+        period = max(td_a_next - td_b, _EPS)
+        i0, i1 = _locate(ct, td_b, 0), _locate(ct, td_a_next, 0)
+        step_x = (_integral(td_a_next, ct, cv, cum_v, i1, 0) - _integral(td_b, ct, cv, cum_v, i0, 0)) / period
+        step_z = (_integral(td_a_next, ct, cv, cum_v, i1, 1) - _integral(td_b, ct, cv, cum_v, i0, 1)) / period
+    if not midstance(ct, cv, lo_b_prev, td_b, sin_s, cos_s, ms_a, step_x, step_z):
         return False, z, var, ms, mean_v
-    if not midstance(ct, cv, lo_a, td_a_next, sin_s, cos_s, ms_b):
+    if not midstance(ct, cv, lo_a, td_a_next, sin_s, cos_s, ms_b, step_x, step_z):
         return False, z, var, ms, mean_v
     inv_speed, inv_weight = 1.0 / speed_unit, 1.0 / weight
-    cum_v = cumulative(ct, cv)
     cum_a = cumulative(ta, fa)
     cum_b = cumulative(tb, fb)
     rate_c = (ct.size - 1) / max(ct[ct.size - 1] - ct[0], 1e-9)

@@ -58,8 +58,10 @@ class EstimatorConfig:
     # m/s: the templates' per-walk error at chi2/dof near 1 (rms over the 24 training walks with an unbiased
     # CoM that they fit, 19 of them family walks spread over the range; measured by
     # python -m dualslip_ros.tools.accuracy.calibration with the family's directions fitted; single
-    # members gave 0.030 m/s and 0.64 deg, and the 8 training walks of earlier versions 0.020 and 0.22)
-    model_error_speed: float = 0.011
+    # members gave 0.030 m/s and 0.64 deg, and the 8 training walks of earlier versions 0.020 and 0.22;
+    # 0.011 m/s before the family fit extrapolated beyond the last feasible member, which moves the
+    # stiffness +25 % walk's speed from 0.049 to 0.082 m/s)
+    model_error_speed: float = 0.0174
     model_error_slope_deg: float = 0.080  # deg: the same for the slope
     model_error_memory: float = 10.0  # steps: correlation time of the templates' error
     # kappa of the misfit term kappa J^-1 (chi2 - dof): 30 against 1, 4, 10 and 100 on the training split

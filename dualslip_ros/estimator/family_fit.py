@@ -15,13 +15,22 @@ is ``h_n + D_n^T a`` with ``a`` = (the two tangent coordinates, the member offse
     chi2_n = r^T W r - g^T (A + P)^-1 g,   r = z - h_n,  g = D_n W r,  A = D_n W D_n^T,  P = prior^-1
 
 with ``W`` the features' inverse variances (sensor noise of the bin averages plus the library's model
-error; Huber weights from the centre node's residuals, one IRLS pass). The window is the plain match's
-node +-``WINDOW_SPEEDS`` speed rows, +-``WINDOW_SLOPES`` slope columns and its member +-1; the member is
-profiled out (the least ``chi2`` at each (speed, slope)). From the best node one Gauss-Newton step over
-(speed, slope) and the nuisances jointly, the residual's derivatives in speed and slope taken between
-neighbouring nodes, gives the continuous estimate; the information is the Schur complement of its normal
-matrix on (speed, slope), the marginal information over the nuisances, so it carries their correlation
-with the slope and speed. A best node on the window's border moves the window once.
+error; Huber weights from the centre node's residuals, one IRLS pass). The member direction is the central
+difference of the neighbouring members, one-sided at the family's last feasible member (a walker's gait
+may lie beyond it: at 1.2 m/s on level ground the library's family ends at +4 % step time, the evaluation's
+gait is at +7 %). The window is the plain match's node +-``WINDOW_SPEEDS`` speed rows, +-``WINDOW_SLOPES``
+slope columns and its member +-1; the member is profiled out (the least ``chi2`` at each (speed, slope)).
+A best node on the window's border moves the window, up to ``WINDOW_MOVES`` times: the GRF and timing
+place the slope less sharply than the speed, and the profile's minimum can lie several windows' widths of
+slope away from the plain match's node.
+
+The continuous estimate is the minimum of the quadratic fitted (least squares) to the profiled ``chi2`` at
+the nodes within ``PROFILE_SPEEDS`` rows and ``PROFILE_SLOPES`` columns of the least one, leaving out nodes
+``PROFILE_JUMP`` above it (another member's bowl); its information is half that quadratic's Hessian: the
+curvature of the profile likelihood, i.e. the marginal information over the nuisances. Where the quadratic
+has no minimum, one Gauss-Newton step over (speed, slope) and the nuisances jointly from the least node
+(the residual's derivatives in speed and slope taken between neighbouring nodes), its information the Schur
+complement of its normal matrix on (speed, slope).
 """
 
 from __future__ import annotations
@@ -34,6 +43,12 @@ from dualslip_ros.estimator import _search_kernels as _search
 
 WINDOW_SPEEDS = 2  # speed rows either side of the plain match's node
 WINDOW_SLOPES = 8  # slope columns either side (2 deg on the shipped 0.25 deg grid)
+WINDOW_MOVES = 4  # times a best node on the window's border moves the window (8 deg of slope in all)
+PROFILE_SPEEDS = 1  # nodes either side of the profile's least one that its quadratic is fitted to
+PROFILE_SLOPES = 2
+# chi2 above the least node's beyond which a node is left out of the quadratic: neighbouring speed rows sit
+# 20-70 above it, a node where another member is feasible or the tangents are missing 300 and more
+PROFILE_JUMP = 150.0
 
 
 class FamilyFit:
@@ -59,9 +74,19 @@ class FamilyFit:
         ok = feasible[..., None] & np.isfinite(features)
         f = np.where(ok, features, 0.0)
         for k in range(nm):
+            # Central differences where both neighbours are feasible, one-sided at the family's feasible end
+            # (a walker's gait may lie beyond the library's last feasible member there).
             lo, hi = max(k - 1, 0), min(k + 1, nm - 1)
-            both = ok[:, :, lo] & ok[:, :, hi] & (hi > lo)
-            member[:, :, k] = np.where(both, (f[:, :, hi] - f[:, :, lo]) / max(hi - lo, 1), 0.0)
+            here = ok[:, :, k]
+            up, down = ok[:, :, hi] & (hi > k), ok[:, :, lo] & (lo < k)
+            central = (f[:, :, hi] - f[:, :, lo]) / max(hi - lo, 1)
+            member[:, :, k] = np.where(
+                up & down,
+                central,
+                np.where(
+                    here & up, f[:, :, hi] - f[:, :, k], np.where(here & down, f[:, :, k] - f[:, :, lo], 0.0)
+                ),
+            )
         directions = np.concatenate([np.nan_to_num(tangents, nan=0.0), member[:, :, :, None, :]], axis=3)
         self.directions = _c(directions)  # (ns, nt, nm, 3, nf)
         self.features = _c(features)
@@ -100,7 +125,7 @@ class FamilyFit:
         ns, nt, nm = self.feasible.shape
         i0, j0 = node
         weight = self._huber_weight(z, var, i0, j0, member)
-        for _ in range(2):
+        for _ in range(WINDOW_MOVES + 1):
             rows = range(max(i0 - WINDOW_SPEEDS, 0), min(i0 + WINDOW_SPEEDS + 1, ns))
             cols = range(max(j0 - WINDOW_SLOPES, 0), min(j0 + WINDOW_SLOPES + 1, nt))
             members = range(max(member - 1, 0), min(member + 2, nm))
@@ -116,11 +141,60 @@ class FamilyFit:
             i0, j0, member = i, j, int(best_member[a, b])
         k = int(best_member[a, b])
         got = self._gauss_newton(z, var, weight, i, j, k)
+        if got is not None and math.isfinite(got[4]):
+            speed, slope, info, offset_m, cost = got
+            m = k + float(np.clip(offset_m, -0.5, 0.5))
+            return speed, slope, info, min(cost, float(chi2[a, b])), (i, j), k, m
+        # The linearised step left the cell (or had no minimum): the profile's own quadratic.
+        m = k + float(np.clip(offset[a, b], -0.5, 0.5))
+        quad = self._profile_minimum(chi2, int(a), int(b), rows, cols)
+        if quad is not None:
+            speed, slope, info, cost = quad
+            return speed, slope, info, min(cost, float(chi2[a, b])), (i, j), k, m
         if got is None:
             return None
-        speed, slope, info, offset_m, cost = got
-        m = k + float(np.clip(offset_m, -0.5, 0.5))
-        return speed, slope, info, min(cost, float(chi2[a, b])), (i, j), k, m
+        speed, slope, info, offset_m, _ = got
+        return speed, slope, info, float(chi2[a, b]), (i, j), k, k + float(np.clip(offset_m, -0.5, 0.5))
+
+    def _profile_minimum(
+        self, chi2: np.ndarray, a: int, b: int, rows: range, cols: range
+    ) -> tuple[float, float, np.ndarray, float] | None:
+        """The minimum of the quadratic fitted to the profiled ``chi2`` at the nodes within
+        ``PROFILE_SPEEDS`` rows and ``PROFILE_SLOPES`` columns of its least node ``(a, b)`` (window indices):
+        ``(speed, slope, information, chi2)``, the information half the quadratic's Hessian (the profile's
+        curvature: the marginal information over the nuisances); None where the quadratic has no minimum
+        or too few nodes are feasible."""
+        ra = range(max(a - PROFILE_SPEEDS, 0), min(a + PROFILE_SPEEDS + 1, chi2.shape[0]))
+        cb = range(max(b - PROFILE_SLOPES, 0), min(b + PROFILE_SLOPES + 1, chi2.shape[1]))
+        if len(ra) < 3 or len(cb) < 3:
+            return None
+        u, v = np.meshgrid(np.arange(ra.start, ra.stop) - a, np.arange(cb.start, cb.stop) - b, indexing="ij")
+        c = chi2[ra.start : ra.stop, cb.start : cb.stop]
+        # A node whose chi2 jumps (another member feasible there, no tangents of its own) is not on the
+        # minimum's quadratic bowl.
+        ok = np.isfinite(c) & (c - chi2[a, b] < PROFILE_JUMP)
+        if np.count_nonzero(ok) < 6:
+            return None
+        u, v, c = u[ok].astype(float), v[ok].astype(float), c[ok]
+        basis = np.column_stack([np.ones_like(u), u, v, u * u, u * v, v * v])
+        coef, *_ = np.linalg.lstsq(basis, c, rcond=None)
+        hess = np.array([[2.0 * coef[3], coef[4]], [coef[4], 2.0 * coef[5]]])
+        if not (hess[0, 0] > 0.0 and np.linalg.det(hess) > 0.0):
+            return None
+        delta = np.clip(-np.linalg.solve(hess, coef[1:3]), -1.0, 1.0)
+        cost = float(coef[0] + coef[1:3] @ delta + 0.5 * delta @ hess @ delta)
+        i, j = rows.start + a, cols.start + b
+        ns, nt = self.speeds.size, self.slopes.size
+        ds = float(self.speeds[min(i + 1, ns - 1)] - self.speeds[max(i - 1, 0)]) / 2.0
+        dt = float(self.slopes[min(j + 1, nt - 1)] - self.slopes[max(j - 1, 0)]) / 2.0
+        scale = np.array([1.0 / ds, 1.0 / dt])
+        info = 0.5 * hess * np.outer(scale, scale)
+        return (
+            float(self.speeds[i] + delta[0] * ds),
+            float(self.slopes[j] + delta[1] * dt),
+            info,
+            max(cost, 0.0),
+        )
 
     def _gauss_newton(
         self, z: np.ndarray, var: np.ndarray, weight: np.ndarray, i: int, j: int, k: int

@@ -62,8 +62,17 @@ class IntentEstimator:
     """Speed and slope intent from GRF and CoM samples (see the module docstring)."""
 
     def __init__(
-        self, library: GaitLibrary, wearer: WearerScaling | None = None, config: EstimatorConfig | None = None
+        self,
+        library: GaitLibrary,
+        wearer: WearerScaling | None = None,
+        config: EstimatorConfig | None = None,
+        offset_free: bool = False,
     ) -> None:
+        """``offset_free``: templates that hold no constant CoM velocity offset
+        (:class:`~dualslip_ros.estimator.matching.TemplateBank`'s), what the GRF and the gait timing alone
+        know; an analysis setting (``accuracy``'s ``grf_only``), not the node's: their slope scatters by
+        0.6-2.5 deg per step on the library's own gaits with 2 % BW GRF noise, against 0.04-0.15 deg for
+        templates that see the measured velocity (doc/estimator.md, section 4)."""
         self.wearer = wearer = WearerScaling() if wearer is None else wearer
         self.config = cfg = EstimatorConfig() if config is None else config
         self.library = library
@@ -78,6 +87,7 @@ class IntentEstimator:
             cfg.outlier_threshold,
             cfg.member_sd,
             cfg.tangent_sd,
+            offset_free,
         )
         self._noise = NoiseModel(cfg.grf_noise, cfg.velocity_noise, cfg.event_time_noise)
         self._log = ProblemLog()

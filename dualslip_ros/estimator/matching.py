@@ -107,10 +107,15 @@ class TemplateBank:
         huber: float = math.inf,
         member_sd: float = 0.0,
         tangent_sd: float = 0.0,
+        offset_free: bool = False,
     ) -> None:
         """``tangent_sd`` > 0: the match fits the gait family's two unsampled directions too (prior sd in
-        scaled parameter units, :mod:`.family_fit`) where the library has their tangents for ``bins``."""
+        scaled parameter units, :mod:`.family_fit`) where the library has their tangents for ``bins``.
+        ``offset_free``: mid-stance on the CoM velocity's fluctuation about the step's mean (see
+        :func:`._match_kernels.observe`), so that no feature holds a constant CoM velocity offset: the match
+        is then what the GRF, the gait timing and the velocity's fluctuation alone say."""
         self.lib = lib
+        self.offset_free = bool(offset_free)
         self.member_var_floor = float(member_sd) ** 2
         self.members = members = GaitMembers.of(lib)
         self.huber = float(huber)
@@ -222,7 +227,7 @@ class TemplateBank:
             _c(ct), _c(cv), _c(grf_a[0]), _c(grf_a[1]), _c(grf_b[0]), _c(grf_b[1]),
             win.lo_b_prev, win.td_b, win.lo_a, win.td_a_next, self._sin_slopes, self._cos_slopes, self.bins,
             wearer.speed_unit, wearer.weight, wearer.time_unit,
-            noise.velocity_noise, noise.grf_noise, noise.event_time_noise,
+            noise.velocity_noise, noise.grf_noise, noise.event_time_noise, self.offset_free,
         )  # fmt: skip
         if not ok:
             return None
@@ -458,6 +463,7 @@ def _warm_up() -> None:
         0.01,
         0.01,
         0.01,
+        False,
     )
     features = np.zeros((2, nt, nf))
     feasible = np.ones((2, nt), dtype=np.bool_)

@@ -8,10 +8,12 @@
 * ``templates``: the same run of the estimator, each step's template match alone (``template_speed``,
   ``template_slope``: GRF, gait timing and the velocity's fluctuation, before the mean CoM velocity is
   fused); no uncertainty, no actuation; steps whose match lies on the library's edge are left out;
-* ``grf_only``: the same estimator, its CoM velocity input with each step's mean replaced by one fixed
-  velocity, the library's middle speed on level ground, for every walk (the position integrated from
-  it): GRF, gait timing and the velocity's fluctuation within the step are kept, so whatever it gets
-  right beyond that fixed velocity comes from what the templates know;
+* ``grf_only``: the same estimator with templates that hold no constant CoM velocity offset
+  (``IntentEstimator(offset_free=True)``: mid-stance found on the velocity's fluctuation), its CoM
+  velocity input with each step's mean replaced by one fixed velocity, the library's middle speed on level
+  ground, for every walk (the position integrated from it), and told that this mean says nothing of the
+  intent (:func:`unknown_mean`: CoM-bias priors of 1 m/s and 100 %): what it gets right comes from the
+  GRF, the gait timing and the velocity's fluctuation within the step, filtered over steps;
 * ``kinematic_baseline``: :mod:`dualslip_ros.estimator.kinematic_baseline`, at every touchdown the mean
   CoM velocity since the same leg's previous touchdown. No uncertainty, no actuation.
 
@@ -33,6 +35,7 @@ from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk
 
 METHODS = ("estimator", "templates", "drift_free", "grf_only", "kinematic_baseline")
+UNKNOWN_MEAN_SD = 1.0  # m/s and relative: grf_only's CoM-bias priors, far beyond any walk's mean velocity
 
 
 @dataclass(frozen=True)
@@ -73,7 +76,11 @@ def run_method(
     if method == "grf_only":
         mid = 0.5 * (library.speeds[0] + library.speeds[-1])
         return _run_estimator(
-            without_mean_velocity(walk.walk, mid), library, config or EstimatorConfig(), method
+            without_mean_velocity(walk.walk, mid),
+            library,
+            unknown_mean(config or EstimatorConfig()),
+            method,
+            offset_free=True,
         )
     if method == "kinematic_baseline":
         return MethodResult(method, kinematic_baseline(walk.walk), math.nan)
@@ -87,6 +94,13 @@ def drift_free(config: EstimatorConfig) -> EstimatorConfig:
     )
 
 
+def unknown_mean(config: EstimatorConfig) -> EstimatorConfig:
+    """``config`` for a CoM velocity whose step mean says nothing of the intent: bias priors so wide
+    (``UNKNOWN_MEAN_SD``: 1 m/s vertical offset, 100 % scale error) that the bias states take the mean
+    whole, and the intent is the templates' alone."""
+    return replace(config, bias_vertical_sd=UNKNOWN_MEAN_SD, bias_scale_sd=UNKNOWN_MEAN_SD)
+
+
 def templates_of(estimator: MethodResult) -> MethodResult:
     """The ``templates`` method from a run of the ``estimator`` method: its steps' template matches alone."""
     alone = tuple(
@@ -98,9 +112,9 @@ def templates_of(estimator: MethodResult) -> MethodResult:
 
 
 def _run_estimator(
-    w: SynthesisedWalk, library: GaitLibrary, config: EstimatorConfig, method: str
+    w: SynthesisedWalk, library: GaitLibrary, config: EstimatorConfig, method: str, offset_free: bool = False
 ) -> MethodResult:
-    est = IntentEstimator(library, w.wearer, config)
+    est = IntentEstimator(library, w.wearer, config, offset_free=offset_free)
     out: list[StepEstimate] = []
     scored = served = 0
     after = w.step_start[4] if w.step_start.size > 4 else math.inf
