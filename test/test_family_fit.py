@@ -84,6 +84,103 @@ def test_fit_recovers_speed_slope_and_the_nuisance_of_linear_features() -> None:
     assert best[0, 0] == 1
 
 
+def _linear_family(rng: np.random.Generator, nm: int = 3) -> tuple:
+    """Features linear in speed, slope and member over a 13 x 33 grid (the test above's model)."""
+    speeds, slopes = np.linspace(1.0, 1.6, 13), np.radians(np.linspace(-4.0, 4.0, 33))
+    nf = 40
+    a_v, a_t, a_m = rng.normal(size=nf), rng.normal(size=nf) * 20.0, rng.normal(size=nf)
+    base = rng.normal(size=nf)
+    vv, tt, mm = np.meshgrid(speeds, slopes, np.arange(nm), indexing="ij")
+    features = base + vv[..., None] * a_v + tt[..., None] * a_t + mm[..., None] * a_m
+    return speeds, slopes, features, (base, a_v, a_t, a_m)
+
+
+def test_the_member_direction_is_one_sided_at_the_familys_last_feasible_member() -> None:
+    """Where a neighbouring member is infeasible the member direction is the difference to the feasible one
+    (it was zero, and a gait beyond the family's feasible end could not be reached), central elsewhere."""
+    speeds, slopes, features, (_, _, _, a_m) = _linear_family(np.random.default_rng(4))
+    ns, nt, nm, nf = features.shape
+    feasible = np.ones((ns, nt, nm), dtype=bool)
+    feasible[:, :5, 2] = False  # the last member infeasible on the first slope columns
+    fit = FamilyFit(
+        features, feasible, np.zeros((ns, nt, nm, 2, nf)), np.ones(nf), speeds, slopes, 1.0, 1.0, math.inf
+    )
+    member_dir = fit.directions[..., 2, :]
+    np.testing.assert_allclose(
+        member_dir[:, :5, 1], np.broadcast_to(a_m, (ns, 5, nf)), atol=1e-12
+    )  # one-sided
+    np.testing.assert_allclose(member_dir[:, 5:, 1], np.broadcast_to(a_m, (ns, nt - 5, nf)), atol=1e-12)
+    np.testing.assert_allclose(member_dir[:, :, 0], np.broadcast_to(a_m, (ns, nt, nf)), atol=1e-12)
+    assert np.all(member_dir[:, :5, 2] == 0.0)  # an infeasible member has none
+
+
+def test_a_gait_beyond_the_last_feasible_member_is_reached() -> None:
+    """The walk is member 2.6 where member 2 is the family's last feasible one: the fit extrapolates along the
+    one-sided member direction and lands on the truth's speed and slope (the prior on the offset is wide)."""
+    speeds, slopes, features, (base, a_v, a_t, a_m) = _linear_family(np.random.default_rng(5), nm=4)
+    ns, nt, nm, nf = features.shape
+    feasible = np.ones((ns, nt, nm), dtype=bool)
+    feasible[..., 3] = False
+    truth_v, truth_t = 1.27, math.radians(-0.7)
+    z = np.broadcast_to(base + truth_v * a_v + truth_t * a_t + 2.6 * a_m, (nt, nf)).copy()
+    var = np.full((nt, nf), 1e-4)
+    fit = FamilyFit(
+        features,
+        feasible,
+        np.zeros((ns, nt, nm, 2, nf)),
+        np.full(nf, 1e-6),
+        speeds,
+        slopes,
+        1.0,
+        100.0,
+        math.inf,
+    )
+    got = fit.fit(z, var, (5, 16), 2)
+    assert got is not None
+    speed, slope, _, chi2, _, k, _ = got
+    assert k == 2
+    assert speed == pytest.approx(truth_v, abs=1e-6) and slope == pytest.approx(truth_t, abs=1e-7)
+    assert chi2 == pytest.approx(0.0, abs=1e-3)
+
+
+def test_the_profiles_quadratic_gives_its_minimum_and_curvature() -> None:
+    """On a profiled chi2 that is a quadratic bowl in (speed, slope) the fallback returns its minimum between
+    nodes and half its Hessian, in library units, as the information; a node far above the bowl (another
+    member's) is left out; a saddle has no minimum."""
+    speeds, slopes = np.linspace(1.0, 1.6, 13), np.radians(np.linspace(-4.0, 4.0, 33))
+    nf = 4
+    fit = FamilyFit(
+        np.zeros((13, 33, 1, nf)),
+        np.ones((13, 33, 1), dtype=bool),
+        np.zeros((13, 33, 1, 2, nf)),
+        np.ones(nf),
+        speeds,
+        slopes,
+        1.0,
+        1.0,
+        math.inf,
+    )
+    rows, cols = range(3, 8), range(10, 27)
+    dv, dt = speeds[1] - speeds[0], slopes[1] - slopes[0]
+    v0, t0 = 1.27, math.radians(0.3)
+    info = np.array([[900.0, 1500.0], [1500.0, 40000.0]])  # positive definite, correlated
+    vv, tt = np.meshgrid(speeds[3:8], slopes[10:27], indexing="ij")
+    d = np.stack([vv - v0, tt - t0], axis=-1)
+    chi2 = 5.0 + np.einsum("abi,ij,abj->ab", d, info, d)
+    a, b = np.unravel_index(int(np.argmin(chi2)), chi2.shape)
+    chi2_jump = chi2.copy()
+    chi2_jump[a + 1, b - 1] += 500.0  # another member's node beside the least one
+    for c in (chi2, chi2_jump):
+        got = fit._profile_minimum(c, int(a), int(b), rows, cols)
+        assert got is not None
+        speed, slope, information, cost = got
+        assert speed == pytest.approx(v0, abs=1e-9) and slope == pytest.approx(t0, abs=1e-9)
+        np.testing.assert_allclose(information, info, rtol=1e-8)
+        assert cost == pytest.approx(5.0, abs=1e-8)
+    saddle = 5.0 + (vv - v0) ** 2 / dv**2 - (tt - t0) ** 2 / dt**2
+    assert fit._profile_minimum(saddle, int(a), int(b), rows, cols) is None
+
+
 def test_fit_without_a_feasible_node_is_none() -> None:
     ns, nt, nm, nf = 3, 3, 1, 8
     fit = FamilyFit(
