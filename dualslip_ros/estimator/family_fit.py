@@ -24,13 +24,14 @@ A best node on the window's border moves the window, up to ``WINDOW_MOVES`` time
 place the slope less sharply than the speed, and the profile's minimum can lie several windows' widths of
 slope away from the plain match's node.
 
-The continuous estimate is the minimum of the quadratic fitted (least squares) to the profiled ``chi2`` at
-the nodes within ``PROFILE_SPEEDS`` rows and ``PROFILE_SLOPES`` columns of the least one, leaving out nodes
-``PROFILE_JUMP`` above it (another member's bowl); its information is half that quadratic's Hessian: the
-curvature of the profile likelihood, i.e. the marginal information over the nuisances. Where the quadratic
-has no minimum, one Gauss-Newton step over (speed, slope) and the nuisances jointly from the least node
-(the residual's derivatives in speed and slope taken between neighbouring nodes), its information the Schur
-complement of its normal matrix on (speed, slope).
+From the least node one Gauss-Newton step over (speed, slope) and the nuisances jointly (the residual's
+derivatives in speed and slope taken between neighbouring nodes) gives the continuous estimate; its
+information is the Schur complement of the normal matrix on (speed, slope), the marginal information over
+the nuisances, so it carries their correlation with the slope and speed. Where that step leaves its cell
+(the linearisation does not hold over it), the estimate is the minimum of the quadratic fitted (least
+squares) to the profiled ``chi2`` at the nodes within ``PROFILE_SPEEDS`` rows and ``PROFILE_SLOPES`` columns
+of the least one, leaving out nodes ``PROFILE_JUMP`` above it (another member's bowl), and its information
+half that quadratic's Hessian: the curvature of the profile likelihood, again marginal over the nuisances.
 """
 
 from __future__ import annotations
