@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from dualslip_ros.estimator import _search_kernels as S
-from dualslip_ros.estimator.family_fit import FamilyFit
+from dualslip_ros.estimator.family_fit import FamilyFit, huber_weight
 
 
 def _reference(z, var, weight, model_var, features, directions, feasible, prior):
@@ -179,6 +179,31 @@ def test_the_profiles_quadratic_gives_its_minimum_and_curvature() -> None:
         assert cost == pytest.approx(5.0, abs=1e-8)
     saddle = 5.0 + (vv - v0) ** 2 / dv**2 - (tt - t0) ** 2 / dt**2
     assert fit._profile_minimum(saddle, int(a), int(b), rows, cols) is None
+
+
+def test_huber_weights_are_filled_for_the_windows_columns_once() -> None:
+    """The centre node's Huber weights, column by column as the window moves: on the asked columns the full
+    array's, ones elsewhere, and a column already weighted is left as it is."""
+    rng = np.random.default_rng(6)
+    speeds, slopes, features, _ = _linear_family(rng)
+    ns, nt, nm, nf = features.shape
+    fit = FamilyFit(
+        features, np.ones((ns, nt, nm), dtype=bool), np.zeros((ns, nt, nm, 2, nf)), np.full(nf, 0.01),
+        speeds, slopes, 1.0, 1.0, 3.0,
+    )  # fmt: skip
+    z = features[6, :, 1] + rng.normal(scale=0.5, size=(nt, nf))
+    var = np.full((nt, nf), 0.01)
+    full = huber_weight(np.abs(z - features[6, 16, 1]) / np.sqrt(var + 0.01), 3.0)
+    assert np.any(full < 1.0)
+    weight, weighted = np.ones_like(z), np.zeros(nt, dtype=bool)
+    fit._huber_weight(z, var, (6, 16, 1), range(10, 20), weight, weighted)
+    np.testing.assert_array_equal(weight[10:20], full[10:20])
+    assert np.all(weight[:10] == 1.0) and np.all(weight[20:] == 1.0)
+    weight[12] = 0.5  # a weighted column is not computed again
+    fit._huber_weight(z, var, (6, 16, 1), range(12, 25), weight, weighted)
+    assert np.all(weight[12] == 0.5)
+    np.testing.assert_array_equal(weight[20:25], full[20:25])
+    assert weighted[10:25].all() and not weighted[:10].any()
 
 
 def test_fit_without_a_feasible_node_is_none() -> None:

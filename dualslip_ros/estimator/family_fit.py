@@ -125,11 +125,14 @@ class FamilyFit:
         ``z``, ``var`` (nt, nf): the observation's features and their sensor variances per candidate slope."""
         ns, nt, nm = self.feasible.shape
         i0, j0 = node
-        weight = self._huber_weight(z, var, i0, j0, member)
+        centre = (i0, j0, member)
+        weight = np.ones_like(z)
+        weighted = np.zeros(nt, dtype=bool)
         for _ in range(WINDOW_MOVES + 1):
             rows = range(max(i0 - WINDOW_SPEEDS, 0), min(i0 + WINDOW_SPEEDS + 1, ns))
             cols = range(max(j0 - WINDOW_SLOPES, 0), min(j0 + WINDOW_SLOPES + 1, nt))
             members = range(max(member - 1, 0), min(member + 2, nm))
+            self._huber_weight(z, var, centre, cols, weight, weighted)
             chi2, best_member, offset = self.profile(z, var, rows, cols, members, weight)
             if not np.any(np.isfinite(chi2)):
                 return None
@@ -252,15 +255,28 @@ class FamilyFit:
         cost = max(float(r0[ok] @ (w[ok] * r0[ok]) + grad @ x), 0.0) if inside else math.inf
         return speed, slope, 0.5 * (schur + schur.T), float(x[4]), cost
 
-    def _huber_weight(self, z: np.ndarray, var: np.ndarray, i: int, j: int, k: int) -> np.ndarray:
-        """Per candidate slope and feature, Huber's weight ``min(1, c / |u|)`` of the residual ``u`` (in
-        sigmas) against the centre node's template (one IRLS pass; ones without Huber)."""
-        weight = np.ones_like(z)
+    def _huber_weight(
+        self,
+        z: np.ndarray,
+        var: np.ndarray,
+        centre: tuple[int, int, int],
+        cols: range,
+        weight: np.ndarray,
+        weighted: np.ndarray,
+    ) -> None:
+        """Huber's weight ``min(1, c / |u|)`` of the residual ``u`` (in sigmas) against the template of the
+        ``centre`` node (speed row, slope column, member; one IRLS pass) into ``weight`` (candidate slope,
+        feature) for the columns ``cols`` not ``weighted`` yet (only the window's are needed; ones without
+        Huber or without a feasible centre)."""
+        i, j, k = centre
         if not math.isfinite(self.huber) or not self.feasible[i, j, k]:
-            return weight
-        return huber_weight(
-            np.abs(z - self.features[i, j, k][None, :]) / np.sqrt(var + self.model_var), self.huber
-        )
+            return
+        todo = np.array([c for c in cols if not weighted[c]], dtype=np.int64)
+        if todo.size == 0:
+            return
+        u = np.abs(z[todo] - self.features[i, j, k][None, :]) / np.sqrt(var[todo] + self.model_var)
+        weight[todo] = huber_weight(u, self.huber)
+        weighted[todo] = True
 
 
 def huber_weight(u: np.ndarray, c: float) -> np.ndarray:
