@@ -297,3 +297,20 @@ def test_config_is_validated() -> None:
         EstimatorConfig(contact_threshold=-1.0)
     with pytest.raises(ParameterError):
         EstimatorConfig(stale_timeout=float("nan"))
+
+
+def test_a_com_source_without_drift_holds_its_bias_state_at_zero() -> None:
+    """``with_com_source``: the node's ``com_offset_sd`` / ``com_scale_sd`` as bias priors; a zero also stops
+    that state's random walk, a non-zero keeps the config's walk; a negative sd is refused."""
+    from dualslip_ros.errors import ParameterError
+    from dualslip_ros.estimator.intent_estimator import with_com_source
+
+    base = EstimatorConfig()
+    imu = with_com_source(base, 0.03, 0.0)
+    assert (imu.bias_vertical_sd, imu.bias_vertical_walk) == (0.03, base.bias_vertical_walk)
+    assert (imu.bias_scale_sd, imu.bias_scale_walk) == (0.0, 0.0)
+    still = with_com_source(base, 0.0, 0.0)
+    assert still.bias_vertical_walk == still.bias_scale_walk == 0.0
+    assert still.contact_threshold == base.contact_threshold  # nothing else changes
+    with pytest.raises(ParameterError):
+        with_com_source(base, -0.01, 0.02)

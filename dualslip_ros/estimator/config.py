@@ -2,7 +2,8 @@
 
 One home for what the node imports alongside
 :class:`~dualslip_ros.estimator.intent_estimator.IntentEstimator`:
-``STREAMS`` (the three inputs, in the order the node counts them) and :func:`stiffness_mismatch` /
+``STREAMS`` (the three inputs, in the order the node counts them), :func:`with_com_source` (the CoM
+velocity source's bias priors) and :func:`stiffness_mismatch` /
 :func:`stiffness_message`, the check that the wearer's dimensionless stiffness ``k L / (m g)`` is close enough
 to the library's for its gaits to be the wearer's (dynamic similarity, :mod:`dualslip_ros.estimator.scaling`).
 """
@@ -10,7 +11,7 @@ to the library's for its gaits to be the wearer's (dynamic similarity, :mod:`dua
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -162,6 +163,20 @@ class EstimatorStatus:
     library_dimensionless_stiffness: float
     cadence: float = math.nan  # steps per minute of the latest matched gait
     velocity_bias: tuple[float, float] = (0.0, 0.0)  # estimated CoM velocity (vertical offset m/s, scale)
+
+
+def with_com_source(config: EstimatorConfig, offset_sd: float, scale_sd: float) -> EstimatorConfig:
+    """``config`` for a CoM velocity source whose vertical offset (m/s) and horizontal scale error have the
+    first standard deviations ``offset_sd`` and ``scale_sd`` (the node's ``com_offset_sd``, ``com_scale_sd``).
+    A zero holds that bias state at zero: no prior and no random walk (a drift-free source does not drift
+    either)."""
+    return replace(
+        config,
+        bias_vertical_sd=offset_sd,
+        bias_scale_sd=scale_sd,
+        bias_vertical_walk=config.bias_vertical_walk if offset_sd > 0.0 else 0.0,
+        bias_scale_walk=config.bias_scale_walk if scale_sd > 0.0 else 0.0,
+    )
 
 
 def stiffness_mismatch(

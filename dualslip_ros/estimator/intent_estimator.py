@@ -33,6 +33,7 @@ from dualslip_ros.estimator.config import (
     EstimatorStatus,
     IntentEstimate,
     stiffness_mismatch,
+    with_com_source,
 )
 from dualslip_ros.estimator.gait_events import SIDES, StepWindow
 from dualslip_ros.estimator.input_gate import InputGate, ProblemLog, Stamp
@@ -55,6 +56,7 @@ __all__ = [
     "IntentEstimator",
     "LegActuation",
     "WearerScaling",
+    "with_com_source",
 ]
 
 

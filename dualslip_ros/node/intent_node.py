@@ -47,6 +47,7 @@ from dualslip_ros.estimator.intent_estimator import (
     IntentEstimate,
     IntentEstimator,
     WearerScaling,
+    with_com_source,
 )
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
 from dualslip_ros.node import conversions as conv
@@ -166,15 +167,12 @@ class IntentNode(Node):
 
     def _build_estimator(self) -> None:
         s = self._settings
-        config = dataclasses.replace(
-            EstimatorConfig(),
-            contact_threshold=s.contact_threshold,
-            stale_timeout=s.stale_timeout,
-            bias_vertical_sd=s.com_offset_sd,
-            bias_scale_sd=s.com_scale_sd,
-            # a drift-free source does not drift either
-            bias_vertical_walk=EstimatorConfig.bias_vertical_walk if s.com_offset_sd > 0.0 else 0.0,
-            bias_scale_walk=EstimatorConfig.bias_scale_walk if s.com_scale_sd > 0.0 else 0.0,
+        config = with_com_source(
+            dataclasses.replace(
+                EstimatorConfig(), contact_threshold=s.contact_threshold, stale_timeout=s.stale_timeout
+            ),
+            s.com_offset_sd,
+            s.com_scale_sd,
         )
         wearer = self._wearer()
         self._config = config

@@ -29,7 +29,7 @@ import numpy as np
 
 from dualslip_ros.bags.walk_synthesis import SynthesisedWalk
 from dualslip_ros.errors import ParameterError
-from dualslip_ros.estimator.intent_estimator import EstimatorConfig, IntentEstimator
+from dualslip_ros.estimator.intent_estimator import EstimatorConfig, IntentEstimator, with_com_source
 from dualslip_ros.estimator.kinematic_baseline import stride_velocities, touchdown_times
 from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk
@@ -89,16 +89,14 @@ def run_method(
 
 def drift_free(config: EstimatorConfig) -> EstimatorConfig:
     """``config`` for a drift-free CoM source: the velocity-bias states held at zero (no prior, no walk)."""
-    return replace(
-        config, bias_vertical_sd=0.0, bias_vertical_walk=0.0, bias_scale_sd=0.0, bias_scale_walk=0.0
-    )
+    return with_com_source(config, 0.0, 0.0)
 
 
 def unknown_mean(config: EstimatorConfig) -> EstimatorConfig:
     """``config`` for a CoM velocity whose step mean says nothing of the intent: bias priors so wide
     (``UNKNOWN_MEAN_SD``: 1 m/s vertical offset, 100 % scale error) that the bias states take the mean
     whole, and the intent is the templates' alone."""
-    return replace(config, bias_vertical_sd=UNKNOWN_MEAN_SD, bias_scale_sd=UNKNOWN_MEAN_SD)
+    return with_com_source(config, UNKNOWN_MEAN_SD, UNKNOWN_MEAN_SD)
 
 
 def templates_of(estimator: MethodResult) -> MethodResult:
