@@ -136,3 +136,25 @@ def test_offset_free_templates_do_not_move_with_a_vertical_velocity_offset(
     if not offset_free:
         # about 0.9 of the 1.1 deg the offset makes of the mean velocity's direction at 1.27 m/s
         assert np.median(moved) > 0.5, np.round(moved, 2)
+
+
+def test_no_coupling_is_measured_for_offset_free_templates(
+    lib: GaitLibrary, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``grf_only`` runs offset-free templates, whose coupling to a CoM offset is zero by construction: the
+    estimator measures none (the refit's own scatter would enter the filter as one); the default run does."""
+    from dualslip_ros.estimator import intent_estimator as ie
+
+    calls: list[bool] = []
+    measure = ie.IntentEstimator._coupling
+
+    def counted(self, win, ct, vel, grf, meas):  # type: ignore[no-untyped-def]
+        calls.append(self._bank.offset_free)
+        return measure(self, win, ct, vel, grf, meas)
+
+    monkeypatch.setattr(ie.IntentEstimator, "_coupling", counted)
+    walk = _walk("family_offgrid_1.27_3.6deg")
+    run_method(walk, "grf_only", lib)
+    assert calls == []
+    run_method(walk, "estimator", lib)
+    assert len(calls) >= 15 and not any(calls)

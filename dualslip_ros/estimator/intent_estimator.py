@@ -73,7 +73,7 @@ class IntentEstimator:
         """``offset_free``: templates that hold no constant CoM velocity offset
         (:class:`~dualslip_ros.estimator.matching.TemplateBank`'s), what the GRF and the gait timing alone
         know; an analysis setting (``accuracy``'s ``grf_only``), not the node's: their slope scatters by
-        0.6-2.5 deg per step on the library's own gaits with 2 % BW GRF noise, against 0.04-0.15 deg for
+        0.6-2.6 deg per step on the library's own gaits with 2 % BW GRF noise, against 0.04-0.15 deg for
         templates that see the measured velocity (doc/estimator.md, section 4)."""
         self.wearer = wearer = WearerScaling() if wearer is None else wearer
         self.config = cfg = EstimatorConfig() if config is None else config
@@ -273,9 +273,10 @@ class IntentEstimator:
             r_k,
             self._misfit(meas.information, meas.chi2 - meas.dof),
             # A step the templates do not explain (a stumble, a half step between dropouts) tells nothing of
-            # the CoM's bias: its match may move the intent, not the bias states.
+            # the CoM's bias: its match may move the intent, not the bias states. Offset-free templates do not
+            # move with the offset at all (c = 0 by construction: nothing to measure).
             None
-            if edge or red > 1.0 + self.config.fit_tolerance
+            if edge or red > 1.0 + self.config.fit_tolerance or self._bank.offset_free
             else self._coupling(win, ct, vel, grf, meas),
             bias_used=0.0,
         )
