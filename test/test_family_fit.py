@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from dualslip_ros.estimator import _search_kernels as S
+from dualslip_ros.estimator import _family_kernels as F
 from dualslip_ros.estimator.family_fit import FamilyFit, huber_weight
 
 
@@ -38,17 +38,96 @@ def test_compiled_profile_is_the_closed_form(seed: int) -> None:
     directions = rng.normal(size=(ns, nt, nm, 3, nf))
     feasible = rng.uniform(size=(ns, nt, nm)) > 0.2
     prior = np.diag([1.0, 4.0, 0.5])
-    chi2, coef = S.family_profile(
+    chi2, coef = F.family_profile(
         z, var, weight, model_var, features, directions, feasible, prior, 0, ns, 0, nt, 0, nm
     )
     ref, x = _reference(z, var, weight, model_var, features, directions, feasible, prior)
     np.testing.assert_allclose(chi2, ref, rtol=1e-10)
     np.testing.assert_allclose(coef[feasible], x[feasible], rtol=1e-9, atol=1e-12)
     # a window is the same numbers
-    sub, _ = S.family_profile(
+    sub, _ = F.family_profile(
         z, var, weight, model_var, features, directions, feasible, prior, 1, 3, 1, 3, 1, 2
     )
     np.testing.assert_allclose(sub, ref[1:3, 1:3, 1:2], rtol=1e-10)
+
+
+def _step_reference(
+    z, var, weight, model_var, features, directions, feasible, prior, speeds, slopes, i, j, k
+):
+    """``family_step`` in numpy: the residual's neighbour differences, the 5 x 5 normal equations and the
+    Schur complement on (speed, slope)."""
+    ns, nt = feasible.shape[:2]
+
+    def resid(ii, jj):
+        ok = 0 <= ii < ns and 0 <= jj < nt and feasible[ii, jj, k]
+        return z[jj] - features[ii, jj, k] if ok else None
+
+    r0, cols = resid(i, j), []
+    for (lo, hi), grid, at in (
+        ((resid(i - 1, j), resid(i + 1, j)), speeds, i),
+        ((resid(i, j - 1), resid(i, j + 1)), slopes, j),
+    ):
+        if lo is not None and hi is not None:
+            cols.append((hi - lo) / (grid[at + 1] - grid[at - 1]))
+        elif hi is not None:
+            cols.append((hi - r0) / (grid[at + 1] - grid[at]))
+        else:
+            cols.append((r0 - lo) / (grid[at] - grid[at - 1]))
+    m = np.column_stack([*cols, -directions[i, j, k].T])
+    w = weight[j] / (var[j] + model_var)
+    ok = np.isfinite(r0) & np.isfinite(w) & np.all(np.isfinite(m), axis=1)
+    mw = m[ok] * w[ok, None]
+    normal = m[ok].T @ mw
+    normal[2:, 2:] += prior
+    grad = mw.T @ r0[ok]
+    x = -np.linalg.solve(normal, grad)
+    schur = normal[:2, :2] - normal[:2, 2:] @ np.linalg.solve(normal[2:, 2:], normal[2:, :2])
+    cost = float(r0[ok] @ (w[ok] * r0[ok]) + grad @ x)
+    return x, schur, cost
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_compiled_gauss_newton_step_is_the_normal_equations(seed: int) -> None:
+    """The compiled step against numpy at an inner node, at a node whose lower slope neighbour is infeasible
+    (one-sided difference) and with features the observation or a template lacks (left out)."""
+    rng = np.random.default_rng(10 + seed)
+    ns, nt, nm, nf = 4, 5, 2, 17
+    speeds, slopes = np.linspace(1.0, 1.15, ns), np.radians(np.linspace(-1.0, 1.0, nt))
+    z = rng.normal(size=(nt, nf))
+    z[2, 4] = np.nan
+    var = rng.uniform(0.1, 1.0, size=(nt, nf))
+    weight = rng.uniform(0.5, 1.0, size=(nt, nf))
+    model_var = rng.uniform(0.01, 0.1, size=nf)
+    features = rng.normal(size=(ns, nt, nm, nf)) * 0.01
+    features[1, 3, 1, 6] = np.nan
+    directions = rng.normal(size=(ns, nt, nm, 3, nf))
+    feasible = np.ones((ns, nt, nm), dtype=bool)
+    feasible[2, 1, 0] = False
+    prior = np.diag([1.0, 1.0, 0.5])
+    for i, j, k in ((1, 2, 0), (2, 2, 0), (1, 2, 1)):
+        ok, speed, slope, info, offset, cost = F.family_step(
+            z, var, weight, model_var, features, directions, feasible, prior, speeds, slopes, i, j, k
+        )
+        x, schur, ref_cost = _step_reference(
+            z, var, weight, model_var, features, directions, feasible, prior, speeds, slopes, i, j, k
+        )
+        assert ok
+        np.testing.assert_allclose(info, 0.5 * (schur + schur.T), rtol=1e-9)
+        assert offset == pytest.approx(x[4], rel=1e-9, abs=1e-12)
+        ds, dt = (speeds[i + 1] - speeds[i - 1]) / 2, (slopes[j + 1] - slopes[j - 1]) / 2
+        assert speed == pytest.approx(speeds[i] + np.clip(x[0], -ds, ds), rel=1e-12)
+        assert slope == pytest.approx(slopes[j] + np.clip(x[1], -dt, dt), rel=1e-9, abs=1e-12)
+        inside = abs(x[0]) <= ds and abs(x[1]) <= dt
+        assert cost == (pytest.approx(max(ref_cost, 0.0), rel=1e-9) if inside else math.inf)
+    # an infeasible node, and one with no feasible neighbour along speed, give no step
+    assert not F.family_step(
+        z, var, weight, model_var, features, directions, feasible, prior, speeds, slopes, 2, 1, 0
+    )[0]
+    lonely = feasible.copy()
+    lonely[0, 2, 0] = lonely[2, 2, 0] = False
+    assert not F.family_step(
+        z, var, weight, model_var, features, directions, lonely, prior, speeds, slopes, 1, 2, 0
+    )[0]
 
 
 def test_fit_recovers_speed_slope_and_the_nuisance_of_linear_features() -> None:

@@ -63,22 +63,24 @@ def chi2_window(
     1e-7 of a feature, is far below the noise); the sums are accumulated in float64.
     """
     ns, nt, nf = features.shape
-    c2 = huber * huber
-    inv = np.empty((nt, nf))
-    for j in range(nt):
+    j0, j1, step = max(j_lo, 0), min(j_hi, nt), max(j_step, 1)
+    # 1 / sigma per feature, for the searched columns only
+    inv_sd = np.empty((nt, nf))
+    for j in range(j0, j1, step):
         for f in range(nf):
-            inv[j, f] = 1.0 / (var[j, f] + model_var[f])
+            inv_sd[j, f] = 1.0 / math.sqrt(var[j, f] + model_var[f])
     out = np.full((ns, nt), math.inf)
     for i in range(max(i_lo, 0), min(i_hi, ns)):
-        for j in range(max(j_lo, 0), min(j_hi, nt), max(j_step, 1)):
+        for j in range(j0, j1, step):
             if not feasible[i, j]:
-                out[i, j] = math.inf
                 continue
             acc = 0.0
             for f in range(nf):
-                r = z[j, f] - np.float64(features[i, j, f])
-                q = r * r * inv[j, f]
-                acc += q if q <= c2 else 2.0 * huber * math.sqrt(q) - c2
+                # rho(u^2) = u^2 - max(|u| - c, 0)^2 is Huber's q (|u| <= c) and 2 c |u| - c^2 (beyond):
+                # no branch, so the loop vectorises
+                u = abs(z[j, f] - np.float64(features[i, j, f])) * inv_sd[j, f]
+                e = max(u - huber, 0.0)
+                acc += u * u - e * e
             out[i, j] = acc if math.isfinite(acc) else math.inf
     return out
 
@@ -213,87 +215,3 @@ def solve_near(
         return -1, -1, -1, -1, math.inf, 0.5, 0.5, np.zeros((2, 2))
     k, cost, u, v, info = solve_cells(z, var, model_var, features, cells[:n])
     return cells[k, 0], cells[k, 1], cells[k, 2], cells[k, 3], cost, u, v, info
-
-
-@_compiled(fastmath={"reassoc", "contract"})  # reassociation lets the sums vectorise; no nnan/ninf
-def family_profile(
-    z: np.ndarray,
-    var: np.ndarray,
-    weight: np.ndarray,
-    model_var: np.ndarray,
-    features: np.ndarray,
-    directions: np.ndarray,
-    feasible: np.ndarray,
-    prior: np.ndarray,
-    i_lo: int,
-    i_hi: int,
-    j_lo: int,
-    j_hi: int,
-    k_lo: int,
-    k_hi: int,
-) -> tuple[np.ndarray, np.ndarray]:
-    """``chi2`` (ni, nj, nk) of the nodes ``i_lo <= i < i_hi``, ``j_lo <= j < j_hi``, ``k_lo <= k < k_hi``
-    minimised over the three nuisance coordinates ``a`` of the template ``h + D^T a`` with the prior
-    ``a^T P a``, and the minimising ``a`` (ni, nj, nk, 3); inf where infeasible.
-
-    Per node, with ``w_f = weight_jf / (s_jf^2 + m_f^2)`` and ``r = z_j - h``: ``chi2 = sum w r^2 - g^T
-    (A + P)^-1 g``, ``g = sum w D r``, ``A = sum w D D^T`` (:mod:`dualslip_ros.estimator.family_fit`).
-    ``directions`` (ns, nt, nm, 3, nf), ``prior`` (3, 3) symmetric positive definite.
-    """
-    ni, nj, nk = i_hi - i_lo, j_hi - j_lo, k_hi - k_lo
-    nf = z.shape[1]
-    out = np.full((ni, nj, nk), np.inf)
-    coef = np.zeros((ni, nj, nk, 3))
-    for a in range(ni):
-        i = i_lo + a
-        for b in range(nj):
-            j = j_lo + b
-            for c in range(nk):
-                k = k_lo + c
-                if not feasible[i, j, k]:
-                    continue
-                s = 0.0
-                g0 = g1 = g2 = 0.0
-                a00, a01, a02 = prior[0, 0], prior[0, 1], prior[0, 2]
-                a11, a12, a22 = prior[1, 1], prior[1, 2], prior[2, 2]
-                for f in range(nf):
-                    h = features[i, j, k, f]
-                    zz = z[j, f]
-                    w = weight[j, f] / (var[j, f] + model_var[f])
-                    if not (math.isfinite(h) and math.isfinite(zz) and math.isfinite(w)):
-                        continue
-                    r = zz - h
-                    wr = w * r
-                    d0 = directions[i, j, k, 0, f]
-                    d1 = directions[i, j, k, 1, f]
-                    d2 = directions[i, j, k, 2, f]
-                    s += wr * r
-                    g0 += d0 * wr
-                    g1 += d1 * wr
-                    g2 += d2 * wr
-                    a00 += w * d0 * d0
-                    a01 += w * d0 * d1
-                    a02 += w * d0 * d2
-                    a11 += w * d1 * d1
-                    a12 += w * d1 * d2
-                    a22 += w * d2 * d2
-                # (A + P)^-1 g by the adjugate of the symmetric 3 x 3
-                c00 = a11 * a22 - a12 * a12
-                c01 = a02 * a12 - a01 * a22
-                c02 = a01 * a12 - a02 * a11
-                c11 = a00 * a22 - a02 * a02
-                c12 = a01 * a02 - a00 * a12
-                c22 = a00 * a11 - a01 * a01
-                det = a00 * c00 + a01 * c01 + a02 * c02
-                if not det > 0.0:
-                    continue
-                x0 = (c00 * g0 + c01 * g1 + c02 * g2) / det
-                x1 = (c01 * g0 + c11 * g1 + c12 * g2) / det
-                x2 = (c02 * g0 + c12 * g1 + c22 * g2) / det
-                chi2 = s - (g0 * x0 + g1 * x1 + g2 * x2)
-                if math.isfinite(chi2):
-                    out[a, b, c] = chi2
-                    coef[a, b, c, 0] = x0
-                    coef[a, b, c, 1] = x1
-                    coef[a, b, c, 2] = x2
-    return out, coef

@@ -40,7 +40,7 @@ import math
 
 import numpy as np
 
-from dualslip_ros.estimator import _search_kernels as _search
+from dualslip_ros.estimator import _family_kernels as _family
 
 WINDOW_SPEEDS = 2  # speed rows either side of the plain match's node
 WINDOW_SLOPES = 8  # slope columns either side (2 deg on the shipped 0.25 deg grid)
@@ -93,8 +93,8 @@ class FamilyFit:
         self.features = _c(features)
         self.feasible = np.ascontiguousarray(feasible, dtype=np.bool_)
         self.model_var = _c(model_var)
-        self.speeds = speeds
-        self.slopes = slopes
+        self.speeds = _c(speeds)
+        self.slopes = _c(slopes)
         self.prior = _c(np.diag([1.0 / tangent_sd**2, 1.0 / tangent_sd**2, 1.0 / max(member_sd, 1e-3) ** 2]))
         self.huber = float(huber)
 
@@ -103,8 +103,8 @@ class FamilyFit:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``chi2`` profiled over the nuisances and the member: (len(rows), len(cols)), with the member index
         and the fitted member offset at each node (inf where no member is feasible). The per-node fit is
-        :func:`._search_kernels.family_profile`."""
-        chi2, coef = _search.family_profile(
+        :func:`._family_kernels.family_profile`."""
+        chi2, coef = _family.family_profile(
             _c(z), _c(var), _c(weight), self.model_var,
             self.features, self.directions, self.feasible, self.prior,
             rows.start, rows.stop, cols.start, cols.stop, members.start, members.stop,
@@ -124,6 +124,7 @@ class FamilyFit:
         ``node`` = (speed row, slope column) and ``member`` (library units); None without a usable minimum.
         ``z``, ``var`` (nt, nf): the observation's features and their sensor variances per candidate slope."""
         ns, nt, nm = self.feasible.shape
+        z, var = _c(z), _c(var)
         i0, j0 = node
         centre = (i0, j0, member)
         weight = np.ones_like(z)
@@ -208,52 +209,13 @@ class FamilyFit:
         between the neighbouring nodes, one-sided at a border), minimising ``r^T W r + a^T P a``. Returns
         ``(speed, slope, information, member offset, chi2)``: the step limited to one grid spacing, the
         information the Schur complement of the normal matrix on (speed, slope), i.e. marginal over the
-        nuisances, ``chi2`` the linearised minimum's (inf when the step was limited)."""
-        ns, nt, _ = self.feasible.shape
-
-        def resid(ii: int, jj: int) -> np.ndarray | None:
-            if not (0 <= ii < ns and 0 <= jj < nt and self.feasible[ii, jj, k]):
-                return None
-            return z[jj] - self.features[ii, jj, k]
-
-        r0 = resid(i, j)
-        if r0 is None:
-            return None
-        cols = []
-        for step, (lo, hi), grid in (
-            (0, (resid(i - 1, j), resid(i + 1, j)), self.speeds),
-            (1, (resid(i, j - 1), resid(i, j + 1)), self.slopes),
-        ):
-            at = i if step == 0 else j
-            if lo is not None and hi is not None:
-                cols.append((hi - lo) / (grid[at + 1] - grid[at - 1]))
-            elif hi is not None:
-                cols.append((hi - r0) / (grid[at + 1] - grid[at]))
-            elif lo is not None:
-                cols.append((r0 - lo) / (grid[at] - grid[at - 1]))
-            else:
-                return None
-        m = np.column_stack([*cols, -self.directions[i, j, k].T])  # (nf, 5)
-        w = weight[j] / (var[j] + self.model_var)
-        ok = np.isfinite(r0) & np.isfinite(w) & np.all(np.isfinite(m), axis=1)
-        mw = m[ok] * w[ok, None]
-        normal = m[ok].T @ mw
-        normal[2:, 2:] += self.prior
-        grad = mw.T @ r0[ok]
-        try:
-            x = -np.linalg.solve(normal, grad)
-            schur = normal[:2, :2] - normal[:2, 2:] @ np.linalg.solve(normal[2:, 2:], normal[2:, :2])
-        except np.linalg.LinAlgError:
-            return None
-        if not (np.all(np.isfinite(x)) and schur[0, 0] > 0.0 and np.linalg.det(schur) > 0.0):
-            return None
-        ds = float(self.speeds[min(i + 1, ns - 1)] - self.speeds[max(i - 1, 0)]) / 2.0
-        dt = float(self.slopes[min(j + 1, nt - 1)] - self.slopes[max(j - 1, 0)]) / 2.0
-        speed = float(self.speeds[i] + np.clip(x[0], -ds, ds))
-        slope = float(self.slopes[j] + np.clip(x[1], -dt, dt))
-        inside = abs(x[0]) <= ds and abs(x[1]) <= dt
-        cost = max(float(r0[ok] @ (w[ok] * r0[ok]) + grad @ x), 0.0) if inside else math.inf
-        return speed, slope, 0.5 * (schur + schur.T), float(x[4]), cost
+        nuisances, ``chi2`` the linearised minimum's (inf when the step was limited); None where there is
+        no step (:func:`._family_kernels.family_step`)."""
+        ok, speed, slope, info, offset, cost = _family.family_step(
+            _c(z), _c(var), _c(weight), self.model_var, self.features, self.directions, self.feasible,
+            self.prior, self.speeds, self.slopes, i, j, k,
+        )  # fmt: skip
+        return (float(speed), float(slope), info, float(offset), float(cost)) if ok else None
 
     def _huber_weight(
         self,
@@ -271,12 +233,10 @@ class FamilyFit:
         i, j, k = centre
         if not math.isfinite(self.huber) or not self.feasible[i, j, k]:
             return
-        todo = np.array([c for c in cols if not weighted[c]], dtype=np.int64)
-        if todo.size == 0:
-            return
-        u = np.abs(z[todo] - self.features[i, j, k][None, :]) / np.sqrt(var[todo] + self.model_var)
-        weight[todo] = huber_weight(u, self.huber)
-        weighted[todo] = True
+        template = self.features[i, j, k]
+        _family.huber_columns(
+            z, var, self.model_var, template, self.huber, cols.start, cols.stop, weight, weighted
+        )
 
 
 def huber_weight(u: np.ndarray, c: float) -> np.ndarray:

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dualslip_ros.estimator import _family_kernels as _family
 from dualslip_ros.estimator import _match_kernels as _kernels
 from dualslip_ros.estimator import _search_kernels as _search
 from dualslip_ros.estimator.family_fit import FamilyFit, huber_weight
@@ -170,6 +171,10 @@ class TemplateBank:
             self.features.transpose(0, 2, 1, 3).reshape(ns * nm, nt, nf), np.float32
         )
         self._rows_feasible = np.ascontiguousarray(self.feasible.transpose(0, 2, 1).reshape(ns * nm, nt))
+        # The coarse search's columns on their own: read in one stream instead of a 183-feature run every
+        # COARSE_STRIDE columns (the search is bound by memory: 4-5 times slower with a cold cache).
+        self._coarse32 = np.ascontiguousarray(self._rows32[:, ::COARSE_STRIDE])
+        self._coarse_feasible = np.ascontiguousarray(self._rows_feasible[:, ::COARSE_STRIDE])
         self._row_speeds = _c(np.repeat(lib.speeds, nm))
         # Per member: contiguous features for refine() and its usable cells (all four corners feasible).
         self._member_features = [_c(self.features[:, :, k]) for k in range(nm)]
@@ -266,9 +271,11 @@ class TemplateBank:
         if nm == 1:
             return self.chi2(obs)
         ns, nt = self._rows_feasible.shape
-        coarse = _search.chi2_window(
-            obs.z, obs.var, self.model_var, self._rows32, self._rows_feasible, self.huber,
-            0, ns, 0, nt, COARSE_STRIDE,
+        every = slice(None, None, COARSE_STRIDE)
+        coarse = np.full((ns, nt), math.inf)
+        coarse[:, every] = _search.chi2_window(
+            _c(obs.z[every]), _c(obs.var[every]), self.model_var, self._coarse32, self._coarse_feasible,
+            self.huber, 0, ns, 0, self._coarse_feasible.shape[1], 1,
         )  # fmt: skip
         node = self.best_node(coarse, prior, gate)
         if node is None:
@@ -434,8 +441,8 @@ class TemplateBank:
 
 
 def _warm_up() -> None:
-    """Compile (or load from numba's cache) every kernel of :mod:`._match_kernels` and
-    :mod:`._search_kernels` for the types matching uses, on a toy step, so that no step of a running
+    """Compile (or load from numba's cache) every kernel of :mod:`._match_kernels`, :mod:`._search_kernels`
+    and :mod:`._family_kernels` for the types matching uses, on a toy step, so that no step of a running
     estimator waits for the compiler."""
     k = _kernels
     t = np.linspace(0.0, 1.0, 101)
@@ -473,10 +480,18 @@ def _warm_up() -> None:
         _search.best_node(chi2, np.arange(2.0), np.arange(2.0), prior, 16.0)
     _search.solve_cells(z, var + 1.0, np.ones(nf), features, np.array([[0, 1, 0, 1]], dtype=np.int64))
     _search.solve_near(z, var + 1.0, np.ones(nf), features, np.ones((1, 1), dtype=np.bool_), 0, 0)
-    _search.family_profile(
-        z, var + 1.0, np.ones_like(z), np.ones(nf), features[:, :, None, :], np.zeros((2, nt, 1, 3, nf)),
-        np.ones((2, nt, 1), dtype=np.bool_), np.eye(3), 0, 2, 0, nt, 0, 1,
+    member_features, directions = _c(features[:, :, None, :]), np.zeros((2, nt, 1, 3, nf))
+    member_feasible, weight = np.ones((2, nt, 1), dtype=np.bool_), np.ones_like(z)
+    _family.family_profile(
+        z, var + 1.0, weight, np.ones(nf), member_features, directions, member_feasible, np.eye(3),
+        0, 2, 0, nt, 0, 1,
     )  # fmt: skip
+    _family.family_step(
+        z, var + 1.0, weight, np.ones(nf), member_features, directions, member_feasible, np.eye(3),
+        np.arange(2.0), np.arange(float(nt)), 0, 0, 0,
+    )  # fmt: skip
+    _family.huber_columns(z, var + 1.0, np.ones(nf), member_features[0, 0, 0], 3.0, 0, nt, weight,
+                          np.zeros(nt, dtype=np.bool_))  # fmt: skip
 
 
 def spacing(grid: np.ndarray) -> float:
