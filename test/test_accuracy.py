@@ -41,11 +41,10 @@ MEASURED = {
     "sensor_100hz_dropouts_b": (0.140, 0.0014),
     "human_decline": (0.101, 0.0008),
 }
-MEASURED_SLOPE_SD_DEG = 0.87  # the largest median reported slope sd on the walks above
-# The vertical-bias walk: the templates move with the offset by 0.9 of what the mean velocity does, so the
-# bias is known to about 0.8 deg of slope per walk and the slope's 2-sigma coverage is 0 % there (the
-# speed's 100 %): not held to 85 %; the others' is.
-OVERCONFIDENT = {"sensor_vz_bias_b"}
+# The largest median published slope sd on the walks above (0.72-0.96 deg): the estimate's error covariance,
+# which holds the share of a possible CoM offset (the prior's 0.02 m/s) that the templates cannot tell from a
+# slope (they move with it by 0.9 of what the mean velocity does), on every walk.
+MEASURED_SLOPE_SD_DEG = 0.96
 # ``drift_free`` (the estimator told the CoM has no bias) as `accuracy` printed it on two of the walks
 MEASURED_DRIFT_FREE = {"family_offgrid_1.42_-5.3deg": (0.030, 0.0004), "sensor_vz_bias_b": (0.993, 0.0026)}
 FACTOR = 3.0
@@ -111,14 +110,17 @@ def test_slope_step_is_followed_within_two_steps(scored) -> None:
 
 
 def test_coverage_and_reported_spread(scored) -> None:
-    """The truth inside 2 sigma on at least 85 % of the scored steps (but on the walks the templates fit at
-    another gait), the spread not grown beyond 3x."""
+    """The truth inside 2 sigma on at least 85 % of the scored steps of every walk, the vertical-bias one
+    included (its published slope sd is the size of its error, not a fifth of it as the gains' covariance
+    said), and the spread not grown beyond 3x."""
     for name, (_, res, s) in scored.items():
         est = s["estimator"]
-        if name not in OVERCONFIDENT:
-            assert est.coverage_2sigma >= 0.85, f"{name}: {est.coverage_2sigma:.2f}"
+        assert est.coverage_2sigma >= 0.85, f"{name}: {est.coverage_2sigma:.2f}"
+        assert est.coverage_slope >= 0.85, f"{name}: slope {est.coverage_slope:.2f}"
         sd = np.degrees(np.median([e.slope_sd for e in res["estimator"].estimates]))
         assert sd <= FACTOR * MEASURED_SLOPE_SD_DEG, f"{name}: median slope sd {sd:.2f} deg"
+        if name == "sensor_vz_bias_b":
+            assert sd >= 0.5 * est.slope_rmse_deg, f"{name}: sd {sd:.2f} against {est.slope_rmse_deg:.2f} deg"
 
 
 # ---- the metrics and the baseline on walks whose answer is known -----------------------------------

@@ -149,3 +149,50 @@ def test_with_the_coupling_modelled_the_reported_slope_sd_is_the_real_one(modell
         assert sd == pytest.approx(rms, rel=0.25) and coverage >= 0.85, (sd / DEG, rms / DEG, coverage)
     else:
         assert sd < 0.7 * rms and coverage < 0.8, (sd / DEG, rms / DEG, coverage)
+
+
+def test_the_published_covariance_is_the_error_covariance_where_the_bias_cannot_be_resolved() -> None:
+    """The estimator's mode: matches on the CoM velocity as measured (``bias_used=0``) that move with the
+    vertical offset by 0.9 of the kinematics (as measured with the family fitted), offsets drawn from the
+    filter's own prior over 60 walks. The gains' ``P`` takes the first match for the intent and so believes
+    the offset known after one step; ``P_err`` carries the share of the offset the match holds, and its
+    slope sd is the spread of the errors, 2 sigma covering them, where ``P``'s is a fraction of it."""
+    v, th, c = 1.27, 3.0 * DEG, 0.9
+    prior_sd = 0.03  # _filter()'s vertical-offset prior
+    errs, sds, gain_sds = [], [], []
+    for seed in range(60):
+        rng = np.random.default_rng(100 + seed)
+        b_z = rng.normal(0.0, prior_sd)
+        flt = _filter()
+        for _ in range(20):
+            m = (v + rng.normal(0, SD_T[0]), th + c * b_z / v + rng.normal(0, SD_T[1]))
+            y = np.array([v * math.cos(th), v * math.sin(th) + b_z]) + rng.normal(0, SD_K, 2)
+            flt.update(
+                m, np.diag(SD_T**2), y, np.eye(2) * SD_K**2, coupling=np.array([0.0, c / v]), bias_used=0.0
+            )
+        errs.append(flt.x[1] - th)
+        sds.append(math.sqrt(flt.error_cov[1, 1]))
+        gain_sds.append(math.sqrt(flt.cov[1, 1]))
+    rms, sd = math.sqrt(float(np.mean(np.square(errs)))), float(np.mean(sds))
+    coverage = float(np.mean(np.abs(errs) <= 2.0 * np.array(sds)))
+    assert rms > 0.5 * DEG  # a 0.03 m/s offset is 1.35 deg: the templates resolve a tenth of it
+    assert sd == pytest.approx(rms, rel=0.25) and coverage >= 0.85, (sd / DEG, rms / DEG, coverage)
+    assert float(np.mean(gain_sds)) < 0.5 * rms
+    # the offset itself is learnt slowly: after 20 steps its sd is still most of the prior's
+    assert 0.5 * prior_sd < flt.bias[2] < prior_sd
+
+
+def test_without_a_bias_prior_the_error_covariance_is_the_gains_covariance() -> None:
+    """A drift-free CoM (bias prior and walk zero): nothing is left out of ``P``, and ``P_err`` equals it."""
+    flt = IntentFilter(
+        process=np.diag([0.03, 0.5 * DEG]) ** 2,
+        floor=np.diag([0.004, 0.08 * DEG]) ** 2,
+        gate=16.0,
+        bias_prior=np.zeros((2, 2)),
+        bias_process=np.zeros((2, 2)),
+        kinematic_gate=25.0,
+        jump=np.diag([0.05, 1.0 * DEG]) ** 2,
+    )
+    rng = np.random.default_rng(7)
+    _walk(flt, rng, 10, 1.25, 2.0 * DEG, 0.0, 0.0)
+    np.testing.assert_allclose(flt.error_cov, flt.cov, rtol=1e-9, atol=1e-15)

@@ -283,7 +283,7 @@ class IntentEstimator:
         assert flt.mean is not None  # update() has set the state
         verdict = self._assess.step(
             flt.mean,
-            flt.cov,
+            flt.error_cov,
             red,
             flt.steps,
             mean_v,

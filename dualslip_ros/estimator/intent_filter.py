@@ -99,6 +99,7 @@ class IntentFilter:
         self._h_t = _H_T.copy()
         self._b_used = 0.0
         self.p[_B, _B] = self._bias_prior
+        self.p_err = self.p.copy()
         self.started = False
         self.steps = 0
         self._misfit = np.zeros(2)  # running mean of kappa diag(J^-1) max(0, chi2 - dof)
@@ -112,7 +113,14 @@ class IntentFilter:
 
     @property
     def cov(self) -> np.ndarray:
+        """The intent's covariance the gains are computed from (``P``)."""
         return self.p[_I, _I].copy()
+
+    @property
+    def error_cov(self) -> np.ndarray:
+        """The covariance of the intent estimate's error under the stated model (``P_err``): what is
+        published."""
+        return self.p_err[_I, _I].copy()
 
     @property
     def bias(self) -> tuple[float, float, float, float]:
@@ -120,8 +128,8 @@ class IntentFilter:
         return (
             float(self.x[2]),
             float(self.x[3]),
-            math.sqrt(max(self.p[2, 2], 0.0)),
-            math.sqrt(max(self.p[3, 3], 0.0)),
+            math.sqrt(max(self.p_err[2, 2], 0.0)),
+            math.sqrt(max(self.p_err[3, 3], 0.0)),
         )
 
     def prior(self) -> Prior | None:
@@ -173,13 +181,14 @@ class IntentFilter:
             if match is None:  # nothing but the kinematics: start from them, unsure
                 y = np.zeros(2) if mean_velocity is None else np.asarray(mean_velocity, dtype=float)
                 self.x[_I] = (math.hypot(y[0], y[1]), math.atan2(y[1], abs(y[0])) if y.any() else 0.0)
-                self.p[_I, _I] = np.diag([1.0, 1.0])
+                self.p[_I, _I] = self.p_err[_I, _I] = np.diag([1.0, 1.0])
+                self._restart_error(error_var)
             else:
-                self.x[_I], self.p[_I, _I] = match, r_t
-            self._restart_error(error_var)
+                self._restart_intent(np.asarray(match, dtype=float), r_t, error_var)
+                self._error_from_match()
         else:
             self._predict(error_var)
-            predicted = self.x.copy(), self.p.copy()
+            predicted = self.x.copy(), self.p.copy(), self.p_err.copy()
             if match is not None:
                 m = np.asarray(match, dtype=float)
                 nu = m - self._match_prediction()
@@ -187,6 +196,7 @@ class IntentFilter:
                 self.jumped = float(nu @ np.linalg.solve(s, nu)) > self._gate
                 if self.jumped:  # a new gait: intent from the match, widened (the step holds the change)
                     self._restart_intent(m, r_t + self._jump, error_var)
+                    self._error_from_match()
                 else:
                     self._kalman(nu, self._h_t, r_t, s)
             if mean_velocity is not None and r_k is not None and not self.jumped:
@@ -204,9 +214,24 @@ class IntentFilter:
 
     def _restart_intent(self, m: np.ndarray, cov: np.ndarray, error_var: np.ndarray) -> None:
         self.x[_I] = m
-        self.p[_I, :], self.p[:, _I] = 0.0, 0.0
-        self.p[_I, _I] = cov
+        for p in (self.p, self.p_err):
+            p[_I, :], p[:, _I] = 0.0, 0.0
+            p[_I, _I] = cov
         self._restart_error(error_var)
+
+    def _error_from_match(self) -> None:
+        """``P_err`` after the intent restarted from a match ``m = x_I + e + c b_z + n``: the intent holds the
+        bias's share ``c b_z`` too, which the gains' ``P`` leaves out (the match is taken as the intent), so
+        its error moves with the bias's: ``P_IB = -c P_zB``, ``P_II += c c^T P_zz``."""
+        self._error_with_bias(-np.outer(self._h_t[:, 2], [1.0, 0.0]))
+
+    def _error_with_bias(self, g: np.ndarray) -> None:
+        """``P_err`` of an intent restarted from a measurement whose error is ``g`` (2, 2) times the biases'
+        estimation error (and independent of it otherwise)."""
+        p_bb = self.p_err[_B, _B]
+        self.p_err[_I, _I] += g @ p_bb @ g.T
+        self.p_err[_I, _B] += g @ p_bb
+        self.p_err[_B, _I] = self.p_err[_I, _B].T
 
     def _kinematic_jump(
         self,
@@ -215,17 +240,28 @@ class IntentFilter:
         match: tuple[float, float] | None,
         r_t: np.ndarray,
         error_var: np.ndarray,
-        predicted: tuple[np.ndarray, np.ndarray],
+        predicted: tuple[np.ndarray, np.ndarray, np.ndarray],
     ) -> None:
         """The mean velocity failed its gate: a change of intent the templates did not see as one (their error
         state took it), or an outlier. Tried as a change: the intent restarts from the mean velocity with the
         biases known, the template error from its prior, both measurements taken; kept if the template agrees
         with the new intent within the change gate, else the step's state stays as it was (an outlier)."""
-        kept = self.x.copy(), self.p.copy()
-        self.x, self.p = predicted[0].copy(), predicted[1].copy()
+        kept = self.x.copy(), self.p.copy(), self.p_err.copy()
+        self.x, self.p, self.p_err = (a.copy() for a in predicted)
         bz, sc = float(self.x[2]), float(self.x[3])
         vx, vz = y[0] / (1.0 + sc), y[1] - bz
         self._restart_intent(np.array([math.hypot(vx, vz), math.atan2(vz, abs(vx))]), self._jump, error_var)
+        # the intent's error moves with the biases' it was corrected by: d(v, theta) / d(b_z, s)
+        v2 = max(vx * vx + vz * vz, 1e-12)
+        dvx_ds = -vx / (1.0 + sc)
+        self._error_with_bias(
+            np.array(
+                [
+                    [-vz / math.sqrt(v2), abs(vx) / math.sqrt(v2) * dvx_ds * math.copysign(1.0, vx)],
+                    [-abs(vx) / v2, -vz / v2 * dvx_ds * math.copysign(1.0, vx)],
+                ]
+            )
+        )
         agrees = True
         if match is not None:
             nu = np.asarray(match, dtype=float) - self._match_prediction()
@@ -236,29 +272,31 @@ class IntentFilter:
         if agrees and self._kinematics(y, r_k):
             self.jumped = self.kinematics_used = True
         else:
-            self.x, self.p = kept
+            self.x, self.p, self.p_err = kept
 
     def _restart_error(self, var: np.ndarray) -> None:
         """The template error from its prior, after the intent was set from a match ``m = x_I + e``: the
         intent
         then carries the error's variance too, anticorrelated with it."""
         self.x[_E] = 0.0
-        self.p[_E, :], self.p[:, _E] = 0.0, 0.0
         e = np.diag(var)
-        self.p[_E, _E] = e
-        self.p[_I, _I] += e
-        self.p[_I, _E] = self.p[_E, _I] = -e
+        for p in (self.p, self.p_err):
+            p[_E, :], p[:, _E] = 0.0, 0.0
+            p[_E, _E] = e
+            p[_I, _I] += e
+            p[_I, _E] = p[_E, _I] = -e
 
     def _predict(self, error_var: np.ndarray) -> None:
         """``x = F x``, ``P = F P F^T + Q`` with ``F = diag(1, 1, 1, 1, phi, phi)`` and the template error's
         noise ``(1 - phi^2) E c``."""
         phi = self._phi
         self.x[_E] *= phi
-        self.p[_E, :] *= phi
-        self.p[:, _E] *= phi
-        self.p = self.p + self._q
-        self.p[4, 4] += (1.0 - phi * phi) * error_var[0]
-        self.p[5, 5] += (1.0 - phi * phi) * error_var[1]
+        for p in (self.p, self.p_err):
+            p[_E, :] *= phi
+            p[:, _E] *= phi
+            p += self._q
+            p[4, 4] += (1.0 - phi * phi) * error_var[0]
+            p[5, 5] += (1.0 - phi * phi) * error_var[1]
 
     def _kinematics(self, y: np.ndarray, r_k: np.ndarray) -> bool:
         """Iterated EKF update by the mean velocity (Gauss-Newton on the linearisation point: the template can
@@ -280,17 +318,25 @@ class IntentFilter:
             xi = xn
             if done:
                 break
-        a = np.eye(N) - k @ jac
-        p = a @ p0 @ a.T + k @ r_k @ k.T
-        self.x, self.p = xi, 0.5 * (p + p.T)
+        self.x = xi
+        self.p, self.p_err = _joseph(np.eye(N) - k @ jac, k, r_k, p0, self.p_err)
         return True
 
     def _kalman(self, nu: np.ndarray, h: np.ndarray, r: np.ndarray, s: np.ndarray) -> None:
         k = np.linalg.solve(s, h @ self.p).T
         self.x = self.x + k @ nu
-        a = np.eye(N) - k @ h
-        p = a @ self.p @ a.T + k @ r @ k.T
-        self.p = 0.5 * (p + p.T)
+        self.p, self.p_err = _joseph(np.eye(N) - k @ h, k, r, self.p, self.p_err)
+
+
+def _joseph(a: np.ndarray, k: np.ndarray, r: np.ndarray, *covs: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``A P A^T + K R K^T`` (symmetrised) of each ``P``: the Joseph form, the error covariance after an
+    update with gain ``K`` whichever gain it is (``P_err`` too, whose gains are ``P``'s)."""
+    noise = k @ r @ k.T
+    out = []
+    for p in covs:
+        q = a @ p @ a.T + noise
+        out.append(0.5 * (q + q.T))
+    return tuple(out)
 
 
 def _kinematic_model(x: np.ndarray) -> np.ndarray:
