@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from dualslip_ros.estimator.intent_filter import IntentFilter, step_information
+from dualslip_ros.estimator.intent_filter import IntentFilter, inv2, step_information
 
 DEG = math.pi / 180.0
 SD_T = np.array([0.005, 0.1 * DEG])  # template match sd (speed m/s, slope rad), as measured on model walks
@@ -196,3 +196,11 @@ def test_without_a_bias_prior_the_error_covariance_is_the_gains_covariance() -> 
     rng = np.random.default_rng(7)
     _walk(flt, rng, 10, 1.25, 2.0 * DEG, 0.0, 0.0)
     np.testing.assert_allclose(flt.error_cov, flt.cov, rtol=1e-9, atol=1e-15)
+
+
+def test_the_2x2_inverse_is_numpys_and_not_finite_where_singular() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        a = rng.normal(size=(2, 2))
+        np.testing.assert_allclose(inv2(a), np.linalg.inv(a), rtol=1e-9, atol=1e-12)
+    assert not np.all(np.isfinite(inv2(np.array([[1.0, 2.0], [2.0, 4.0]]))))

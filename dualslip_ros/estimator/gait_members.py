@@ -93,17 +93,23 @@ class GaitMembers:
         j0, v = _bracket(self.slopes, slope)
         k0, w = _bracket(np.arange(float(self.count)), member)
         ns, nt, nm = self.feasible.shape
-        ci = np.minimum(np.array([i0, i0 + 1] * 4), ns - 1)
-        cj = np.minimum(np.array([j0, j0, j0 + 1, j0 + 1] * 2), nt - 1)
-        ck = np.minimum(np.array([k0] * 4 + [k0 + 1] * 4), nm - 1)
-        wi = np.array([1 - u, u] * 4)
-        wj = np.array([1 - v, 1 - v, v, v] * 2)
-        wk = np.array([1 - w] * 4 + [w] * 4)
-        weight = np.where(self.feasible[ci, cj, ck], wi * wj * wk, 0.0)
-        total = weight.sum()
+        feasible = self.feasible
+        # the 8 corners (speed fastest), in Python scalars: a step asks for one point, and numpy's per-call
+        # overhead over 8-element arrays was most of its cost
+        ci, cj, ck, weight = [], [], [], []
+        for k, wk in ((k0, 1.0 - w), (k0 + 1, w)):
+            for j, wj in ((j0, 1.0 - v), (j0 + 1, v)):
+                for i, wi in ((i0, 1.0 - u), (i0 + 1, u)):
+                    c = (min(i, ns - 1), min(j, nt - 1), min(k, nm - 1))
+                    wt = wi * wj * wk
+                    if wt > 0.0 and feasible[c]:
+                        ci.append(c[0])
+                        cj.append(c[1])
+                        ck.append(c[2])
+                        weight.append(wt)
+        total = sum(weight)
         if total > 1e-12:
-            keep = weight > 0.0
-            return ci[keep], cj[keep], ck[keep], weight[keep] / total
+            return np.array(ci), np.array(cj), np.array(ck), np.array(weight) / total
         ii, jj, kk = np.nonzero(self.feasible)
         if ii.size == 0:
             raise LibraryError("the library has no feasible gait")
@@ -116,7 +122,8 @@ class GaitMembers:
     def interpolate(self, array: np.ndarray, speed: float, slope: float, member: float) -> np.ndarray:
         """``array`` (ns, nt, nm, ...) interpolated at the point (float64)."""
         ci, cj, ck, w = self.corners(speed, slope, member)
-        return np.tensordot(w, np.asarray(array[ci, cj, ck], dtype=np.float64), axes=1)
+        values = np.asarray(array[ci, cj, ck], dtype=np.float64)
+        return (w @ values.reshape(w.size, -1)).reshape(values.shape[1:])
 
 
 def _step(grid: np.ndarray) -> float:
@@ -129,5 +136,5 @@ def _bracket(grid: np.ndarray, value: float) -> tuple[int, float]:
     if grid.size == 1 or not math.isfinite(value):
         return 0, 0.0
     x = min(max(float(value), float(grid[0])), float(grid[-1]))
-    i = int(np.clip(np.searchsorted(grid, x, side="right") - 1, 0, grid.size - 2))
+    i = min(max(int(np.searchsorted(grid, x, side="right")) - 1, 0), grid.size - 2)
     return i, min(max((x - float(grid[i])) / float(grid[i + 1] - grid[i]), 0.0), 1.0)

@@ -37,7 +37,7 @@ from dualslip_ros.estimator.config import (
 )
 from dualslip_ros.estimator.gait_events import SIDES, StepWindow
 from dualslip_ros.estimator.input_gate import InputGate, ProblemLog, Stamp
-from dualslip_ros.estimator.intent_filter import IntentFilter
+from dualslip_ros.estimator.intent_filter import IntentFilter, inv2
 from dualslip_ros.estimator.matching import Measurement, NoiseModel, TemplateBank
 from dualslip_ros.estimator.sample_buffer import SampleBuffer
 from dualslip_ros.estimator.scaling import Similarity, WearerScaling
@@ -338,9 +338,8 @@ class IntentEstimator:
 
     def _misfit(self, information: np.ndarray, excess: float) -> np.ndarray:
         """``kappa diag(J^-1) max(0, chi2 - dof)``: how far a misfit of that chi2 can move the match."""
-        try:
-            inv = np.linalg.inv(0.5 * (information + information.T) + 1e-12 * np.eye(2))
-        except np.linalg.LinAlgError:
+        inv = inv2(0.5 * (information + information.T) + 1e-12 * np.eye(2))
+        if not np.all(np.isfinite(inv)):
             return np.zeros(2)
         return self.config.model_error_misfit * np.abs(np.diag(inv)) * max(float(excess), 0.0)
 

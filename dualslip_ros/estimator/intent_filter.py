@@ -136,13 +136,13 @@ class IntentFilter:
         """The predicted intent and the inverse of its covariance ``P + Q`` (None before the first step)."""
         if not self.started:
             return None
-        inv = np.linalg.inv(self.p[_I, _I] + self._q2)
+        inv = inv2(self.p[_I, _I] + self._q2)
         return float(self.x[0]), float(self.x[1]), ((inv[0, 0], inv[0, 1]), (inv[1, 0], inv[1, 1]))
 
     def template_covariance(self, information: np.ndarray, scale: float) -> np.ndarray:
         """``R_T = J^-1 scale + floor`` of a match with Fisher information ``J``."""
         j = 0.5 * (information + information.T) + 1e-12 * np.eye(2)
-        return np.linalg.inv(j) * scale + self._floor
+        return inv2(j) * scale + self._floor
 
     def update(
         self,
@@ -193,7 +193,7 @@ class IntentFilter:
                 m = np.asarray(match, dtype=float)
                 nu = m - self._match_prediction()
                 s = self._h_t @ self.p @ self._h_t.T + r_t
-                self.jumped = float(nu @ np.linalg.solve(s, nu)) > self._gate
+                self.jumped = float(nu @ inv2(s) @ nu) > self._gate
                 if self.jumped:  # a new gait: intent from the match, widened (the step holds the change)
                     self._restart_intent(m, r_t + self._jump, error_var)
                     self._error_from_match()
@@ -266,7 +266,7 @@ class IntentFilter:
         if match is not None:
             nu = np.asarray(match, dtype=float) - self._match_prediction()
             s = self._h_t @ self.p @ self._h_t.T + r_t
-            agrees = float(nu @ np.linalg.solve(s, nu)) <= self._gate
+            agrees = float(nu @ inv2(s) @ nu) <= self._gate
             if agrees:
                 self._kalman(nu, self._h_t, r_t, s)
         if agrees and self._kinematics(y, r_k):
@@ -305,14 +305,17 @@ class IntentFilter:
         x0, p0 = self.x.copy(), self.p
         jac = _kinematic_jacobian(x0[0], x0[1], x0[3])
         nu = y - _kinematic_model(x0)
-        s = jac @ p0 @ jac.T + r_k
-        if float(nu @ np.linalg.solve(s, nu)) > self._kin_gate:
+        jp = jac @ p0
+        s_inv = inv2(jp @ jac.T + r_k)
+        if float(nu @ s_inv @ nu) > self._kin_gate:
             return False
         xi = x0
-        for _ in range(4):
-            jac = _kinematic_jacobian(xi[0], xi[1], xi[3])
-            s = jac @ p0 @ jac.T + r_k
-            k = np.linalg.solve(s, jac @ p0).T
+        for it in range(4):
+            if it:  # the first iteration linearises at the prediction, as the gate did
+                jac = _kinematic_jacobian(xi[0], xi[1], xi[3])
+                jp = jac @ p0
+                s_inv = inv2(jp @ jac.T + r_k)
+            k = (s_inv @ jp).T
             xn = x0 + k @ (y - _kinematic_model(xi) - jac @ (x0 - xi))
             done = float(np.max(np.abs(xn - xi))) < 1e-10
             xi = xn
@@ -323,9 +326,18 @@ class IntentFilter:
         return True
 
     def _kalman(self, nu: np.ndarray, h: np.ndarray, r: np.ndarray, s: np.ndarray) -> None:
-        k = np.linalg.solve(s, h @ self.p).T
+        k = (inv2(s) @ (h @ self.p)).T
         self.x = self.x + k @ nu
         self.p, self.p_err = _joseph(np.eye(N) - k @ h, k, r, self.p, self.p_err)
+
+
+def inv2(a: np.ndarray) -> np.ndarray:
+    """The inverse of a 2 x 2 matrix by its adjugate (every innovation covariance here is 2 x 2; LAPACK's
+    call overhead was most of a step's filter time); not finite where ``a`` is singular."""
+    (a00, a01), (a10, a11) = a.tolist()
+    det = a00 * a11 - a01 * a10
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.array([[a11, -a01], [-a10, a00]]) / det
 
 
 def _joseph(a: np.ndarray, k: np.ndarray, r: np.ndarray, *covs: np.ndarray) -> tuple[np.ndarray, ...]:
