@@ -32,12 +32,12 @@ Gaussian model is the same as one joint fit):
 
 Kalman update for either: ``S = H P H^T + R``, ``K = P H^T S^-1``, ``x += K nu``,
 ``P = (I - K H) P (I - K H)^T + K R K^T`` (Joseph form). A template innovation beyond
-``nu^T S^-1 nu > change_gate`` is a change of intent: the intent restarts from the match (covariance ``R_T +
-J``: the step that holds the change is not periodic), the template error restarts from its prior (a new gait),
-the biases are kept. A kinematic innovation beyond ``kinematic_gate`` is tried as a change of intent the
-templates did not see as one (their error state took it): the intent restarts from the mean velocity with the
-biases known and is kept if the template agrees with it; otherwise the mean velocity is not used (a stumble, a
-turn, a CoM with its mean taken out) and the step is flagged.
+``nu^T S^-1 nu > change_gate`` is a change of intent: the intent restarts from the match (covariance
+``R_T + J``: the step that holds the change is not periodic), the template error restarts from its prior (a
+new gait), the biases are kept. A kinematic innovation beyond ``kinematic_gate`` is tried as a change of
+intent the templates did not see as one (their error state took it): the intent restarts from the mean
+velocity with the biases known and is kept if the template agrees with it; otherwise the mean velocity is not
+used (a stumble, a turn, a CoM with its mean taken out) and the step is flagged.
 
 Without the templates a bias cannot be told from the intent: ``y`` has two components and the biases are two
 unknowns (the information matrix of one step has rank 2, :func:`step_information`). With them, the mean
