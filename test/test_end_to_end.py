@@ -226,10 +226,11 @@ def assert_actuation(
     t = np.array([stamp_ns(m) for m in actuation]) / NS
     assert (np.diff(t) > 0).all(), f"{name}: actuation stamps must increase"
     # Pairs of consecutive samples where the leg stays in one phase (its rate is unchanged) and no new
-    # estimate (which may switch the matched gait) falls in between.
+    # estimate (which may switch the matched gait) falls in between: in (t0, t1], since the node publishes
+    # the actuation of the sample that completes a step after that step's estimate, from its gait.
     estimates = np.array([stamp_ns(m) for m in intents]) / NS
-    between = np.searchsorted(estimates, t[1:], side="left") != np.searchsorted(
-        estimates, t[:-1], side="left"
+    between = np.searchsorted(estimates, t[1:], side="right") != np.searchsorted(
+        estimates, t[:-1], side="right"
     )
     dt = np.diff(t)
     checked = 0
@@ -568,6 +569,12 @@ def test_node_and_replay_as_two_processes(ros_context: Any, executor: Any, tmp_p
                 "4",
                 "--delay",
                 "2.5",
+                "--wait-for",
+                "/com",
+                "/grf/left",
+                "/grf/right",
+                "--wait-timeout",
+                "20",
             ],
             env=child_env(ROS_DOMAIN_ID),
             stdout=logs[1],

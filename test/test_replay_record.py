@@ -399,6 +399,12 @@ def test_replay_subprocess_with_clock_delivers_over_dds(
             "2",
             "--delay",
             "1.5",
+            # the sink's subscriptions matched before the first message, however slow discovery is
+            # (a loaded machine once took longer than the delay: nothing arrived)
+            "--wait-for",
+            *TYPES,
+            "--wait-timeout",
+            "20",
             "--remap",
             "/com:=/walker/com",
             "--ros-args",
@@ -411,7 +417,7 @@ def test_replay_subprocess_with_clock_delivers_over_dds(
         text=True,
     )
     try:
-        spin_until(executor, lambda: proc.poll() is not None, 9.0)
+        spin_until(executor, lambda: proc.poll() is not None, 30.0)
         spin_until(executor, lambda: sum(map(inbox.count, inbox.got)) == len(messages), 1.0)
     finally:
         if proc.poll() is None:
