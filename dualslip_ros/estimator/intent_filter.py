@@ -258,17 +258,12 @@ class IntentFilter:
         bz, sc = float(self.x[2]), float(self.x[3])
         vx, vz = y[0] / (1.0 + sc), y[1] - bz
         self._restart_intent(np.array([math.hypot(vx, vz), math.atan2(vz, abs(vx))]), self._jump, error_var)
-        # the intent's error moves with the biases' it was corrected by: d(v, theta) / d(b_z, s)
+        # the intent's error moves with the biases' it was corrected by: d(v, theta) / d(b_z, s), with
+        # d vz / d b_z = -1 and d vx / d s = -vx / (1 + s)
         v2 = max(vx * vx + vz * vz, 1e-12)
-        dvx_ds = -vx / (1.0 + sc)
-        self._error_with_bias(
-            np.array(
-                [
-                    [-vz / math.sqrt(v2), abs(vx) / math.sqrt(v2) * dvx_ds * math.copysign(1.0, vx)],
-                    [-abs(vx) / v2, -vz / v2 * dvx_ds * math.copysign(1.0, vx)],
-                ]
-            )
-        )
+        v, dvx_ds = math.sqrt(v2), -vx / (1.0 + sc)
+        g = [[-vz / v, vx / v * dvx_ds], [-abs(vx) / v2, -vz / v2 * math.copysign(1.0, vx) * dvx_ds]]
+        self._error_with_bias(np.array(g))
         agrees = True
         if match is not None:
             nu = np.asarray(match, dtype=float) - self._match_prediction()

@@ -490,8 +490,8 @@ def _warm_up() -> None:
         z, var + 1.0, weight, np.ones(nf), member_features, directions, member_feasible, np.eye(3),
         np.arange(2.0), np.arange(float(nt)), 0, 0, 0,
     )  # fmt: skip
-    _family.huber_columns(z, var + 1.0, np.ones(nf), member_features[0, 0, 0], 3.0, 0, nt, weight,
-                          np.zeros(nt, dtype=np.bool_))  # fmt: skip
+    weighted = np.zeros(nt, dtype=np.bool_)
+    _family.huber_columns(z, var + 1.0, np.ones(nf), member_features[0, 0, 0], 3.0, 0, nt, weight, weighted)
 
 
 def spacing(grid: np.ndarray) -> float:
