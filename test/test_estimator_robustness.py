@@ -268,7 +268,13 @@ def test_speed_beyond_the_library_is_flagged_and_clamped(lib: GaitLibrary) -> No
 
 
 def test_per_sample_cost_is_small(lib: GaitLibrary) -> None:
-    """3 streams at 1 kHz: well under 30 % of a core; < 20 us per sample and < 5 ms per step (CPU)."""
+    """3 streams at 1 kHz in well under real time, with no pathological path in a sample or a step.
+
+    Not a benchmark: `bench` measures the costs against the 5 ms / 30 % targets and prints them. These
+    bounds sit 5-10x above this machine's values (about 3 % of a core, 6-7 us per sample, a step's median
+    2.9-3.6 ms CPU in a quiet process), so that only per-sample work in Python or a lost compiled kernel
+    fails here, not a loaded CI machine (one measured a median step of 5.2 ms inside the full suite).
+    """
     w = make_walk(lib, [(1.3, -2.0 * DEG)] * 10, seed=6)
     est = IntentEstimator(lib)
     clock = time.process_time
@@ -285,9 +291,9 @@ def test_per_sample_cost_is_small(lib: GaitLibrary) -> None:
     total = clock() - start
     duration = w.com_t[-1] - w.com_t[0]
     assert len(per_step) >= 7
-    assert total / duration < 0.3
-    assert float(np.mean(per_sample)) < 20e-6
-    assert float(np.median(per_step)) < 5e-3
+    assert total / duration < 0.3, f"{total / duration:.0%} of a core for 3 x 1 kHz"
+    assert float(np.mean(per_sample)) < 50e-6, f"{np.mean(per_sample) * 1e6:.1f} us per sample"
+    assert float(np.median(per_step)) < 20e-3, f"median step {np.median(per_step) * 1e3:.2f} ms"
 
 
 def test_config_is_validated() -> None:
