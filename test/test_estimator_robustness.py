@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from dualslip_ros.estimator.intent_estimator import EstimatorConfig, IntentEstimate, IntentEstimator
-from dualslip_ros.estimator.scaling import Similarity
+from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
 
 from walks import Walk, feed, make_walk, mirrored, rotated, running, standing
@@ -265,6 +265,41 @@ def test_speed_beyond_the_library_is_flagged_and_clamped(lib: GaitLibrary) -> No
     late = _out_of_library(IntentEstimator(lib), fast, lib)
     assert all("outside_speed_range" in e.flags for e in late)
     assert all(e.speed <= lib.speed_range[1] + 1e-9 for e in late)
+
+
+def test_a_small_slow_walker_is_actuated_though_the_offset_keeps_slope_uncertain(lib: GaitLibrary) -> None:
+    """Legs of 0.7 m at the library's slowest speed walk 0.84 m/s: the CoM offset's prior (0.02 m/s) then
+    keeps the published slope sd near 1.4 deg, and no number of steps reduces it. The settle bound is on
+    ``v sd_theta`` (0.020 m/s here, below 0.025), so the actuation follows; a bound of 1.25 deg held it back
+    for ever."""
+    k = lib.dimensionless_stiffness * 56.0 * lib.gravity / 0.7
+    wearer = WearerScaling(body_mass=56.0, leg_length=0.7, leg_stiffness=k)
+    sim = Similarity.between(wearer, lib.mass, lib.nominal_length, lib.gravity)
+    walk = make_walk(lib, [(1.0, -8.0 * DEG)] * 12, seed=9, scale=sim)
+    config = EstimatorConfig()
+    estimates, refs = feed(IntentEstimator(lib, wearer, config), walk, actuation=True)
+    late = estimates[config.lock_steps :]
+    assert len(late) >= 6 and all(abs(e.slope + 8.0 * DEG) < 1.0 * DEG for e in late)
+    sds = np.sqrt([e.covariance[1, 1] for e in late])
+    assert np.degrees(sds).min() > 1.25, np.degrees(sds)  # honest: the offset's share is published
+    assert (sds * np.array([e.speed for e in late])).max() < config.settle_vertical_sd
+    after = [t for t in walk.com_t if t > late[0].stamp]
+    assert len(refs) >= 0.9 * len(after), (len(refs), len(after))
+
+
+def test_a_slope_known_no_better_than_the_bound_is_not_actuated(lib: GaitLibrary) -> None:
+    """The same walk with a CoM offset prior of 0.04 m/s: ``v sd_theta`` is near 0.04 m/s, the actuation
+    waits."""
+    k = lib.dimensionless_stiffness * 56.0 * lib.gravity / 0.7
+    wearer = WearerScaling(body_mass=56.0, leg_length=0.7, leg_stiffness=k)
+    sim = Similarity.between(wearer, lib.mass, lib.nominal_length, lib.gravity)
+    walk = make_walk(lib, [(1.0, -8.0 * DEG)] * 12, seed=9, scale=sim)
+    config = EstimatorConfig(bias_vertical_sd=0.04)
+    estimates, refs = feed(IntentEstimator(lib, wearer, config), walk, actuation=True)
+    late = estimates[config.lock_steps :]
+    sds = np.sqrt([e.covariance[1, 1] for e in late])
+    assert (sds * np.array([e.speed for e in late])).min() > config.settle_vertical_sd
+    assert refs == []
 
 
 def test_per_sample_cost_is_small(lib: GaitLibrary) -> None:

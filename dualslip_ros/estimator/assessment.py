@@ -9,8 +9,11 @@ gate and was not used), ``clamped`` (the estimate outside the feasible region by
 ``reject_fit`` (far worse than any walk of the evaluation set).
 
 The actuation may follow (``settled``) an in-library estimate after ``lock_steps`` steps, not on a step that
-was a change of intent, and only when its standard deviations are below ``settle_speed_sd`` and
-``settle_slope_sd_deg``.
+was a change of intent, and only when it is sure enough: its speed sd below ``settle_speed_sd`` and
+``v sd_theta`` below ``settle_vertical_sd`` (m/s). The slope's bound is on ``v sd_theta`` because the matched
+gait lifts the body at ``v sin theta``: a slope error costs ``m g v d_theta`` of mechanical power, and a CoM
+velocity offset ``b_z`` (which no number of steps removes, see the filter) is ``b_z / v`` of slope, so a
+bound in degrees would hold a slow or small walker to a CoM source better than a fast one's.
 Model-free kinematics: over a whole periodic step the CoM returns to its height above the ground, so its
 mean velocity ``(vx, vz)`` lies along the ground: slope ``atan2(vz, |vx|)``, speed ``|v|``.
 
@@ -109,13 +112,13 @@ class Assessment:
             flags.append("stiffness_mismatch")
         conf = self.confidence(red, cov, in_library, steps)
         sd_speed = math.sqrt(max(cov[0, 0], 0.0)) * self._sim.speed
-        sd_slope = math.degrees(math.sqrt(max(cov[1, 1], 0.0)))
+        sd_vertical = math.sqrt(max(cov[1, 1], 0.0)) * abs(speed) * self._sim.speed
         settled = (
             in_library
             and steps >= cfg.lock_steps
             and not jumped
             and sd_speed < cfg.settle_speed_sd
-            and sd_slope < cfg.settle_slope_sd_deg
+            and sd_vertical < cfg.settle_vertical_sd
         )
         return Verdict(speed, slope, cov, conf, in_library, tuple(flags), settled)
 

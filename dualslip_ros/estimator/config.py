@@ -93,9 +93,11 @@ class EstimatorConfig:
     bias_scale_walk: float = 0.0003  # per step: random walk of the scale error
     lock_steps: int = 3  # steps before the actuation may follow the estimate
     settle_speed_sd: float = 0.08  # m/s: the actuation follows only an estimate this sure of the speed
-    settle_slope_sd_deg: float = (
-        1.25  # deg: ... and of the slope (set on the training walks, see doc/estimator.md)
-    )
+    # m/s: ... and of the slope, as the speed times its sd (``v sd_theta``: the uncertain part of the rate
+    # ``v sin theta`` at which the matched gait lifts the body, see assessment): 1.25 times the CoM offset's
+    # prior sd, 1.43 deg at 1 m/s, 0.9 deg at 1.6 m/s. On the evaluation set the estimator's largest is
+    # 0.021 m/s; the templates alone (accuracy's grf_only) 0.026-0.30 m/s where they are 3-15 deg off.
+    settle_vertical_sd: float = 0.025
     stiffness_tolerance: float = (
         STIFFNESS_TOLERANCE  # relative difference of k L/(m g) to the library's, flagged
     )
