@@ -248,7 +248,7 @@ def family_step(
     ok, x = _solve(normal, grad)
     if not ok:
         return False, math.nan, math.nan, info, math.nan, math.inf
-    ok, y = _solve(normal[2:, 2:].copy(), normal[2:, :2].copy())
+    ok, y = _solve(normal[2:, 2:], normal[2:, :2])  # _solve copies its arguments
     if not ok:
         return False, math.nan, math.nan, info, math.nan, math.inf
     schur = np.empty((2, 2))
