@@ -204,3 +204,16 @@ def test_bad_arguments_exit_2_with_a_clear_message(
     assert exc.value.code == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "x.npz").exists()
+
+
+def test_a_wearer_without_gaits_is_named_with_its_stiffness(tmp_path: Path, capsys) -> None:
+    """k = 26667 N/m for 80 kg and 1 m (k L / (m g) = 34.0) has no walking gait at 1.3 m/s on level ground:
+    the one line names the wearer's dimensionless stiffness, the region tried and what to do next."""
+    out = tmp_path / "stiff.npz"
+    argv = ["--speeds", "1.3", "--slopes", "0", "--stiffness", "26667", "--family-steps", "3", "--output"]
+    assert build_main([*argv, str(out), "--quiet"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert "k L / (m g) = 34.0" in err and "1.3-1.3 m/s" in err and "0..0 deg" in err, err
+    assert "memory" not in err and "; try other speeds" in err, err
+    assert not out.exists()

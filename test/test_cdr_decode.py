@@ -133,7 +133,7 @@ def test_node_raw_callbacks_feed_the_estimator_and_count_undecodable_samples(ros
 
 
 def _reference(values: list[float]) -> object:
-    from dualslip_ros.estimator.actuation import ActuationReference, LegActuation
+    from dualslip_ros.estimator.actuation.reference import ActuationReference, LegActuation
 
     left = LegActuation(values[0], values[1], values[2], True)
     right = LegActuation(values[3], values[4], values[5], False)

@@ -59,3 +59,23 @@ def test_no_builtin_exception_is_raised_on_purpose() -> None:
         for hit in builtin_raises(path.read_text(), str(path))
     ]
     assert not found, "raise a DualSlipError subclass from dualslip_ros.errors instead:\n" + "\n".join(found)
+
+
+def test_every_error_says_what_to_do_next() -> None:
+    """Each class a user can meet has advice of its own: not its base class's."""
+    classes = [v for v in vars(errors).values() if isinstance(v, type) and issubclass(v, Exception)]
+    internal = {errors.BagRecordDamage}  # never reaches a user: the readers turn it into BagDamaged
+    assert errors.DualSlipError.advice
+    for cls in classes:
+        if cls is errors.DualSlipError or cls in internal:
+            continue
+        assert "advice" in vars(cls) and cls.advice, f"{cls.__name__} has no advice of its own"
+        assert all(cls.advice != base.advice for base in cls.__mro__[1:] if hasattr(base, "advice")), cls
+
+
+def test_user_message_is_one_line_with_the_advice() -> None:
+    line = errors.user_message("replay", errors.BagError("x.mcap:\nnot an MCAP file"))
+    assert line == f"replay: x.mcap: not an MCAP file; {errors.BagError.advice}"
+    assert errors.user_message("report", FileNotFoundError("no such file: a.npz")).endswith(errors.OS_ADVICE)
+    assert errors.user_message("node", errors.ParameterError("bad"), "do this") == "node: bad; do this"
+    assert errors.user_message("node", RuntimeError("odd")) == "node: odd"

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from dualslip_ros.estimator import _family_kernels as F
-from dualslip_ros.estimator.family_fit import FamilyFit, huber_weight
+from dualslip_ros.estimator.matching import _family_kernels as F
+from dualslip_ros.estimator.matching.family_fit import FamilyFit, huber_weight
 
 
 def _reference(z, var, weight, model_var, features, directions, feasible, prior):
@@ -302,7 +302,7 @@ def test_fit_without_a_feasible_node_is_none() -> None:
 
 
 def test_the_bank_fits_the_family_only_where_the_library_has_matching_tangents() -> None:
-    from dualslip_ros.estimator.matching import TemplateBank
+    from dualslip_ros.estimator.matching.template_bank import TemplateBank
     from dualslip_ros.library.gait_library import load_library
 
     lib = load_library(None)

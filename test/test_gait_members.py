@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from dualslip_ros.estimator.actuation import free_length_bounds, step_schedule
+from dualslip_ros.estimator.actuation.reference import free_length_bounds, step_schedule
 from dualslip_ros.estimator.gait_members import GaitMembers
 from dualslip_ros.estimator.scaling import WearerScaling
 from dualslip_ros.library.gait_library import GaitLibrary, load_library

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from dualslip_ros.estimator.intent_filter import IntentFilter, inv2, step_information
+from dualslip_ros.estimator.fusion.intent_filter import IntentFilter, inv2, step_information
 
 DEG = math.pi / 180.0
 SD_T = np.array([0.005, 0.1 * DEG])  # template match sd (speed m/s, slope rad), as measured on model walks

@@ -107,3 +107,15 @@ def test_the_checks_catch_violations(tmp_path: Path) -> None:
     assert upward_imports("model", root) == ["model/probe.py imports dualslip_ros.node.intent_node"]
     assert ros_imports("model", root) == ["model/probe.py imports rclpy"]
     assert upward_imports("tools", root) == []  # the top layer may import every layer, and errors
+
+
+MAX_MODULE_LINES = 500  # the layout's limit: a module longer than this holds more than one idea
+
+
+def test_every_module_is_at_most_500_lines() -> None:
+    long = {
+        str(path.relative_to(PACKAGE)): n
+        for path in sorted(PACKAGE.rglob("*.py"))
+        if (n := len(path.read_text().splitlines())) > MAX_MODULE_LINES
+    }
+    assert not long, f"modules over {MAX_MODULE_LINES} lines: {long}"

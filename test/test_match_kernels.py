@@ -12,8 +12,8 @@ import math
 import numpy as np
 import pytest
 
-from dualslip_ros.estimator import _match_kernels as K
-from dualslip_ros.estimator import _search_kernels as S
+from dualslip_ros.estimator.matching import _match_kernels as K
+from dualslip_ros.estimator.matching import _search_kernels as S
 
 SLOPES = np.radians(np.linspace(-10.0, 10.0, 81))
 

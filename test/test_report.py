@@ -11,7 +11,7 @@ import pathlib
 import numpy as np
 import pytest
 
-from dualslip_ros.errors import ParameterError
+from dualslip_ros.errors import LibraryError, ParameterError
 from dualslip_ros.library.gait_library import REQUIRED_CHANNELS, load_library
 from dualslip_ros.model.dual_slip import PARAM_NAMES
 from dualslip_ros.tools import report, report_checks, report_cli, report_render
@@ -375,7 +375,8 @@ def test_bad_library_gives_exit_code_2_and_one_line(tmp_path: pathlib.Path, caps
     out = tmp_path / "out"
     assert report_cli.main(["--library", str(path), "--output", str(out)]) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and str(path) in err and err.startswith("report: error:")
+    assert len(err.splitlines()) == 1 and str(path) in err and err.startswith("report: ")
+    assert err.endswith(LibraryError.advice)  # what went wrong, then what to do next
     assert not out.exists()  # nothing written for bad input
 
 

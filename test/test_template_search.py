@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from dualslip_ros.estimator import matching
+from dualslip_ros.estimator.matching import template_bank as matching
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
 from dualslip_ros.tools.accuracy import metrics
 from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk, evaluation_set

@@ -29,7 +29,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from dualslip_ros import __version__
 from dualslip_ros.bags.replay import split_ros_args
 from dualslip_ros.bags.rosbag_io import BagWriter, QosProfile, message_class, split_type_name
-from dualslip_ros.errors import BagError, ParameterError
+from dualslip_ros.errors import BagError, ParameterError, user_message
 
 NS_PER_S = 1_000_000_000
 
@@ -252,7 +252,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.output.exists() and not args.overwrite:
             raise ParameterError(f"{args.output} exists; pass --overwrite to replace it")
     except ParameterError as exc:
-        print(f"record: {exc}", file=sys.stderr)
+        print(user_message("record", exc), file=sys.stderr)
         return 2
     rclpy.init(args=["record", *ros_args])
     node = rclpy.create_node("dualslip_record")
@@ -274,7 +274,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         print(f"record: stopped; {args.output} was finalised", file=sys.stderr)
     except BagError as exc:
-        print(f"record: {exc}", file=sys.stderr)
+        print(user_message("record", exc), file=sys.stderr)
         code = 1
     finally:
         executor.remove_node(node)

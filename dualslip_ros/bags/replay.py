@@ -28,7 +28,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 
 from dualslip_ros.bags.rosbag_io import BagInfo, TopicInfo, bag_info, message_class, read_serialized
-from dualslip_ros.errors import BagDamaged, BagError, ParameterError
+from dualslip_ros.errors import BagDamaged, BagError, ParameterError, user_message
 
 CLOCK_TOPIC = "/clock"
 NS_PER_S = 1_000_000_000
@@ -389,7 +389,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             qos_reliability=args.qos_reliability,
         )
     except ParameterError as exc:
-        print(f"replay: {exc}", file=sys.stderr)
+        print(user_message("replay", exc), file=sys.stderr)
         return 2
     rclpy.init(args=["replay", *ros_args])
     node = rclpy.create_node("dualslip_replay")
@@ -400,12 +400,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         result = replay_bag(node, args.bag, options, executor)
         print(f"replay: published {result.published} messages from {args.bag} in {result.passes} pass(es)")
         if result.damage is not None:
-            print(f"replay: {result.damage}", file=sys.stderr)
+            print(user_message("replay", result.damage), file=sys.stderr)
             code = 1
     except (KeyboardInterrupt, ExternalShutdownException):
         print("replay: stopped", file=sys.stderr)
     except BagError as exc:
-        print(f"replay: {exc}", file=sys.stderr)
+        print(user_message("replay", exc), file=sys.stderr)
         code = 1
     finally:
         executor.remove_node(node)

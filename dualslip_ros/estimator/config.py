@@ -76,7 +76,8 @@ class EstimatorConfig:
     # 0.188 and 0.176 deg with single members)
     member_sd: float = 1.0
     # scaled parameter units: prior sd of the gait family's two directions the library does not sample, fitted
-    # in every step's match where the library has their tangents (estimator/family_fit.py; 0: not fitted);
+    # in every step's match where the library has their tangents (matching/family_fit.py; 0: not
+    # fitted);
     # 0.3, 1 and 3 give 0.069, 0.055 and 0.072 deg over the same 22 training walks
     tangent_sd: float = 1.0
     slope_floor_deg: float = 0.08  # deg, floor on the per-step measurement std

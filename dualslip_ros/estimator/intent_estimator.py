@@ -1,16 +1,16 @@
 """Walking-intent estimator: speed and slope from GRF and CoM streams with the actuated dual-SLIP.
 
-The facade fed sample by sample (``add_grf``, ``add_com``) over six parts, each its own module:
+The facade fed sample by sample (``add_grf``, ``add_com``) over the parts of the package's subpackages:
 
-* :mod:`.input_gate` - validation, stamp order, staleness;
-* :mod:`.segmenter` - contact events of both legs in time order and the steps they close (mid-stance of
-  leg A to mid-stance of leg B, leg A = the leg that lifts off);
-* :mod:`.matching` - the step against every library gait: a continuous measurement ``(speed, slope)``
-  with covariance ``R = (J^T J)^-1 max(1, chi2/dof)`` plus a floor;
-* :mod:`.intent_filter` - the random-walk intent, its Kalman update and the change-of-intent gate, the CoM
-  bias states and how the match moves with them (``coupling``);
-* :mod:`.assessment` - flags, confidence, what is published for walks no gait explains;
-* :mod:`.actuation_lookup` - the matched gait's reference actuation.
+* :mod:`.segmentation.input_gate` - validation, stamp order, staleness;
+* :mod:`.segmentation.segmenter` - contact events of both legs in time order and the steps they close
+  (mid-stance of leg A to mid-stance of leg B, leg A = the leg that lifts off);
+* :mod:`.matching.template_bank` - the step against every library gait: a continuous measurement
+  ``(speed, slope)`` with covariance ``R = (J^T J)^-1 max(1, chi2/dof)`` plus a floor;
+* :mod:`.fusion.intent_filter` - the random-walk intent, its Kalman update and the change-of-intent gate,
+  the CoM bias states and how the match moves with them (``coupling``);
+* :mod:`.fusion.assessment` - flags, confidence, what is published for walks no gait explains;
+* :mod:`.actuation.lookup` - the matched gait's reference actuation.
 
 Safety: nothing raises out of ``add_*``/``actuation``; NaN never leaves; walks the library cannot explain
 (running, standing, backwards, too steep, too fast) give flagged, clamped, low-confidence estimates, and the
@@ -24,9 +24,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from dualslip_ros.estimator.actuation import ActuationReference, LegActuation
-from dualslip_ros.estimator.actuation_lookup import ActuationLookup
-from dualslip_ros.estimator.assessment import Assessment, Verdict
+from dualslip_ros.estimator.actuation.lookup import ActuationLookup
+from dualslip_ros.estimator.actuation.reference import ActuationReference, LegActuation
 from dualslip_ros.estimator.config import (
     STREAMS,
     EstimatorConfig,
@@ -35,13 +34,14 @@ from dualslip_ros.estimator.config import (
     stiffness_mismatch,
     with_com_source,
 )
-from dualslip_ros.estimator.gait_events import SIDES, StepWindow
-from dualslip_ros.estimator.input_gate import InputGate, ProblemLog, Stamp
-from dualslip_ros.estimator.intent_filter import IntentFilter, inv2
-from dualslip_ros.estimator.matching import Measurement, NoiseModel, TemplateBank
-from dualslip_ros.estimator.sample_buffer import SampleBuffer
+from dualslip_ros.estimator.fusion.assessment import Assessment, Verdict
+from dualslip_ros.estimator.fusion.intent_filter import IntentFilter, inv2
+from dualslip_ros.estimator.matching.template_bank import Measurement, NoiseModel, TemplateBank
 from dualslip_ros.estimator.scaling import Similarity, WearerScaling
-from dualslip_ros.estimator.segmenter import NonWalk, StepSegmenter
+from dualslip_ros.estimator.segmentation.gait_events import SIDES, StepWindow
+from dualslip_ros.estimator.segmentation.input_gate import InputGate, ProblemLog, Stamp
+from dualslip_ros.estimator.segmentation.sample_buffer import SampleBuffer
+from dualslip_ros.estimator.segmentation.segmenter import NonWalk, StepSegmenter
 from dualslip_ros.library.gait_library import GaitLibrary
 
 COUPLING_STEP = 0.01  # m/s: the vertical offset by which the match's dependence on the CoM bias is measured
@@ -71,7 +71,7 @@ class IntentEstimator:
         offset_free: bool = False,
     ) -> None:
         """``offset_free``: templates that hold no constant CoM velocity offset
-        (:class:`~dualslip_ros.estimator.matching.TemplateBank`'s), what the GRF and the gait timing alone
+        (:class:`~.matching.template_bank.TemplateBank`'s), what the GRF and the gait timing alone
         know; an analysis setting (``accuracy``'s ``grf_only``), not the node's: their slope scatters by
         0.6-2.6 deg per step on the library's own gaits with 2 % BW GRF noise, against 0.04-0.15 deg for
         templates that see the measured velocity (doc/estimator.md, section 4)."""

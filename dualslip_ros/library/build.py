@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from dualslip_ros.errors import ParameterError
+from dualslip_ros.errors import GaitNotFound, ParameterError
 from dualslip_ros.library.assemble import assemble
 from dualslip_ros.library.checkpoint import SpeedCheckpoint, checkpoint_path
 from dualslip_ros.library.gait_library import GaitLibrary, save_library
@@ -288,5 +288,20 @@ def build_library(
         with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("fork")) as pool:
             run_tasks(spec, directory, levels, pool, lambda: jobs, progress)
     library = assemble(spec, directory, levels, time.monotonic() - started)
+    if not library.feasible.any():
+        raise GaitNotFound(no_gait_message(spec))
     save_library(library, output)
     return library
+
+
+def no_gait_message(spec: BuildSpec) -> str:
+    """Why a build found nothing, for its user: the wearer as the one number the gaits depend on (the
+    dimensionless stiffness ``k L / (m g)``, dynamic similarity) and the region that was searched."""
+    m = spec.model
+    k_dimless = m.stiffness * m.nominal_length / (m.mass * m.gravity)
+    return (
+        f"no feasible gait for dimensionless leg stiffness k L / (m g) = {k_dimless:.1f} "
+        f"(k = {m.stiffness:g} N/m, m = {m.mass:g} kg, L = {m.nominal_length:g} m) over speeds "
+        f"{min(spec.speeds):g}-{max(spec.speeds):g} m/s and slopes {min(spec.slopes_deg):g}.."
+        f"{max(spec.slopes_deg):g} deg"
+    )

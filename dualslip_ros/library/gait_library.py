@@ -92,7 +92,7 @@ class GaitLibrary:
     template_channels: tuple[str, ...]
     templates: np.ndarray
     family: GaitFamily | None = None
-    source: str = field(default="<memory>", compare=False)
+    source: str = field(default="the library being built", compare=False)
 
     # ---- shape of the grid -------------------------------------------------------------------
     @property

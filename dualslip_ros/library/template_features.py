@@ -6,7 +6,8 @@ leg A), so that detection delays cancel against the observed step's; each of the
 ``bins`` equal bins. Per bin the time averages of the CoM velocity ``(xdot, ydot) / sqrt(g L)`` and of both
 legs' GRF ``(F_x, F_y) / (m g)`` in the ground frame, the velocity with its step mean removed (that mean is
 the estimator's kinematic measurement, with its own error model), then the three phase durations
-``/ sqrt(L / g)``. :mod:`dualslip_ros.estimator.matching` builds the same features from measured data.
+``/ sqrt(L / g)``.
+:mod:`dualslip_ros.estimator.matching.template_bank` builds the same features from measured data.
 
 It lives with the library because the library's family tangents (:mod:`.family_tangents`) are derivatives
 of these features; the estimator imports it from here.
@@ -81,7 +82,8 @@ def centre_velocity(z: np.ndarray, widths: np.ndarray, bins: int) -> None:
     (bin widths ``widths`` (n, 3 bins)), in place.
 
     The step's mean CoM velocity is measured separately, with its own error model (the bias states of
-    :mod:`dualslip_ros.estimator.intent_filter`): the templates then see the velocity's fluctuation within
+    :mod:`dualslip_ros.estimator.fusion.intent_filter`):
+    the templates then see the velocity's fluctuation within
     the step only, which no constant offset of the CoM velocity changes.
     """
     nb = 3 * bins

@@ -23,7 +23,7 @@ from nav_msgs.msg import Odometry
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from dualslip_ros.errors import CdrError, ParameterError
-from dualslip_ros.estimator.actuation import FreeLengthSchedule, free_length_bounds, step_schedule
+from dualslip_ros.estimator.actuation.reference import FreeLengthSchedule, free_length_bounds, step_schedule
 from dualslip_ros.estimator.scaling import Similarity
 
 if TYPE_CHECKING:  # types only: the estimator and library modules stay free of rclpy and vice versa
@@ -252,7 +252,8 @@ class ActuationGuard:
 
 def actuation_guard(library: GaitLibrary, wearer: WearerScaling) -> ActuationGuard:
     """The :class:`ActuationGuard` of ``library`` for ``wearer``: the free-length range of every feasible
-    gait of the family (:func:`~dualslip_ros.estimator.actuation.free_length_bounds`), scaled with leg
+    gait of the family (:func:`~dualslip_ros.estimator.actuation.reference.free_length_bounds`), scaled
+    with leg
     length. An empty range (no feasible gait) refuses everything."""
     scale = Similarity.between(wearer, library.mass, library.nominal_length, library.gravity).length
     low, high = free_length_bounds(library)
@@ -270,7 +271,7 @@ def step_preview(
     """The next step's free-length schedule (Eqs 4, 9, 14, 15: ``0, t_TD, t_LO, t_END`` from mid-stance of
     the stance leg A; rows of lengths/rates per time, columns leg A, leg B) of the library's gait at
     (speed, slope) and family member, in wearer units, or None
-    (:func:`~dualslip_ros.estimator.actuation.step_schedule`)."""
+    (:func:`~dualslip_ros.estimator.actuation.reference.step_schedule`)."""
     return step_schedule(library, wearer, speed, slope, member)
 
 

@@ -17,21 +17,18 @@ doc/node.md is the user documentation (topics, parameters, safety and failure be
 from __future__ import annotations
 
 import dataclasses
-import gc
 import math
 import struct
 import sys
 import time
 from collections.abc import Callable, Sequence
 
-import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistWithCovarianceStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.context import Context
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
@@ -39,7 +36,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from dualslip_ros.errors import CdrError, DualSlipError, LibraryError, ParameterError
+from dualslip_ros.errors import CdrError, LibraryError, ParameterError
 from dualslip_ros.estimator.intent_estimator import (
     STREAMS,
     ActuationReference,
@@ -66,6 +63,7 @@ from dualslip_ros.node.params import (
     descriptor,
     settings_from,
 )
+from dualslip_ros.node.spin import run
 from dualslip_ros.node.stream_monitor import COM, GRF_LEFT, GRF_RIGHT, StreamMonitor
 
 WARN_THROTTLE_S = 5.0
@@ -454,51 +452,8 @@ def main(args: list[str] | None = None) -> int:
     return run(IntentNode, args)
 
 
-def run(make_node: Callable[[], IntentNode], args: list[str] | None = None) -> int:
-    """Initialise rclpy with ``args``, build the node with ``make_node()`` and spin it (see :func:`main`)."""
-    try:
-        rclpy.init(args=args)
-    except Exception as exc:  # noqa: BLE001 - malformed --ros-args: one line, not a traceback
-        print(f"intent_node: cannot start: {exc}", file=sys.stderr)
-        return 2
-    try:
-        node = make_node()
-    except (DualSlipError, OSError) as exc:
-        print(f"intent_node: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        executor = make_executor()
-        executor.add_node(node)
-        # Everything built so far (library, template bank, rclpy) lives as long as the node: keep it out
-        # of the cyclic garbage collector, whose full passes would otherwise stall a step by milliseconds.
-        gc.collect()
-        gc.freeze()
-        # spin_once in a loop, not spin(): the events executor's spin() blocks inside C++ and starves
-        # the node's timers (diagnostics, stale check) of the GIL.
-        while node.context.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
-
 def _qos_fields(profile: QoSProfile) -> dict[str, object]:
     return {"history": profile.history, "reliability": profile.reliability, "durability": profile.durability}
-
-
-def make_executor(context: Context | None = None) -> Executor:
-    """The events executor where this rclpy has it (a C++ event queue, cheaper per message than the
-    wait-set executor), else the single-threaded one. Drive it with spin_once in a loop (see run), not
-    spin()."""
-    try:
-        from rclpy.experimental import EventsExecutor
-    except ImportError:
-        return SingleThreadedExecutor(context=context)
-    return EventsExecutor(context=context)
 
 
 if __name__ == "__main__":

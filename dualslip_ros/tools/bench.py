@@ -16,7 +16,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from dualslip_ros.errors import DualSlipError
+from dualslip_ros.errors import DualSlipError, user_message
 from dualslip_ros.tools.bench_estimator import run_estimator_benchmark
 from dualslip_ros.tools.bench_library import (
     add_library_arguments,
@@ -46,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             node = run_node_benchmark(args.node_duration, args.rate, args.domain)
         except DualSlipError as exc:
-            print(f"bench: {exc}", file=sys.stderr)
+            print(user_message("bench", exc), file=sys.stderr)
             return 1
         print()
         print(

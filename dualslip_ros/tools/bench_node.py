@@ -34,7 +34,7 @@ import time
 import numpy as np
 
 from dualslip_ros.bags.walk_synthesis import SynthesisedWalk
-from dualslip_ros.errors import DualSlipError
+from dualslip_ros.errors import DualSlipError, user_message
 from dualslip_ros.tools.bench_estimator import make_walk
 from dualslip_ros.tools.bench_feeder import START_TIMEOUT_S, FeedResult, load_feed, save_walk
 from dualslip_ros.tools.bench_listener import Listener, diagnostics_callback_cost, received_counts
@@ -140,7 +140,7 @@ def run_node_benchmark(
     """
     import rclpy
 
-    from dualslip_ros.node.intent_node import make_executor
+    from dualslip_ros.node.spin import make_executor
 
     if not (duration_s > 0 and 10.0 <= rate_hz <= 10000.0):
         raise DualSlipError(
@@ -335,7 +335,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         node = run_node_benchmark(args.node_duration, args.rate, args.domain)
     except DualSlipError as exc:
-        print(f"bench_node: {exc}", file=sys.stderr)
+        print(user_message("bench_node", exc), file=sys.stderr)
         return 1
     print(format_table(f"intent_node as a process, 3 x {args.rate:g} Hz for {args.node_duration:g} s", node))
     print()

@@ -1,7 +1,7 @@
 """The intent node with the node-side latency of each intent recorded, for the node benchmark.
 
 ``python -m dualslip_ros.tools.bench_timed_node OUT [--ros-args ...]`` runs the ordinary node (the same
-:func:`~dualslip_ros.node.intent_node.run`) with an ``on_intent`` hook and, when it stops, writes ``OUT``:
+:func:`~dualslip_ros.node.spin.run`) with an ``on_intent`` hook and, when it stops, writes ``OUT``:
 one ``stamp_ns entry_ns published_ns`` line per intent, CLOCK_REALTIME, where ``entry_ns`` is the entry of
 the callback of the sample that completed the step and ``published_ns`` the moment after the publish.
 """
@@ -43,7 +43,8 @@ def load_intent_timing(path: pathlib.Path) -> np.ndarray:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the node until SIGINT, then write the timing file (first argument)."""
-    from dualslip_ros.node.intent_node import IntentNode, run
+    from dualslip_ros.node.intent_node import IntentNode
+    from dualslip_ros.node.spin import run
 
     args = sys.argv[1:] if argv is None else argv
     if not args:

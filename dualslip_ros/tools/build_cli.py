@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dualslip_ros.errors import DualSlipError, ParameterError
+from dualslip_ros.errors import DualSlipError, ParameterError, user_message
 from dualslip_ros.library.build import BuildSpec, Progress, build_library
 from dualslip_ros.library.cluster import dask_runner
 from dualslip_ros.library.family import DEFAULT_FAMILY_RANGE, DEFAULT_FAMILY_STEPS, relative_step_time_grid
@@ -183,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             runner = dask_runner(args.scheduler, progress=bar, log=log)
         except ParameterError as exc:
-            print(f"build_library: {exc}", file=sys.stderr)
+            print(user_message("build_library", exc), file=sys.stderr)
             return 2
     try:
         lib = build_library(
@@ -199,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
         print("\ninterrupted: run the same command again to resume from the checkpoints", file=sys.stderr)
         return 130
     except DualSlipError as exc:
-        print(f"build_library: {exc}", file=sys.stderr)
+        print(user_message("build_library", exc), file=sys.stderr)
         return 1
     if not args.quiet:
         sys.stderr.write("\n")

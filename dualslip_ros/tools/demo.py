@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
-from dualslip_ros.errors import BagError, DemoFailure, DualSlipError
+from dualslip_ros.errors import BagError, DemoFailure, DualSlipError, user_message
 from dualslip_ros.tools.demo_summary import (
     FIRST_STEP_GUESS_S,
     HEADER,
@@ -222,7 +222,7 @@ def _run_in_process(
         echo("walk ended: the node now reports its inputs silent and withholds actuation, as it should")
         _spin_until_all_counted(executor, collector, options.bag)  # the last estimate and diagnostics
         if result.damage is not None:
-            print(f"demo: warning: {result.damage}", file=sys.stderr)
+            print(user_message("demo: warning", result.damage), file=sys.stderr)
     finally:
         for n in (node, player, listener):
             executor.remove_node(n)
@@ -322,7 +322,7 @@ def run(options: DemoOptions, echo: Callable[[str], None]) -> int:
         echo("demo: interrupted")
         status = EXIT_INTERRUPTED
     except DemoFailure as exc:
-        print(f"demo: {exc}", file=sys.stderr)
+        print(user_message("demo", exc), file=sys.stderr)
         status = EXIT_FAILED
     finally:
         rclpy.try_shutdown()
@@ -406,7 +406,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not bag.is_file():
             raise DemoFailure(f"--bag {bag}: no such file")
     except DemoFailure as exc:
-        print(f"demo: {exc}", file=sys.stderr)
+        print(user_message("demo", exc), file=sys.stderr)
         return EXIT_USAGE
     options = DemoOptions(bag, args.rate, args.output_dir, args.in_process, args.library, args.start_timeout)
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
@@ -416,7 +416,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("demo: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except BagError as exc:
-        print(f"demo: {exc}", file=sys.stderr)
+        print(user_message("demo", exc), file=sys.stderr)
         return EXIT_FAILED
     finally:
         signal.signal(signal.SIGTERM, previous)

@@ -19,7 +19,7 @@ import sys
 import tempfile
 from importlib import resources
 
-from dualslip_ros.errors import DualSlipError
+from dualslip_ros.errors import DualSlipError, user_message
 from dualslip_ros.library.gait_library import load_library
 from dualslip_ros.tools.report import (
     compare_regressions,
@@ -84,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
         paper = read_reference(reference)
         args.output.mkdir(parents=True, exist_ok=True)
     except (DualSlipError, OSError) as exc:
-        print(f"report: error: {exc}", file=sys.stderr)
+        print(user_message("report", exc), file=sys.stderr)
         return 2
 
     ours = regression_tables(library)
@@ -116,7 +116,12 @@ def main(argv: list[str] | None = None) -> int:
         for name, text in texts.items():
             _write_text(args.output / name, text)
     except OSError as exc:
-        print(f"report: error: cannot write to {args.output}: {exc}", file=sys.stderr)
+        print(
+            user_message(
+                "report", exc, f"cannot write to {args.output}: check its permissions and free space"
+            ),
+            file=sys.stderr,
+        )
         return 2
     print(f"wrote {len(files)} files to {args.output}: {library.describe()}")
     return 0

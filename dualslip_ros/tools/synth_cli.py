@@ -32,7 +32,7 @@ from dualslip_ros.bags.walk_synthesis import (
     similar_wearer,
     synthesise,
 )
-from dualslip_ros.errors import DualSlipError, ParameterError
+from dualslip_ros.errors import DualSlipError, ParameterError, user_message
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
 
 TRUTH_RATE_HZ = 50.0
@@ -226,10 +226,10 @@ def main(argv: list[str] | None = None) -> int:
         )
         count = write_walk(walk, args.output, args.frame, sensor, provenance(args, library, walk, argv))
     except ParameterError as exc:  # a malformed or out-of-range argument: a usage error
-        print(f"synth_walk: error: {exc}", file=sys.stderr)
+        print(user_message("synth_walk", exc), file=sys.stderr)
         return 2
     except DualSlipError as exc:  # a bad library file, no gait at the condition, a bag not written
-        print(f"synth_walk: {exc}", file=sys.stderr)
+        print(user_message("synth_walk", exc), file=sys.stderr)
         return 1
     duration = walk.t[-1] - walk.t[0]
     print(f"wrote {args.output}: {len(walk.conditions)} steps, {duration:.1f} s, {count} messages")

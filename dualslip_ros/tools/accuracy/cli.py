@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from dualslip_ros.errors import DualSlipError, ParameterError
+from dualslip_ros.errors import DualSlipError, ParameterError, user_message
 from dualslip_ros.library.gait_library import load_library
 from dualslip_ros.tools.accuracy.evaluation_set import KINDS, all_specs, evaluation_set
 from dualslip_ros.tools.accuracy.family import solve_all
@@ -195,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
         names = tuple(n.strip() for n in args.walks.split(",") if n.strip())
         scores = run(args.output, args.split, not args.no_plots, args.library, names)
     except DualSlipError as exc:
-        print(f"accuracy: {exc}", file=sys.stderr)
+        print(user_message("accuracy", exc), file=sys.stderr)
         return 1
     print(f"wrote {args.output / 'accuracy.csv'} ({len(scores)} rows) and {args.output / 'accuracy.md'}")
     return 0

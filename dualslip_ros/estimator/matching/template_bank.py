@@ -17,9 +17,17 @@ Likelihood: ``chi2_ij = sum_f (z_jf - h_ijf)^2 / (s_noise_jf^2 + s_model_f^2)`` 
 noise of a bin average (``sigma^2 / samples in the bin``) and a model-error term estimated from
 the library itself: the RMS second difference of each feature between neighbouring grid cells
 over sqrt(6), which is what linear interpolation between cells cannot follow (curvature and
-solver jitter). The continuous estimate minimises ``chi2`` over the bilinear interpolation of the
-features in the cells around the best grid node (Gauss-Newton on two unknowns); its Fisher
-information ``J^T J`` gives the measurement covariance.
+solver jitter). Huber's rho bounds what one feature far off its template can add.
+
+Search and refinement (:meth:`TemplateBank.match`): ``chi2`` on every ``COARSE_STRIDE``-th slope column of
+every member (the whole grid), then in full on the ``FINE_SPEEDS`` x ``FINE_SLOPES`` window around the
+coarse minimum; the best node adds the prior's Mahalanobis distance, capped at the gate. From that node the
+continuous match is, where the library ships the family's tangents, :mod:`.family_fit` (one Gauss-Newton
+step over speed, slope and the family's three nuisance coordinates, or the profile's quadratic where that
+step leaves its cell); otherwise :meth:`TemplateBank.refine`: per member, Gauss-Newton on the bilinear
+interpolation of the features in the cells around the node, and a parabola through three members' minima
+for the member coordinate. Either way the information returned is the marginal one on (speed, slope) over
+the nuisances, and gives the measurement covariance.
 """
 
 from __future__ import annotations
@@ -30,13 +38,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dualslip_ros.estimator import _family_kernels as _family
-from dualslip_ros.estimator import _match_kernels as _kernels
-from dualslip_ros.estimator import _search_kernels as _search
-from dualslip_ros.estimator.family_fit import FamilyFit, huber_weight
-from dualslip_ros.estimator.gait_events import StepWindow
 from dualslip_ros.estimator.gait_members import GaitMembers
+from dualslip_ros.estimator.matching import _match_kernels as _kernels
+from dualslip_ros.estimator.matching import _search_kernels as _search
+from dualslip_ros.estimator.matching.family_fit import FamilyFit, huber_weight
+from dualslip_ros.estimator.matching.warm_up import compile_kernels
 from dualslip_ros.estimator.scaling import WearerScaling
+from dualslip_ros.estimator.segmentation.gait_events import StepWindow
 from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.library.template_features import (
     FEATURE_CHANNELS,
@@ -190,7 +198,7 @@ class TemplateBank:
         self._cos_slopes = np.ascontiguousarray(np.cos(lib.slopes), dtype=np.float64)
         self._sin_slopes = np.ascontiguousarray(np.sin(lib.slopes), dtype=np.float64)
         self._slopes = _c(lib.slopes)
-        _warm_up()  # compile now, not in the first step
+        compile_kernels()  # compile now, not in the first step
 
     def _model_variance(self) -> np.ndarray:
         h = self.features
@@ -220,7 +228,7 @@ class TemplateBank:
     ) -> Observation | None:
         """Features of the step in ``win`` for every candidate slope; None if the data are too thin.
 
-        The work is one call of :func:`dualslip_ros.estimator._match_kernels.observe` (see there for the
+        The work is one call of :func:`._match_kernels.observe` (see there for the
         maths).
         """
         ct, cv = com
@@ -346,8 +354,7 @@ class TemplateBank:
             if curv > 0.0 and math.isfinite(curv):
                 # chi2 is far from quadratic over a member spacing (4 % of step time): the parabola places the
                 # member coordinate (reported as the cadence), but (speed, slope) stay the best member's,
-                # which
-                # leaves at most half a spacing, variance 1/12, to the covariance below.
+                # which leaves at most half a spacing, variance 1/12, to the covariance below.
                 member = k + min(max(0.5 * (c0 - c2) / curv, -0.5), 0.5)
                 var_m = min(max(2.0 / curv, 1.0 / 12.0), wide)
         var_m = max(var_m, self.member_var_floor)
@@ -390,8 +397,7 @@ class TemplateBank:
         model_var = self.model_var
         if math.isfinite(self.huber) and np.isfinite(features[i, j, 0]):
             # Huber by reweighting (one IRLS pass): a feature beyond c sigma of the node's template
-            # counts with
-            # weight c / |u|, i.e. its total variance divided by that.
+            # counts with weight c / |u|, i.e. its total variance divided by that.
             total = obs.var[j] + model_var
             weight = huber_weight(np.abs(obs.z[j] - features[i, j]) / np.sqrt(total), self.huber)
             model_var = np.ascontiguousarray(
@@ -438,60 +444,6 @@ class TemplateBank:
         ):
             return "step skipped: the match gave no finite estimate"
         return meas, obs
-
-
-def _warm_up() -> None:
-    """Compile (or load from numba's cache) every kernel of :mod:`._match_kernels`, :mod:`._search_kernels`
-    and :mod:`._family_kernels` for the types matching uses, on a toy step, so that no step of a running
-    estimator waits for the compiler."""
-    k = _kernels
-    t = np.linspace(0.0, 1.0, 101)
-    v = np.stack([np.ones_like(t), np.cos(2.0 * np.pi * t)], axis=1)
-    slopes = np.zeros(2)
-    bins, nt = 2, 2
-    nf = feature_count(bins)
-    _, z, var, _, _ = k.observe(
-        t,
-        v,
-        t,
-        v,
-        t,
-        v,
-        0.05,
-        0.3,
-        0.6,
-        0.95,
-        np.sin(slopes),
-        np.cos(slopes),
-        bins,
-        1.0,
-        1.0,
-        1.0,
-        0.01,
-        0.01,
-        0.01,
-        False,
-    )
-    features = np.zeros((2, nt, nf))
-    feasible = np.ones((2, nt), dtype=np.bool_)
-    chi2 = _search.chi2_grid(z, var + 1.0, np.ones(nf), features.astype(np.float32), feasible, 3.0)
-    _search.chi2_window(z, var + 1.0, np.ones(nf), features.astype(np.float32), feasible, 3.0, 0, 1, 0, 1, 1)
-    for prior in (np.zeros(0), np.ones(5)):
-        _search.best_node(chi2, np.arange(2.0), np.arange(2.0), prior, 16.0)
-    _search.solve_cells(z, var + 1.0, np.ones(nf), features, np.array([[0, 1, 0, 1]], dtype=np.int64))
-    _search.solve_near(z, var + 1.0, np.ones(nf), features, np.ones((1, 1), dtype=np.bool_), 0, 0)
-    member_features, directions = _c(features[:, :, None, :]), np.zeros((2, nt, 1, 3, nf))
-    member_feasible, weight = np.ones((2, nt, 1), dtype=np.bool_), np.ones_like(z)
-    _family.family_profile(
-        z, var + 1.0, weight, np.ones(nf), member_features, directions, member_feasible, np.eye(3),
-        0, 2, 0, nt, 0, 1,
-    )  # fmt: skip
-    _family.family_step(
-        z, var + 1.0, weight, np.ones(nf), member_features, directions, member_feasible, np.eye(3),
-        np.arange(2.0), np.arange(float(nt)), 0, 0, 0,
-    )  # fmt: skip
-    weighted = np.zeros(nt, dtype=np.bool_)
-    _family.huber_columns(z, var + 1.0, np.ones(nf), member_features[0, 0, 0], 3.0, 0, nt, weight, weighted)
 
 
 def spacing(grid: np.ndarray) -> float:

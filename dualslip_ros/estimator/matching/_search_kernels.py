@@ -1,5 +1,5 @@
 """Compiled search of the step matching over the library's gaits (numba). Private: use
-:mod:`dualslip_ros.estimator.matching`; the observation it searches with is :mod:`._match_kernels`'.
+:mod:`.template_bank`; the observation it searches with is :mod:`._match_kernels`'.
 
 * :func:`chi2_grid` and :func:`chi2_window`: ``sum_f rho((z_jf - h_ijf)^2 / (s_jf^2 + m_f^2))`` (Huber)
   over the whole grid or a window of it (every column, or every ``j_step``-th), and :func:`best_node`, its
@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from dualslip_ros.estimator._match_kernels import _compiled
+from dualslip_ros.estimator.matching._match_kernels import _compiled
 
 
 @_compiled(fastmath={"reassoc", "contract"})  # reassociation lets the sum vectorise; no nnan/ninf

@@ -1,6 +1,6 @@
 """The step segmenter: contact events of both legs in time order, and the steps and non-steps they close.
 
-Each leg's contact detector (:mod:`dualslip_ros.estimator.gait_events`) is fed the GRF normal to the ground
+Each leg's contact detector (:mod:`.gait_events`) is fed the GRF normal to the ground
 estimate. The step logic compares the two legs' states, so the samples are released to the detectors in
 stamp order across both streams whatever their order of arrival: a sample goes once the other leg's stream
 has passed its stamp (at most one sample of delay when the streams are in step), or once it is
@@ -20,7 +20,7 @@ from collections import deque
 from dataclasses import dataclass
 
 from dualslip_ros.estimator.config import EstimatorConfig
-from dualslip_ros.estimator.gait_events import (
+from dualslip_ros.estimator.segmentation.gait_events import (
     LIFTOFF,
     SIDES,
     TOUCHDOWN,
@@ -29,7 +29,7 @@ from dualslip_ros.estimator.gait_events import (
     StepWindow,
     walking_step,
 )
-from dualslip_ros.estimator.input_gate import ProblemLog
+from dualslip_ros.estimator.segmentation.input_gate import ProblemLog
 
 
 @dataclass(frozen=True)

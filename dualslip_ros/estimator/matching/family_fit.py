@@ -4,9 +4,9 @@ member coordinate, as nuisances of a linear fit at every grid node near the matc
 The periodic gaits at one (speed, slope) form a three-dimensional family (:mod:`dualslip_ros.library
 .family_measure`); the library samples one coordinate of it, the step duration (its members). A walker's
 gait lies anywhere in the other two, and there its features differ from every member's by more than the
-difference a change of speed or slope makes: the match of :meth:`.matching.TemplateBank.refine` then lands
-at another (speed, slope) whose member happens to look alike (the evaluation's base gait b, 1.42 m/s and
--5.3 deg, at 1.35 m/s and -5.9 deg). With the library's tangents (:mod:`dualslip_ros.library
+difference a change of speed or slope makes: the match of :meth:`.template_bank.TemplateBank.refine` then
+lands at another (speed, slope) whose member happens to look alike (the evaluation's base gait b, 1.42 m/s
+and -5.3 deg, at 1.35 m/s and -5.9 deg). With the library's tangents (:mod:`dualslip_ros.library
 .family_tangents`: ``D``, the features' derivatives along the two directions at every member) and the
 derivative along the member axis (central differences of neighbouring members), the template at node ``n``
 is ``h_n + D_n^T a`` with ``a`` = (the two tangent coordinates, the member offset) and the prior
@@ -40,7 +40,7 @@ import math
 
 import numpy as np
 
-from dualslip_ros.estimator import _family_kernels as _family
+from dualslip_ros.estimator.matching import _family_kernels as _family
 
 WINDOW_SPEEDS = 2  # speed rows either side of the plain match's node
 WINDOW_SLOPES = 8  # slope columns either side (2 deg on the shipped 0.25 deg grid)

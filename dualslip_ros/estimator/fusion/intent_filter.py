@@ -22,7 +22,7 @@ Gaussian model is the same as one joint fit):
 
 * the template match ``m = (v + e_v, theta + e_theta) + c (b_z - b_z,used) + n_T``, ``n_T ~ N(0, R_T)``,
   from the step's GRF, gait timing and the CoM velocity's fluctuation within the step
-  (:mod:`dualslip_ros.estimator.matching`), made on the CoM velocity corrected by a vertical offset
+  (:mod:`..matching.template_bank`), made on the CoM velocity corrected by a vertical offset
   ``b_z,used`` (the estimator passes 0: the velocity as measured, so that no bias estimate is fed back into
   the match); ``c = d m / d b_z`` (the ``coupling``) because mid-stance, where the ground-normal velocity
   crosses zero, moves with the offset left. The prediction and the Jacobian both carry ``c``, so the filter

@@ -1,6 +1,6 @@
-"""Compiled inner loops of the step matching (numba). Private: use :mod:`dualslip_ros.estimator.matching`.
+"""Compiled inner loops of the step matching (numba). Private: use :mod:`.template_bank`.
 
-Each function does one pass of :class:`~dualslip_ros.estimator.matching.TemplateBank`'s per-step work in a
+Each function does one pass of :class:`~.template_bank.TemplateBank`'s per-step work in a
 single call, so a step costs a few hundred microseconds instead of the milliseconds that numpy's
 per-call overhead takes for the same few thousand small operations:
 
@@ -12,10 +12,10 @@ per-call overhead takes for the same few thousand small operations:
   feature;
 * the search over the library's gaits, chi2 and Gauss-Newton, is :mod:`._search_kernels`.
 
-The array layouts are those of :mod:`dualslip_ros.estimator.matching`: features channel-major
+The array layouts are those of :mod:`.template_bank`: features channel-major
 (``xdot, ydot, F_A,x, F_A,y, F_B,x, F_B,y`` by ``3 bins`` each, then the three phase durations).
 Inputs must be C-contiguous float64 (the wrappers there make them so), matching the types that
-:func:`dualslip_ros.estimator.matching._warm_up` compiles for.
+:func:`.warm_up.compile_kernels` compiles for.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Compiled inner loops of the family fit (numba). Private: use :mod:`dualslip_ros.estimator.family_fit`,
+"""Compiled inner loops of the family fit (numba). Private: use :mod:`.family_fit`,
 whose module docstring states the maths.
 
 * :func:`family_profile`: per node of a window, the least squares over the family's three nuisance
@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from dualslip_ros.estimator._match_kernels import _compiled
+from dualslip_ros.estimator.matching._match_kernels import _compiled
 
 
 @_compiled(fastmath={"reassoc", "contract"})  # reassociation lets the sums vectorise; no nnan/ninf
@@ -42,7 +42,7 @@ def family_profile(
     ``a^T P a``, and the minimising ``a`` (ni, nj, nk, 3); inf where infeasible.
 
     Per node, with ``w_f = weight_jf / (s_jf^2 + m_f^2)`` and ``r = z_j - h``: ``chi2 = sum w r^2 - g^T
-    (A + P)^-1 g``, ``g = sum w D r``, ``A = sum w D D^T`` (:mod:`dualslip_ros.estimator.family_fit`).
+    (A + P)^-1 g``, ``g = sum w D r``, ``A = sum w D D^T`` (:mod:`.family_fit`).
     ``directions`` (ns, nt, nm, 3, nf), ``prior`` (3, 3) symmetric positive definite.
     """
     ni, nj, nk = i_hi - i_lo, j_hi - j_lo, k_hi - k_lo

@@ -12,12 +12,17 @@ import math
 
 import numpy as np
 
-from dualslip_ros.estimator.actuation import ActuationReference, LegActuation, MatchedGait, free_length_bounds
-from dualslip_ros.estimator.gait_events import LIFTOFF, SIDES, TOUCHDOWN
+from dualslip_ros.estimator.actuation.reference import (
+    ActuationReference,
+    LegActuation,
+    MatchedGait,
+    free_length_bounds,
+)
 from dualslip_ros.estimator.gait_members import GaitMembers
-from dualslip_ros.estimator.input_gate import ProblemLog
 from dualslip_ros.estimator.scaling import Similarity
-from dualslip_ros.estimator.segmenter import StepSegmenter
+from dualslip_ros.estimator.segmentation.gait_events import LIFTOFF, SIDES, TOUCHDOWN
+from dualslip_ros.estimator.segmentation.input_gate import ProblemLog
+from dualslip_ros.estimator.segmentation.segmenter import StepSegmenter
 from dualslip_ros.library.gait_library import GaitLibrary
 
 
