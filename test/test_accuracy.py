@@ -18,7 +18,7 @@ import pytest
 
 from dualslip_ros.bags.walk_synthesis import StepCondition
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
-from dualslip_ros.tools.accuracy.cli import main
+from dualslip_ros.tools.accuracy.cli import main, within_bound
 from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk, evaluation_set
 from dualslip_ros.tools.accuracy.methods import (
     MethodResult,
@@ -45,8 +45,6 @@ MEASURED = {
 # which holds the share of a possible CoM offset (the prior's 0.02 m/s) that the templates cannot tell from a
 # slope (they move with it by 0.9 of what the mean velocity does), on every walk.
 MEASURED_SLOPE_SD_DEG = 0.96
-# ``drift_free`` (the estimator told the CoM has no bias) as `accuracy` printed it on two of the walks
-MEASURED_DRIFT_FREE = {"family_offgrid_1.42_-5.3deg": (0.030, 0.0004), "sensor_vz_bias_b": (0.993, 0.0026)}
 FACTOR = 3.0
 
 
@@ -60,9 +58,7 @@ def scored(lib: GaitLibrary) -> dict[str, tuple[EvalWalk, dict[str, MethodResult
     out = {}
     for w in evaluation_set("test"):
         if w.name in MEASURED:
-            methods = ("estimator", "kinematic_baseline")
-            if w.name in MEASURED_DRIFT_FREE:
-                methods += ("drift_free",)
+            methods = ("estimator", "matched_source", "kinematic_baseline")
             res = {m: run_method(w, m, lib) for m in methods}
             out[w.name] = (w, res, {m: score(w, r) for m, r in res.items()})
     assert set(out) == set(MEASURED)
@@ -84,20 +80,41 @@ def test_estimator_accuracy_on_a_test_walk(scored, name: str) -> None:
     assert base.n_scored >= 10 and math.isfinite(base.slope_rmse_deg)
 
 
-def test_the_bias_states_trade_clean_walks_for_biased_ones(scored) -> None:
-    """Told the CoM is drift-free the estimator is the kinematics' equal on a clean walk; with its bias states
-    (the default) it beats them where the CoM has a vertical offset, and pays on the clean walk."""
-    clean = scored["family_offgrid_1.42_-5.3deg"][2]
-    biased = scored["sensor_vz_bias_b"][2]
-    for name, s in (("family_offgrid_1.42_-5.3deg", clean), ("sensor_vz_bias_b", biased)):
-        free, base = s["drift_free"], s["kinematic_baseline"]
-        slope, speed = MEASURED_DRIFT_FREE[name]
-        beside = f"{name}: drift_free {free.slope_rmse_deg:.3f} deg, baseline {base.slope_rmse_deg:.3f} deg"
-        assert free.slope_rmse_deg <= FACTOR * slope, beside
-        assert free.speed_rmse_mps <= max(FACTOR * speed, 0.003), beside
-        assert free.slope_rmse_deg <= 1.5 * base.slope_rmse_deg + 0.01, beside
-    assert biased["estimator"].slope_rmse_deg < 0.95 * biased["kinematic_baseline"].slope_rmse_deg
-    assert biased["estimator"].slope_rmse_deg < biased["drift_free"].slope_rmse_deg
+def test_the_default_is_no_worse_than_the_mean_com_velocity_it_is_given(scored) -> None:
+    """With its defaults (``com_source`` imu) the estimator holds the CoM's biases as known unless measured:
+    on a clean CoM it is within 1.1 x (or +0.03 deg / +0.003 m/s) of the kinematic baseline, where the CoM
+    has a vertical offset (which no measurement tells from a slope) no worse than 1.05 x it, and an odometry
+    scale error is measured against the GRF impulse and corrected (the baseline is 0.05 m/s off)."""
+    for name, (walk, _, s) in scored.items():
+        est, base = s["estimator"], s["kinematic_baseline"]
+        beside = (
+            f"{name}: estimator {est.slope_rmse_deg:.3f} deg / {est.speed_rmse_mps:.4f} m/s, kinematic "
+            f"baseline {base.slope_rmse_deg:.3f} deg / {base.speed_rmse_mps:.4f} m/s"
+        )
+        if walk.com_vertical_offset:
+            assert est.slope_rmse_deg <= 1.05 * base.slope_rmse_deg, beside
+        elif walk.com_scale_error:
+            assert est.speed_rmse_mps <= 0.02 < base.speed_rmse_mps, beside
+        else:
+            assert within_bound(est, base), beside
+        assert est.actuation_share >= 0.9, f"{name}: actuation {est.actuation_share:.2f}"
+
+
+def test_told_the_com_source_the_covariance_is_the_errors(scored) -> None:
+    """Run with the ``com_source`` that describes its CoM (motion_capture on a clean one), the estimate's
+    published covariance holds its error: pooled 2-sigma coverage 85-99 % over these walks, and on a clean
+    CoM a median published slope sd at most 3 x the slope RMSE (at 0.02 m/s of possible offset, imu's, it is
+    0.8-1 deg whatever the error)."""
+    n = hits = 0.0
+    for name, (walk, res, s) in scored.items():
+        told = s["matched_source"]
+        n += told.n_scored
+        hits += told.coverage_2sigma * told.n_scored
+        if not (walk.com_vertical_offset or walk.com_scale_error):
+            assert told.slope_sd_deg <= 3.0 * told.slope_rmse_deg, (
+                f"{name}: published slope sd {told.slope_sd_deg:.3f} deg, RMSE {told.slope_rmse_deg:.3f} deg"
+            )
+    assert 0.85 <= hits / n <= 0.99, f"pooled coverage {hits / n:.3f}"
 
 
 def test_slope_step_is_followed_within_two_steps(scored) -> None:
@@ -172,12 +189,13 @@ def test_accuracy_command_writes_the_table_and_plots(tmp_path) -> None:
     assert rows[0].startswith(
         "walk,kind,split,method,slope_rmse_deg,speed_rmse_mps,slope_bias_deg,speed_bias_mps,coverage_2sigma"
     )
-    assert len(rows) == 1 + 2 * 5
-    methods = {"estimator", "templates", "drift_free", "grf_only", "kinematic_baseline"}
+    assert len(rows) == 1 + 2 * 6
+    methods = {"estimator", "templates", "matched_source", "drift_free", "grf_only", "kinematic_baseline"}
     assert {r.split(",")[3] for r in rows[1:]} == methods
     md = (out / "accuracy.md").read_text()
     assert "| human_incline | train | kinematic_baseline |" in md
     assert "| human_incline | train | templates |" in md
     assert "Estimator 2-sigma coverage pooled over the scored steps: " in md
+    assert "Told the CoM source (`matched_source`), per kind of walk:" in md
     assert (out / "human_incline.png").stat().st_size > 10000
     assert main(["--output", str(out), "--walks", "no_such_walk"]) == 1

@@ -126,10 +126,12 @@ def test_covariance_is_consistent_on_library_walks(steady_runs: list[Run]) -> No
     m2 = np.concatenate([run.errors()[:, 2] for run in steady_runs])
     coverage = float(np.mean(m2 <= TWO_SIGMA_M2))
     assert coverage >= 0.9, f"2-sigma coverage {coverage:.3f}"
-    # and not absurdly wide: the reported speed std stays below 3 cm/s on these walks (the templates' model
-    # error measured on the evaluation set's training walks, 0.017 m/s, with the CoM's scale unknown by 5 %)
-    sd = [math.sqrt(e.covariance[0, 0]) for run in steady_runs for e in run.estimates if e.steps >= 3]
-    assert max(sd) < 0.03
+    # and not absurdly wide: the reported speed sd is what the default CoM source's possible scale error (2 %,
+    # not identified on these unscaled walks) leaves, 2 % of the speed, and little more
+    ratio = [
+        math.sqrt(e.covariance[0, 0]) / e.speed for run in steady_runs for e in run.estimates if e.steps >= 3
+    ]
+    assert max(ratio) < 0.025
 
 
 def test_library_slope_step_is_followed_within_two_steps(lib: GaitLibrary, solved: TemplateFn) -> None:

@@ -1,4 +1,5 @@
-"""The intent filter on synthetic step measurements: bias states learnt, outliers refused, changes followed.
+"""The intent filter on synthetic step measurements: biases published not guessed, outliers refused, changes
+followed.
 
 Measurements are drawn here from a known truth (speed, slope, CoM bias), not from the filter's own model
 code: ``y = ((1 + s) v cos theta, v sin theta + b_z)`` written out again below.
@@ -51,16 +52,49 @@ def _walk(
 
 
 @pytest.mark.parametrize("slope_deg", [-6.0, 0.0, 4.0])
-def test_a_vertical_offset_and_a_scale_error_are_learnt_and_leave_the_intent_alone(slope_deg: float) -> None:
+def test_a_vertical_offset_is_not_taken_for_the_intent_but_published(slope_deg: float) -> None:
+    """The gains hold the offset as known (the templates cannot tell an offset from a slope: module
+    docstring), so the offset state never moves and the slope is the gains' weighted mean of the match
+    (unbiased here) and the kinematics (off by about ``b_z / v``); the published slope sd holds what the
+    offset's prior leaves unknown."""
     rng = np.random.default_rng(int(slope_deg) + 10)
     flt = _filter()
-    states = _walk(flt, rng, 30, 1.25, slope_deg * DEG, 0.025, 0.04)
-    late = np.array(states[10:])
-    assert np.all(np.abs(late[:, 1] - slope_deg * DEG) < 0.2 * DEG)  # naive kinematics: 1.1 deg off
-    assert np.all(np.abs(late[:, 0] - 1.25) < 0.01)  # naive kinematics: 0.05 m/s off
-    assert flt.bias[0] == pytest.approx(0.025, abs=0.005)
-    assert flt.bias[1] == pytest.approx(0.04, abs=0.006)
+    v, b_z = 1.25, 0.025
+    states = np.array(_walk(flt, rng, 30, v, slope_deg * DEG, b_z, 0.0))
+    th = slope_deg * DEG
+    kinematic = math.atan2(v * math.sin(th) + b_z, v * math.cos(th))
+    late = states[10:]
+    # the kinematics' weight: (sd_T^2 / (sd_T^2 + (SD_K / v)^2)) = 0.16 here, the template's noise alone
+    share = float(np.mean((late[:, 1] - th) / (kinematic - th)))
+    assert 0.05 < share < 0.4, share
+    assert np.all(late[:, 2] == 0.0) and flt.bias[0] == 0.0  # the offset state is never updated
+    # P_err: the error the offset makes through the kinematics' share (0.16 x 1.37 deg of prior), beside
+    # P's, which holds the offset as known
+    sd, gain_sd = math.sqrt(flt.error_cov[1, 1]), math.sqrt(flt.cov[1, 1])
+    err = np.abs(late[:, 1] - th)
+    assert float(np.mean(err <= 2.0 * sd)) >= 0.9, (sd / DEG, err.max() / DEG)
+    assert gain_sd < 0.7 * sd, (gain_sd / DEG, sd / DEG)
     assert flt.kinematics_used
+
+
+def test_a_measured_scale_corrects_the_kinematics_and_an_unmeasured_one_is_published() -> None:
+    """The horizontal scale is an input (:meth:`IntentFilter.set_scale`, measured against the GRF impulse):
+    told it, the speed is right; not told it, the speed is the kinematics' (4 % off) and its sd says so."""
+    v, s = 1.25, 0.04
+    told, untold = _filter(), _filter()
+    rng = np.random.default_rng(21)
+    for _ in range(20):
+        told.set_scale(s, 0.002**2)
+        untold.set_scale(0.0, 0.05**2)  # the prior of _filter()
+        m = (v + rng.normal(0, SD_T[0]), rng.normal(0, SD_T[1]))
+        y = np.array([(1 + s) * v, 0.0]) + rng.normal(0, SD_K, 2)
+        for flt in (told, untold):
+            flt.update(m, np.diag(SD_T**2), y, np.eye(2) * SD_K**2)
+    assert abs(told.x[0] - v) < 0.01 and told.bias[1] == s
+    assert abs(untold.x[0] - v) > 0.02  # a 4 % scale is 0.05 m/s; the templates pull a little
+    speed_sd = math.sqrt(untold.error_cov[0, 0])
+    assert abs(untold.x[0] - v) < 2.0 * speed_sd and speed_sd > 0.02, speed_sd
+    assert math.sqrt(told.error_cov[0, 0]) < 0.01
 
 
 def test_with_an_unbiased_com_the_fused_estimate_beats_the_template_alone() -> None:
@@ -124,39 +158,15 @@ def test_a_template_that_moves_with_the_bias_as_the_kinematics_do_cannot_tell_it
 
 
 @pytest.mark.parametrize("modelled", [True, False])
-def test_with_the_coupling_modelled_the_reported_slope_sd_is_the_real_one(modelled: bool) -> None:
-    """Truth: 1.27 m/s, +3 deg, a 0.025 m/s vertical offset; the match moves by 0.65 of the offset left after
-    the filter's correction (as measured on the evaluation set). Both filters resolve the offset (the
-    correction is fed back); only the one that models the coupling reports how well: over 40 walks its slope
-    sd is the spread of its errors and covers 2 sigma as it should, the other's is 0.6 of it."""
-    v, th, b_z, c_theta = 1.27, 3.0 * DEG, 0.025, 0.65 / 1.27
-    errs, sds = [], []
-    for seed in range(40):
-        rng = np.random.default_rng(seed)
-        flt = _filter()
-        for _ in range(30):
-            left = b_z - flt.x[2]  # the offset the match sees, after the bias correction it was made with
-            m = (v + rng.normal(0, SD_T[0]), th + c_theta * left + rng.normal(0, SD_T[1]))
-            y = np.array([v * math.cos(th), v * math.sin(th) + b_z]) + rng.normal(0, SD_K, 2)
-            coupling = np.array([0.0, c_theta]) if modelled else None
-            flt.update(m, np.diag(SD_T**2), y, np.eye(2) * SD_K**2, coupling=coupling)
-        errs.append(flt.x[1] - th)
-        sds.append(math.sqrt(flt.cov[1, 1]))
-    rms, sd = math.sqrt(float(np.mean(np.square(errs)))), float(np.mean(sds))
-    coverage = float(np.mean(np.abs(errs) <= 2.0 * np.array(sds)))
-    assert rms < 0.25 * DEG  # the naive kinematics are 1.13 deg off
-    if modelled:
-        assert sd == pytest.approx(rms, rel=0.25) and coverage >= 0.85, (sd / DEG, rms / DEG, coverage)
-    else:
-        assert sd < 0.7 * rms and coverage < 0.8, (sd / DEG, rms / DEG, coverage)
-
-
-def test_the_published_covariance_is_the_error_covariance_where_the_bias_cannot_be_resolved() -> None:
+def test_the_published_covariance_is_the_error_covariance_where_the_bias_cannot_be_resolved(
+    modelled: bool,
+) -> None:
     """The estimator's mode: matches on the CoM velocity as measured (``bias_used=0``) that move with the
     vertical offset by 0.9 of the kinematics (as measured with the family fitted), offsets drawn from the
-    filter's own prior over 60 walks. The gains' ``P`` takes the first match for the intent and so believes
-    the offset known after one step; ``P_err`` carries the share of the offset the match holds, and its
-    slope sd is the spread of the errors, 2 sigma covering them, where ``P``'s is a fraction of it."""
+    filter's own prior over 60 walks. The gains' ``P`` holds the offset as known; ``P_err`` carries its
+    prior through the updates and, with the match's coupling modelled, its slope sd is the spread of the
+    errors, 2 sigma covering them, where ``P``'s is a fraction of it. Without the coupling ``P_err`` takes
+    the match as free of the offset and says 0.6 of the spread or less."""
     v, th, c = 1.27, 3.0 * DEG, 0.9
     prior_sd = 0.03  # _filter()'s vertical-offset prior
     errs, sds, gain_sds = [], [], []
@@ -167,19 +177,21 @@ def test_the_published_covariance_is_the_error_covariance_where_the_bias_cannot_
         for _ in range(20):
             m = (v + rng.normal(0, SD_T[0]), th + c * b_z / v + rng.normal(0, SD_T[1]))
             y = np.array([v * math.cos(th), v * math.sin(th) + b_z]) + rng.normal(0, SD_K, 2)
-            flt.update(
-                m, np.diag(SD_T**2), y, np.eye(2) * SD_K**2, coupling=np.array([0.0, c / v]), bias_used=0.0
-            )
+            coupling = np.array([0.0, c / v]) if modelled else None
+            flt.update(m, np.diag(SD_T**2), y, np.eye(2) * SD_K**2, coupling=coupling, bias_used=0.0)
         errs.append(flt.x[1] - th)
         sds.append(math.sqrt(flt.error_cov[1, 1]))
         gain_sds.append(math.sqrt(flt.cov[1, 1]))
     rms, sd = math.sqrt(float(np.mean(np.square(errs)))), float(np.mean(sds))
     coverage = float(np.mean(np.abs(errs) <= 2.0 * np.array(sds)))
-    assert rms > 0.5 * DEG  # a 0.03 m/s offset is 1.35 deg: the templates resolve a tenth of it
-    assert sd == pytest.approx(rms, rel=0.25) and coverage >= 0.85, (sd / DEG, rms / DEG, coverage)
+    assert rms > 0.5 * DEG  # a 0.03 m/s offset is 1.35 deg, which neither measurement can tell from a slope
+    if modelled:
+        assert sd == pytest.approx(rms, rel=0.25) and coverage >= 0.85, (sd / DEG, rms / DEG, coverage)
+    else:
+        assert sd < 0.6 * rms and coverage < 0.8, (sd / DEG, rms / DEG, coverage)
     assert float(np.mean(gain_sds)) < 0.5 * rms
-    # the offset itself is learnt slowly: after 20 steps its sd is still most of the prior's
-    assert 0.5 * prior_sd < flt.bias[2] < prior_sd
+    # the offset is not learnt: its sd is the prior's, grown by its random walk
+    assert prior_sd <= flt.bias[2] < 1.1 * prior_sd
 
 
 def test_without_a_bias_prior_the_error_covariance_is_the_gains_covariance() -> None:

@@ -91,6 +91,10 @@ class EstimatorConfig:
     # against 0.035 and 0.024; slope and coverage alike).
     bias_scale_sd: float = 0.02
     bias_vertical_walk: float = 0.0003  # m/s per step: random walk of the vertical offset
+    # the horizontal scale is identified (and corrected) when its evidence over steps exceeds this many
+    # standard errors (fusion/com_scale.py): at most 2.3 on the evaluation set's walks without a scale error
+    scale_z: float = 4.0
+    scale_min_steps: int = 4  # steps of evidence before the scale can be identified
     bias_scale_walk: float = 0.0003  # per step: random walk of the scale error
     lock_steps: int = 3  # steps before the actuation may follow the estimate
     settle_speed_sd: float = 0.08  # m/s: the actuation follows only an estimate this sure of the speed
@@ -151,6 +155,10 @@ class IntentEstimate:
     template_speed: float = math.nan
     template_slope: float = math.nan
     velocity_bias: tuple[float, float] = (0.0, 0.0)  # estimated CoM velocity (vertical offset m/s, scale)
+    # the templates' error sd measured online (speed m/s, slope rad): fusion/template_error.py
+    template_error: tuple[float, float] = (math.nan, math.nan)
+    # the CoM's horizontal scale against the GRF impulse: (mean, mean / se, identified), fusion/com_scale.py
+    scale_evidence: tuple[float, float, bool] = (math.nan, math.nan, False)
 
 
 @dataclass(frozen=True)
@@ -166,6 +174,32 @@ class EstimatorStatus:
     library_dimensionless_stiffness: float
     cadence: float = math.nan  # steps per minute of the latest matched gait
     velocity_bias: tuple[float, float] = (0.0, 0.0)  # estimated CoM velocity (vertical offset m/s, scale)
+
+
+COM_SOURCES: dict[str, tuple[float, float]] = {
+    "motion_capture": (0.0, 0.0),
+    "imu": (0.02, 0.02),
+    "odometry": (0.0, 0.02),
+}
+"""What each kind of CoM velocity source may be off by: ``(vertical offset sd m/s, horizontal scale sd)``.
+Motion capture (or a treadmill's belt speed with a marker height) is drift-free; an IMU-integrated
+estimate drifts in height (offset) and takes its horizontal speed from a stride model or a calibrated
+filter (scale); leg or wheel odometry is scaled horizontally and follows the ground in height."""
+DEFAULT_COM_SOURCE = "imu"  # the widest: costs a drift-free source nothing in the estimate (see the README)
+
+
+def com_source_priors(
+    source: str, offset_sd: float | None = None, scale_sd: float | None = None
+) -> tuple[float, float]:
+    """``(offset_sd, scale_sd)`` of the preset ``source`` (:data:`COM_SOURCES`), either overridden where
+    given; raises ParameterError naming the presets for an unknown one."""
+    if source not in COM_SOURCES:
+        raise ParameterError(f"com_source {source!r} is not one of {', '.join(COM_SOURCES)}")
+    preset = COM_SOURCES[source]
+    return (
+        preset[0] if offset_sd is None else float(offset_sd),
+        preset[1] if scale_sd is None else float(scale_sd),
+    )
 
 
 def with_com_source(config: EstimatorConfig, offset_sd: float, scale_sd: float) -> EstimatorConfig:

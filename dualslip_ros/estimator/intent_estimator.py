@@ -35,7 +35,9 @@ from dualslip_ros.estimator.config import (
     with_com_source,
 )
 from dualslip_ros.estimator.fusion.assessment import Assessment, Verdict
+from dualslip_ros.estimator.fusion.com_scale import ScaleEvidence, step_scale
 from dualslip_ros.estimator.fusion.intent_filter import IntentFilter, inv2
+from dualslip_ros.estimator.fusion.template_error import KinematicScatter, TemplateError
 from dualslip_ros.estimator.matching.template_bank import Measurement, NoiseModel, TemplateBank
 from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.estimator.segmentation.gait_events import SIDES, StepWindow
@@ -45,6 +47,7 @@ from dualslip_ros.estimator.segmentation.segmenter import NonWalk, StepSegmenter
 from dualslip_ros.library.gait_library import GaitLibrary
 
 COUPLING_STEP = 0.01  # m/s: the vertical offset by which the match's dependence on the CoM bias is measured
+STRIDE_GAP = 0.05  # s: a step whose mid-stance is further from the previous step's is not its stride's
 COUPLING_EVERY = 4  # steps between two measurements of that dependence
 
 __all__ = [
@@ -113,7 +116,11 @@ class IntentEstimator:
             jump,
             model_error,
             cfg.model_error_memory,
+            estimate_biases=offset_free,
         )
+        self._template_error = TemplateError(np.diag(model_error), memory=cfg.model_error_memory)
+        self._kinematic_scatter = KinematicScatter(prior_steps=0.1, memory=cfg.model_error_memory)
+        self._scale = ScaleEvidence(cfg.scale_z, cfg.scale_min_steps)
         k_w, k_l = wearer.dimensionless_stiffness, library.dimensionless_stiffness
         far = stiffness_mismatch(k_w, k_l, cfg.stiffness_tolerance)
         self._assess = Assessment(library, sim, cfg, far)
@@ -137,6 +144,11 @@ class IntentEstimator:
         self._segmenter.restart()
         self._segmenter.last_step_end = None
         self._filter.reset()
+        self._template_error.clear()
+        self._kinematic_scatter.clear()
+        self._assess.reset()
+        self._scale.clear()
+        self._last_mean: tuple[np.ndarray, np.ndarray, float, float] | None = None
         self._lookup.clear()
         self.estimate: IntentEstimate | None = None
         self._member: float | None = None  # the family's member coordinate of the latest match
@@ -238,10 +250,11 @@ class IntentEstimator:
         # The templates see the CoM velocity as measured in the vertical (the filter models how the match
         # moves with the offset, its coupling, whole: a fed-back bias estimate would close a loop that, with
         # the coupling near 1, hardly restores a wrong estimate) and corrected by the scale estimate.
+        grf = self._grf[win.side_a].window(lo, hi), self._grf[win.side_b].window(lo, hi)
+        self._measure_scale(ct, cv, grf)
         scale = self._filter.bias[1]
         vel = cv[:, 2:4].copy()
         vel[:, 0] /= 1.0 + scale
-        grf = self._grf[win.side_a].window(lo, hi), self._grf[win.side_b].window(lo, hi)
         got = self._bank.match(
             win,
             (ct, vel),
@@ -262,15 +275,25 @@ class IntentEstimator:
         j = int(np.argmin(np.abs(self.library.slopes - meas.slope)))
         mean_v = obs.mean_velocity[j] * np.array([1.0 + scale, 1.0])  # the measured mean again
         samples = max(int(np.count_nonzero((ct >= obs.ms_a[j]) & (ct <= obs.ms_b[j]))), 1)
-        r_k = np.eye(2) * (
-            (self.config.velocity_noise**2 / samples + self.config.kinematic_noise**2) / sim.speed**2
+        prior_k = np.full(2, (self.config.velocity_noise**2 / samples + self.config.kinematic_noise**2))
+        r_k = np.diag(prior_k / sim.speed**2)  # the noise model of this step's mean
+        stride_v, stride_r, stride = self._stride_velocity(
+            mean_v, r_k, float(obs.ms_a[j]), float(obs.ms_b[j])
         )
+        # the noise of what the filter is given, measured on the walker's own strides; a step alone has
+        # twice a stride's variance
+        scatter = self._kinematic_scatter
+        scatter.add(stride_v / sim.speed, np.diag(stride_r), restart=not stride)
+        stride_r = np.diag(scatter.value(np.diag(stride_r)))
+        r_k = 2.0 * stride_r if scatter.measured else r_k
         edge = self._at_edge(meas.speed, meas.slope)
+        r_t = flt.template_covariance(meas.information, max(1.0, red))
+        error_var = self._template_error.value
         flt.update(
             None if edge else (meas.speed, meas.slope),
-            flt.template_covariance(meas.information, max(1.0, red)),
-            mean_v / sim.speed,
-            r_k,
+            r_t,
+            stride_v / sim.speed,
+            stride_r,
             self._misfit(meas.information, meas.chi2 - meas.dof),
             # A step the templates do not explain (a stumble, a half step between dropouts) tells nothing of
             # the CoM's bias: its match may move the intent, not the bias states. Offset-free templates do not
@@ -279,8 +302,12 @@ class IntentEstimator:
             if edge or red > 1.0 + self.config.fit_tolerance or self._bank.offset_free
             else self._coupling(win, ct, vel, grf, meas),
             bias_used=0.0,
+            model_error=error_var,
+            step_velocity=(mean_v / sim.speed, r_k),
         )
         assert flt.mean is not None  # update() has set the state
+        if not edge and not flt.jumped:
+            self._disagreement((meas.speed, meas.slope), r_t, mean_v / sim.speed, r_k)
         verdict = self._assess.step(
             flt.mean,
             flt.error_cov,
@@ -291,6 +318,7 @@ class IntentEstimator:
             flt.jumped,
         )
         b_z, scale, _, _ = flt.bias
+        sv = self._scale.verdict
         members = self._bank.members
         self._member = meas.member if members.count > 1 else None
         t_end = members.interpolate(members.events, verdict.speed, verdict.slope, meas.member)[2] * sim.time
@@ -302,9 +330,65 @@ class IntentEstimator:
             reduced_chi2=float(red),
             family_member=math.nan if self._member is None else float(self._member),
             velocity_bias=(b_z * sim.speed, scale),
+            template_error=(float(math.sqrt(error_var[0]) * sim.speed), float(math.sqrt(error_var[1]))),
+            scale_evidence=(sv.scale, sv.z, sv.identified) if sv.steps else (math.nan, math.nan, False),
             template_speed=math.nan if edge else float(meas.speed * sim.speed),
             template_slope=math.nan if edge else float(meas.slope),
         )
+
+    def _stride_velocity(
+        self, mean_v: np.ndarray, r_k: np.ndarray, start: float, end: float
+    ) -> tuple[np.ndarray, np.ndarray, bool]:
+        """The mean CoM velocity (m/s) over this step and the one before where they adjoin (a stride: the
+        legs' asymmetry cancels, as in the kinematic baseline), with its covariance (library units); this
+        step's alone otherwise (and False). Every step enters two strides, but the intent's random walk
+        leaves the estimate about one stride's: the overlap does not count a step twice, and the covariance
+        is not widened for it."""
+        prev, self._last_mean = self._last_mean, (mean_v, r_k, start, end)
+        if prev is None or abs(prev[3] - start) > STRIDE_GAP:
+            return mean_v, r_k, False
+        w0, w1 = prev[3] - prev[2], end - start
+        if not (w0 > 0.0 and w1 > 0.0):
+            return mean_v, r_k, False
+        mean = (w0 * prev[0] + w1 * mean_v) / (w0 + w1)
+        var = (w0 * w0 * prev[1] + w1 * w1 * r_k) / (w0 + w1) ** 2
+        return mean, var, True
+
+    def _measure_scale(
+        self,
+        ct: np.ndarray,
+        cv: np.ndarray,
+        grf: tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]],
+    ) -> None:
+        """The step's horizontal CoM scale against the GRF impulse (:mod:`.fusion.com_scale`), and the filter
+        told the scale it corrects the kinematics by: the evidence's once identified, else none (its prior
+        in the published covariance). Without a scale prior (a CoM source that is not scaled) nothing is
+        measured."""
+        prior = self.config.bias_scale_sd
+        if prior <= 0.0 or self._bank.offset_free:  # offset-free templates: the filter estimates the scale
+            return
+        (ta, fa), (tb, fb) = grf
+        got = None
+        if ct.size >= 12 and ta.size >= 2 and tb.size >= 2:
+            ax = (np.interp(ct, ta, fa[:, 0]) + np.interp(ct, tb, fb[:, 0])) / self.wearer.body_mass
+            got = step_scale(ct, cv[:, 2], ax)
+        verdict = self._scale.add(got)
+        if verdict.identified:
+            self._filter.set_scale(verdict.scale, verdict.se**2)
+        else:
+            self._filter.set_scale(0.0, prior**2)
+
+    def _disagreement(
+        self, match: tuple[float, float], r_t: np.ndarray, mean_v: np.ndarray, r_k: np.ndarray
+    ) -> None:
+        """The step's template match against the intent its mean velocity gives (library units, the
+        velocity corrected by the filter's biases), for the templates' online error."""
+        b_z, scale = self._filter.x[2], self._filter.x[3]
+        vx, vz = mean_v[0] / (1.0 + scale), mean_v[1] - b_z
+        v2 = max(vx * vx + vz * vz, 1e-12)
+        kin = np.array([math.sqrt(v2), math.atan2(vz, abs(vx))])
+        noise = np.diag(r_t) + np.array([r_k[0, 0], r_k[1, 1] / v2])
+        self._template_error.add(np.asarray(match) - kin, noise)
 
     def _coupling(
         self,

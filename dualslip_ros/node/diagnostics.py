@@ -126,6 +126,8 @@ def diagnostics_content(d: DiagnosticsInput) -> tuple[bytes, str, list[tuple[str
         ("template speed [m/s]", _fmt(estimate.template_speed if estimate else math.nan, 3)),
         ("template slope [deg]", _fmt(math.degrees(estimate.template_slope) if estimate else math.nan, 2)),
         ("CoM velocity bias (vertical [m/s], horizontal scale)", _bias(estimate)),
+        ("template error sd (speed [m/s], slope [deg])", _template_error(estimate)),
+        ("CoM scale vs GRF impulse (scale, z, identified)", _scale(estimate)),
         ("steps seen", str(status.steps_seen)),
         ("estimator resets", str(status.resets)),
         ("library", d.library),
@@ -151,6 +153,20 @@ def _bias(estimate: IntentEstimate | None) -> str:
         return "n/a"
     vertical, scale = estimate.velocity_bias
     return f"{_fmt(vertical, 4)}, {_fmt(scale, 4)}"
+
+
+def _template_error(estimate: IntentEstimate | None) -> str:
+    if estimate is None:
+        return "n/a"
+    speed, slope = estimate.template_error
+    return f"{_fmt(speed, 4)}, {_fmt(math.degrees(slope), 3)}"
+
+
+def _scale(estimate: IntentEstimate | None) -> str:
+    if estimate is None:
+        return "n/a"
+    scale, z, identified = estimate.scale_evidence
+    return f"{_fmt(scale, 4)}, {_fmt(z, 1)}, {'yes' if identified else 'no'}"
 
 
 def _std(estimate: IntentEstimate | None, index: int) -> float:

@@ -169,8 +169,7 @@ class IntentNode(Node):
             dataclasses.replace(
                 EstimatorConfig(), contact_threshold=s.contact_threshold, stale_timeout=s.stale_timeout
             ),
-            s.com_offset_sd,
-            s.com_scale_sd,
+            *s.com_priors,
         )
         wearer = self._wearer()
         self._config = config
@@ -198,8 +197,8 @@ class IntentNode(Node):
             f"inputs com, grf/left, grf/right in frame '{s.world_frame}' (sensor-data QoS, depth "
             f"{INPUT_QUEUE_DEPTH}, header stamps); "
             f"outputs intent, actuation{', actuation/preview' if s.publish_preview else ''}, diagnostics; "
-            f"contact_threshold {s.contact_threshold:g} N, stale_timeout {s.stale_timeout:g} s; CoM velocity "
-            f"offset sd {s.com_offset_sd:g} m/s, scale sd {s.com_scale_sd:g}"
+            f"contact_threshold {s.contact_threshold:g} N, stale_timeout {s.stale_timeout:g} s; com_source "
+            f"{s.com_source}: CoM velocity offset sd {s.com_priors[0]:g} m/s, scale sd {s.com_priors[1]:g}"
         )
 
     # ----------------------------------------------------------------------------------------- inputs
@@ -433,6 +432,7 @@ class IntentNode(Node):
             "leg_stiffness",
             "contact_threshold",
             "stale_timeout",
+            "com_source",
             "com_offset_sd",
             "com_scale_sd",
         )

@@ -15,6 +15,9 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, Paramete
 from rclpy.parameter import Parameter
 
 from dualslip_ros.errors import ParameterError
+from dualslip_ros.estimator.config import COM_SOURCES, DEFAULT_COM_SOURCE, com_source_priors
+
+PRESET = -1.0  # com_offset_sd / com_scale_sd: take com_source's value
 
 
 @dataclass(frozen=True)
@@ -61,21 +64,27 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
         5.0,
     ),
     ParameterSpec(
+        "com_source",
+        DEFAULT_COM_SOURCE,
+        "what estimates the com input: motion_capture (drift-free), imu (vertical offset and horizontal "
+        "scale possible), odometry (horizontal scale possible); sets com_offset_sd and com_scale_sd",
+    ),
+    ParameterSpec(
         "com_offset_sd",
-        0.02,
-        "expected vertical offset of the CoM velocity source (IMU-integrated: about 0.02; drift-free, "
-        "e.g. motion capture: 0, the mean CoM velocity then carries the slope)",
+        PRESET,
+        "expected vertical offset of the CoM velocity; -1: com_source's (imu 0.02, else 0); widens the "
+        "published slope sd by about offset / speed, never moves the estimate",
         "m/s",
-        0.0,
+        PRESET,
         0.5,
     ),
     ParameterSpec(
         "com_scale_sd",
-        0.02,
-        "expected relative scale error of the CoM's horizontal velocity (odometry: about 0.02; "
-        "drift-free: 0)",
+        PRESET,
+        "expected relative scale error of the CoM's horizontal velocity; -1: com_source's (imu, odometry "
+        "0.02, motion_capture 0); 0 turns off its measurement against the GRF impulse",
         "",
-        0.0,
+        PRESET,
         0.5,
     ),
     ParameterSpec("diagnostics_period", 1.0, "period of the diagnostics message", "s", 0.1, 10.0),
@@ -108,6 +117,8 @@ def check_parameter(spec: ParameterSpec, value: object) -> str | None:
             return f"parameter {spec.name} must be a floating-point number{hint}, got {value!r}"
         if not (math.isfinite(value) and spec.low <= value <= spec.high):
             return f"parameter {spec.name} = {value!r} is out of range {spec.range_text()}"
+        if spec.low == PRESET and PRESET < value < 0.0:
+            return f"parameter {spec.name} = {value!r} must be -1 (com_source's) or in [0, {spec.high:g}]"
         return None
     if isinstance(spec.default, bool):
         return (
@@ -115,6 +126,8 @@ def check_parameter(spec: ParameterSpec, value: object) -> str | None:
         )
     if not isinstance(value, str):
         return f"parameter {spec.name} must be a string, got {value!r}"
+    if spec.name == "com_source" and value not in COM_SOURCES:
+        return f"parameter com_source must be one of {', '.join(COM_SOURCES)}, got {value!r}"
     if spec.name == "world_frame" and (not value or value.startswith("/") or any(c.isspace() for c in value)):
         return (
             f"parameter world_frame must be a non-empty frame id without '/' prefix or spaces, got {value!r}"
@@ -144,8 +157,17 @@ class NodeSettings:
     world_frame: str
     contact_threshold: float
     stale_timeout: float
+    com_source: str
     com_offset_sd: float
     com_scale_sd: float
+
+    @property
+    def com_priors(self) -> tuple[float, float]:
+        """``(offset sd m/s, scale sd)``: com_source's preset, each overridden unless -1."""
+        offset = None if self.com_offset_sd == PRESET else self.com_offset_sd
+        scale = None if self.com_scale_sd == PRESET else self.com_scale_sd
+        return com_source_priors(self.com_source, offset, scale)
+
     diagnostics_period: float
     publish_preview: bool
 

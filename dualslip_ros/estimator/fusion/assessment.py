@@ -59,6 +59,10 @@ class Assessment:
         self._cfg = config
         self._stiffness_far = stiffness_far
         self.half_cell = (0.5 * spacing(lib.speeds), 0.5 * spacing(lib.slopes))
+        self._last: tuple[float, float] | None = None  # the previous step's (speed, slope), library units
+
+    def reset(self) -> None:
+        self._last = None
 
     def kinematics(self, mean_velocity: np.ndarray) -> tuple[float, float]:
         """Model-free speed (library units, negative when walking backwards) and slope (rad)."""
@@ -113,10 +117,18 @@ class Assessment:
         conf = self.confidence(red, cov, in_library, steps)
         sd_speed = math.sqrt(max(cov[0, 0], 0.0)) * self._sim.speed
         sd_vertical = math.sqrt(max(cov[1, 1], 0.0)) * abs(speed) * self._sim.speed
+        # A change of intent withholds the actuation for its step, unless the restarted estimate lies within
+        # the settle bounds of the previous step's (a step that holds two gaits, matched as the old one): the
+        # matched gait, and so the reference, is then the one that was followed.
+        last, self._last = self._last, (speed, slope)
+        moved = last is None or (
+            abs(speed - last[0]) * self._sim.speed >= cfg.settle_speed_sd
+            or abs(slope - last[1]) * abs(speed) * self._sim.speed >= cfg.settle_vertical_sd
+        )
         settled = (
             in_library
             and steps >= cfg.lock_steps
-            and not jumped
+            and not (jumped and moved)
             and sd_speed < cfg.settle_speed_sd
             and sd_vertical < cfg.settle_vertical_sd
         )

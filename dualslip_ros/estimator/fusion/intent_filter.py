@@ -80,16 +80,26 @@ class IntentFilter:
         jump: np.ndarray,
         model_error: np.ndarray | None = None,
         memory: float = 10.0,
+        estimate_biases: bool = False,
     ) -> None:
         """``process`` (2, 2) and ``bias_process`` (2, 2): ``Q`` of the intent and of the biases per step;
         ``floor`` (2, 2): added to every template covariance; ``bias_prior`` (2, 2): the biases' first
         covariance ``B``; the gates are squared Mahalanobis distances; ``jump`` (2, 2): added to the match's
         covariance when the intent restarts from it; ``model_error`` (2, 2): ``E`` (None: no template error);
-        ``memory`` (steps, at least 1): the template error's correlation time."""
+        ``memory`` (steps, at least 1): the template error's correlation time; ``estimate_biases``: the gains'
+        ``P`` holds the biases' prior too, so that the updates estimate them (templates that hold no CoM
+        offset, whose information about the biases is their own)."""
         self._phi = 1.0 - 1.0 / max(float(memory), 1.0)
         self._jump = np.asarray(jump, dtype=float)
+        # The gains' P holds the biases as known (no prior, no walk): the templates cannot tell them from
+        # the intent (module docstring), so no update moves them; P_err, what is published, holds both.
         self._q = np.zeros((N, N))
-        self._q[_I, _I], self._q[_B, _B] = process, bias_process
+        self._q[_I, _I] = process
+        self._q_err = self._q.copy()
+        self._q_err[_B, _B] = bias_process
+        self._estimate_biases = bool(estimate_biases)
+        if self._estimate_biases:
+            self._q = self._q_err.copy()
         self._q2 = np.asarray(process, dtype=float)
         self._floor = np.asarray(floor, dtype=float)
         self._gate = float(gate)
@@ -105,8 +115,10 @@ class IntentFilter:
         self.p = np.zeros((N, N))
         self._h_t = _H_T.copy()
         self._b_used = 0.0
-        self.p[_B, _B] = self._bias_prior
+        if self._estimate_biases:
+            self.p[_B, _B] = self._bias_prior
         self.p_err = self.p.copy()
+        self.p_err[_B, _B] = self._bias_prior
         self.started = False
         self.steps = 0
         self._misfit = np.zeros(2)  # running mean of kappa diag(J^-1) max(0, chi2 - dof)
@@ -146,6 +158,14 @@ class IntentFilter:
         inv = inv2(self.p[_I, _I] + self._q2)
         return float(self.x[0]), float(self.x[1]), ((inv[0, 0], inv[0, 1]), (inv[1, 0], inv[1, 1]))
 
+    def set_scale(self, scale: float, variance: float) -> None:
+        """The CoM's horizontal scale error as measured elsewhere (:mod:`.com_scale`): ``scale`` the value the
+        kinematics are corrected by (0 until it is identified), ``variance`` its error's (the prior's until
+        then). No update of this filter moves it: it is an input, its error in ``P_err`` only."""
+        self.x[3] = float(scale)
+        self.p_err[3, :], self.p_err[:, 3] = 0.0, 0.0
+        self.p_err[3, 3] = float(variance)
+
     def template_covariance(self, information: np.ndarray, scale: float) -> np.ndarray:
         """``R_T = J^-1 scale + floor`` of a match with Fisher information ``J``."""
         j = 0.5 * (information + information.T) + 1e-12 * np.eye(2)
@@ -160,6 +180,8 @@ class IntentFilter:
         misfit: np.ndarray | None = None,
         coupling: np.ndarray | None = None,
         bias_used: float | None = None,
+        model_error: np.ndarray | None = None,
+        step_velocity: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
         """One step: predict, update by the template match ``(v, theta)`` (covariance ``r_t``; None: the match
         sits on the library's edge, a bound rather than a measurement), then by the step's mean CoM velocity
@@ -168,7 +190,12 @@ class IntentFilter:
         vertical CoM velocity offset left after the bias correction it was made with, ``d m / d b_z``
         (None: it does not); ``bias_used``: the vertical offset (library units) the match's CoM velocity was
         corrected by (None: the filter's present estimate; 0: the raw velocity, so that no estimate of the
-        bias is fed back into the match and the prediction of the match carries ``c b_z`` whole)."""
+        bias is fed back into the match and the prediction of the match carries ``c b_z`` whole);
+        ``model_error`` (2,): the templates' error variance ``E`` for this step (None: the constructor's), the
+        online measure of :class:`~.template_error.TemplateError`; ``step_velocity``: this step's own mean
+        velocity and covariance where ``mean_velocity`` is the stride's (this step and the one before, which a
+        left-right asymmetry of the gait does not move), used instead of it at a change of intent (the stride
+        holds two intents)."""
         self._b_used = float(self.x[2]) if bias_used is None else float(bias_used)
         self._h_t = _H_T.copy()
         if coupling is not None and np.all(np.isfinite(coupling)):
@@ -182,9 +209,13 @@ class IntentFilter:
             else np.where(np.isfinite(misfit), np.asarray(misfit, dtype=float), 0.0)
         )
         self._misfit = c if not self.started else self._phi * self._misfit + (1.0 - self._phi) * c
-        error_var = self._model_error + self._misfit
+        base = self._model_error if model_error is None else np.asarray(model_error, dtype=float)
+        error_var = base + self._misfit
+        if step_velocity is None and mean_velocity is not None and r_k is not None:
+            step_velocity = (np.asarray(mean_velocity, dtype=float), np.asarray(r_k, dtype=float))
         if not self.started:
             self.started, self.jumped = True, True
+            mean_velocity, r_k = step_velocity if step_velocity is not None else (None, None)
             if match is None:  # nothing but the kinematics: start from them, unsure
                 y = np.zeros(2) if mean_velocity is None else np.asarray(mean_velocity, dtype=float)
                 self.x[_I] = (math.hypot(y[0], y[1]), math.atan2(y[1], abs(y[0])) if y.any() else 0.0)
@@ -200,7 +231,7 @@ class IntentFilter:
                 m = np.asarray(match, dtype=float)
                 nu = m - self._match_prediction()
                 s = self._h_t @ self.p @ self._h_t.T + r_t
-                self.jumped = float(nu @ inv2(s) @ nu) > self._gate
+                self.jumped = float(nu @ inv2(self._gate_cov(self._h_t, r_t)) @ nu) > self._gate
                 if self.jumped:  # a new gait: intent from the match, widened (the step holds the change)
                     self._restart_intent(m, r_t + self._jump, error_var)
                     self._error_from_match()
@@ -209,9 +240,18 @@ class IntentFilter:
             if mean_velocity is not None and r_k is not None and not self.jumped:
                 y = np.asarray(mean_velocity, dtype=float)
                 self.kinematics_used = self._kinematics(y, r_k)
-                if not self.kinematics_used:
-                    self._kinematic_jump(y, r_k, match, r_t, error_var, predicted)
+                if not self.kinematics_used and match is not None:
+                    # The two disagree: the mean velocity that the prediction holds wins (the match is the
+                    # outlier, e.g. a step that holds two gaits and was matched as neither).
+                    after = self.x, self.p, self.p_err
+                    self.x, self.p, self.p_err = (a.copy() for a in predicted)
+                    self.kinematics_used = self._kinematics(y, r_k)
+                    if not self.kinematics_used:
+                        self.x, self.p, self.p_err = after
+                if not self.kinematics_used and step_velocity is not None:
+                    self._kinematic_jump(*step_velocity, match, r_t, error_var, predicted)
                 return
+            mean_velocity, r_k = step_velocity if step_velocity is not None else (None, None)
         if mean_velocity is not None and r_k is not None:
             self.kinematics_used = self._kinematics(np.asarray(mean_velocity, dtype=float), r_k)
 
@@ -268,7 +308,7 @@ class IntentFilter:
         if match is not None:
             nu = np.asarray(match, dtype=float) - self._match_prediction()
             s = self._h_t @ self.p @ self._h_t.T + r_t
-            agrees = float(nu @ inv2(s) @ nu) <= self._gate
+            agrees = float(nu @ inv2(self._gate_cov(self._h_t, r_t)) @ nu) <= self._gate
             if agrees:
                 self._kalman(nu, self._h_t, r_t, s)
         if agrees and self._kinematics(y, r_k):
@@ -293,10 +333,10 @@ class IntentFilter:
         noise ``(1 - phi^2) E c``."""
         phi = self._phi
         self.x[_E] *= phi
-        for p in (self.p, self.p_err):
+        for p, q in ((self.p, self._q), (self.p_err, self._q_err)):
             p[_E, :] *= phi
             p[:, _E] *= phi
-            p += self._q
+            p += q
             p[4, 4] += (1.0 - phi * phi) * error_var[0]
             p[5, 5] += (1.0 - phi * phi) * error_var[1]
 
@@ -307,10 +347,10 @@ class IntentFilter:
         x0, p0 = self.x.copy(), self.p
         jac = _kinematic_jacobian(x0[0], x0[1], x0[3])
         nu = y - _kinematic_model(x0)
+        if float(nu @ inv2(self._gate_cov(jac, r_k)) @ nu) > self._kin_gate:
+            return False
         jp = jac @ p0
         s_inv = inv2(jp @ jac.T + r_k)
-        if float(nu @ s_inv @ nu) > self._kin_gate:
-            return False
         xi = x0
         for it in range(4):
             if it:  # the first iteration linearises at the prediction, as the gate did
@@ -326,6 +366,12 @@ class IntentFilter:
         self.x = xi
         self.p, self.p_err = _joseph(np.eye(N) - k @ jac, k, r_k, p0, self.p_err)
         return True
+
+    def _gate_cov(self, h: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """The innovation's covariance a gate judges it by: ``H P_err H^T + R``, the prediction's real error
+        with the biases the gains hold as known (a template or a mean velocity a CoM offset moves is no
+        change of intent)."""
+        return h @ self.p_err @ h.T + r
 
     def _kalman(self, nu: np.ndarray, h: np.ndarray, r: np.ndarray, s: np.ndarray) -> None:
         k = (inv2(s) @ (h @ self.p)).T

@@ -38,6 +38,10 @@ def progress(done: int, total: int, label: str, start: float) -> None:
     sys.stderr.flush()
 
 
+BOUND_SLOPE_DEG = 0.03  # deg: the least margin over the baseline's slope RMSE that within_bound allows
+BOUND_SPEED = 0.003  # m/s: the same for the speed
+
+
 def _fmt(v: float, digits: int) -> str:
     if isinstance(v, float) and math.isnan(v):
         return "-"
@@ -70,9 +74,10 @@ def markdown(scores: list[Score]) -> str:
         "",
         (
             "| kind | method | slope RMSE (deg) | speed RMSE (m/s) | actuation "
-            "| beats the kinematic baseline (slope and speed) | within 10 % of it or better |"
+            "| beats the kinematic baseline (slope and speed) | within 10 % of it or better "
+            "| within 1.1 x or +0.03 deg / +0.003 m/s of it |"
         ),
-        "|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|",
     ]
     base = {s.walk: s for s in scores if s.method == "kinematic_baseline"}
     for kind in KINDS:
@@ -85,15 +90,41 @@ def markdown(scores: list[Score]) -> str:
             acts = [r.actuation_share for r in rows if not math.isnan(r.actuation_share)]
             act = f"{100 * sum(acts) / len(acts):.0f} %" if acts else "-"
             if method == "kinematic_baseline":
-                beats = close = "-"
+                beats = close = bound = "-"
             else:
                 beats = f"{_versus(rows, base, 1.0)} of {len(rows)}"
                 close = f"{_versus(rows, base, 1.1)} of {len(rows)}"
+                bound = f"{sum(1 for r in rows if within_bound(r, base.get(r.walk)))} of {len(rows)}"
             lines.append(
-                f"| {kind} | {method} | {_fmt(slope, 3)} | {_fmt(speed, 4)} | {act} | {beats} | {close} |"
+                f"| {kind} | {method} | {_fmt(slope, 3)} | {_fmt(speed, 4)} | {act} | {beats} | {close} "
+                f"| {bound} |"
             )
-    lines += ["", _pooled_coverage(scores)]
+    lines += ["", _pooled_coverage(scores), "", *_calibration(scores)]
     return "\n".join(lines) + "\n"
+
+
+def _calibration(scores: list[Score]) -> list[str]:
+    """Per kind of walk, ``matched_source``'s pooled 2-sigma coverage and its published slope sd over its
+    slope RMSE (median over the walks): whether the covariance a user who names the CoM source gets is
+    the error's."""
+    lines = [
+        "Told the CoM source (`matched_source`), per kind of walk:",
+        "",
+        "| kind | 2-sigma coverage (pooled) | published slope sd / slope RMSE (median, range) |",
+        "|---|---|---|",
+    ]
+    for kind in KINDS:
+        rows = [s for s in scores if s.kind == kind and s.method == "matched_source"]
+        rows = [r for r in rows if not math.isnan(r.coverage_2sigma)]
+        if not rows:
+            continue
+        n = sum(r.n_scored for r in rows)
+        cov = sum(r.coverage_2sigma * r.n_scored for r in rows) / n if n else math.nan
+        ratios = sorted(r.slope_sd_deg / r.slope_rmse_deg for r in rows if r.slope_rmse_deg > 0.0)
+        mid = ratios[len(ratios) // 2] if ratios else math.nan
+        span = f"{ratios[0]:.1f}-{ratios[-1]:.1f}" if ratios else "-"
+        lines.append(f"| {kind} | {100 * cov:.0f} % | {mid:.1f} ({span}) |")
+    return lines
 
 
 def _pooled_coverage(scores: list[Score]) -> str:
@@ -110,6 +141,17 @@ def _pooled_coverage(scores: list[Score]) -> str:
         f"(train {pooled([s for s in est if s.split == 'train'])}, "
         f"test {pooled([s for s in est if s.split == 'test'])})."
     )
+
+
+def within_bound(row: Score, base: Score | None) -> bool:
+    """Whether ``row``'s slope and speed RMSE are each within 1.1 times the kinematic baseline's on the same
+    walk or within ``BOUND_SLOPE_DEG`` / ``BOUND_SPEED`` of it, whichever is larger (the bound a clean CoM
+    is held to: no worse than the mean CoM velocity the estimator is given)."""
+    if base is None:
+        return False
+    slope = max(1.1 * base.slope_rmse_deg, base.slope_rmse_deg + BOUND_SLOPE_DEG)
+    speed = max(1.1 * base.speed_rmse_mps, base.speed_rmse_mps + BOUND_SPEED)
+    return row.slope_rmse_deg <= slope and row.speed_rmse_mps <= speed
 
 
 def _versus(rows: list[Score], base: dict[str, Score], factor: float) -> int:

@@ -1,7 +1,11 @@
-"""The five methods run on one evaluation walk, each returning per-step estimates.
+"""The six methods run on one evaluation walk, each returning per-step estimates.
 
-* ``estimator``: the :class:`~dualslip_ros.estimator.intent_estimator.IntentEstimator` as the node runs it,
-  every sample fed in stamp order (GRF before CoM at one stamp), ``actuation()`` asked at every CoM sample;
+* ``estimator``: the :class:`~dualslip_ros.estimator.intent_estimator.IntentEstimator` as the node runs it
+  with its default parameters (``com_source`` imu), every sample fed in stamp order (GRF before CoM at one
+  stamp), ``actuation()`` asked at every CoM sample;
+* ``matched_source``: the same, told the ``com_source`` preset that describes the walk's CoM
+  (:func:`source_of`: motion_capture for a clean CoM, imu for a vertical offset, odometry for a horizontal
+  scale error), what a user who knows the CoM source runs; its covariance is the one to judge;
 * ``drift_free``: the same, told that the CoM velocity has no offset or scale error (:func:`drift_free`:
   the node's ``com_offset_sd`` and ``com_scale_sd`` at 0, what a motion-capture CoM is run with). On a walk
   whose CoM is biased it is told wrong, on purpose: it shows what the bias states buy;
@@ -29,12 +33,13 @@ import numpy as np
 
 from dualslip_ros.bags.walk_synthesis import SynthesisedWalk
 from dualslip_ros.errors import ParameterError
+from dualslip_ros.estimator.config import com_source_priors
 from dualslip_ros.estimator.intent_estimator import EstimatorConfig, IntentEstimator, with_com_source
 from dualslip_ros.estimator.kinematic_baseline import stride_velocities, touchdown_times
 from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk
 
-METHODS = ("estimator", "templates", "drift_free", "grf_only", "kinematic_baseline")
+METHODS = ("estimator", "templates", "matched_source", "drift_free", "grf_only", "kinematic_baseline")
 UNKNOWN_MEAN_SD = 1.0  # m/s and relative: grf_only's CoM-bias priors, far beyond any walk's mean velocity
 
 
@@ -69,6 +74,10 @@ def run_method(
     """Run ``method`` (one of :data:`METHODS`) on ``walk``."""
     if method == "estimator":
         return _run_estimator(walk.walk, library, config or EstimatorConfig(), method)
+    if method == "matched_source":
+        priors = com_source_priors(source_of(walk))
+        matched = with_com_source(config or EstimatorConfig(), *priors)
+        return _run_estimator(walk.walk, library, matched, method)
     if method == "drift_free":
         return _run_estimator(walk.walk, library, drift_free(config or EstimatorConfig()), method)
     if method == "templates":
@@ -85,6 +94,16 @@ def run_method(
     if method == "kinematic_baseline":
         return MethodResult(method, kinematic_baseline(walk.walk), math.nan)
     raise ParameterError(f"method {method!r}: choose from {', '.join(METHODS)}")
+
+
+def source_of(walk: EvalWalk) -> str:
+    """The ``com_source`` preset that describes ``walk``'s CoM: its fault's kind; motion_capture without
+    one."""
+    if walk.com_vertical_offset != 0.0:
+        return "imu"
+    if walk.com_scale_error != 0.0:
+        return "odometry"
+    return "motion_capture"
 
 
 def drift_free(config: EstimatorConfig) -> EstimatorConfig:

@@ -5,6 +5,7 @@
   half a step time falls;
 * ``coverage_2sigma``: the mean over speed and slope of the share of those estimates whose error is
   within twice their standard deviation (NaN for a method without one);
+* ``slope_sd_deg``: the median published slope standard deviation over those estimates (NaN without one);
 * ``actuation_share``: share of CoM samples from the 5th step on for which ``actuation()`` returned a
   reference;
 * ``steps_to_follow_change``: over the changes of intent into a segment of 4 steps or more, the
@@ -39,6 +40,7 @@ COLUMNS = (
     "coverage_2sigma",
     "coverage_speed",
     "coverage_slope",
+    "slope_sd_deg",
     "actuation_share",
     "steps_to_follow_change",
     "n_estimates",
@@ -62,6 +64,7 @@ class Score:
     coverage_2sigma: float
     coverage_speed: float
     coverage_slope: float
+    slope_sd_deg: float
     actuation_share: float
     steps_to_follow_change: float
     n_estimates: int
@@ -126,6 +129,9 @@ def score(walk: EvalWalk, result: MethodResult) -> Score:
         coverage_2sigma=0.5 * (cov_v + cov_t),
         coverage_speed=cov_v,
         coverage_slope=cov_t,
+        slope_sd_deg=float(np.median(sd_slope))
+        if sd_slope.size and np.all(np.isfinite(sd_slope))
+        else math.nan,
         actuation_share=result.actuation_share,
         steps_to_follow_change=_follow(first, k, speed, slope, conds),
         n_estimates=len(est),

@@ -1,0 +1,108 @@
+"""How far this walker's templates are off, measured online from their disagreement with the kinematics.
+
+Per step the template match ``m`` and the intent the step's mean CoM velocity gives, ``k`` (speed
+``hypot(v_x, v_z)``, slope ``atan2(v_z, v_x)``, the velocity corrected by the filter's biases), are two
+measurements of one intent: ``d = m - k = e + n_T - n_K`` with ``e`` the templates' error (another member of
+the gait family, another leg, a human) and ``n_T``, ``n_K`` the two measurements' noise of known variance.
+Covariance matching (innovation-based adaptive estimation): the templates' error variance is the running
+mean of ``d^2`` less that noise,
+
+    E_k = max(E_0, (w_0 E_0 + sum_i lambda^(k-i) max(d_i^2 - var n_T,i - var n_K,i, 0))
+                   / (w_0 + sum_i lambda^(k-i))),
+
+per component, ``E_0`` the calibrated model error (its prior, worth ``w_0`` steps),
+``lambda = 1 - 1 / memory`` (a new walker, a new gait forgets the old). A walker whose templates are 0.5 deg
+off is weighted as such after a few steps; one whose templates fit is weighted by the calibration.
+
+``d`` also holds what the CoM's own error does to the kinematics (a vertical offset ``b_z`` moves ``k`` by
+``b_z / v`` and the match by ``c b_z / v``): a biased CoM makes the templates count less, never more.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class TemplateError:
+    """``E`` (2,) of ``(speed, slope)`` in library units, from its prior and the steps' disagreements."""
+
+    def __init__(self, prior: np.ndarray, prior_steps: float = 3.0, memory: float = 10.0) -> None:
+        self.prior = np.asarray(prior, dtype=float)
+        self._w0 = float(prior_steps)
+        self._lam = 1.0 - 1.0 / max(float(memory), 1.0)
+        self.clear()
+
+    def clear(self) -> None:
+        self._sum = np.zeros(2)
+        self._weight = 0.0
+
+    @property
+    def value(self) -> np.ndarray:
+        """``E`` per component (variances), at least the prior."""
+        mean = (self._w0 * self.prior + self._sum) / (self._w0 + self._weight)
+        return np.maximum(self.prior, mean)
+
+    def add(self, disagreement: np.ndarray, noise_var: np.ndarray) -> None:
+        """One step's ``d = m - k`` (2,) and the variance of ``n_T - n_K`` (2,)."""
+        d = np.asarray(disagreement, dtype=float)
+        if not np.all(np.isfinite(d)):
+            return
+        excess = np.maximum(d * d - np.asarray(noise_var, dtype=float), 0.0)
+        self._sum = self._lam * self._sum + excess
+        self._weight = self._lam * self._weight + 1.0
+
+
+GATE_AFTER = 3.0  # strides of evidence before KinematicScatter's gate applies
+
+
+class KinematicScatter:
+    """The noise of the mean CoM velocity the filter is given (2,) (library units), measured online on the
+    walker's strides: two strides apart they share no step, so ``d_k = y_k - y_{k-2}`` has twice a stride
+    mean's variance ``R`` while the intent holds. ``R = (w_0 lambda^n R_0 + sum_i lambda^(n-i) d_i^2 / 2) /
+    (w_0 lambda^n + sum_i lambda^(n-i))``: the running mean of ``d^2 / 2`` (``lambda = 1 - 1 / memory``) with
+    the noise model's ``R_0`` (the sensor noise over the samples plus ``kinematic_noise``) worth ``w_0`` steps
+    at the start and forgotten as the steps are, each ``d`` beyond ``GATE`` of the present estimate's sd left
+    out once ``GATE_AFTER`` strides are in (a change of intent, a stumble, not noise). The prior is a start,
+    not a floor: the noise model is a guess the walker's own strides replace."""
+
+    GATE = 5.0
+
+    def __init__(self, prior_steps: float = 1.0, memory: float = 10.0) -> None:
+        self._w0 = float(prior_steps)
+        self._lam = 1.0 - 1.0 / max(float(memory), 1.0)
+        self.clear()
+
+    def clear(self) -> None:
+        self._sum = np.zeros(2)
+        self._weight = 0.0
+        self._prior_weight = self._w0
+        self._history: list[np.ndarray] = []
+
+    @property
+    def measured(self) -> bool:
+        """Whether any stride difference has entered (else :meth:`value` is the prior)."""
+        return self._weight > 0.0
+
+    def value(self, prior: np.ndarray) -> np.ndarray:
+        """``R`` per component (variances) for a mean velocity whose noise model says ``prior`` (2,)."""
+        w0 = self._prior_weight
+        return (w0 * np.asarray(prior, dtype=float) + self._sum) / (w0 + self._weight)
+
+    def add(self, mean_velocity: np.ndarray, prior: np.ndarray, restart: bool = False) -> None:
+        """One step's stride mean velocity (2,); ``restart``: it is no stride (a step alone after a gap), and
+        the strides before it are not of this walk."""
+        y = np.asarray(mean_velocity, dtype=float)
+        if restart:
+            self._history.clear()
+            return
+        if len(self._history) == 2 and np.all(np.isfinite(y)):
+            d = y - self._history[0]
+            half = 0.5 * d * d
+            # gated once a few strides are in: a gate on the prior alone, or on one stride, could lock out the
+            # walker's real noise
+            gated = self._weight >= GATE_AFTER
+            if not gated or np.all(half <= self.GATE**2 * self.value(prior)):
+                self._sum = self._lam * self._sum + half
+                self._weight = self._lam * self._weight + 1.0
+                self._prior_weight *= self._lam
+        self._history = [*self._history[-1:], y]
