@@ -20,6 +20,9 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/bags", glob("bags/*.mcap") + glob("bags/README.md")),
+        # The parameters file and the launch file, where ros2 launch and get_package_share_directory look.
+        (f"share/{PACKAGE}/config", ["config/intent_node.yaml"]),
+        (f"share/{PACKAGE}/launch", ["launch/intent_node.launch.py"]),
     ],
     python_requires=">=3.10",
     # threadpoolctl: the library build holds BLAS to one thread so that a gait is the same float in any process.

@@ -1,0 +1,54 @@
+# Parameters of intent_node with their defaults: every entry of NODE_PARAMETERS in
+# dualslip_ros/node/params.py, in its order (test/test_params_launch.py keeps the two equal).
+#   intent_node --ros-args --params-file config/intent_node.yaml
+#   ros2 launch dualslip_ros intent_node.launch.py params_file:=<a copy of this file>
+# "/**" applies the values to the node whatever its name and namespace. Doubles are written with a
+# decimal point (70.0, not 70): ROS types 70 as an integer, which the node refuses for a double.
+# An out-of-range value stops the node at start with one line naming the parameter and its range.
+/**:
+  ros__parameters:
+    # gait library .npz file; empty = the library embedded in the package
+    # type string
+    library: ""
+
+    # wearer's body mass
+    # type double, unit kg, range [20, 250] kg
+    body_mass: 80.0
+
+    # wearer's leg length (hip joint to ground, standing)
+    # type double, unit m, range [0.4, 1.5] m
+    leg_length: 1.0
+
+    # wearer's leg spring stiffness
+    # type double, unit N/m, range [1000, 200000] N/m
+    leg_stiffness: 20000.0
+
+    # frame_id the inputs must carry and the intent is published in
+    # type string
+    world_frame: "odom"
+
+    # GRF normal to the ground above which a foot is in contact
+    # type double, unit N, range [1, 1000] N
+    contact_threshold: 60.0
+
+    # an input stream silent for longer than this withholds actuation
+    # type double, unit s, range [0.01, 5] s
+    stale_timeout: 0.25
+
+    # expected vertical offset of the CoM velocity source (IMU-integrated: about 0.02; drift-free,
+    # e.g. motion capture: 0, the mean CoM velocity then carries the slope)
+    # type double, unit m/s, range [0, 0.5] m/s
+    com_offset_sd: 0.02
+
+    # expected relative scale error of the CoM's horizontal velocity (odometry: about 0.02;
+    # drift-free: 0)
+    # type double, no unit, range [0, 0.5]
+    com_scale_sd: 0.02
+
+    # period of the diagnostics message
+    # type double, unit s, range [0.1, 10] s
+    diagnostics_period: 1.0
+
+    # publish actuation/preview (next step's free-length schedule)
+    # type bool
+    publish_preview: true
