@@ -191,7 +191,7 @@ def test_node_takes_the_values_of_its_params_file(
     ("name", "value", "needles"),
     [
         ("body_mass", "300.0", ("body_mass", "300.0", "out of range [20, 250] kg")),
-        ("leg_length", "1", ("leg_length", "floating-point", "write 1.0")),  # an integer for a double
+        ("leg_length", "1", ("leg_length", "floating-point", "[0.4, 1.5] m", "write 1.0")),  # an int
         ("publish_preview", "1", ("publish_preview", "true or false")),
     ],
 )
@@ -210,6 +210,20 @@ def test_bad_value_in_params_file_stops_the_node_with_one_line(
     )
     assert proc.returncode == 2, proc
     assert_one_clear_line(proc, *needles)
+
+
+def test_a_params_file_that_does_not_exist_stops_the_node_with_one_line(tmp_path: Path) -> None:
+    missing = tmp_path / "nowhere.yaml"
+    proc = subprocess.run(
+        node_command(missing),
+        env=child_env(ROS_DOMAIN_ID),
+        capture_output=True,
+        text=True,
+        timeout=START_TIMEOUT,
+        check=False,
+    )
+    assert proc.returncode == 2, proc
+    assert_one_clear_line(proc, "--params-file", str(missing), "no such file")
 
 
 # ------------------------------------------------------------------------------------------ installed files

@@ -105,7 +105,10 @@ def check_parameter(spec: ParameterSpec, value: object) -> str | None:
     if spec.is_float:
         if isinstance(value, bool) or not isinstance(value, float):
             hint = f" (write {value}.0)" if isinstance(value, int) and not isinstance(value, bool) else ""
-            return f"parameter {spec.name} must be a floating-point number{hint}, got {value!r}"
+            return (
+                f"parameter {spec.name} must be a floating-point number in {spec.range_text()}{hint}, "
+                f"got {value!r}"
+            )
         if not (math.isfinite(value) and spec.low <= value <= spec.high):
             return f"parameter {spec.name} = {value!r} is out of range {spec.range_text()}"
         return None

@@ -9,6 +9,7 @@ from __future__ import annotations
 import gc
 import sys
 from collections.abc import Callable
+from pathlib import Path
 
 import rclpy
 from rclpy.context import Context
@@ -23,6 +24,10 @@ ROS_ARGS_ADVICE = "check the --ros-args (-p NAME:=VALUE, --params-file FILE, -r 
 def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     """Initialise rclpy with ``args``, build the node with ``make_node()`` and spin it until Ctrl-C or
     shutdown: 0, or 2 after one line on a bad setting."""
+    missing = _missing_params_files(sys.argv if args is None else args)
+    if missing:
+        print(f"intent_node: cannot start: --params-file {missing}: no such file", file=sys.stderr)
+        return 2
     try:
         rclpy.init(args=args)
     except Exception as exc:  # noqa: BLE001 - malformed --ros-args: one line, not a traceback
@@ -51,6 +56,14 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def _missing_params_files(args: list[str]) -> str | None:
+    """The first ``--params-file`` argument that names no file (rcl would print its own two-line error)."""
+    for flag, value in zip(args, args[1:]):
+        if flag == "--params-file" and not Path(value).is_file():
+            return value
+    return None
 
 
 def make_executor(context: Context | None = None) -> Executor:
