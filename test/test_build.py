@@ -22,6 +22,31 @@ from dualslip_ros.tools.build_cli import main as build_main
 
 SUBGRID = BuildSpec(speeds=(1.25, 1.3), slopes_deg=tuple(np.round(np.arange(-1.0, 1.01, 0.25), 10)))
 
+# How closely a library rebuilt on another machine reproduces the shipped one (parameters in their SI units,
+# events in s). The optimiser pins a gait only across the zero-cost set (the polish takes its equalities and
+# active inequalities below 1e-12); along the set's three dimensions the gait is where SLSQP's path from the
+# seed ends, and that path follows the last bit of every iterate: the forward-difference Jacobians divide
+# the simulation's rounding noise (sigma = 1.4e-14 in the equality rows, measured over 401 one-ulp moves of a
+# shipped gait) by fd_step = 1e-7, so another rounding (OpenBLAS's kernel for the CPU in SLSQP, lstsq and
+# pinv; glibc's FMA or plain sin and cos) tilts them by sigma / (fd_step |J|) = 7e-9, and the gait moves by
+# that times its way from the level gait (0.074 at most here, in parameter units) times SLSQP's
+# quasi-Newton amplification. Measured here: up to 2.4e-9 (four OpenBLAS kernels, Prescott to SkylakeX),
+# 1.3e-9 (glibc's non-FMA libm), 7.3e-10 (the issue-21 machine), 0 with numba compiling for a generic x86-64
+# or not at all (the kernels use no fastmath); the whole library's longer continuations reach 1.7e-8. 4x
+# the largest here. Changes the shipped library must follow fail it: fd_step 1.1e-7 moves the gaits by
+# 5.9e-8, 1e-5 more mass by 1.5e-6; RK4's step 2.4e-4 for 2.5e-4 (at most 7e-9) does not, nor need it.
+REBUILD_ATOL = 1e-8
+# Where a family member's path forks, the member lands elsewhere on its two-dimensional set of gaits: a
+# predictor's chord (the seed's Jacobian throughout) converges to 1e-12 within its steps or, short of it
+# by a hair, gives way to Gauss-Newton with fresh Jacobians, which converges or not, and the continuation
+# then goes on or halves its step; the ends differ by O(curvature * step^2). In a rebuild of the whole
+# library with another CPU's rounding (Zen kernels) 2 of 6068 members forked: by 1.1e-5 (a chord that
+# converges from the shipped seed and not from one 1e-12 away) and 5e-7 (a step of 2 % that converged on
+# one CPU and was halved on the other). None of this subgrid's 88 did under any emulated CPU
+# (88 x 2 / 6068 = 0.03 forks expected): one is allowed, to 10x the largest seen.
+FORK_ATOL = 1e-4
+MAX_FORKS = 1
+
 
 def _cli(out: Path) -> list[str]:
     # About 4 s of work here (0.7 s of it interpreter start and JIT-cache load).
@@ -79,22 +104,61 @@ def _assert_members_are_gaits(lib: GaitLibrary, tol: float = 1e-9) -> int:
     return checked
 
 
+def _assert_flip_is_at_the_familys_end(lib: GaitLibrary, i: int, j: int, k: int, both: np.ndarray) -> None:
+    """Member ``k`` of cell ``(i, j)`` is in ``lib`` but not in the other build: allowed only as the end of
+    the family moving across it. A family ends where its continuation finds no gait with steps down to the
+    build's smallest increment, and some of those pass/fail decisions are descent tests on residuals of a
+    few 1e-12, as close to each other as the simulation's rounding noise (1.4e-14; in one rebuild of this
+    subgrid a trial 1.0007 times the current 4.5e-12 was refused), so another CPU may end a family a member
+    earlier or later (4 of 7371 members in a rebuild of the whole library), but not inside it. So: every
+    member between ``k`` and the default gait is in both builds, and one smallest increment beyond ``k``
+    there is no gait (the family ends within it)."""
+    from dualslip_ros.errors import GaitNotFound
+    from dualslip_ros.library.family import family_settings
+    from dualslip_ros.model.dual_slip import GaitParameters
+    from dualslip_ros.model.optimiser import solve_gait
+
+    fam = lib.family
+    assert fam is not None
+    mid = fam.default_member
+    out = 1 if k > mid else -1
+    assert k != mid and both[mid:k:out].all(), (i, j, k, "a member inside the family differs between builds")
+    model = DualSlipModel(
+        mass=lib.mass, stiffness=lib.stiffness, gravity=lib.gravity, nominal_length=lib.nominal_length
+    )
+    beyond = lib.events[i, j, 2] * (1.0 + fam.relative_step_time[k] + out * SUBGRID.family_min_increment)
+    seed = GaitParameters.from_array(fam.params[i, j, k])
+    try:
+        solve_gait(model, lib.speeds[i], lib.slopes[j], seed, family_settings(SUBGRID.settings), beyond)
+    except GaitNotFound:
+        return
+    pytest.fail(f"member {k} of cell {(i, j)} is in one build only, and the family goes on beyond it")
+
+
 def test_subgrid_rebuilt_from_scratch_matches_shipped_library(subgrid: GaitLibrary) -> None:
     shipped = load_library(None)
     lib = subgrid
     assert lib.feasible.all()
+    forks: list[tuple[int, int, float]] = []
     for i, speed in enumerate(SUBGRID.speeds):
         si = int(np.argmin(np.abs(shipped.speeds - speed)))
         for j, slope in enumerate(lib.slopes):
             sj = int(np.argmin(np.abs(shipped.slopes - slope)))
             assert shipped.feasible[si, sj]
-            np.testing.assert_allclose(lib.params[i, j], shipped.params[si, sj], rtol=0, atol=1e-10)
-            np.testing.assert_allclose(lib.events[i, j], shipped.events[si, sj], rtol=0, atol=1e-10)
+            np.testing.assert_allclose(lib.params[i, j], shipped.params[si, sj], rtol=0, atol=REBUILD_ATOL)
+            np.testing.assert_allclose(lib.events[i, j], shipped.events[si, sj], rtol=0, atol=REBUILD_ATOL)
             assert lib.family is not None and shipped.family is not None
-            np.testing.assert_array_equal(lib.family.feasible[i, j], shipped.family.feasible[si, sj])
-            np.testing.assert_allclose(
-                lib.family.params[i, j], shipped.family.params[si, sj], rtol=0, atol=1e-10
+            ours, theirs = lib.family.feasible[i, j], shipped.family.feasible[si, sj]
+            both = ours & theirs
+            for k in np.flatnonzero(ours != theirs):  # none measured; see the helper
+                at = (lib, i, j) if ours[k] else (shipped, si, sj)
+                _assert_flip_is_at_the_familys_end(*at, k, both)
+            moved = np.max(
+                np.abs(lib.family.params[i, j][both] - shipped.family.params[si, sj][both]), axis=1
             )
+            assert np.all(moved <= FORK_ATOL), (i, j, moved)
+            forks += [(i, j, float(d)) for d in moved[moved > REBUILD_ATOL]]
+    assert len(forks) <= MAX_FORKS, forks  # none measured in this subgrid
     assert np.nanmax(np.abs(lib.residual_eq)) < 1e-8
     assert np.nanmin(lib.residual_ineq) > -1e-10
     assert lib.format_version == 2
@@ -171,6 +235,7 @@ def test_killed_build_resumes_to_the_identical_library(tmp_path: Path) -> None:
             load_library(out)
     assert kills >= 1
     assert subprocess.run(_cli(out), check=False, capture_output=True, timeout=120).returncode == 0
+    # Exact: both libraries are built on this machine, where a build is deterministic (doc/building.md).
     a, b = load_library(reference), load_library(out)
     np.testing.assert_array_equal(a.params, b.params)
     np.testing.assert_array_equal(a.templates, b.templates)

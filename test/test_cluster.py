@@ -46,6 +46,8 @@ def pool_library(tmp_path_factory: pytest.TempPathFactory) -> GaitLibrary:
 
 
 def _assert_same(a: GaitLibrary, b: GaitLibrary) -> None:
+    # Exact: the workers are processes on this machine. Workers on other CPUs would round otherwise
+    # (test_build.REBUILD_ATOL).
     for name in ("params", "feasible", "events", "templates", "residual_eq", "slope_limits"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
     assert a.family is not None and b.family is not None

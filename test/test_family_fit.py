@@ -276,6 +276,7 @@ def test_huber_weights_are_filled_for_the_windows_columns_once() -> None:
     assert np.any(full < 1.0)
     weight, weighted = np.ones_like(z), np.zeros(nt, dtype=bool)
     fit._huber_weight(z, var, (6, 16, 1), range(10, 20), weight, weighted)
+    # Exact: the kernel (no fastmath) and numpy do the same correctly rounded operations in the same order.
     np.testing.assert_array_equal(weight[10:20], full[10:20])
     assert np.all(weight[:10] == 1.0) and np.all(weight[20:] == 1.0)
     weight[12] = 0.5  # a weighted column is not computed again

@@ -274,6 +274,7 @@ def test_shipped_library_holds_the_family(shipped: GaitLibrary) -> None:
     np.testing.assert_allclose(fam.relative_step_time, np.linspace(-0.12, 0.12, 7), atol=1e-12)
     mid = fam.default_member
     f = shipped.feasible
+    # Exact: one file, and the build stores the default gait itself as the middle member.
     np.testing.assert_array_equal(fam.params[:, :, mid][f], shipped.params[f])
     np.testing.assert_array_equal(fam.templates[:, :, mid][f], shipped.templates[f])
     # Members have the asked duration: T_k = T_0 (1 + r_k).

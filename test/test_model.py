@@ -75,6 +75,8 @@ def test_level_passive_gait_is_symmetric() -> None:
     row = next(r for r in _reference_rows() if r["speed_mps"] == "1.3")
     gait = _passive(row)
     step = simulate_step(MODEL, gait, 0.0)
+    # 3.4e-10: the CSV gait's own asymmetry, the same to the last bit with another BLAS kernel, libm or
+    # numba target and without JIT (the simulation uses no fastmath).
     assert step.t_lo == pytest.approx(step.t_end - step.t_td, abs=1e-9)
     traj = trajectory(MODEL, gait, 0.0, step, (60, 60, 60))
     t_mirror = step.t_end - traj.t

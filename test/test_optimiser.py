@@ -29,7 +29,7 @@ def test_passive_seed_is_periodic_and_human_like() -> None:
     # The passive gait is already a zero-cost periodic gait: the optimiser leaves it where it is.
     assert np.max(np.abs(sol.params.as_array() - seed.params.as_array())) < 1e-9
     assert sol.step.t_end == pytest.approx(seed.step_time_target, rel=1e-6)
-    assert sol.params.beta_a == 0.0 and sol.params.beta_b == 0.0
+    assert sol.params.beta_a == 0.0 and sol.params.beta_b == 0.0  # SLSQP returns the seed as it is
 
 
 @pytest.mark.parametrize("speed", [1.5, 1.6])
