@@ -35,15 +35,20 @@
     # type double, unit s, range [0.01, 5] s
     stale_timeout: 0.25
 
-    # expected vertical offset of the CoM velocity source (IMU-integrated: about 0.02; drift-free,
-    # e.g. motion capture: 0, the mean CoM velocity then carries the slope)
-    # type double, unit m/s, range [0, 0.5] m/s
-    com_offset_sd: 0.02
+    # what estimates the com input: motion_capture (drift-free), imu (vertical offset and horizontal scale
+    # possible), odometry (horizontal scale possible); sets com_offset_sd and com_scale_sd
+    # type string
+    com_source: "imu"
 
-    # expected relative scale error of the CoM's horizontal velocity (odometry: about 0.02;
-    # drift-free: 0)
-    # type double, no unit, range [0, 0.5]
-    com_scale_sd: 0.02
+    # expected vertical offset of the CoM velocity; -1: com_source's (imu 0.02, else 0); widens the
+    # published slope sd by about offset / speed, never moves the estimate
+    # type double, unit m/s, range -1 or [0, 0.5] m/s
+    com_offset_sd: -1.0
+
+    # expected relative scale error of the CoM's horizontal velocity; -1: com_source's (imu, odometry
+    # 0.02, motion_capture 0); 0 turns off its measurement against the GRF impulse
+    # type double, no unit, range -1 or [0, 0.5]
+    com_scale_sd: -1.0
 
     # period of the diagnostics message
     # type double, unit s, range [0.1, 10] s

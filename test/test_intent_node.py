@@ -627,15 +627,26 @@ def test_out_of_range_parameters_are_refused_with_the_range(rig: Rig) -> None:
     assert kv["rejected wrong frame"] == "0" and kv["world frame"] == "map"
 
 
-def test_com_bias_parameters_reach_the_estimator(rig: Rig) -> None:
+def test_com_source_presets_and_their_overrides_reach_the_estimator(rig: Rig) -> None:
     node = rig.node
-    assert node.estimator.config.bias_vertical_sd == pytest.approx(0.02)
-    assert not node.set_parameters([Parameter("com_offset_sd", value=-0.01)])[0].successful
-    # a drift-free CoM source: the bias states are held at zero (no prior, no random walk)
-    assert node.set_parameters([Parameter("com_offset_sd", value=0.0)])[0].successful
+    cfg = node.estimator.config  # the default com_source, imu: a vertical offset and a horizontal scale
+    assert (cfg.bias_vertical_sd, cfg.bias_scale_sd) == pytest.approx((0.02, 0.02))
+    assert node.set_parameters([Parameter("com_source", value="odometry")])[0].successful
     cfg = node.estimator.config
     assert cfg.bias_vertical_sd == 0.0 and cfg.bias_vertical_walk == 0.0
     assert cfg.bias_scale_sd == pytest.approx(0.02) and cfg.bias_scale_walk > 0.0
+    assert node.set_parameters([Parameter("com_source", value="motion_capture")])[0].successful
+    assert (node.estimator.config.bias_vertical_sd, node.estimator.config.bias_scale_sd) == (0.0, 0.0)
+    result = node.set_parameters([Parameter("com_source", value="gps")])[0]
+    assert not result.successful and "motion_capture, imu, odometry" in result.reason
+    # the sds override the preset; -1 is the preset's, other negatives are refused
+    assert node.set_parameters([Parameter("com_offset_sd", value=0.03)])[0].successful
+    assert node.estimator.config.bias_vertical_sd == pytest.approx(0.03)
+    assert node.estimator.config.bias_scale_sd == 0.0  # still motion_capture's
+    result = node.set_parameters([Parameter("com_offset_sd", value=-0.01)])[0]
+    assert not result.successful and "-1 or [0, 0.5] m/s" in result.reason
+    assert node.set_parameters([Parameter("com_offset_sd", value=-1.0)])[0].successful
+    assert node.estimator.config.bias_vertical_sd == 0.0
     assert node.set_parameters([Parameter("com_scale_sd", value=0.05)])[0].successful
     assert node.estimator.config.bias_scale_sd == pytest.approx(0.05)
 

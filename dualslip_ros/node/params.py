@@ -30,6 +30,7 @@ class ParameterSpec:
     unit: str = ""
     low: float = -math.inf
     high: float = math.inf
+    preset: bool = False  # -1 also allowed: "take com_source's value" (the range then starts at 0)
 
     @property
     def is_float(self) -> bool:
@@ -38,6 +39,8 @@ class ParameterSpec:
     def range_text(self) -> str:
         """The allowed range as users read it, e.g. ``[20.0, 250.0] kg``."""
         unit = f" {self.unit}" if self.unit else ""
+        if self.preset:
+            return f"-1 or [0, {self.high:g}]{unit}"
         return f"[{self.low:g}, {self.high:g}]{unit}"
 
 
@@ -77,6 +80,7 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
         "m/s",
         PRESET,
         0.5,
+        preset=True,
     ),
     ParameterSpec(
         "com_scale_sd",
@@ -86,6 +90,7 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
         "",
         PRESET,
         0.5,
+        preset=True,
     ),
     ParameterSpec("diagnostics_period", 1.0, "period of the diagnostics message", "s", 0.1, 10.0),
     ParameterSpec("publish_preview", True, "publish actuation/preview (next step's free-length schedule)"),
@@ -120,8 +125,8 @@ def check_parameter(spec: ParameterSpec, value: object) -> str | None:
             )
         if not (math.isfinite(value) and spec.low <= value <= spec.high):
             return f"parameter {spec.name} = {value!r} is out of range {spec.range_text()}"
-        if spec.low == PRESET and PRESET < value < 0.0:
-            return f"parameter {spec.name} = {value!r} must be -1 (com_source's) or in [0, {spec.high:g}]"
+        if spec.preset and PRESET < value < 0.0:
+            return f"parameter {spec.name} = {value!r} is out of range {spec.range_text()}"
         return None
     if isinstance(spec.default, bool):
         return (
