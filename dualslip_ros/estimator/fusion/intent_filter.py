@@ -244,7 +244,7 @@ class IntentFilter:
                     # The two disagree: the mean velocity that the prediction holds wins (the match is the
                     # outlier, e.g. a step that holds two gaits and was matched as neither).
                     after = self.x, self.p, self.p_err
-                    self.x, self.p, self.p_err = (a.copy() for a in predicted)
+                    self.x, self.p, self.p_err = predicted[0].copy(), predicted[1].copy(), predicted[2].copy()
                     self.kinematics_used = self._kinematics(y, r_k)
                     if not self.kinematics_used:
                         self.x, self.p, self.p_err = after
