@@ -37,7 +37,7 @@ from dualslip_ros.estimator.config import (
 from dualslip_ros.estimator.fusion.assessment import Assessment, Verdict
 from dualslip_ros.estimator.fusion.com_scale import ScaleEvidence, step_scale
 from dualslip_ros.estimator.fusion.intent_filter import IntentFilter, inv2
-from dualslip_ros.estimator.fusion.template_error import KinematicScatter, TemplateError
+from dualslip_ros.estimator.fusion.template_error import KinematicScatter, LegAsymmetry, TemplateError
 from dualslip_ros.estimator.matching.template_bank import Measurement, NoiseModel, TemplateBank
 from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.estimator.segmentation.gait_events import SIDES, StepWindow
@@ -47,7 +47,7 @@ from dualslip_ros.estimator.segmentation.segmenter import NonWalk, StepSegmenter
 from dualslip_ros.library.gait_library import GaitLibrary
 
 COUPLING_STEP = 0.01  # m/s: the vertical offset by which the match's dependence on the CoM bias is measured
-STRIDE_GAP = 0.05  # s: a step whose mid-stance is further from the previous step's is not its stride's
+STRIDE_GAP = 0.05  # s: a step that starts further from the previous one's end does not follow it
 COUPLING_EVERY = 4  # steps between two measurements of that dependence
 
 __all__ = [
@@ -120,6 +120,7 @@ class IntentEstimator:
         )
         self._template_error = TemplateError(np.diag(model_error), memory=cfg.model_error_memory)
         self._kinematic_scatter = KinematicScatter(prior_steps=0.1, memory=cfg.model_error_memory)
+        self._asymmetry = LegAsymmetry(cfg.model_error_memory, STRIDE_GAP)
         self._scale = ScaleEvidence(cfg.scale_z, cfg.scale_min_steps)
         k_w, k_l = wearer.dimensionless_stiffness, library.dimensionless_stiffness
         far = stiffness_mismatch(k_w, k_l, cfg.stiffness_tolerance)
@@ -146,9 +147,10 @@ class IntentEstimator:
         self._filter.reset()
         self._template_error.clear()
         self._kinematic_scatter.clear()
+        self._asymmetry.clear()
         self._assess.reset()
         self._scale.clear()
-        self._last_mean: tuple[np.ndarray, np.ndarray, float, float] | None = None
+        self._last_mean: float | None = None  # the end (s) of the previous step's mean velocity
         self._lookup.clear()
         self.estimate: IntentEstimate | None = None
         self._member: float | None = None  # the family's member coordinate of the latest match
@@ -277,23 +279,22 @@ class IntentEstimator:
         samples = max(int(np.count_nonzero((ct >= obs.ms_a[j]) & (ct <= obs.ms_b[j]))), 1)
         prior_k = np.full(2, (self.config.velocity_noise**2 / samples + self.config.kinematic_noise**2))
         r_k = np.diag(prior_k / sim.speed**2)  # the noise model of this step's mean
-        stride_v, stride_r, stride = self._stride_velocity(
-            mean_v, r_k, float(obs.ms_a[j]), float(obs.ms_b[j])
-        )
-        # the noise of what the filter is given, measured on the walker's own strides; a step alone has
-        # twice a stride's variance
+        start, end = float(obs.ms_a[j]), float(obs.ms_b[j])
+        step_v = mean_v - self._asymmetry.correction(win.side_b)  # the legs' asymmetry taken off
+        # the noise of what the filter is given, measured on the walker's own steps
+        last, self._last_mean = self._last_mean, end
+        contiguous = last is not None and abs(last - start) <= STRIDE_GAP
         scatter = self._kinematic_scatter
-        scatter.add(stride_v / sim.speed, np.diag(stride_r), restart=not stride)
-        stride_r = np.diag(scatter.value(np.diag(stride_r)))
-        r_k = 2.0 * stride_r if scatter.measured else r_k
+        scatter.add(step_v / sim.speed, np.diag(r_k), restart=not contiguous)
+        r_k = np.diag(scatter.value(np.diag(r_k)))
         edge = self._at_edge(meas.speed, meas.slope)
         r_t = flt.template_covariance(meas.information, max(1.0, red))
         error_var = self._template_error.value
         flt.update(
             None if edge else (meas.speed, meas.slope),
             r_t,
-            stride_v / sim.speed,
-            stride_r,
+            step_v / sim.speed,
+            r_k,
             self._misfit(meas.information, meas.chi2 - meas.dof),
             # A step the templates do not explain (a stumble, a half step between dropouts) tells nothing of
             # the CoM's bias: its match may move the intent, not the bias states. Offset-free templates do not
@@ -303,11 +304,11 @@ class IntentEstimator:
             else self._coupling(win, ct, vel, grf, meas),
             bias_used=0.0,
             model_error=error_var,
-            step_velocity=(mean_v / sim.speed, r_k),
         )
         assert flt.mean is not None  # update() has set the state
+        self._asymmetry.add(mean_v, win.side_b, start, end, changed=flt.jumped)
         if not edge and not flt.jumped:
-            self._disagreement((meas.speed, meas.slope), r_t, mean_v / sim.speed, r_k)
+            self._disagreement((meas.speed, meas.slope), r_t, step_v / sim.speed, r_k)
         verdict = self._assess.step(
             flt.mean,
             flt.error_cov,
@@ -335,24 +336,6 @@ class IntentEstimator:
             template_speed=math.nan if edge else float(meas.speed * sim.speed),
             template_slope=math.nan if edge else float(meas.slope),
         )
-
-    def _stride_velocity(
-        self, mean_v: np.ndarray, r_k: np.ndarray, start: float, end: float
-    ) -> tuple[np.ndarray, np.ndarray, bool]:
-        """The mean CoM velocity (m/s) over this step and the one before where they adjoin (a stride: the
-        legs' asymmetry cancels, as in the kinematic baseline), with its covariance (library units); this
-        step's alone otherwise (and False). Every step enters two strides, but the intent's random walk
-        leaves the estimate about one stride's: the overlap does not count a step twice, and the covariance
-        is not widened for it."""
-        prev, self._last_mean = self._last_mean, (mean_v, r_k, start, end)
-        if prev is None or abs(prev[3] - start) > STRIDE_GAP:
-            return mean_v, r_k, False
-        w0, w1 = prev[3] - prev[2], end - start
-        if not (w0 > 0.0 and w1 > 0.0):
-            return mean_v, r_k, False
-        mean = (w0 * prev[0] + w1 * mean_v) / (w0 + w1)
-        var = (w0 * w0 * prev[1] + w1 * w1 * r_k) / (w0 + w1) ** 2
-        return mean, var, True
 
     def _measure_scale(
         self,

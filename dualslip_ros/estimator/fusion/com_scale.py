@@ -26,10 +26,11 @@ Student-t quantile (``nu_0 + n - 1`` degrees of freedom) of the two-sided probab
 CoM without a scale error is taken as unscaled (the scale's prior then enters the published covariance
 only), and one with a scale error is corrected by the measured scale.
 
-Measured on the evaluation set (``accuracy``'s walks, 500 Hz, 1 % BW GRF and 0.01 m/s CoM noise, over the
-strides of each walk): ``|mean| / se`` at most 2.3 on the 38 walks whose CoM has no scale error (family,
-mismatch, sensor faults including a 10 ms GRF lag and 5 % BW GRF noise, and the human walks), 36 and 10 on
-the two walks whose CoM is 4 % too fast (4.2 % and 3.6 % measured).
+Measured on the evaluation set (``accuracy``'s walks: 500 Hz, 1 % BW GRF and 0.01 m/s CoM noise), per
+step as the estimator runs it: on the 38 walks whose CoM has no scale error (family, mismatch, the sensor
+faults including a 10 ms GRF lag and 5 % BW GRF noise, the human walks) ``|mean| / se`` reached at most 0.69
+of its critical value at any step; the two walks whose CoM is 4 % too fast were identified at their 4th step
+(3.8 % and 3.6 %), 4.1 % and 3.7 % at their end (``|mean| / se`` 31 and 28).
 """
 
 from __future__ import annotations

@@ -11,11 +11,10 @@ Between steps the intent and the biases are random walks, ``x_k = x_{k-1} + w``,
 by its changes per step, the biases by a slow drift; the biases start at ``N(0, B)``. The template error is a
 first-order Gauss-Markov process, ``e_k = phi e_{k-1} + w_e``, ``phi = 1 - 1 / memory``, whose stationary
 variance is what the fits say it may be: the running mean (over the same memory) of each step's
-``E + kappa J^-1 max(0, chi2 - dof)`` (``E`` and ``kappa`` measured on the evaluation set's training walks).
-The second term is the size a systematic residual of that chi2 can move the estimate by: a shift ``d`` that
-a misfit explains has ``d^T J d <= chi2 - dof`` (``kappa = 1`` is that worst case). A walk the templates
-explain well (chi2/dof near 1) lets them fix the biases; one they explain badly (a human walk, chi2/dof in
-the tens or hundreds) does not, and the mean velocity carries the intent there.
+``E + kappa J^-1 max(0, chi2 - dof)``, ``E`` the templates' error measured online for this walker
+(:mod:`.template_error`, the evaluation set's calibration its floor) and ``kappa`` chosen on its training
+walks. The second term is the size a systematic residual of that chi2 can move the estimate by: a shift
+``d`` that a misfit explains has ``d^T J d <= chi2 - dof`` (``kappa = 1`` is that worst case).
 
 A step gives two measurements of the one state, taken in one update (sequentially, which for a linearised
 Gaussian model is the same as one joint fit):
@@ -27,12 +26,15 @@ Gaussian model is the same as one joint fit):
   the match); ``c = d m / d b_z`` (the ``coupling``) because mid-stance, where the ground-normal velocity
   crosses zero, moves with the offset left. The prediction and the Jacobian both carry ``c``, so the filter
   knows that the match's error and the bias move together;
-* the step's mean CoM velocity ``y = h(x) + n_K`` (world frame; for a periodic step it lies along the ground):
-  ``h = ((1 + s) v cos theta, v sin theta + b_z)`` (iterated EKF from the state after the template update).
+* the step's mean CoM velocity, the legs' asymmetry taken off, ``y = h(x) + n_K`` (world frame; for a
+  periodic step it lies along the ground): ``h = ((1 + s) v cos theta, v sin theta + b_z)`` (iterated EKF
+  from the state after the template update; where it fails its gate there but passes at the prediction, the
+  match was the outlier and the step is updated by the mean velocity alone).
 
 Kalman update for either: ``S = H P H^T + R``, ``K = P H^T S^-1``, ``x += K nu``,
 ``P = (I - K H) P (I - K H)^T + K R K^T`` (Joseph form). A template innovation beyond
-``nu^T S^-1 nu > change_gate`` is a change of intent: the intent restarts from the match (covariance
+``nu^T S_err^-1 nu > change_gate`` (``S_err = H P_err H^T + R``: the prediction's real error, below) is a
+change of intent: the intent restarts from the match (covariance
 ``R_T + J``: the step that holds the change is not periodic), the template error restarts from its prior (a
 new gait), the biases are kept. A kinematic innovation beyond ``kinematic_gate`` is tried as a change of
 intent the templates did not see as one (their error state took it): the intent restarts from the mean
@@ -40,14 +42,17 @@ velocity with the biases known and is kept if the template agrees with it; other
 used (a stumble, a turn, a CoM with its mean taken out) and the step is flagged.
 
 Without the templates a bias cannot be told from the intent: ``y`` has two components and the biases are two
-unknowns (the information matrix of one step has rank 2, :func:`step_information`). With them, the mean
-velocity refines the intent as far as the biases are known, and the biases are known as far as the template
-error is small.
+unknowns (the information matrix of one step has rank 2, :func:`step_information`). With them the vertical
+offset is told from a slope only by the ``1 - c`` share of their slope information, ``c`` = 0.86-0.96
+measured, and the templates' error on one walk is as constant as the offset: an offset estimated from them
+moves the slope by ``1 / (1 - c)`` times their error. So the gains' ``P`` holds the biases as known (no
+prior, no walk: no update moves them, the scale is an input, :meth:`IntentFilter.set_scale`, measured
+against the GRF impulse), and what they leave unknown goes to ``P_err``, not into the estimate
+(``estimate_biases`` gives ``P`` their prior too, for templates that hold no offset and so know the biases
+on their own).
 
-What is published is ``P_err``, not ``P``. The intent starts, and restarts at a change of intent, from a match
-taken for the intent, so ``P`` leaves out the share ``c b_z`` of the offset the match holds and after one
-step holds the offset as known (to the difference of match and mean velocity). ``P_err`` is the covariance
-of the estimate's error under the model above for the gains ``P`` gives: the same prediction, each update
+What is published is ``P_err``, not ``P``: the covariance of the estimate's error under the model above, the
+biases with their priors and walks, for the gains ``P`` gives: the same prediction, each update
 ``(I - K H) P_err (I - K H)^T + K R K^T`` with ``P``'s ``K`` (the Joseph form holds for any gain), and at a
 restart the intent's error tied to the biases': ``P_IB = -c P_zB`` from a match, ``G P_BB`` with
 ``G = d(v, theta) / d(b_z, s)`` from the mean velocity. Without bias priors the two are equal.
@@ -181,7 +186,6 @@ class IntentFilter:
         coupling: np.ndarray | None = None,
         bias_used: float | None = None,
         model_error: np.ndarray | None = None,
-        step_velocity: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
         """One step: predict, update by the template match ``(v, theta)`` (covariance ``r_t``; None: the match
         sits on the library's edge, a bound rather than a measurement), then by the step's mean CoM velocity
@@ -192,10 +196,7 @@ class IntentFilter:
         corrected by (None: the filter's present estimate; 0: the raw velocity, so that no estimate of the
         bias is fed back into the match and the prediction of the match carries ``c b_z`` whole);
         ``model_error`` (2,): the templates' error variance ``E`` for this step (None: the constructor's), the
-        online measure of :class:`~.template_error.TemplateError`; ``step_velocity``: this step's own mean
-        velocity and covariance where ``mean_velocity`` is the stride's (this step and the one before, which a
-        left-right asymmetry of the gait does not move), used instead of it at a change of intent (the stride
-        holds two intents)."""
+        online measure of :class:`~.template_error.TemplateError`."""
         self._b_used = float(self.x[2]) if bias_used is None else float(bias_used)
         self._h_t = _H_T.copy()
         if coupling is not None and np.all(np.isfinite(coupling)):
@@ -211,11 +212,8 @@ class IntentFilter:
         self._misfit = c if not self.started else self._phi * self._misfit + (1.0 - self._phi) * c
         base = self._model_error if model_error is None else np.asarray(model_error, dtype=float)
         error_var = base + self._misfit
-        if step_velocity is None and mean_velocity is not None and r_k is not None:
-            step_velocity = (np.asarray(mean_velocity, dtype=float), np.asarray(r_k, dtype=float))
         if not self.started:
             self.started, self.jumped = True, True
-            mean_velocity, r_k = step_velocity if step_velocity is not None else (None, None)
             if match is None:  # nothing but the kinematics: start from them, unsure
                 y = np.zeros(2) if mean_velocity is None else np.asarray(mean_velocity, dtype=float)
                 self.x[_I] = (math.hypot(y[0], y[1]), math.atan2(y[1], abs(y[0])) if y.any() else 0.0)
@@ -248,10 +246,9 @@ class IntentFilter:
                     self.kinematics_used = self._kinematics(y, r_k)
                     if not self.kinematics_used:
                         self.x, self.p, self.p_err = after
-                if not self.kinematics_used and step_velocity is not None:
-                    self._kinematic_jump(*step_velocity, match, r_t, error_var, predicted)
+                if not self.kinematics_used:
+                    self._kinematic_jump(y, r_k, match, r_t, error_var, predicted)
                 return
-            mean_velocity, r_k = step_velocity if step_velocity is not None else (None, None)
         if mean_velocity is not None and r_k is not None:
             self.kinematics_used = self._kinematics(np.asarray(mean_velocity, dtype=float), r_k)
 

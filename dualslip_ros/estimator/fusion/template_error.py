@@ -52,18 +52,18 @@ class TemplateError:
         self._weight = self._lam * self._weight + 1.0
 
 
-GATE_AFTER = 3.0  # strides of evidence before KinematicScatter's gate applies
+GATE_AFTER = 3.0  # steps of evidence before KinematicScatter's gate applies
 
 
 class KinematicScatter:
     """The noise of the mean CoM velocity the filter is given (2,) (library units), measured online on the
-    walker's strides: two strides apart they share no step, so ``d_k = y_k - y_{k-2}`` has twice a stride
-    mean's variance ``R`` while the intent holds. ``R = (w_0 lambda^n R_0 + sum_i lambda^(n-i) d_i^2 / 2) /
-    (w_0 lambda^n + sum_i lambda^(n-i))``: the running mean of ``d^2 / 2`` (``lambda = 1 - 1 / memory``) with
-    the noise model's ``R_0`` (the sensor noise over the samples plus ``kinematic_noise``) worth ``w_0`` steps
-    at the start and forgotten as the steps are, each ``d`` beyond ``GATE`` of the present estimate's sd left
-    out once ``GATE_AFTER`` strides are in (a change of intent, a stumble, not noise). The prior is a start,
-    not a floor: the noise model is a guess the walker's own strides replace."""
+    walker's steps: two steps apart (one leg's) the legs' asymmetry cancels, so ``d_k = y_k - y_{k-2}`` has
+    twice a step mean's variance ``R`` while the intent holds. ``R = (w_0 lambda^n R_0 + sum_i lambda^(n-i)
+    d_i^2 / 2) / (w_0 lambda^n + sum_i lambda^(n-i))``: the running mean of ``d^2 / 2`` (``lambda = 1 - 1 /
+    memory``) with the noise model's ``R_0`` (the sensor noise over the samples plus ``kinematic_noise``)
+    worth ``w_0`` steps at the start and forgotten as the steps are, each ``d`` beyond ``GATE`` of the present
+    estimate's sd left out once ``GATE_AFTER`` steps are in (a change of intent, a stumble, not noise). The
+    prior is a start, not a floor: the noise model is a guess the walker's own steps replace."""
 
     GATE = 5.0
 
@@ -80,7 +80,7 @@ class KinematicScatter:
 
     @property
     def measured(self) -> bool:
-        """Whether any stride difference has entered (else :meth:`value` is the prior)."""
+        """Whether any step difference has entered (else :meth:`value` is the prior)."""
         return self._weight > 0.0
 
     def value(self, prior: np.ndarray) -> np.ndarray:
@@ -89,8 +89,8 @@ class KinematicScatter:
         return (w0 * np.asarray(prior, dtype=float) + self._sum) / (w0 + self._weight)
 
     def add(self, mean_velocity: np.ndarray, prior: np.ndarray, restart: bool = False) -> None:
-        """One step's stride mean velocity (2,); ``restart``: it is no stride (a step alone after a gap), and
-        the strides before it are not of this walk."""
+        """One step's mean velocity (2,); ``restart``: it does not follow the previous step (a gap), and the
+        steps before it are not of this walk."""
         y = np.asarray(mean_velocity, dtype=float)
         if restart:
             self._history.clear()
@@ -98,7 +98,7 @@ class KinematicScatter:
         if len(self._history) == 2 and np.all(np.isfinite(y)):
             d = y - self._history[0]
             half = 0.5 * d * d
-            # gated once a few strides are in: a gate on the prior alone, or on one stride, could lock out the
+            # gated once a few steps are in: a gate on the prior alone, or on one step, could lock out the
             # walker's real noise
             gated = self._weight >= GATE_AFTER
             if not gated or np.all(half <= self.GATE**2 * self.value(prior)):
@@ -106,3 +106,45 @@ class KinematicScatter:
                 self._weight = self._lam * self._weight + 1.0
                 self._prior_weight *= self._lam
         self._history = [*self._history[-1:], y]
+
+
+class LegAsymmetry:
+    """The legs' asymmetry of a step's mean CoM velocity (m/s), learnt over the walk: half the difference
+    of consecutive steps' means, signed by the leg that touches down in the step (+ left),
+    ``delta = (y_L - y_R) / 2``, its running mean over ``memory`` steps. A step's mean less
+    ``sign delta`` is the stride's, without the stride's lag: in a ramp the signed differences alternate and
+    cancel, where a stride mean lags by half a step's change. A step that the filter took as a change of
+    intent is left out (its difference is the change, not the legs)."""
+
+    def __init__(self, memory: float = 10.0, gap: float = 0.05) -> None:
+        self._lam = 1.0 - 1.0 / max(float(memory), 1.0)
+        self._gap = float(gap)
+        self.clear()
+
+    def clear(self) -> None:
+        self._sum = np.zeros(2)
+        self._weight = 0.0
+        self._prev: tuple[np.ndarray, float, float] | None = None
+
+    @staticmethod
+    def _sign(side: str) -> float:
+        return 1.0 if side == "left" else -1.0
+
+    def correction(self, side: str) -> np.ndarray:
+        """What to take off the mean of a step in which ``side`` touches down (m/s, (2,))."""
+        if self._weight <= 0.0:
+            return np.zeros(2)
+        return self._sign(side) * self._sum / self._weight
+
+    def add(self, mean_velocity: np.ndarray, side: str, start: float, end: float, changed: bool) -> None:
+        """One step's mean (m/s) over ``[start, end]``, in which ``side`` touches down; ``changed``: the
+        filter took the step as a change of intent."""
+        y = np.asarray(mean_velocity, dtype=float)
+        sign = self._sign(side)
+        prev, self._prev = self._prev, (y, sign, end)
+        if prev is None or changed or prev[1] == sign or abs(prev[2] - start) > self._gap:
+            return
+        if not np.all(np.isfinite(y)):
+            return
+        self._sum = self._lam * self._sum + 0.5 * sign * (y - prev[0])
+        self._weight = self._lam * self._weight + 1.0
