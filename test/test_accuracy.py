@@ -30,20 +30,18 @@ from dualslip_ros.tools.accuracy.methods import (
 from dualslip_ros.tools.accuracy.metrics import Score, score
 
 # What the estimator scored (slope RMSE deg, speed RMSE m/s) on these test walks, from `accuracy` (the
-# issue-14 estimator: templates and kinematics in one fit with CoM bias states, the search over every member,
-# the family's two unsampled directions fitted in the match, the match's coupling to the bias modelled, the
-# model error E measured over the training split, the family fit one-sided at the family's last member).
+# issue-22 estimator: the CoM biases held as known by the gains and published, the horizontal scale measured
+# against the GRF impulse, the templates' error, the kinematics' noise and the legs' asymmetry learnt online).
 MEASURED = {
-    "family_offgrid_1.42_-5.3deg": (0.066, 0.0016),
-    "family_slope_step_0to6_1.30": (0.122, 0.0018),
-    "sensor_vz_bias_b": (0.932, 0.0063),
-    "sensor_odometry_b": (0.152, 0.0054),
-    "sensor_100hz_dropouts_b": (0.140, 0.0014),
-    "human_decline": (0.101, 0.0008),
+    "family_offgrid_1.42_-5.3deg": (0.029, 0.0005),
+    "family_slope_step_0to6_1.30": (0.037, 0.0011),
+    "sensor_vz_bias_b": (1.009, 0.0027),
+    "sensor_odometry_b": (0.055, 0.0141),
+    "sensor_100hz_dropouts_b": (0.082, 0.0016),
+    "human_decline": (0.037, 0.0007),
 }
-# The largest median published slope sd on the walks above (0.72-0.96 deg): the estimate's error covariance,
-# which holds the share of a possible CoM offset (the prior's 0.02 m/s) that the templates cannot tell from a
-# slope (they move with it by 0.9 of what the mean velocity does), on every walk.
+# The largest median published slope sd on the walks above with the default com_source (imu): the share of a
+# possible 0.02 m/s CoM offset, which no measurement tells from a slope (0.75-1.07 deg on every walk).
 MEASURED_SLOPE_SD_DEG = 0.96
 FACTOR = 3.0
 

@@ -306,7 +306,8 @@ class IntentEstimator:
             model_error=error_var,
         )
         assert flt.mean is not None  # update() has set the state
-        self._asymmetry.add(mean_v, win.side_b, start, end, changed=flt.jumped)
+        noise_sd = np.sqrt(np.diag(r_k)) * sim.speed
+        self._asymmetry.add(mean_v, win.side_b, start, end, flt.jumped, noise_sd)
         if not edge and not flt.jumped:
             self._disagreement((meas.speed, meas.slope), r_t, step_v / sim.speed, r_k)
         verdict = self._assess.step(

@@ -52,9 +52,6 @@ class TemplateError:
         self._weight = self._lam * self._weight + 1.0
 
 
-GATE_AFTER = 3.0  # steps of evidence before KinematicScatter's gate applies
-
-
 class KinematicScatter:
     """The noise of the mean CoM velocity the filter is given (2,) (library units), measured online on the
     walker's steps: two steps apart (one leg's) the legs' asymmetry cancels, so ``d_k = y_k - y_{k-2}`` has
@@ -62,8 +59,9 @@ class KinematicScatter:
     d_i^2 / 2) / (w_0 lambda^n + sum_i lambda^(n-i))``: the running mean of ``d^2 / 2`` (``lambda = 1 - 1 /
     memory``) with the noise model's ``R_0`` (the sensor noise over the samples plus ``kinematic_noise``)
     worth ``w_0`` steps at the start and forgotten as the steps are, each ``d`` beyond ``GATE`` of the present
-    estimate's sd left out once ``GATE_AFTER`` steps are in (a change of intent, a stumble, not noise). The
-    prior is a start, not a floor: the noise model is a guess the walker's own steps replace."""
+    estimate's sd (or the noise model's, whichever is larger) left out (a change of intent, a stumble, a step
+    cut short by dropouts: not noise). The prior is a start, not a floor: the noise model is a guess the
+    walker's own steps replace."""
 
     GATE = 5.0
 
@@ -98,10 +96,9 @@ class KinematicScatter:
         if len(self._history) == 2 and np.all(np.isfinite(y)):
             d = y - self._history[0]
             half = 0.5 * d * d
-            # gated once a few steps are in: a gate on the prior alone, or on one step, could lock out the
-            # walker's real noise
-            gated = self._weight >= GATE_AFTER
-            if not gated or np.all(half <= self.GATE**2 * self.value(prior)):
+            # the gate never below the noise model's: an estimate from a few steps could lock out the walker's
+            # real noise
+            if np.all(half <= self.GATE**2 * np.maximum(self.value(prior), prior)):
                 self._sum = self._lam * self._sum + half
                 self._weight = self._lam * self._weight + 1.0
                 self._prior_weight *= self._lam
@@ -115,6 +112,8 @@ class LegAsymmetry:
     ``sign delta`` is the stride's, without the stride's lag: in a ramp the signed differences alternate and
     cancel, where a stride mean lags by half a step's change. A step that the filter took as a change of
     intent is left out (its difference is the change, not the legs)."""
+
+    GATE = 5.0
 
     def __init__(self, memory: float = 10.0, gap: float = 0.05) -> None:
         self._lam = 1.0 - 1.0 / max(float(memory), 1.0)
@@ -136,15 +135,25 @@ class LegAsymmetry:
             return np.zeros(2)
         return self._sign(side) * self._sum / self._weight
 
-    def add(self, mean_velocity: np.ndarray, side: str, start: float, end: float, changed: bool) -> None:
+    def add(
+        self,
+        mean_velocity: np.ndarray,
+        side: str,
+        start: float,
+        end: float,
+        changed: bool,
+        noise_sd: np.ndarray,
+    ) -> None:
         """One step's mean (m/s) over ``[start, end]``, in which ``side`` touches down; ``changed``: the
-        filter took the step as a change of intent."""
+        filter took the step as a change of intent; ``noise_sd`` (2,): a step mean's noise (m/s), beyond
+        ``GATE`` times which a half difference is a change (a ramp, a step cut short), not the legs."""
         y = np.asarray(mean_velocity, dtype=float)
         sign = self._sign(side)
         prev, self._prev = self._prev, (y, sign, end)
         if prev is None or changed or prev[1] == sign or abs(prev[2] - start) > self._gap:
             return
-        if not np.all(np.isfinite(y)):
+        half = 0.5 * sign * (y - prev[0])
+        if not np.all(np.isfinite(half)) or np.any(np.abs(half) > self.GATE * np.asarray(noise_sd)):
             return
-        self._sum = self._lam * self._sum + 0.5 * sign * (y - prev[0])
+        self._sum = self._lam * self._sum + half
         self._weight = self._lam * self._weight + 1.0
