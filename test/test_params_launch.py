@@ -200,8 +200,18 @@ def test_bad_value_in_params_file_stops_the_node_with_one_line(
 ) -> None:
     path = tmp_path / "bad.yaml"
     path.write_text(edited({name: value}), encoding="utf-8")
+    assert_refused_with_one_line(path, *needles)
+
+
+def test_a_params_file_that_does_not_exist_stops_the_node_with_one_line(tmp_path: Path) -> None:
+    missing = tmp_path / "nowhere.yaml"
+    assert_refused_with_one_line(missing, "--params-file", str(missing), "no such file")
+
+
+def assert_refused_with_one_line(params_file: Path, *needles: str) -> None:
+    """The node started on ``params_file`` exits with code 2 and one stderr line holding ``needles``."""
     proc = subprocess.run(
-        node_command(path),
+        node_command(params_file),
         env=child_env(ROS_DOMAIN_ID),
         capture_output=True,
         text=True,
@@ -210,20 +220,6 @@ def test_bad_value_in_params_file_stops_the_node_with_one_line(
     )
     assert proc.returncode == 2, proc
     assert_one_clear_line(proc, *needles)
-
-
-def test_a_params_file_that_does_not_exist_stops_the_node_with_one_line(tmp_path: Path) -> None:
-    missing = tmp_path / "nowhere.yaml"
-    proc = subprocess.run(
-        node_command(missing),
-        env=child_env(ROS_DOMAIN_ID),
-        capture_output=True,
-        text=True,
-        timeout=START_TIMEOUT,
-        check=False,
-    )
-    assert proc.returncode == 2, proc
-    assert_one_clear_line(proc, "--params-file", str(missing), "no such file")
 
 
 # ------------------------------------------------------------------------------------------ installed files
