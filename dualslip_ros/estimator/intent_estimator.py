@@ -47,7 +47,7 @@ from dualslip_ros.estimator.segmentation.segmenter import NonWalk, StepSegmenter
 from dualslip_ros.library.gait_library import GaitLibrary
 
 COUPLING_STEP = 0.01  # m/s: the vertical offset by which the match's dependence on the CoM bias is measured
-STRIDE_GAP = 0.05  # s: a step that starts further from the previous one's end does not follow it
+STEP_GAP = 0.05  # s: a step that starts further from the previous one's end does not follow it
 COUPLING_EVERY = 4  # steps between two measurements of that dependence
 
 __all__ = [
@@ -120,7 +120,7 @@ class IntentEstimator:
         )
         self._template_error = TemplateError(np.diag(model_error), memory=cfg.model_error_memory)
         self._kinematic_scatter = KinematicScatter(prior_steps=0.1, memory=cfg.model_error_memory)
-        self._asymmetry = LegAsymmetry(cfg.model_error_memory, STRIDE_GAP)
+        self._asymmetry = LegAsymmetry(cfg.model_error_memory, STEP_GAP)
         self._scale = ScaleEvidence(cfg.scale_z, cfg.scale_min_steps)
         k_w, k_l = wearer.dimensionless_stiffness, library.dimensionless_stiffness
         far = stiffness_mismatch(k_w, k_l, cfg.stiffness_tolerance)
@@ -283,7 +283,7 @@ class IntentEstimator:
         step_v = mean_v - self._asymmetry.correction(win.side_b)  # the legs' asymmetry taken off
         # the noise of what the filter is given, measured on the walker's own steps
         last, self._last_mean = self._last_mean, end
-        contiguous = last is not None and abs(last - start) <= STRIDE_GAP
+        contiguous = last is not None and abs(last - start) <= STEP_GAP
         scatter = self._kinematic_scatter
         scatter.add(step_v / sim.speed, np.diag(r_k), restart=not contiguous)
         r_k = np.diag(scatter.value(np.diag(r_k)))

@@ -76,11 +76,6 @@ class KinematicScatter:
         self._prior_weight = self._w0
         self._history: list[np.ndarray] = []
 
-    @property
-    def measured(self) -> bool:
-        """Whether any step difference has entered (else :meth:`value` is the prior)."""
-        return self._weight > 0.0
-
     def value(self, prior: np.ndarray) -> np.ndarray:
         """``R`` per component (variances) for a mean velocity whose noise model says ``prior`` (2,)."""
         w0 = self._prior_weight
