@@ -5,6 +5,7 @@ Examples::
     accuracy --output out/accuracy
     accuracy --output out/accuracy --split test --no-plots
     accuracy --solve-gaits dualslip_ros/data/eval_gaits.csv   # re-solve the shipped gaits (minutes)
+    accuracy --add-gaits dualslip_ros/data/eval_gaits.csv     # solve only the gaits it lacks
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from pathlib import Path
 from dualslip_ros.errors import DualSlipError, ParameterError, user_message
 from dualslip_ros.library.gait_library import load_library
 from dualslip_ros.tools.accuracy.evaluation_set import KINDS, all_specs, evaluation_set
-from dualslip_ros.tools.accuracy.family import solve_all
+from dualslip_ros.tools.accuracy.family import solve_all, solve_missing
 from dualslip_ros.tools.accuracy.methods import METHODS, MethodResult, run_method, templates_of
 from dualslip_ros.tools.accuracy.metrics import COLUMNS, Score, score
 from dualslip_ros.tools.accuracy.plots import plot_walk
@@ -223,6 +224,13 @@ def _parser() -> argparse.ArgumentParser:
         metavar="CSV",
         help="re-solve the evaluation gaits with the scipy baseline and write them to this CSV",
     )
+    p.add_argument(
+        "--add-gaits",
+        type=Path,
+        default=None,
+        metavar="CSV",
+        help="solve only the evaluation gaits this CSV lacks and append them (its rows left as they are)",
+    )
     return p
 
 
@@ -232,6 +240,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.solve_gaits is not None:
             library = load_library(args.library or None)
             return 1 if solve_all(library, all_specs(library), args.solve_gaits) else 0
+        if args.add_gaits is not None:
+            library = load_library(args.library or None)
+            return 1 if solve_missing(library, all_specs(library), args.add_gaits) else 0
         if args.output is None:
             _parser().error("--output is required")
         names = tuple(n.strip() for n in args.walks.split(",") if n.strip())

@@ -1,6 +1,6 @@
 """The evaluation set: fixed, seeded walks that no library gait made (see ``doc/accuracy.md``).
 
-Four kinds, each with ``train`` walks (the estimator may be tuned on them) and ``test`` walks (it
+Five kinds, each with ``train`` walks (the estimator may be tuned on them) and ``test`` walks (it
 must not be):
 
 * ``family``: other members of the gait family at the same (speed, slope) (:mod:`.family`), on and off
@@ -9,7 +9,9 @@ must not be):
   heel-strike transients;
 * ``sensor``: a vertical CoM velocity bias, an odometry scale error, 100 Hz with dropouts, GRF noise
   5 % BW, a 10 ms GRF lag, each on a train and on a test walk;
-* ``human``: measured human GRF on an incline (train) and a decline (test) (:mod:`.human`).
+* ``human``: measured human GRF on an incline (train) and a decline (test) (:mod:`.human`);
+* ``transition``: one abrupt change of intent each (level to ramp, ramp to level, ramp to a ramp of the
+  other sign, a speed step), gaits of the family as above (:data:`TRANSITIONS`).
 
 Every walk except those with their own noise level is measured with GRF noise 1 % BW and CoM velocity
 noise 0.01 m/s at 500 Hz: not the 2 % / 0.02 m/s the estimator assumes, so its coverage is not
@@ -37,7 +39,7 @@ from dualslip_ros.tools.accuracy import faults
 from dualslip_ros.tools.accuracy.family import GaitSpec, baseline_step, load_shipped, spec_params
 from dualslip_ros.tools.accuracy.human import MEAN_SUBJECT_MASS, human_walk
 
-KINDS = ("family", "mismatch", "sensor", "human")
+KINDS = ("family", "mismatch", "sensor", "human", "transition")
 SPLITS = ("train", "test")
 RATE_HZ = 500.0
 GRF_NOISE_BW = 0.01
@@ -137,6 +139,43 @@ def _spread() -> tuple[_Recipe, ...]:
             seed=60 + i,
         )
         for i, (v, th, d) in enumerate(SPREAD)
+    )
+
+
+# Walks with one change of intent: (name, split, speed before, slope before, speed after, slope after,
+# step-time offset), 10 steps before the change and 12 after. Speeds and non-zero slopes are off the
+# library's grid (0.05 m/s, 0.25 deg); offsets 6-8 %, alternating in sign, shorter at low speed (a longer
+# step there has no solution, see SPREAD). Every test condition is at least 0.06 m/s or 1.5 deg from every
+# training condition of the set (and the training ones from the test walks'), the test speed ramp's
+# excepted: its level steps at 1.20-1.50 m/s leave no room for a level training walk, as for SPREAD. So the
+# level test walks are at 1.12-1.13 m/s, and the test speed step is on a -2.6 deg decline (a level one
+# would come within 0.06 m/s of a level training gait).
+TRANSITIONS = (
+    ("transition_slope_0to+4.7_1.38", "train", 1.38, 0.0, 1.38, 4.7, 0.07),
+    ("transition_slope_-6.3to0_1.21", "train", 1.21, -6.3, 1.21, 0.0, 0.06),
+    ("transition_slope_+6.2to-6.1_1.23", "train", 1.23, 6.2, 1.23, -6.1, -0.07),
+    ("transition_speed_1.19to1.46_0deg", "train", 1.19, 0.0, 1.46, 0.0, -0.06),
+    ("transition_slope_0to-3.1_1.12", "test", 1.12, 0.0, 1.12, -3.1, -0.08),
+    ("transition_slope_+5.6to0_1.13", "test", 1.13, 5.6, 1.13, 0.0, -0.07),
+    ("transition_slope_-6.6to+6.9_1.46", "test", 1.46, -6.6, 1.46, 6.9, 0.06),
+    ("transition_speed_1.16to1.46_-2.6deg", "test", 1.16, -2.6, 1.46, -2.6, -0.06),
+)
+TRANSITION_STEPS = (10, 12)  # steps before and after the change
+
+
+def _transitions() -> tuple[_Recipe, ...]:
+    before, after = TRANSITION_STEPS
+    return tuple(
+        _Recipe(
+            name,
+            "transition",
+            split,
+            f"{before} steps at {v0:.2f} m/s {th0:+.1f} deg, then {after} at {v1:.2f} m/s {th1:+.1f} deg, "
+            f"step time {100 * d:+.0f} %",
+            (_Segment(GaitSpec(v0, th0, d), before), _Segment(GaitSpec(v1, th1, d), after)),
+            seed=80 + i,
+        )
+        for i, (name, split, v0, th0, v1, th1, d) in enumerate(TRANSITIONS)
     )
 
 
@@ -319,7 +358,7 @@ def recipes(library: GaitLibrary) -> tuple[_Recipe, ...]:
             seed=52,
         ),
     )
-    return (*fam, *_spread(), *mis, *sens, *hum)
+    return (*fam, *_spread(), *mis, *sens, *hum, *_transitions())
 
 
 def all_specs(library: GaitLibrary) -> list[GaitSpec]:

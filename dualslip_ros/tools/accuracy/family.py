@@ -19,7 +19,8 @@ library's parameters:
 another leg stiffness or with leg damping, with ``delta = 0`` (only the walker differs) or, where that
 has no solution, the step time free (the paper's six equalities from the passive seed). The solved
 parameters are shipped in ``dualslip_ros/data/eval_gaits.csv``; a spec missing there is solved
-again (seconds to a minute each).
+again (seconds to a minute each). :func:`solve_all` rewrites that file; :func:`solve_missing` appends the
+specs it lacks, its rows left byte for byte.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from dualslip_ros.bags.walk_synthesis import StepGait
-from dualslip_ros.errors import GaitNotFound
+from dualslip_ros.errors import GaitNotFound, ParameterError
 from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.model import baseline
 from dualslip_ros.model.dual_slip import PARAM_NAMES, DualSlipModel, GaitParameters
@@ -169,34 +170,34 @@ def solve_spec(library: GaitLibrary, spec: GaitSpec, log: Callable[[str], None] 
     return params.as_array()
 
 
+def _solved_row(library: GaitLibrary, spec: GaitSpec, log: Callable[[str], None]) -> list[object] | None:
+    """The CSV row of ``spec`` solved now (None, logged, where it has no solution)."""
+    try:
+        p = solve_spec(library, spec)
+    except GaitNotFound as exc:
+        log(f"{spec.key}: FAILED {exc}")
+        return None
+    st = baseline.simulate(spec.model(library), p, math.radians(spec.slope_deg), spec.damping)
+    lib_time = spec.library_step_time(library, spec.slope_deg)
+    log(f"{spec.key}: step time {st.t_end:.4f} s, library's {lib_time:.4f} s")
+    return [
+        spec.key,
+        spec.speed,
+        spec.slope_deg,
+        "" if spec.delta is None else spec.delta,
+        spec.stiffness_factor,
+        spec.damping,
+        repr(st.t_end),
+        repr(lib_time),
+        *map(repr, map(float, p)),
+    ]
+
+
 def solve_all(
     library: GaitLibrary, specs: list[GaitSpec], path: Path, log: Callable[[str], None] = print
 ) -> int:
     """Solve ``specs`` and write them to ``path`` (the shipped CSV); returns how many failed."""
-    rows, failed = [], 0
-    for spec in specs:
-        try:
-            p = solve_spec(library, spec)
-        except GaitNotFound as exc:
-            log(f"{spec.key}: FAILED {exc}")
-            failed += 1
-            continue
-        st = baseline.simulate(spec.model(library), p, math.radians(spec.slope_deg), spec.damping)
-        lib_time = spec.library_step_time(library, spec.slope_deg)
-        rows.append(
-            [
-                spec.key,
-                spec.speed,
-                spec.slope_deg,
-                "" if spec.delta is None else spec.delta,
-                spec.stiffness_factor,
-                spec.damping,
-                repr(st.t_end),
-                repr(lib_time),
-                *map(repr, map(float, p)),
-            ]
-        )
-        log(f"{spec.key}: step time {st.t_end:.4f} s, library's {lib_time:.4f} s")
+    rows = [row for spec in specs if (row := _solved_row(library, spec, log)) is not None]
     with path.open("w", newline="") as fh:
         fh.write(
             "# Gaits of the accuracy evaluation, solved by dualslip_ros.tools.accuracy.family with the "
@@ -206,7 +207,22 @@ def solve_all(
         writer = csv.writer(fh)
         writer.writerow(CSV_HEADER)
         writer.writerows(rows)
-    return failed
+    return len(specs) - len(rows)
+
+
+def solve_missing(
+    library: GaitLibrary, specs: list[GaitSpec], path: Path, log: Callable[[str], None] = print
+) -> int:
+    """Solve the ``specs`` that ``path`` (an existing gaits CSV) lacks and append them, its rows left as
+    they are (what ``solve_all`` would write for them); returns how many failed."""
+    if not path.is_file():
+        raise ParameterError(f"{path}: no gaits file to add to (write one with --solve-gaits)")
+    have = load_shipped(path)
+    missing = [spec for spec in specs if spec.key not in have]
+    rows = [row for spec in missing if (row := _solved_row(library, spec, log)) is not None]
+    with path.open("a", newline="") as fh:
+        csv.writer(fh).writerows(rows)
+    return len(missing) - len(rows)
 
 
 def spec_params(library: GaitLibrary, spec: GaitSpec, shipped: dict[str, list[float]]) -> np.ndarray:
