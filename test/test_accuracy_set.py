@@ -12,12 +12,24 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from dualslip_ros.bags.walk_synthesis import StepCondition
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
 from dualslip_ros.model import baseline
 from dualslip_ros.tools.accuracy import faults
+from dualslip_ros.tools.accuracy.cli import markdown
 from dualslip_ros.tools.accuracy.evaluation_set import KINDS, EvalWalk, build, evaluation_set, recipes
 from dualslip_ros.tools.accuracy.family import GaitSpec, load_shipped
 from dualslip_ros.tools.accuracy.human import human_walk
+from dualslip_ros.tools.accuracy.methods import MethodResult, StepEstimate
+from dualslip_ros.tools.accuracy.metrics import score
+from dualslip_ros.tools.accuracy.transitions import (
+    NO_CHANGE,
+    Change,
+    held_rmse_deg,
+    seconds_to_within,
+    the_change,
+    transition_score,
+)
 
 
 @pytest.fixture(scope="module")
@@ -75,7 +87,7 @@ def test_family_gaits_are_not_the_library_gaits(lib: GaitLibrary) -> None:
     interpolation."""
     shipped = load_shipped()
     for r in recipes(lib):
-        if r.kind != "family":
+        if r.kind not in ("family", "transition"):
             continue
         for seg in r.segments:
             spec: GaitSpec = seg.spec
@@ -167,3 +179,144 @@ def test_human_walk_is_consistent_with_its_forces(lib: GaitLibrary, which: str) 
     k = int(0.4 * one.sum())
     dv = np.trapezoid(acc[: k + 1], w.t[: k + 1])
     assert w.com_velocity[k, 2] - w.com_velocity[0, 2] == pytest.approx(dv, abs=1e-6)
+
+
+# ---- transition walks and their metrics -------------------------------------------------------------
+def _change_kind(before: GaitSpec, after: GaitSpec) -> str:
+    if before.slope_deg == after.slope_deg:
+        return "speed step"
+    assert before.speed == after.speed, (before, after)
+    if before.slope_deg == 0.0:
+        return "level to ramp"
+    if after.slope_deg == 0.0:
+        return "ramp to level"
+    assert before.slope_deg * after.slope_deg < 0.0, (before, after)
+    return "ramp to ramp"
+
+
+def test_transition_walks_cover_every_change_in_both_splits(
+    lib: GaitLibrary, walks: dict[str, EvalWalk]
+) -> None:
+    """One abrupt change each, 10 steps before and 12 after; level to ramp, ramp to level, ramp to a ramp of
+    the other sign and a speed step in each split, level to ramp both up and down."""
+    kinds: dict[str, set[str]] = {"train": set(), "test": set()}
+    ramps = set()
+    for r in recipes(lib):
+        if r.kind != "transition":
+            continue
+        assert [seg.steps for seg in r.segments] == [10, 12], r.name
+        before, after = (seg.spec for seg in r.segments)
+        kind = _change_kind(before, after)
+        kinds[r.split].add(kind)
+        if kind == "level to ramp":
+            ramps.add(math.copysign(1.0, after.slope_deg))
+        if kind == "speed step":
+            assert abs(after.speed - before.speed) >= 0.2, r.name
+        change = the_change(walks[r.name].walk)
+        assert change is not None and change.step == 10, r.name
+        assert change.after == StepCondition(after.speed, math.radians(after.slope_deg)), r.name
+    every = {"level to ramp", "ramp to level", "ramp to ramp", "speed step"}
+    assert kinds == {"train": every, "test": every}
+    assert ramps == {1.0, -1.0}
+
+
+def test_transition_conditions_are_new_off_grid_and_apart_from_the_other_split(lib: GaitLibrary) -> None:
+    """Speeds 1.1-1.5 m/s, slopes within 8 deg, none a library grid point nor another walk's condition, new
+    seeds; each at least 0.06 m/s or 1.5 deg from every condition of the other split (the test speed ramp's
+    excepted, as for the spread gaits)."""
+    rs = recipes(lib)
+    conditions = {r.name: {(seg.spec.speed, seg.spec.slope_deg) for seg in r.segments} for r in rs}
+    others = {c for r in rs if r.kind != "transition" for c in conditions[r.name]}
+    seeds = [r.seed for r in rs]
+    assert len(set(seeds)) == len(seeds)
+    for r in rs:
+        if r.kind != "transition":
+            continue
+        for v, th in conditions[r.name]:
+            assert 1.1 <= v <= 1.5 and abs(th) <= 8.0, r.name
+            assert (v, th) not in others, r.name
+            on_grid = [abs(x / step - round(x / step)) < 1e-9 for x, step in ((v, 0.05), (th, 0.25))]
+            assert not all(on_grid), (r.name, v, th)
+            assert not on_grid[0], (r.name, v)  # the speed always off the grid
+            for o in rs:
+                if o.split == r.split or o.name == "family_speed_ramp_1.2to1.5":
+                    continue
+                for ov, oth in conditions[o.name]:
+                    near = abs(v - ov) < 0.06 - 1e-9 and abs(th - oth) < 1.5 - 1e-9
+                    assert not near, f"{r.name} ({v}, {th}) near {o.name} ({ov}, {oth})"
+
+
+def _estimate(stamp: float, speed: float, slope_deg: float) -> StepEstimate:
+    return StepEstimate(stamp, speed, math.radians(slope_deg), math.nan, math.nan, ())
+
+
+def test_seconds_to_within_is_from_the_change_to_the_final_run_within_tolerance() -> None:
+    new = StepCondition(1.4, math.radians(5.0))
+    change = Change(20, 10.0, math.inf, 11.5, 0.5, StepCondition(1.4, 0.0), new)
+    stamps = 8.25 + 0.5 * np.arange(24)  # one estimate per step, 8.25 ... 19.75 s
+    speed = np.full(stamps.size, 1.4)
+    # within 1 deg once at 10.25 s, out again at 10.75 s, within for good from 11.75 s
+    slope = np.where((stamps >= 11.75) | (stamps == 10.25), 5.5, 0.0)
+    assert seconds_to_within(change, stamps, speed, np.radians(slope)) == pytest.approx(1.75)
+    slope_close = np.where(stamps >= 11.75, 5.99, 0.0)  # 0.99 deg off: within
+    assert seconds_to_within(change, stamps, speed, np.radians(slope_close)) == pytest.approx(1.75)
+    slope_out = np.where(stamps >= 11.75, 6.01, 0.0)  # 1.01 deg off: never within
+    assert seconds_to_within(change, stamps, speed, np.radians(slope_out)) == math.inf
+    slow = np.where(stamps >= 11.75, 1.34, 1.4)  # the slope within, the speed 0.06 m/s off from then on
+    assert seconds_to_within(change, stamps, slow, np.radians(slope)) == math.inf
+    late = np.where(stamps == stamps[-1], 0.0, 5.0)  # within, then off at the last estimate
+    assert seconds_to_within(change, stamps, speed, np.radians(late)) == math.inf
+    within = np.full(stamps.size, 5.0)  # within from before the change: its first estimate after it
+    assert seconds_to_within(change, stamps, speed, np.radians(within)) == pytest.approx(0.25)
+
+
+def test_held_slope_rmse_takes_the_latest_estimate_at_or_before_each_sample() -> None:
+    stamps = np.array([0.0, 1.0, 2.0])
+    slope = np.radians([0.0, 1.0, 2.0])
+    at = np.array([-1.0, 0.5, 1.0, 1.5, 2.5])  # before the first estimate: left out
+    # held: 0, 1 (at its stamp), 1, 2 deg against 1 deg: errors -1, 0, 0, +1
+    assert held_rmse_deg(stamps, slope, at, np.radians(np.ones(5))) == pytest.approx(math.sqrt(0.5))
+    assert math.isnan(held_rmse_deg(stamps, slope, np.array([-1.0]), np.zeros(1)))
+
+
+def test_transition_score_on_a_walk(walks: dict[str, EvalWalk]) -> None:
+    """On a 0 to -3.1 deg walk: an estimate exact from 1.5 steps after the change, held before at the old
+    slope, gives 1.5 steps, the old error over half the 3 steps' samples; actuation in the first of the 3
+    steps alone, a third of them."""
+    walk = walks["transition_slope_0to-3.1_1.12"]
+    w = walk.walk
+    change = the_change(w)
+    assert change is not None
+    assert change.time == pytest.approx(w.step_start[10], abs=1.0 / 500.0) and change.time >= w.step_start[10]
+    assert change.step_time == pytest.approx(w.step_start[11] - w.step_start[10])
+    t_good = change.time + 1.5 * change.step_time
+    ests = (_estimate(w.t[0] + 1.0, 1.12, 0.0), _estimate(t_good, 1.12, -3.1))
+    valid = w.t[w.com_valid]
+    served = valid < change.time + change.step_time
+    res = score(walk, MethodResult("m", ests, math.nan, valid, served))
+    assert res.change == "+0.0 -> -3.1 deg at 1.12 m/s"
+    assert res.seconds_to_within == pytest.approx(1.5 * change.step_time)
+    assert res.steps_to_within == pytest.approx(1.5)
+    assert res.actuation_share_after_change == pytest.approx(1.0 / 3.0, abs=0.01)
+    assert res.slope_rmse_after_change_deg == pytest.approx(3.1 * math.sqrt(0.5), abs=0.05)
+    never = transition_score(w, MethodResult("m", ests[:1], math.nan))
+    assert never.seconds_to_within == math.inf and never.steps_to_within == math.inf
+    assert math.isnan(never.actuation_share_after_change)  # no actuation
+    assert never.slope_rmse_after_change_deg == pytest.approx(3.1, abs=1e-9)
+    assert transition_score(walks["family_level_1.30"].walk, MethodResult("m", ests, 0.0)) == NO_CHANGE
+    assert the_change(walks["family_speed_ramp_1.2to1.5"].walk) is None  # more than one change
+
+
+def test_transition_table_puts_the_estimator_beside_the_baseline(walks: dict[str, EvalWalk]) -> None:
+    walk = walks["transition_slope_0to-3.1_1.12"]
+    base = score(walk, MethodResult("estimator", (), math.nan))
+    est = replace(base, steps_to_within=1.25, seconds_to_within=0.6, actuation_share_after_change=0.9)
+    est = replace(est, slope_rmse_after_change_deg=0.5)
+    kin = replace(
+        base, method="kinematic_baseline", steps_to_within=math.inf, slope_rmse_after_change_deg=2.0
+    )
+    md = markdown([est, kin])
+    row = (
+        "| transition_slope_0to-3.1_1.12 | test | +0.0 -> -3.1 deg at 1.12 m/s | 1.25 / never | 0.60 / never"
+    )
+    assert row + " | 90 % | 0.50 / 2.00 |" in md

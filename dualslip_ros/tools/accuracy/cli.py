@@ -100,8 +100,39 @@ def markdown(scores: list[Score]) -> str:
                 f"| {kind} | {method} | {_fmt(slope, 3)} | {_fmt(speed, 4)} | {act} | {beats} | {close} "
                 f"| {bound} |"
             )
-    lines += ["", _pooled_coverage(scores), "", *_calibration(scores)]
+    lines += ["", _pooled_coverage(scores), "", *_calibration(scores), *_transitions(scores)]
     return "\n".join(lines) + "\n"
+
+
+def _transitions(scores: list[Score]) -> list[str]:
+    """One row per transition walk: the estimator beside the kinematic baseline around its change."""
+    rows = {(s.walk, s.method): s for s in scores if s.kind == "transition"}
+    walks = list(dict.fromkeys(walk for walk, _ in rows))
+    if not walks:
+        return []
+    lines = [
+        "",
+        "Transitions (from the change of intent, estimator / kinematic baseline; the 3 steps after it):",
+        "",
+        (
+            "| walk | split | change | steps to within (est / base) | seconds to within (est / base) "
+            "| actuation after change (est) | slope RMSE after change, deg (est / base) |"
+        ),
+        "|---|---|---|---|---|---|---|",
+    ]
+    for walk in walks:
+        est, base = rows.get((walk, "estimator")), rows.get((walk, "kinematic_baseline"))
+        if est is None or base is None:
+            continue
+        share = est.actuation_share_after_change
+        act = "-" if math.isnan(share) else f"{100 * share:.0f} %"
+        lines.append(
+            f"| {walk} | {est.split} | {est.change} "
+            f"| {_fmt(est.steps_to_within, 2)} / {_fmt(base.steps_to_within, 2)} "
+            f"| {_fmt(est.seconds_to_within, 2)} / {_fmt(base.seconds_to_within, 2)} | {act} "
+            f"| {_fmt(est.slope_rmse_after_change_deg, 2)} / {_fmt(base.slope_rmse_after_change_deg, 2)} |"
+        )
+    return lines
 
 
 def _calibration(scores: list[Score]) -> list[str]:

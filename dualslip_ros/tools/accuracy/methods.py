@@ -27,7 +27,7 @@ Touchdowns for the last two are read from the measured vertical GRF (that module
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -59,13 +59,25 @@ class StepEstimate:
     reduced_chi2: float = math.nan
 
 
+def _no_stamps() -> np.ndarray:
+    return np.zeros(0)
+
+
+def _no_flags() -> np.ndarray:
+    return np.zeros(0, dtype=bool)
+
+
 @dataclass(frozen=True)
 class MethodResult:
-    """A method's estimates on a walk and its actuation share (NaN for a method without actuation)."""
+    """A method's estimates on a walk and its actuation share (NaN for a method without actuation); with
+    actuation, the stamp of every CoM sample it was asked at and whether it returned a reference (empty
+    arrays for a method without)."""
 
     method: str
     estimates: tuple[StepEstimate, ...]
     actuation_share: float
+    actuation_stamps: np.ndarray = field(default_factory=_no_stamps, repr=False)
+    actuation_served: np.ndarray = field(default_factory=_no_flags, repr=False)
 
 
 def run_method(
@@ -135,6 +147,8 @@ def _run_estimator(
     out: list[StepEstimate] = []
     scored = served = 0
     after = w.step_start[4] if w.step_start.size > 4 else math.inf
+    asked: list[float] = []
+    given: list[bool] = []
     for i in range(w.t.size):
         t = float(w.t[i])
         if w.left_valid[i]:
@@ -160,10 +174,18 @@ def _run_estimator(
                 )
             )
         ref = est.actuation(t)
+        asked.append(t)
+        given.append(ref is not None)
         if t >= after:
             scored += 1
             served += ref is not None
-    return MethodResult(method, tuple(out), served / scored if scored else math.nan)
+    return MethodResult(
+        method,
+        tuple(out),
+        served / scored if scored else math.nan,
+        np.array(asked),
+        np.array(given, dtype=bool),
+    )
 
 
 def touchdowns(w: SynthesisedWalk) -> list[tuple[float, str]]:

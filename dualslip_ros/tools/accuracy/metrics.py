@@ -10,7 +10,10 @@
   reference;
 * ``steps_to_follow_change``: over the changes of intent into a segment of 4 steps or more, the
   largest number of steps after the change until the estimate stays within 1 deg and 0.05 m/s of the
-  new intent (NaN without a change, inf when it never does).
+  new intent (NaN without a change, inf when it never does);
+* ``change``, ``steps_to_within``, ``seconds_to_within``, ``actuation_share_after_change``,
+  ``slope_rmse_after_change_deg``: around the change of a walk with one change of intent
+  (:mod:`.transitions`; empty and NaN on other walks).
 """
 
 from __future__ import annotations
@@ -24,10 +27,11 @@ import numpy as np
 from dualslip_ros.bags.walk_synthesis import StepCondition
 from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk
 from dualslip_ros.tools.accuracy.methods import MethodResult
+from dualslip_ros.tools.accuracy.transitions import WITHIN_SLOPE_DEG, WITHIN_SPEED, transition_score
 
 SETTLE_STEPS = 3  # estimates about steps 0..2 of a segment are not scored
-FOLLOW_SLOPE_DEG = 1.0
-FOLLOW_SPEED = 0.05
+FOLLOW_SLOPE_DEG = WITHIN_SLOPE_DEG
+FOLLOW_SPEED = WITHIN_SPEED
 COLUMNS = (
     "walk",
     "kind",
@@ -46,6 +50,11 @@ COLUMNS = (
     "n_estimates",
     "n_scored",
     "flags",
+    "change",
+    "steps_to_within",
+    "seconds_to_within",
+    "actuation_share_after_change",
+    "slope_rmse_after_change_deg",
 )
 
 
@@ -70,6 +79,11 @@ class Score:
     n_estimates: int
     n_scored: int
     flags: str
+    change: str
+    steps_to_within: float
+    seconds_to_within: float
+    actuation_share_after_change: float
+    slope_rmse_after_change_deg: float
 
     def row(self) -> list[str]:
         out = []
@@ -117,6 +131,7 @@ def score(walk: EvalWalk, result: MethodResult) -> Score:
     cov_v, cov_t = _coverage(e_speed, sd_speed), _coverage(e_slope, sd_slope)
     flags = Counter(f for i, e in enumerate(est) if scored[i] for f in e.flags)
     n = int(scored.sum())
+    tr = transition_score(walk.walk, result)
     return Score(
         walk=walk.name,
         kind=walk.kind,
@@ -137,6 +152,11 @@ def score(walk: EvalWalk, result: MethodResult) -> Score:
         n_estimates=len(est),
         n_scored=n,
         flags=";".join(f"{f}:{100 * c / n:.0f}%" for f, c in sorted(flags.items())) if n else "",
+        change=tr.change,
+        steps_to_within=tr.steps_to_within,
+        seconds_to_within=tr.seconds_to_within,
+        actuation_share_after_change=tr.actuation_share_after_change,
+        slope_rmse_after_change_deg=tr.slope_rmse_after_change_deg,
     )
 
 
