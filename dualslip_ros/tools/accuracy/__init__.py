@@ -6,6 +6,8 @@
 * :mod:`.evaluation_set` - the fixed, seeded evaluation set (:class:`~.evaluation_set.EvalWalk`);
 * :mod:`.methods` - the estimator, its GRF-only variant and the kinematic baseline run on one walk;
 * :mod:`.metrics` - RMSE, bias, coverage, actuation share and the steps to follow a change;
+* :mod:`.transitions` - around a walk's one change of intent: time to within tolerance, actuation and the
+  held slope's error;
 * :mod:`.plots` - estimate against truth per walk;
 * :mod:`.cli` - the ``accuracy`` command.
 """
