@@ -8,17 +8,27 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from importlib import resources
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from dualslip_ros.bags.walk_synthesis import StepCondition
+from dualslip_ros.errors import ParameterError
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
 from dualslip_ros.model import baseline
 from dualslip_ros.tools.accuracy import faults
 from dualslip_ros.tools.accuracy.cli import markdown
-from dualslip_ros.tools.accuracy.evaluation_set import KINDS, EvalWalk, build, evaluation_set, recipes
-from dualslip_ros.tools.accuracy.family import GaitSpec, load_shipped
+from dualslip_ros.tools.accuracy.evaluation_set import (
+    KINDS,
+    EvalWalk,
+    all_specs,
+    build,
+    evaluation_set,
+    recipes,
+)
+from dualslip_ros.tools.accuracy.family import GaitSpec, load_shipped, solve_missing
 from dualslip_ros.tools.accuracy.human import human_walk
 from dualslip_ros.tools.accuracy.methods import MethodResult, StepEstimate
 from dualslip_ros.tools.accuracy.metrics import score
@@ -80,6 +90,18 @@ def test_every_model_gait_is_shipped_and_periodic(lib: GaitLibrary) -> None:
             spec.damping,
         )
         assert np.max(np.abs(res)) < 1e-6, key
+
+
+def test_adding_gaits_to_a_complete_file_leaves_it_as_it_was(lib: GaitLibrary, tmp_path) -> None:
+    """Every spec is shipped, so ``--add-gaits`` on the shipped file solves nothing and writes nothing."""
+    shipped = Path(str(resources.files("dualslip_ros") / "data" / "eval_gaits.csv"))
+    copy = tmp_path / "eval_gaits.csv"
+    copy.write_bytes(shipped.read_bytes())
+    logged: list[str] = []
+    assert solve_missing(lib, all_specs(lib), copy, logged.append) == 0
+    assert not logged and copy.read_bytes() == shipped.read_bytes()
+    with pytest.raises(ParameterError):
+        solve_missing(lib, all_specs(lib), tmp_path / "absent.csv")
 
 
 def test_family_gaits_are_not_the_library_gaits(lib: GaitLibrary) -> None:
