@@ -41,6 +41,7 @@ ROS_DOMAIN_ID = test_domain(37)
 REPO = pathlib.Path(__file__).resolve().parents[1]
 
 STEP_TIME = 0.5  # s, the fake walk's step period
+SWITCH_WINDOW_S = 0.05  # s after a step's completing sample within which its gait is followed (match time)
 TRUE_SPEED, TRUE_SLOPE = 1.25, math.radians(4.0)
 
 
@@ -81,7 +82,24 @@ class FakeEstimator:
             self.rejected += 1
             self.problem = f"{key}: stamp not increasing"
 
-    def add_com(self, stamp: float, position: object, velocity: tuple[float, float, float]) -> object:
+    def start_worker(self, on_estimate: Callable[[object, object], None]) -> None:
+        self.on_estimate = on_estimate  # called at once, on the caller's thread: the fake has no worker
+
+    def wait_idle(self, timeout: float | None = None) -> bool:
+        return True
+
+    def close(self) -> None:
+        self.closed = True
+
+    def add_com(
+        self, stamp: float, position: object, velocity: tuple[float, float, float], tag: object = None
+    ) -> object:
+        got = self._add_com(stamp, velocity)
+        if got is not None:
+            self.on_estimate(got, tag)
+        return None
+
+    def _add_com(self, stamp: float, velocity: tuple[float, float, float]) -> object:
         if self.fail_with is not None:
             raise self.fail_with
         if not stamp > self.last["com"]:
@@ -338,6 +356,9 @@ class Rig:
                     timeout=2.0,
                 )
                 assert ok, f"node did not receive all samples: {self.node.samples_received} < {want}"
+                # and has matched the step it completes, as a node fed in real time would have by the next
+                # sample (this feed is as fast as DDS goes: the worker would otherwise fall behind it)
+                assert self.node.flush(2.0)
 
     def diagnostics(self) -> tuple[DiagnosticStatus, dict[str, str]]:
         """Ask the node for a diagnostics message now and return its status and key/values as received."""
@@ -768,7 +789,12 @@ def test_real_estimator_on_a_synthesised_walk(ros_context: object, executor: obj
     guard = conv.actuation_guard(lib, est.WearerScaling(lib.mass, lib.nominal_length, lib.stiffness))
     assert pos.min() >= guard.low - 1e-6 and pos.max() <= guard.high + 1e-6
     dt = np.diff(t)
-    same_phase = (np.abs(np.diff(vel, axis=0)) < 1e-9) & (dt[:, None] < 0.01)
+    # the new gait is followed once its match is done on the estimator's worker, a few samples after the
+    # completing sample: pairs of samples that may span that switch are no phase of one gait
+    switch = np.array([seconds(m.header.stamp) for m in f.intent])
+    after = t[:-1, None] - switch[None, :]
+    near_switch = np.any((after >= -1e-9) & (after < SWITCH_WINDOW_S), axis=1)
+    same_phase = (np.abs(np.diff(vel, axis=0)) < 1e-9) & (dt[:, None] < 0.01) & ~near_switch[:, None]
     fd = np.diff(pos, axis=0) / dt[:, None]
     assert same_phase.sum() > 0.5 * same_phase.size
     np.testing.assert_allclose(fd[same_phase], vel[1:][same_phase], atol=1e-4)

@@ -77,10 +77,10 @@ def test_the_match_moves_with_a_vertical_velocity_offset_by_a_measured_share(
     with the family's unsampled directions fitted (0.6 without them: the single-member templates' slope
     information that did not move with the bias was partly the member's own error), never 1 (then no bias
     could be told from a slope) nor 0."""
-    from dualslip_ros.estimator import intent_estimator as ie
+    from dualslip_ros.estimator.fusion import step_fusion as sf
 
     seen: list[float] = []
-    measure = ie.IntentEstimator._coupling
+    measure = sf.StepFusion._coupling
 
     def recorded(self, win, ct, vel, grf, meas):  # type: ignore[no-untyped-def]
         c = measure(self, win, ct, vel, grf, meas)
@@ -88,7 +88,7 @@ def test_the_match_moves_with_a_vertical_velocity_offset_by_a_measured_share(
             seen.append(float(c[1]) * meas.speed * math.cos(meas.slope))
         return c
 
-    monkeypatch.setattr(ie.IntentEstimator, "_coupling", recorded)
+    monkeypatch.setattr(sf.StepFusion, "_coupling", recorded)
     run_method(_walk("family_offgrid_1.27_3.6deg"), "estimator", lib)
     share = np.array(seen)
     assert share.size >= 15
@@ -143,16 +143,16 @@ def test_no_coupling_is_measured_for_offset_free_templates(
 ) -> None:
     """``grf_only`` runs offset-free templates, whose coupling to a CoM offset is zero by construction: the
     estimator measures none (the refit's own scatter would enter the filter as one); the default run does."""
-    from dualslip_ros.estimator import intent_estimator as ie
+    from dualslip_ros.estimator.fusion import step_fusion as sf
 
     calls: list[bool] = []
-    measure = ie.IntentEstimator._coupling
+    measure = sf.StepFusion._coupling
 
     def counted(self, win, ct, vel, grf, meas):  # type: ignore[no-untyped-def]
         calls.append(self._bank.offset_free)
         return measure(self, win, ct, vel, grf, meas)
 
-    monkeypatch.setattr(ie.IntentEstimator, "_coupling", counted)
+    monkeypatch.setattr(sf.StepFusion, "_coupling", counted)
     walk = _walk("family_offgrid_1.27_3.6deg")
     run_method(walk, "grf_only", lib)
     assert calls == []

@@ -7,10 +7,12 @@ The facade fed sample by sample (``add_grf``, ``add_com``) over the parts of the
   (mid-stance of leg A to mid-stance of leg B, leg A = the leg that lifts off);
 * :mod:`.matching.template_bank` - the step against every library gait: a continuous measurement
   ``(speed, slope)`` with covariance ``R = (J^T J)^-1 max(1, chi2/dof)`` plus a floor;
-* :mod:`.fusion.intent_filter` - the random-walk intent, its Kalman update and the change-of-intent gate,
-  the CoM bias states and how the match moves with them (``coupling``);
-* :mod:`.fusion.assessment` - flags, confidence, what is published for walks no gait explains;
-* :mod:`.actuation.lookup` - the matched gait's reference actuation.
+* :mod:`.fusion.step_fusion` - one step's match fused into the intent: :mod:`.fusion.intent_filter` (the
+  random-walk intent, its Kalman update and the change-of-intent gate, the CoM bias states and how the match
+  moves with them, ``coupling``), :mod:`.fusion.assessment` (flags, confidence, what is published for walks
+  no gait explains);
+* :mod:`.actuation.lookup` - the matched gait's reference actuation;
+* :mod:`.step_worker` - with :meth:`IntentEstimator.start_worker`, the step path on a thread of its own.
 
 Safety: nothing raises out of ``add_*``/``actuation``; NaN never leaves; walks the library cannot explain
 (running, standing, backwards, too steep, too fast) give flagged, clamped, low-confidence estimates, and the
@@ -19,11 +21,13 @@ actuation is withheld unless the estimate is settled on an in-library walk and a
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from dualslip_ros.errors import ParameterError
 from dualslip_ros.estimator.actuation.lookup import ActuationLookup
 from dualslip_ros.estimator.actuation.reference import ActuationReference, LegActuation
 from dualslip_ros.estimator.config import (
@@ -34,21 +38,16 @@ from dualslip_ros.estimator.config import (
     stiffness_mismatch,
     with_com_source,
 )
-from dualslip_ros.estimator.fusion.assessment import Assessment, Verdict
-from dualslip_ros.estimator.fusion.com_scale import ScaleEvidence, step_scale
-from dualslip_ros.estimator.fusion.intent_filter import IntentFilter, inv2
-from dualslip_ros.estimator.fusion.template_error import KinematicScatter, LegAsymmetry, TemplateError
-from dualslip_ros.estimator.matching.template_bank import Measurement, NoiseModel, TemplateBank
+from dualslip_ros.estimator.fusion.assessment import Verdict
+from dualslip_ros.estimator.fusion.step_fusion import StepFusion, Window
+from dualslip_ros.estimator.matching.template_bank import TemplateBank
 from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.estimator.segmentation.gait_events import SIDES, StepWindow
 from dualslip_ros.estimator.segmentation.input_gate import InputGate, ProblemLog, Stamp
 from dualslip_ros.estimator.segmentation.sample_buffer import SampleBuffer
 from dualslip_ros.estimator.segmentation.segmenter import NonWalk, StepSegmenter
+from dualslip_ros.estimator.step_worker import Job, StepWorker
 from dualslip_ros.library.gait_library import GaitLibrary
-
-COUPLING_STEP = 0.01  # m/s: the vertical offset by which the match's dependence on the CoM bias is measured
-STEP_GAP = 0.05  # s: a step that starts further from the previous one's end does not follow it
-COUPLING_EVERY = 4  # steps between two measurements of that dependence
 
 __all__ = [
     "STREAMS",
@@ -94,43 +93,20 @@ class IntentEstimator:
             cfg.tangent_sd,
             offset_free,
         )
-        self._noise = NoiseModel(cfg.grf_noise, cfg.velocity_noise, cfg.event_time_noise)
         self._log = ProblemLog()
         self._gate = InputGate(cfg, wearer.weight, self._log)
         self._segmenter = StepSegmenter(cfg, self._log)
-        q = np.diag([cfg.process_speed / sim.speed, math.radians(cfg.process_slope_deg)]) ** 2
-        floor = np.diag([cfg.speed_floor / sim.speed, math.radians(cfg.slope_floor_deg)]) ** 2
-        bias0 = np.diag([cfg.bias_vertical_sd / sim.speed, cfg.bias_scale_sd]) ** 2
-        bias_q = np.diag([cfg.bias_vertical_walk / sim.speed, cfg.bias_scale_walk]) ** 2
-        jump = np.diag([cfg.jump_speed_sd / sim.speed, math.radians(cfg.jump_slope_deg)]) ** 2
-        model_error = (
-            np.diag([cfg.model_error_speed / sim.speed, math.radians(cfg.model_error_slope_deg)]) ** 2
-        )
-        self._filter = IntentFilter(
-            q,
-            floor,
-            cfg.change_gate,
-            bias0,
-            bias_q,
-            cfg.kinematic_gate,
-            jump,
-            model_error,
-            cfg.model_error_memory,
-            estimate_biases=offset_free,
-        )
-        self._template_error = TemplateError(np.diag(model_error), memory=cfg.model_error_memory)
-        self._kinematic_scatter = KinematicScatter(prior_steps=0.1, memory=cfg.model_error_memory)
-        self._asymmetry = LegAsymmetry(cfg.model_error_memory, STEP_GAP)
-        self._scale = ScaleEvidence(cfg.scale_z, cfg.scale_min_steps)
         k_w, k_l = wearer.dimensionless_stiffness, library.dimensionless_stiffness
         far = stiffness_mismatch(k_w, k_l, cfg.stiffness_tolerance)
-        self._assess = Assessment(library, sim, cfg, far)
+        self._fusion = StepFusion(library, wearer, cfg, self._bank, far)
         self._lookup = ActuationLookup(
             library, self._bank.members, self._bank.threshold_events, sim, wearer.leg_stiffness, self._log
         )
         self._com = SampleBuffer(4, cfg.buffer_samples)
         self._grf = {s: SampleBuffer(2, cfg.buffer_samples) for s in SIDES}
-        self._resets = self._steps_seen = 0
+        self._resets = 0
+        self._worker: StepWorker[IntentEstimate] | None = None
+        self._shared: contextlib.AbstractContextManager[object] = contextlib.nullcontext()
         if far:
             self._log.note(
                 f"wearer's dimensionless stiffness k L/(m g) = {k_w:.1f} is far from the library's "
@@ -144,21 +120,18 @@ class IntentEstimator:
         self._gate.clear()
         self._segmenter.restart()
         self._segmenter.last_step_end = None
-        self._filter.reset()
-        self._template_error.clear()
-        self._kinematic_scatter.clear()
-        self._asymmetry.clear()
-        self._assess.reset()
-        self._scale.clear()
-        self._last_mean: float | None = None  # the end (s) of the previous step's mean velocity
+        self._fusion.clear()
         self._lookup.clear()
         self.estimate: IntentEstimate | None = None
-        self._member: float | None = None  # the family's member coordinate of the latest match
-        self._coupling_at: tuple[int, np.ndarray] | None = None  # (step, d match / d b_z) last measured
         self._cos, self._sin = 1.0, 0.0
 
     def reset(self, reason: str) -> None:
         """Forget everything learnt from the streams (counters of rejects and resets are kept)."""
+        with self._shared:
+            self._wait_idle()
+            self._reset(reason)
+
+    def _reset(self, reason: str) -> None:
         self._resets += 1
         self._log.note(f"reset: {reason}")
         self._clear()
@@ -177,7 +150,7 @@ class IntentEstimator:
         est = self.estimate
         return EstimatorStatus(
             state,
-            self._steps_seen,
+            self._fusion.steps_seen,
             self._log.rejected,
             self._resets,
             self._log.last,
@@ -192,14 +165,83 @@ class IntentEstimator:
         first sample)."""
         return self._gate.stale_streams(now)
 
+    # ---- asynchronous mode ---------------------------------------------------------------
+    def start_worker(self, on_estimate: Callable[[IntentEstimate, object], None]) -> None:
+        """Match steps on a worker thread (:mod:`.step_worker`): ``add_com`` then returns None at once and
+        ``on_estimate(estimate, tag)`` is called on that thread with what it would have returned, ``tag``
+        being what the completing sample's ``add_com`` was given. The estimates are those of the synchronous
+        mode; only ``actuation()`` follows a new gait a match's duration later."""
+        if self._worker is not None:
+            raise ParameterError("the estimator's worker is already running: start_worker() once")
+        self._held_last: dict[str, float] = {}
+        self._worker = StepWorker(self._run_job, self._replay, on_estimate)
+        self._shared = self._worker.lock
+
+    def wait_idle(self, timeout: float | None = None) -> bool:
+        """Wait until the worker has nothing in flight (True at once in the synchronous mode)."""
+        if self._worker is None:
+            return True
+        with self._worker.lock:
+            return self._worker.wait_idle(timeout)
+
+    def close(self) -> None:
+        """Stop the worker after the jobs in flight (nothing to do in the synchronous mode)."""
+        if self._worker is not None:
+            self._worker.close()
+
+    def _wait_idle(self) -> None:
+        """Before a reset or a restart (lock held): let the worker finish and replay what it holds, so that
+        they come in stamp order. Replayed entries are in order already."""
+        if self._worker is not None and not self._worker.on_worker_thread:
+            self._worker.wait_idle()
+
+    def _holdable(self, stream: str, stamp: float) -> bool:
+        """Whether a sample of ``stream`` may wait for the job in flight: its stamp follows the stream's
+        previous one plainly (no reset, gap or reordering for the input gate to judge out of turn)."""
+        try:
+            t = float(stamp)
+        except (TypeError, ValueError):
+            return False
+        prev = self._held_last.get(stream, self._gate.last[stream])
+        if prev is not None and not prev < t <= prev + self.config.gap_reset:
+            return False
+        self._held_last[stream] = t
+        return True
+
+    def _run_job(self, job: Job) -> IntentEstimate | None:
+        """The worker's part: the job's steps, as ``add_com`` would have run them."""
+        try:
+            return self._run_items(job.t, job.items)
+        except Exception as exc:  # noqa: BLE001 - the safety net, as in add_com
+            with self._shared:
+                self._log.reject(f"com: sample dropped ({type(exc).__name__}: {exc})")
+            return None
+
+    def _replay(self, entry: tuple[object, ...]) -> None:
+        """One held entry, in arrival order, once the jobs before it are done (lock held)."""
+        if entry[0] == "grf":
+            _, stamp, side, force = entry
+            stream = f"grf/{side}"
+            if self._held_last.get(stream) == stamp:
+                del self._held_last[stream]
+            self._add_grf(stamp, side, force)  # type: ignore[arg-type]
+            return
+        _, t, tag = entry
+        try:
+            self._com_due(float(t), tag)  # type: ignore[arg-type]
+        except Exception as exc:  # noqa: BLE001 - the safety net, as in add_com
+            self._log.reject(f"com: sample dropped ({type(exc).__name__}: {exc})")
+
     # ---- input -------------------------------------------------------------------------------
     def _stamp(self, stream: str, t: float) -> bool:
         verdict, why = self._gate.stamp(stream, t)
         if verdict is Stamp.REJECT:
             return False
         if verdict is Stamp.RESET:
-            self.reset(why)
+            self._wait_idle()
+            self._reset(why)
         elif verdict is Stamp.GAP:
+            self._wait_idle()
             self._log.note(f"gait events restarted: {why}")
             self._segmenter.restart()
             self._lookup.locked = False
@@ -209,6 +251,16 @@ class IntentEstimator:
 
     def add_grf(self, stamp: float, side: str, force: Sequence[float]) -> None:
         """One GRF sample of leg ``side`` ("left"/"right"): world-frame (fx, fy, fz) in N."""
+        with self._shared:
+            worker = self._worker
+            if worker is not None and worker.busy:
+                if side in SIDES and worker.room and self._holdable("grf/" + side, stamp):
+                    worker.hold(("grf", stamp, side, force))  # its normal force needs the job's slope
+                    return
+                worker.wait_idle()
+            self._add_grf(stamp, side, force)
+
+    def _add_grf(self, stamp: float, side: str, force: Sequence[float]) -> None:
         try:
             if side not in SIDES:
                 self._log.reject(f"grf: unknown side {side!r}")
@@ -224,222 +276,121 @@ class IntentEstimator:
             self._log.reject(f"grf: sample dropped ({type(exc).__name__}: {exc})")
 
     def add_com(
-        self, stamp: float, position: Sequence[float], velocity: Sequence[float]
+        self, stamp: float, position: Sequence[float], velocity: Sequence[float], tag: object = None
     ) -> IntentEstimate | None:
-        """One CoM sample (world frame); returns the new estimate if this sample completed a step."""
-        try:
-            sample = self._gate.com(stamp, position, velocity)
-            if sample is None or not self._stamp("com", sample[0]):
+        """One CoM sample (world frame); returns the new estimate if this sample completed a step (always
+        None with the worker, which hands the estimate and ``tag`` to its ``on_estimate``)."""
+        with self._shared:
+            try:
+                sample = self._gate.com(stamp, position, velocity)
+                if sample is None or not self._stamp("com", sample[0]):
+                    return None
+                self._gate.com_accepted(sample)
+                t = sample[0]
+                self._com.append(t, sample[1:])
+                worker = self._worker
+                if worker is not None and worker.busy:
+                    if worker.room:
+                        worker.hold(("com", t, tag))  # which steps are due needs the job's events
+                        return None
+                    worker.wait_idle()  # a feed faster than the matches: keep pace with them
+                return self._com_due(t, tag)
+            except Exception as exc:  # noqa: BLE001 - the safety net
+                self._log.reject(f"com: sample dropped ({type(exc).__name__}: {exc})")
                 return None
-            self._gate.com_accepted(sample)
-            t = sample[0]
-            self._com.append(t, sample[1:])
-            result = None
-            for item in self._segmenter.due(t):
-                est = self._step(item, t) if isinstance(item, StepWindow) else self._non_walk(item, t)
-                result = est if est is not None else result
-            if result is None and (idle := self._segmenter.timed_out(t)) is not None:
-                result = self._non_walk(idle, t)
-            return result
-        except Exception as exc:  # noqa: BLE001 - the safety net
-            self._log.reject(f"com: sample dropped ({type(exc).__name__}: {exc})")
+
+    def _com_due(self, t: float, tag: object) -> IntentEstimate | None:
+        """What the CoM stream reaching ``t`` closes: run now, or handed to the worker with copies of the
+        samples each item reads (the buffers move on meanwhile)."""
+        items = self._segmenter.due(t)
+        if self._worker is None:
+            return self._run_items(t, tuple((item, None) for item in items))
+        if items or self._segmenter.timed_out(t) is not None:
+            self._worker.submit(Job(t, tuple((item, self._samples(item, until=t)) for item in items), tag))
+        return None
+
+    def _run_items(
+        self, t: float, items: tuple[tuple[StepWindow | NonWalk, tuple[Window, ...] | None], ...]
+    ) -> IntentEstimate | None:
+        result = None
+        for item, data in items:
+            est = self._step(item, t, data) if isinstance(item, StepWindow) else self._non_walk(item, t, data)
+            result = est if est is not None else result
+        if result is None and (idle := self._segmenter.timed_out(t)) is not None:
+            result = self._non_walk(idle, t, self._timeout_samples(idle, t))
+        return result
+
+    def _samples(self, item: StepWindow | NonWalk, until: float | None = None) -> tuple[Window, ...]:
+        """The samples ``item`` reads: CoM, and for a step both legs' GRF, over its span; with ``until``
+        copies for the worker, as ``add_com`` at ``until`` saw them (no CoM sample after it)."""
+        got: tuple[Window, ...]
+        if isinstance(item, StepWindow):
+            lo, hi = item.lo_b_prev, item.td_a_next
+            got = (
+                self._com.window(lo, hi),
+                self._grf[item.side_a].window(lo, hi),
+                self._grf[item.side_b].window(lo, hi),
+            )
+        else:
+            got = (self._com.window(item.start, item.end),)
+        if until is not None:
+            keep = got[0][0] <= until
+            got = (
+                (got[0][0][keep].copy(), got[0][1][keep].copy()),
+                *((a.copy(), b.copy()) for a, b in got[1:]),
+            )
+        return got
+
+    def _timeout_samples(self, idle: NonWalk, t: float) -> tuple[Window, ...] | None:
+        """The CoM samples of a timed-out interval ending at ``t`` as ``add_com`` at ``t`` saw them (None:
+        read them now, synchronously); the worker's buffer has newer samples, which are left out."""
+        if self._worker is None:
             return None
+        with self._shared:
+            ts, v = self._com.window(idle.start, idle.end)
+            keep = ts <= t
+            return ((ts[keep].copy(), v[keep].copy()),)
 
     # ---- steps -------------------------------------------------------------------------------
-    def _step(self, win: StepWindow, stamp: float) -> IntentEstimate | None:
-        lo, hi = win.lo_b_prev, win.td_a_next
-        ct, cv = self._com.window(lo, hi)
-        # The templates see the CoM velocity as measured in the vertical (the filter models how the match
-        # moves with the offset, its coupling, whole: a fed-back bias estimate would close a loop that, with
-        # the coupling near 1, hardly restores a wrong estimate) and corrected by the scale estimate.
-        grf = self._grf[win.side_a].window(lo, hi), self._grf[win.side_b].window(lo, hi)
-        self._measure_scale(ct, cv, grf)
-        scale = self._filter.bias[1]
-        vel = cv[:, 2:4].copy()
-        vel[:, 0] /= 1.0 + scale
-        got = self._bank.match(
-            win,
-            (ct, vel),
-            *grf,
-            self.wearer,
-            self._noise,
-            self._filter.prior(),
-            self.config.change_gate,
-        )
+    def _step(
+        self, win: StepWindow, stamp: float, data: tuple[Window, ...] | None = None
+    ) -> IntentEstimate | None:
+        got = self._fusion.measure(win, self._samples(win) if data is None else data)
         if isinstance(got, str):
             self._log.note(got)
             return None
-        meas, obs = got
-        self._steps_seen += 1
-        self._segmenter.last_step_end = hi
-        red = meas.chi2 / max(meas.dof, 1)
-        flt, sim = self._filter, self._sim
-        j = int(np.argmin(np.abs(self.library.slopes - meas.slope)))
-        mean_v = obs.mean_velocity[j] * np.array([1.0 + scale, 1.0])  # the measured mean again
-        samples = max(int(np.count_nonzero((ct >= obs.ms_a[j]) & (ct <= obs.ms_b[j]))), 1)
-        prior_k = np.full(2, (self.config.velocity_noise**2 / samples + self.config.kinematic_noise**2))
-        r_k = np.diag(prior_k / sim.speed**2)  # the noise model of this step's mean
-        start, end = float(obs.ms_a[j]), float(obs.ms_b[j])
-        step_v = mean_v - self._asymmetry.correction(win.side_b)  # the legs' asymmetry taken off
-        # the noise of what the filter is given, measured on the walker's own steps
-        last, self._last_mean = self._last_mean, end
-        contiguous = last is not None and abs(last - start) <= STEP_GAP
-        scatter = self._kinematic_scatter
-        scatter.add(step_v / sim.speed, np.diag(r_k), restart=not contiguous)
-        r_k = np.diag(scatter.value(np.diag(r_k)))
-        edge = self._at_edge(meas.speed, meas.slope)
-        r_t = flt.template_covariance(meas.information, max(1.0, red))
-        error_var = self._template_error.value
-        flt.update(
-            None if edge else (meas.speed, meas.slope),
-            r_t,
-            step_v / sim.speed,
-            r_k,
-            self._misfit(meas.information, meas.chi2 - meas.dof),
-            # A step the templates do not explain (a stumble, a half step between dropouts) tells nothing of
-            # the CoM's bias: its match may move the intent, not the bias states. Offset-free templates do not
-            # move with the offset at all (c = 0 by construction: nothing to measure).
-            None
-            if edge or red > 1.0 + self.config.fit_tolerance or self._bank.offset_free
-            else self._coupling(win, ct, vel, grf, meas),
-            bias_used=0.0,
-            model_error=error_var,
-        )
-        assert flt.mean is not None  # update() has set the state
-        noise_sd = np.sqrt(np.diag(r_k)) * sim.speed
-        self._asymmetry.add(mean_v, win.side_b, start, end, flt.jumped, noise_sd)
-        if not edge and not flt.jumped:
-            self._disagreement((meas.speed, meas.slope), r_t, step_v / sim.speed, r_k)
-        verdict = self._assess.step(
-            flt.mean,
-            flt.error_cov,
-            red,
-            flt.steps,
-            mean_v,
-            flt.kinematics_used,
-            flt.jumped,
-        )
-        b_z, scale, _, _ = flt.bias
-        sv = self._scale.verdict
-        members = self._bank.members
-        self._member = meas.member if members.count > 1 else None
-        t_end = members.interpolate(members.events, verdict.speed, verdict.slope, meas.member)[2] * sim.time
-        return self._publish(
-            stamp,
-            verdict,
-            cadence=60.0 / t_end if t_end > 0.0 else math.nan,
-            step_time=float(win.td_a_next - win.td_b),
-            reduced_chi2=float(red),
-            family_member=math.nan if self._member is None else float(self._member),
-            velocity_bias=(b_z * sim.speed, scale),
-            template_error=(float(math.sqrt(error_var[0]) * sim.speed), float(math.sqrt(error_var[1]))),
-            scale_evidence=(sv.scale, sv.z, sv.identified) if sv.steps else (math.nan, math.nan, False),
-            template_speed=math.nan if edge else float(meas.speed * sim.speed),
-            template_slope=math.nan if edge else float(meas.slope),
-        )
+        self._segmenter.last_step_end = win.td_a_next
+        verdict, extra = got
+        return self._publish(stamp, verdict, **extra)
 
-    def _measure_scale(
-        self,
-        ct: np.ndarray,
-        cv: np.ndarray,
-        grf: tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]],
-    ) -> None:
-        """The step's horizontal CoM scale against the GRF impulse (:mod:`.fusion.com_scale`), and the filter
-        told the scale it corrects the kinematics by: the evidence's once identified, else none (its prior
-        in the published covariance). Without a scale prior (a CoM source that is not scaled) nothing is
-        measured."""
-        prior = self.config.bias_scale_sd
-        if prior <= 0.0 or self._bank.offset_free:  # offset-free templates: the filter estimates the scale
-            return
-        (ta, fa), (tb, fb) = grf
-        got = None
-        if ct.size >= 12 and ta.size >= 2 and tb.size >= 2:
-            ax = (np.interp(ct, ta, fa[:, 0]) + np.interp(ct, tb, fb[:, 0])) / self.wearer.body_mass
-            got = step_scale(ct, cv[:, 2], ax)
-        verdict = self._scale.add(got)
-        if verdict.identified:
-            self._filter.set_scale(verdict.scale, verdict.se**2)
-        else:
-            self._filter.set_scale(0.0, prior**2)
-
-    def _disagreement(
-        self, match: tuple[float, float], r_t: np.ndarray, mean_v: np.ndarray, r_k: np.ndarray
-    ) -> None:
-        """The step's template match against the intent its mean velocity gives (library units, the
-        velocity corrected by the filter's biases), for the templates' online error."""
-        b_z, scale = self._filter.x[2], self._filter.x[3]
-        vx, vz = mean_v[0] / (1.0 + scale), mean_v[1] - b_z
-        v2 = max(vx * vx + vz * vz, 1e-12)
-        kin = np.array([math.sqrt(v2), math.atan2(vz, abs(vx))])
-        noise = np.diag(r_t) + np.array([r_k[0, 0], r_k[1, 1] / v2])
-        self._template_error.add(np.asarray(match) - kin, noise)
-
-    def _coupling(
-        self,
-        win: StepWindow,
-        ct: np.ndarray,
-        vel: np.ndarray,
-        grf: tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]],
-        meas: Measurement,
-    ) -> np.ndarray | None:
-        """``d (speed, slope) / d b_z`` of the match (library units): the step observed again with the CoM
-        velocity offset vertically by ``COUPLING_STEP`` and refined near the same node (mid-stance, where the
-        ground-normal velocity crosses zero, moves with an offset; no other feature does). It changes with
-        the gait only, so it is measured every ``COUPLING_EVERY`` steps and after a change of intent
-        (0.3-0.5 ms each) and kept in between."""
-        due = (
-            self._coupling_at is None
-            or self._filter.jumped
-            or self._steps_seen - self._coupling_at[0] >= COUPLING_EVERY
-        )
-        if not due:
-            return self._coupling_at[1] if self._coupling_at is not None else None
-        shifted = vel.copy()
-        shifted[:, 1] += COUPLING_STEP
-        obs = self._bank.observe(win, (ct, shifted), *grf, self.wearer, self._noise)
-        if obs is None:
-            return None
-        speed, slope = self._bank.refit(obs, meas)
-        value = np.array([speed - meas.speed, slope - meas.slope]) * (self._sim.speed / COUPLING_STEP)
-        self._coupling_at = (self._steps_seen, value)
-        return value
-
-    def _misfit(self, information: np.ndarray, excess: float) -> np.ndarray:
-        """``kappa diag(J^-1) max(0, chi2 - dof)``: how far a misfit of that chi2 can move the match."""
-        inv = inv2(0.5 * (information + information.T) + 1e-12 * np.eye(2))
-        if not np.all(np.isfinite(inv)):
-            return np.zeros(2)
-        return self.config.model_error_misfit * np.abs(np.diag(inv)) * max(float(excess), 0.0)
-
-    def _at_edge(self, speed: float, slope: float) -> bool:
-        """Whether a match (library units) lies on the edge of the library's feasible region: the walk may be
-        beyond it, so the match bounds the intent rather than measures it."""
-        lo, hi = self.library.speed_range
-        s_lo, s_hi = self.library.slope_range(speed)
-        eps = 1e-6
-        return min(speed - lo, hi - speed) < eps or min(slope - s_lo, s_hi - slope) < eps
-
-    def _non_walk(self, item: NonWalk, stamp: float) -> IntentEstimate:
+    def _non_walk(
+        self, item: NonWalk, stamp: float, data: tuple[Window, ...] | None = None
+    ) -> IntentEstimate:
         self._segmenter.last_step_end = item.end
-        t, v = self._com.window(item.start, item.end)
-        verdict = self._assess.non_walk(item.flag, v[:, 2:4].mean(axis=0) if t.size >= 2 else np.zeros(2))
+        ((t, v),) = self._samples(item) if data is None else data
+        verdict = self._fusion.assess.non_walk(
+            item.flag, v[:, 2:4].mean(axis=0) if t.size >= 2 else np.zeros(2)
+        )
         self._log.note(f"not a walking step ({item.flag}) between {item.start:.3f} and {item.end:.3f} s")
         return self._publish(stamp, verdict)
 
     def _publish(self, stamp: float, verdict: Verdict, **extra: object) -> IntentEstimate:
-        self.estimate = self._assess.publish(stamp, verdict, self._filter.steps, **extra)
-        self._lookup.follow(verdict.speed, verdict.slope, verdict.settled, self._member)
-        self._cos, self._sin = math.cos(verdict.slope), math.sin(verdict.slope)
-        return self.estimate
+        estimate = self._fusion.assess.publish(stamp, verdict, self._fusion.filter_steps, **extra)
+        with self._shared:  # what the sample path reads
+            self.estimate = estimate
+            self._lookup.follow(verdict.speed, verdict.slope, verdict.settled, self._fusion.member)
+            self._cos, self._sin = math.cos(verdict.slope), math.sin(verdict.slope)
+        return estimate
 
     # ---- output ------------------------------------------------------------------------------
     def actuation(self, stamp: float) -> ActuationReference | None:
         """Reference actuation of both legs at ``stamp``; None until settled or while a stream is stale."""
-        try:
-            t = float(stamp)
-            if not math.isfinite(t) or not self._lookup.locked or self._gate.stale_streams(t):
+        with self._shared:
+            try:
+                t = float(stamp)
+                if not math.isfinite(t) or not self._lookup.locked or self._gate.stale_streams(t):
+                    return None
+                return self._lookup.reference(t, self._segmenter)
+            except Exception as exc:  # noqa: BLE001 - the safety net
+                self._log.note(f"actuation withheld ({type(exc).__name__}: {exc})")
                 return None
-            return self._lookup.reference(t, self._segmenter)
-        except Exception as exc:  # noqa: BLE001 - the safety net
-            self._log.note(f"actuation withheld ({type(exc).__name__}: {exc})")
-            return None

@@ -29,7 +29,9 @@ class DiagnosticsInput:
 
     ``counters`` are the node's totals since start (``wrong_frame``, ``dropped_actuation``,
     ``internal_errors``); ``recent`` the same counters since the previous message. ``callback_ns`` is
-    ``(sum, max, count)`` of the input callbacks' durations over the period.
+    ``(sum, max, count)`` of the input callbacks' durations over the period, ``intent_ns`` the same of the
+    intents' latencies (callback entry of the sample that completed the step to the intent's publish; the
+    step is matched on the estimator's worker meanwhile).
     """
 
     status: EstimatorStatus
@@ -43,6 +45,7 @@ class DiagnosticsInput:
     library: str
     frame: str
     stiffness_tolerance: float
+    intent_ns: tuple[int, int, int] = (0, 0, 0)
 
 
 def stiffness_mismatch(status: EstimatorStatus, tolerance: float) -> bool:
@@ -111,6 +114,7 @@ def diagnostics_content(d: DiagnosticsInput) -> tuple[bytes, str, list[tuple[str
     else:
         level, message = OK, "locked, estimating"
     cb_sum, cb_max, n = d.callback_ns
+    in_sum, in_max, n_in = d.intent_ns
     values = [
         ("state", status.state),
         ("speed [m/s]", _fmt(estimate.speed if estimate else math.nan, 3)),
@@ -140,6 +144,8 @@ def diagnostics_content(d: DiagnosticsInput) -> tuple[bytes, str, list[tuple[str
         ("callback mean [us]", _fmt(cb_sum / n / 1e3 if n else math.nan, 1)),
         ("callback max [us]", _fmt(cb_max / 1e3 if n else math.nan, 1)),
         ("callbacks in period", str(n)),
+        ("intent latency mean [ms]", _fmt(in_sum / n_in / 1e6 if n_in else math.nan, 2)),
+        ("intent latency max [ms]", _fmt(in_max / 1e6 if n_in else math.nan, 2)),
         ("dimensionless stiffness (wearer)", _fmt(status.dimensionless_stiffness, 3)),
         ("dimensionless stiffness (library)", _fmt(status.library_dimensionless_stiffness, 3)),
         ("world frame", d.frame),

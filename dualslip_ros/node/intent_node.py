@@ -22,6 +22,7 @@ import struct
 import sys
 import time
 from collections.abc import Callable, Sequence
+from typing import cast
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
@@ -102,6 +103,7 @@ class IntentNode(Node):
         self._counters_reported = dict(self._counters)  # values at the last diagnostics message
         self._last_warn: dict[str, float] = {}
         self._cb_ns_sum = self._cb_ns_max = self._cb_count = 0
+        self._in_ns_sum = self._in_ns_max = self._in_count = 0
         self._cb_total_count = 0
         self._last_resets = 0
         self._on_intent = on_intent
@@ -164,6 +166,10 @@ class IntentNode(Node):
         return WearerScaling(body_mass=s.body_mass, leg_length=s.leg_length, leg_stiffness=s.leg_stiffness)
 
     def _build_estimator(self) -> None:
+        """A new estimator (the old one's worker stopped first), its step matches on its worker thread."""
+        old = getattr(self, "_estimator", None)
+        if old is not None:
+            old.close()
         s = self._settings
         config = with_com_source(
             dataclasses.replace(
@@ -174,6 +180,7 @@ class IntentNode(Node):
         wearer = self._wearer()
         self._config = config
         self._estimator = self._make_estimator(self._library, wearer, config)
+        self._estimator.start_worker(self._on_estimate)
         self._guard = conv.actuation_guard(self._library, wearer)
         self._last_resets = self._estimator.status.resets
         self._frame = s.world_frame
@@ -247,12 +254,8 @@ class IntentNode(Node):
                 return
             stamp = sec + nanosec * 1e-9
             self._note_stamp(stamp)
-            estimate = self._estimator.add_com(stamp, position, velocity)
-            if estimate is not None:  # the intent first: it is the latency-critical output of a step
-                stamp_msg = Time(sec=sec, nanosec=nanosec)
-                self._pub_intent.publish(conv.intent_message(estimate, self._frame, stamp_msg))
-                if self._on_intent is not None:
-                    self._on_intent(sec * 1_000_000_000 + nanosec, t0)
+            # a step this sample completes is matched on the estimator's worker: see _on_estimate
+            self._estimator.add_com(stamp, position, velocity, (sec, nanosec, t0))
             reference = None if self._monitor.any_stale else self._estimator.actuation(stamp)
             if reference is not None:
                 problem = self._guard.problem(reference)
@@ -261,12 +264,36 @@ class IntentNode(Node):
                 else:
                     self._counters["dropped_actuation"] += 1
                     self._warn_throttled("actuation", lambda: f"actuation dropped: {problem}")
-            if estimate is not None:
-                self._publish_preview(estimate, reference, Time(sec=sec, nanosec=nanosec))
         except Exception as exc:  # noqa: BLE001 - a bug must not kill diagnostics; actuation stops instead
             self._internal_error(exc)
         finally:
             self._account(t0)
+
+    def _on_estimate(self, estimate: IntentEstimate, tag: object) -> None:
+        """A step's estimate from the estimator's worker thread; ``tag`` is the completing ``com`` sample's
+        ``(sec, nanosec, callback entry)``: the intent is stamped with that sample's stamp."""
+        try:
+            sec, nanosec, t0 = cast(tuple[int, int, int], tag)
+            stamp_msg = Time(sec=sec, nanosec=nanosec)
+            self._pub_intent.publish(conv.intent_message(estimate, self._frame, stamp_msg))
+            if self._on_intent is not None:
+                self._on_intent(sec * 1_000_000_000 + nanosec, t0)
+            dt = time.perf_counter_ns() - t0
+            self._in_ns_sum += dt
+            self._in_ns_max = max(self._in_ns_max, dt)
+            self._in_count += 1
+            if not self._monitor.any_stale:
+                self._publish_preview(estimate, self._estimator.actuation(estimate.stamp), stamp_msg)
+        except Exception as exc:  # noqa: BLE001 - see _com
+            self._internal_error(exc)
+
+    def flush(self, timeout: float | None = None) -> bool:
+        """Wait until the estimator's worker has published every step it was given (tests, shutdown)."""
+        return self._estimator.wait_idle(timeout)
+
+    def destroy_node(self) -> None:
+        self._estimator.close()
+        super().destroy_node()
 
     def _grf(
         self, t0: int, k: int, side: str, sec: int, nanosec: int, frame: bytes,
@@ -345,6 +372,7 @@ class IntentNode(Node):
             conv.diagnostic_array(stamp, f"{self.get_name()}: intent estimate", level, message, values)
         )
         self._cb_ns_sum = self._cb_ns_max = self._cb_count = 0
+        self._in_ns_sum = self._in_ns_max = self._in_count = 0
 
     def diagnostics_content(self) -> tuple[bytes, str, list[tuple[str, str]]]:
         """Level, summary and key/values of the current state (:func:`~.diagnostics.diagnostics_content`)."""
@@ -364,6 +392,7 @@ class IntentNode(Node):
                 library=self._library.describe(),
                 frame=self._frame,
                 stiffness_tolerance=self._config.stiffness_tolerance,
+                intent_ns=(self._in_ns_sum, self._in_ns_max, self._in_count),
             )
         )
 

@@ -1,0 +1,261 @@
+"""One walking step measured against the templates and fused into the intent: the estimator's step path.
+
+:class:`StepFusion` holds what the steps teach: the filter (:mod:`.intent_filter`), the templates' error,
+the kinematics' scatter and the legs' asymmetry measured online (:mod:`.template_error`), the CoM's
+horizontal scale against the GRF impulse (:mod:`.com_scale`) and the assessment (:mod:`.assessment`). It is
+given a step's samples and reads nothing else, so the estimator may run it on its worker thread
+(:mod:`dualslip_ros.estimator.step_worker`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from dualslip_ros.estimator.config import EstimatorConfig
+from dualslip_ros.estimator.fusion.assessment import Assessment, Verdict
+from dualslip_ros.estimator.fusion.com_scale import ScaleEvidence, step_scale
+from dualslip_ros.estimator.fusion.intent_filter import IntentFilter, inv2
+from dualslip_ros.estimator.fusion.template_error import KinematicScatter, LegAsymmetry, TemplateError
+from dualslip_ros.estimator.matching.template_bank import Measurement, NoiseModel, TemplateBank
+from dualslip_ros.estimator.scaling import Similarity, WearerScaling
+from dualslip_ros.estimator.segmentation.gait_events import StepWindow
+from dualslip_ros.library.gait_library import GaitLibrary
+
+COUPLING_STEP = 0.01  # m/s: the vertical offset by which the match's dependence on the CoM bias is measured
+STEP_GAP = 0.05  # s: a step that starts further from the previous one's end does not follow it
+COUPLING_EVERY = 4  # steps between two measurements of that dependence
+Window = tuple[np.ndarray, np.ndarray]  # a stream's stamps and values over a span
+
+
+class StepFusion:
+    """The step path: :meth:`measure` per walking step (see the module docstring)."""
+
+    def __init__(
+        self,
+        library: GaitLibrary,
+        wearer: WearerScaling,
+        config: EstimatorConfig,
+        bank: TemplateBank,
+        stiffness_far: bool,
+    ) -> None:
+        self.library, self.wearer, self.config = library, wearer, config
+        self._bank = bank
+        cfg = config
+        self._sim = sim = Similarity.between(wearer, library.mass, library.nominal_length, library.gravity)
+        self._noise = NoiseModel(cfg.grf_noise, cfg.velocity_noise, cfg.event_time_noise)
+        q = np.diag([cfg.process_speed / sim.speed, math.radians(cfg.process_slope_deg)]) ** 2
+        floor = np.diag([cfg.speed_floor / sim.speed, math.radians(cfg.slope_floor_deg)]) ** 2
+        bias0 = np.diag([cfg.bias_vertical_sd / sim.speed, cfg.bias_scale_sd]) ** 2
+        bias_q = np.diag([cfg.bias_vertical_walk / sim.speed, cfg.bias_scale_walk]) ** 2
+        jump = np.diag([cfg.jump_speed_sd / sim.speed, math.radians(cfg.jump_slope_deg)]) ** 2
+        model_error = (
+            np.diag([cfg.model_error_speed / sim.speed, math.radians(cfg.model_error_slope_deg)]) ** 2
+        )
+        self._filter = IntentFilter(
+            q,
+            floor,
+            cfg.change_gate,
+            bias0,
+            bias_q,
+            cfg.kinematic_gate,
+            jump,
+            model_error,
+            cfg.model_error_memory,
+            estimate_biases=bank.offset_free,
+        )
+        self._template_error = TemplateError(np.diag(model_error), memory=cfg.model_error_memory)
+        self._kinematic_scatter = KinematicScatter(prior_steps=0.1, memory=cfg.model_error_memory)
+        self._asymmetry = LegAsymmetry(cfg.model_error_memory, STEP_GAP)
+        self._scale = ScaleEvidence(cfg.scale_z, cfg.scale_min_steps)
+        self.assess = Assessment(library, sim, cfg, stiffness_far)
+        self.steps_seen = 0
+        self.clear()
+
+    def clear(self) -> None:
+        """Forget what the steps taught (a reset)."""
+        self._filter.reset()
+        self._template_error.clear()
+        self._kinematic_scatter.clear()
+        self._asymmetry.clear()
+        self.assess.reset()
+        self._scale.clear()
+        self._last_mean: float | None = None  # the end (s) of the previous step's mean velocity
+        self.member: float | None = None  # the family's member coordinate of the latest match
+        self._coupling_at: tuple[int, np.ndarray] | None = None  # (step, d match / d b_z) last measured
+
+    @property
+    def filter_steps(self) -> int:
+        """Steps the filter has fused since its last restart."""
+        return self._filter.steps
+
+    def measure(self, win: StepWindow, data: tuple[Window, ...]) -> tuple[Verdict, dict[str, object]] | str:
+        """The step ``win`` with its samples ``data`` (CoM, GRF of leg A, of leg B): the match, the filter's
+        update and the assessment; what is published beside the verdict; or why the step was skipped."""
+        (ct, cv), grf_a, grf_b = data
+        # The templates see the CoM velocity as measured in the vertical (the filter models how the match
+        # moves with the offset, its coupling, whole: a fed-back bias estimate would close a loop that, with
+        # the coupling near 1, hardly restores a wrong estimate) and corrected by the scale estimate.
+        grf = grf_a, grf_b
+        self._measure_scale(ct, cv, grf)
+        scale = self._filter.bias[1]
+        vel = cv[:, 2:4].copy()
+        vel[:, 0] /= 1.0 + scale
+        got = self._bank.match(
+            win,
+            (ct, vel),
+            *grf,
+            self.wearer,
+            self._noise,
+            self._filter.prior(),
+            self.config.change_gate,
+        )
+        if isinstance(got, str):
+            return got
+        meas, obs = got
+        self.steps_seen += 1
+        red = meas.chi2 / max(meas.dof, 1)
+        flt, sim = self._filter, self._sim
+        j = int(np.argmin(np.abs(self.library.slopes - meas.slope)))
+        mean_v = obs.mean_velocity[j] * np.array([1.0 + scale, 1.0])  # the measured mean again
+        samples = max(int(np.count_nonzero((ct >= obs.ms_a[j]) & (ct <= obs.ms_b[j]))), 1)
+        prior_k = np.full(2, (self.config.velocity_noise**2 / samples + self.config.kinematic_noise**2))
+        r_k = np.diag(prior_k / sim.speed**2)  # the noise model of this step's mean
+        start, end = float(obs.ms_a[j]), float(obs.ms_b[j])
+        step_v = mean_v - self._asymmetry.correction(win.side_b)  # the legs' asymmetry taken off
+        # the noise of what the filter is given, measured on the walker's own steps
+        last, self._last_mean = self._last_mean, end
+        contiguous = last is not None and abs(last - start) <= STEP_GAP
+        scatter = self._kinematic_scatter
+        scatter.add(step_v / sim.speed, np.diag(r_k), restart=not contiguous)
+        r_k = np.diag(scatter.value(np.diag(r_k)))
+        edge = self._at_edge(meas.speed, meas.slope)
+        r_t = flt.template_covariance(meas.information, max(1.0, red))
+        error_var = self._template_error.value
+        flt.update(
+            None if edge else (meas.speed, meas.slope),
+            r_t,
+            step_v / sim.speed,
+            r_k,
+            self._misfit(meas.information, meas.chi2 - meas.dof),
+            # A step the templates do not explain (a stumble, a half step between dropouts) tells nothing of
+            # the CoM's bias: its match may move the intent, not the bias states. Offset-free templates do not
+            # move with the offset at all (c = 0 by construction: nothing to measure).
+            None
+            if edge or red > 1.0 + self.config.fit_tolerance or self._bank.offset_free
+            else self._coupling(win, ct, vel, grf, meas),
+            bias_used=0.0,
+            model_error=error_var,
+        )
+        assert flt.mean is not None  # update() has set the state
+        noise_sd = np.sqrt(np.diag(r_k)) * sim.speed
+        self._asymmetry.add(mean_v, win.side_b, start, end, flt.jumped, noise_sd)
+        if not edge and not flt.jumped:
+            self._disagreement((meas.speed, meas.slope), r_t, step_v / sim.speed, r_k)
+        verdict = self.assess.step(
+            flt.mean,
+            flt.error_cov,
+            red,
+            flt.steps,
+            mean_v,
+            flt.kinematics_used,
+            flt.jumped,
+        )
+        b_z, scale, _, _ = flt.bias
+        sv = self._scale.verdict
+        members = self._bank.members
+        self.member = meas.member if members.count > 1 else None
+        t_end = members.interpolate(members.events, verdict.speed, verdict.slope, meas.member)[2] * sim.time
+        return verdict, {
+            "cadence": 60.0 / t_end if t_end > 0.0 else math.nan,
+            "step_time": float(win.td_a_next - win.td_b),
+            "reduced_chi2": float(red),
+            "family_member": math.nan if self.member is None else float(self.member),
+            "velocity_bias": (b_z * sim.speed, scale),
+            "template_error": (float(math.sqrt(error_var[0]) * sim.speed), float(math.sqrt(error_var[1]))),
+            "scale_evidence": (sv.scale, sv.z, sv.identified) if sv.steps else (math.nan, math.nan, False),
+            "template_speed": math.nan if edge else float(meas.speed * sim.speed),
+            "template_slope": math.nan if edge else float(meas.slope),
+        }
+
+    def _measure_scale(
+        self,
+        ct: np.ndarray,
+        cv: np.ndarray,
+        grf: tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]],
+    ) -> None:
+        """The step's horizontal CoM scale against the GRF impulse (:mod:`.fusion.com_scale`), and the filter
+        told the scale it corrects the kinematics by: the evidence's once identified, else none (its prior
+        in the published covariance). Without a scale prior (a CoM source that is not scaled) nothing is
+        measured."""
+        prior = self.config.bias_scale_sd
+        if prior <= 0.0 or self._bank.offset_free:  # offset-free templates: the filter estimates the scale
+            return
+        (ta, fa), (tb, fb) = grf
+        got = None
+        if ct.size >= 12 and ta.size >= 2 and tb.size >= 2:
+            ax = (np.interp(ct, ta, fa[:, 0]) + np.interp(ct, tb, fb[:, 0])) / self.wearer.body_mass
+            got = step_scale(ct, cv[:, 2], ax)
+        verdict = self._scale.add(got)
+        if verdict.identified:
+            self._filter.set_scale(verdict.scale, verdict.se**2)
+        else:
+            self._filter.set_scale(0.0, prior**2)
+
+    def _disagreement(
+        self, match: tuple[float, float], r_t: np.ndarray, mean_v: np.ndarray, r_k: np.ndarray
+    ) -> None:
+        """The step's template match against the intent its mean velocity gives (library units, the
+        velocity corrected by the filter's biases), for the templates' online error."""
+        b_z, scale = self._filter.x[2], self._filter.x[3]
+        vx, vz = mean_v[0] / (1.0 + scale), mean_v[1] - b_z
+        v2 = max(vx * vx + vz * vz, 1e-12)
+        kin = np.array([math.sqrt(v2), math.atan2(vz, abs(vx))])
+        noise = np.diag(r_t) + np.array([r_k[0, 0], r_k[1, 1] / v2])
+        self._template_error.add(np.asarray(match) - kin, noise)
+
+    def _coupling(
+        self,
+        win: StepWindow,
+        ct: np.ndarray,
+        vel: np.ndarray,
+        grf: tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]],
+        meas: Measurement,
+    ) -> np.ndarray | None:
+        """``d (speed, slope) / d b_z`` of the match (library units): the step observed again with the CoM
+        velocity offset vertically by ``COUPLING_STEP`` and refined near the same node (mid-stance, where the
+        ground-normal velocity crosses zero, moves with an offset; no other feature does). It changes with
+        the gait only, so it is measured every ``COUPLING_EVERY`` steps and after a change of intent
+        (0.3-0.5 ms each) and kept in between."""
+        due = (
+            self._coupling_at is None
+            or self._filter.jumped
+            or self.steps_seen - self._coupling_at[0] >= COUPLING_EVERY
+        )
+        if not due:
+            return self._coupling_at[1] if self._coupling_at is not None else None
+        shifted = vel.copy()
+        shifted[:, 1] += COUPLING_STEP
+        obs = self._bank.observe(win, (ct, shifted), *grf, self.wearer, self._noise)
+        if obs is None:
+            return None
+        speed, slope = self._bank.refit(obs, meas)
+        value = np.array([speed - meas.speed, slope - meas.slope]) * (self._sim.speed / COUPLING_STEP)
+        self._coupling_at = (self.steps_seen, value)
+        return value
+
+    def _misfit(self, information: np.ndarray, excess: float) -> np.ndarray:
+        """``kappa diag(J^-1) max(0, chi2 - dof)``: how far a misfit of that chi2 can move the match."""
+        inv = inv2(0.5 * (information + information.T) + 1e-12 * np.eye(2))
+        if not np.all(np.isfinite(inv)):
+            return np.zeros(2)
+        return self.config.model_error_misfit * np.abs(np.diag(inv)) * max(float(excess), 0.0)
+
+    def _at_edge(self, speed: float, slope: float) -> bool:
+        """Whether a match (library units) lies on the edge of the library's feasible region: the walk may be
+        beyond it, so the match bounds the intent rather than measures it."""
+        lo, hi = self.library.speed_range
+        s_lo, s_hi = self.library.slope_range(speed)
+        eps = 1e-6
+        return min(speed - lo, hi - speed) < eps or min(slope - s_lo, s_hi - slope) < eps
