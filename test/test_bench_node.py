@@ -11,7 +11,7 @@ import math
 import pytest
 
 from dualslip_ros.tools.bench_estimator import run_estimator_benchmark
-from dualslip_ros.tools.bench_node import run_node_benchmark
+from dualslip_ros.tools.bench_node import COMPARED, format_comparison, main, run_node_benchmark
 from dualslip_ros.tools.bench_report import TARGETS, format_targets, summary
 
 from conftest import test_domain
@@ -59,10 +59,10 @@ def test_targets_are_each_stated_with_the_value_and_whether_met() -> None:
     results.update(actuation_lag_first_tenth_ms=0.5, actuation_lag_last_tenth_ms=1.5)
     lines = format_targets(results).splitlines()[2:]
     assert len(lines) == len(TARGETS) and all(line.startswith("MET ") for line in lines), lines
-    results["node_cpu_share_pct"] = 31.0
+    results["node_cpu_share_pct"] = 21.0
     del results["intent_node_latency_max_ms"]  # not measured: not met
     text = format_targets(results)
-    assert "NOT MET  node CPU" in text and "31.000 <= 30" in text
+    assert "NOT MET  node CPU" in text and "21.000 <= 20" in text
     assert "NOT MET  intent within 5 ms, node side" in text and "n/a" in text
 
 
@@ -77,7 +77,7 @@ def test_estimator_benchmark_reports_finite_costs() -> None:
 
 def test_node_benchmark_reports_finite_numbers() -> None:
     result = run_node_benchmark(
-        duration_s=4.0, rate_hz=1000.0, domain_id=ROS_DOMAIN_ID, warmup_s=0.5, callback_samples=1500
+        duration_s=4.0, rate_hz=1000.0, domain_id=ROS_DOMAIN_ID, warmup_s=0.5, callback_seconds=1.5
     )
     assert all(isinstance(v, float) for v in result.values()), result
     for key in NODE_KEYS:
@@ -85,3 +85,21 @@ def test_node_benchmark_reports_finite_numbers() -> None:
     assert result["samples_sent_per_stream"] >= 1500.0
     assert 0.0 < result["node_received_com"] <= result["samples_sent_per_stream"]
     assert result["intents_received"] >= 1.0
+
+
+def test_comparison_shows_every_run_of_both_trees(tmp_path: pytest.TempPathFactory) -> None:
+    ours = [dict.fromkeys(COMPARED, 1.0), dict.fromkeys(COMPARED, 2.0)]
+    theirs = [dict.fromkeys(COMPARED, 30.0), {}]  # a figure the other tree did not measure: nan
+    text = format_comparison(tmp_path, ours, theirs).splitlines()
+    rows = {line.split()[0]: line for line in text[3:]}
+    assert set(rows) == set(COMPARED)
+    assert all("1 / 2" in r and "30 / nan" in r for r in rows.values())
+
+
+def test_against_refuses_what_is_not_a_source_tree(
+    tmp_path: pytest.TempPathFactory, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as stop:
+        main(["--against", str(tmp_path)])
+    assert stop.value.code == 2
+    assert "not a source tree of this package" in capsys.readouterr().err

@@ -18,6 +18,10 @@ from rclpy.node import Node
 
 from dualslip_ros.errors import DualSlipError, user_message
 
+# s: how long a thread waiting for the GIL lets the holder run before asking it to switch (Python's default
+# is 5 ms). The estimator matches steps on a worker thread (numba kernels without the GIL, but numpy and
+# Python between them): a sample arriving meanwhile waits at most this long for the interpreter.
+SWITCH_INTERVAL_S = 0.00025
 ROS_ARGS_ADVICE = "check the --ros-args (-p NAME:=VALUE, --params-file FILE, -r FROM:=TO)"
 
 
@@ -46,6 +50,7 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
         # of the cyclic garbage collector, whose full passes would otherwise stall a step by milliseconds.
         gc.collect()
         gc.freeze()
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
         # spin_once in a loop, not spin(): the events executor's spin() blocks inside C++ and starves
         # the node's timers (diagnostics, stale check) of the GIL.
         while node.context.ok():

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import json
 import math
 import os
 import pathlib
@@ -48,7 +49,7 @@ from dualslip_ros.tools.bench_report import (
     summary,
 )
 from dualslip_ros.tools.bench_timed_node import load_intent_timing
-from dualslip_ros.tools.processes import child_env, stop, tail
+from dualslip_ros.tools.processes import PACKAGE_ROOT, child_env, stop, tail
 
 DRAIN_S = 0.3  # s of listening after the last sample so the queues empty and a final diagnostics arrives
 CPU_SAMPLE_PERIOD_S = 0.25
@@ -56,70 +57,18 @@ DEFAULT_DOMAIN_ID = 93
 
 
 # ------------------------------------------------------------------------------------------ in-process node
-def node_callback_cost(walk: SynthesisedWalk, samples: int, domain_id: int) -> dict[str, float]:
-    """Per-sample cost (us) of the node's subscription callbacks, called directly for ``samples`` instants.
-
-    Builds an :class:`~dualslip_ros.node.intent_node.IntentNode` in this process (its publishers are live but
-    nobody listens) and times each callback with ``perf_counter_ns``, called with what its subscription
-    hands over (the serialised message for the node's raw subscriptions): decoding, estimation and
-    publishing are included, DDS transport and the executor are not.
-    """
-    import rclpy
-    from geometry_msgs.msg import WrenchStamped
-    from nav_msgs.msg import Odometry
-    from rclpy.serialization import serialize_message
-
-    from dualslip_ros.node.intent_node import IntentNode
-
-    rclpy.logging.set_logger_level("intent_node", rclpy.logging.LoggingSeverity.WARN)  # no start-up banner
-    context = rclpy.context.Context()
-    rclpy.init(context=context, domain_id=domain_id)
-    try:
-        node = IntentNode(context=context)
-        callbacks = {s.topic_name.lstrip("/"): s.callback for s in node.subscriptions}
-        raw = all(s.raw for s in node.subscriptions)
-        on_com, on_left, on_right = callbacks["com"], callbacks["grf/left"], callbacks["grf/right"]
-        com, grf_l, grf_r = Odometry(), WrenchStamped(), WrenchStamped()
-        com.header.frame_id = com.child_frame_id = grf_l.header.frame_id = grf_r.header.frame_id = "odom"
-        n = min(samples, walk.t.size)
-        t = walk.t[:n].tolist()
-        pos, vel = walk.com_position[:n].tolist(), walk.com_velocity[:n].tolist()
-        left, right = walk.grf_left[:n].tolist(), walk.grf_right[:n].tolist()
-        clock = time.perf_counter_ns
-        plain: list[int] = []
-        step: list[int] = []
-        for i in range(n):
-            sec, nsec = divmod(round(t[i] * 1e9), 1_000_000_000)
-            for h in (grf_l.header.stamp, grf_r.header.stamp, com.header.stamp):
-                h.sec, h.nanosec = sec, nsec
-            grf_l.wrench.force.x, grf_l.wrench.force.y, grf_l.wrench.force.z = left[i]
-            grf_r.wrench.force.x, grf_r.wrench.force.y, grf_r.wrench.force.z = right[i]
-            com.pose.pose.position.x, com.pose.pose.position.y, com.pose.pose.position.z = pos[i]
-            com.twist.twist.linear.x, com.twist.twist.linear.y, com.twist.twist.linear.z = vel[i]
-            # what the node's subscriptions hand over: raw subscriptions get the serialised message
-            data_l, data_r, data_c = (serialize_message(m) if raw else m for m in (grf_l, grf_r, com))
-            before = node.estimator.estimate
-            a = clock()
-            on_left(data_l)
-            b = clock()
-            on_right(data_r)
-            c = clock()
-            on_com(data_c)
-            d = clock()
-            plain += (b - a, c - b)
-            (step if node.estimator.estimate is not before else plain).append(d - c)
-        node.destroy_node()
-    finally:
-        context.try_shutdown()
-    mean, p99, worst = summary(np.array(plain + step) * 1e-3)
-    step_mean, _, step_max = summary(np.array(step) * 1e-3)
-    return {
-        "node_callback_mean_us": mean,
-        "node_callback_p99_us": p99,
-        "node_callback_max_us": worst,
-        "node_step_callback_mean_us": step_mean,
-        "node_step_callback_max_us": step_max,
-    }
+def callback_cost(tree: pathlib.Path, seconds: float, rate_hz: float, domain_id: int) -> dict[str, float]:
+    """:func:`~dualslip_ros.tools.bench_callbacks.node_callback_cost` of the node in source ``tree``, in a
+    child process of its own (one rclpy, one package version per process)."""
+    script = pathlib.Path(__file__).with_name("bench_callbacks.py")
+    with tempfile.TemporaryDirectory(prefix="dualslip_cb_") as tmp:
+        out = pathlib.Path(tmp) / "cost.json"
+        env = child_env(domain_id, {"PYTHONPATH": str(tree)})
+        cmd = [sys.executable, str(script), str(out), str(seconds), str(rate_hz), str(domain_id)]
+        done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=seconds * 10 + 120)
+        if done.returncode != 0 or not out.is_file():
+            raise DualSlipError(f"the callback benchmark of {tree} failed: {done.stderr.strip()[-2000:]}")
+        return {k: float(v) for k, v in json.loads(out.read_text()).items()}
 
 
 # ------------------------------------------------------------------------------------------- node benchmark
@@ -130,13 +79,16 @@ def run_node_benchmark(
     rate_hz: float = 1000.0,
     domain_id: int = DEFAULT_DOMAIN_ID,
     warmup_s: float | None = None,
-    callback_samples: int | None = None,
+    callback_seconds: float | None = None,
+    tree: pathlib.Path = PACKAGE_ROOT,
 ) -> dict[str, float]:
     """The node process fed 3 x ``rate_hz`` for ``duration_s``: CPU share, latency, queue growth, cost.
 
     ``warmup_s`` (default min(5 s, 20 % of the run)) is left out of the CPU share and latency statistics;
-    ``callback_samples`` instants (default min(10 s of the walk, the run)) go to :func:`node_callback_cost`.
-    Raises DualSlipError when the node does not start or the feeder fails; always stops both processes.
+    ``callback_seconds`` of the walk (default min(10 s, the run)) go to :func:`callback_cost`. ``tree``: the
+    source tree whose node is measured (default this one; the feeder and the listener are always this
+    tree's). Raises DualSlipError when the node does not start or the feeder fails; always stops both
+    processes.
     """
     import rclpy
 
@@ -152,6 +104,7 @@ def run_node_benchmark(
         tmp / n for n in ("walk.npz", "feed.npz", "node.log", "feeder.log", "intent_timing.txt")
     )
     env = child_env(domain_id)
+    node_env = child_env(domain_id, {"PYTHONPATH": str(tree)})
     node_timing = np.zeros((0, 3), np.int64)
     node_proc = feeder = None
     context = rclpy.context.Context()
@@ -172,7 +125,7 @@ def run_node_benchmark(
         with open(node_log, "wb") as log:
             node_proc = subprocess.Popen(
                 [sys.executable, "-m", "dualslip_ros.tools.bench_timed_node", str(timing_path)],
-                env=env,
+                env=node_env,
                 stdout=log,
                 stderr=subprocess.STDOUT,
             )
@@ -229,8 +182,8 @@ def run_node_benchmark(
         cpu_self, fed.start_ns + int(warmup * 1e9), fed.end_ns
     )
     results["system_load_avg_1min"] = float(pathlib.Path("/proc/loadavg").read_text().split()[0])
-    samples = int(min(10.0, duration_s) * rate_hz) if callback_samples is None else callback_samples
-    results.update(node_callback_cost(walk, samples, domain_id))
+    seconds = min(10.0, duration_s) if callback_seconds is None else callback_seconds
+    results.update(callback_cost(tree, seconds, rate_hz, domain_id))
     return results
 
 
@@ -325,15 +278,76 @@ def _node_results(
     }
 
 
+COMPARED = (
+    "node_cpu_share_pct",
+    "node_lost_samples",
+    "intent_latency_p99_ms",
+    "intent_latency_max_ms",
+    "intent_node_latency_p99_ms",
+    "intent_node_latency_max_ms",
+    "actuation_latency_p99_ms",
+    "node_callback_mean_us",
+    "node_callback_p99_us",
+    "node_callback_during_match_p99_us",
+    "node_callback_max_us",
+    "node_step_callback_mean_us",
+    "final_stamp_gap_ms",
+    "system_load_avg_1min",
+)
+
+
+def compare(
+    against: pathlib.Path, rounds: int, duration_s: float, rate_hz: float, domain_id: int
+) -> tuple[list[dict[str, float]], list[dict[str, float]]]:
+    """``rounds`` runs of this tree's node alternated with ``rounds`` of the one in ``against`` (this tree
+    first), so that both see the same machine: (this tree's results, the other's)."""
+    ours: list[dict[str, float]] = []
+    theirs: list[dict[str, float]] = []
+    for _ in range(rounds):
+        ours.append(run_node_benchmark(duration_s, rate_hz, domain_id))
+        theirs.append(run_node_benchmark(duration_s, rate_hz, domain_id, tree=against))
+    return ours, theirs
+
+
+def format_comparison(
+    against: pathlib.Path, ours: list[dict[str, float]], theirs: list[dict[str, float]]
+) -> str:
+    """One row per compared figure: this tree's runs, the other tree's, alternated in one session."""
+
+    def cells(runs: list[dict[str, float]], key: str) -> str:
+        return " / ".join(f"{r.get(key, math.nan):.4g}" for r in runs)
+
+    title = f"this tree against {against} ({len(ours)} alternated runs each)"
+    width = max(len(k) for k in COMPARED)
+    rows = [f"{'':{width}}  {'this tree':>28}  {'other tree':>28}"]
+    rows += [f"{k:{width}}  {cells(ours, k):>28}  {cells(theirs, k):>28}" for k in COMPARED]
+    return "\n".join([title, "-" * len(title), *rows])
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``--node-duration``/``--rate``/``--domain``: run the node benchmark alone, print table and targets."""
+    """``--node-duration``/``--rate``/``--domain``: run the node benchmark alone, print table and targets;
+    ``--against TREE``: alternated with another source tree's node, both printed."""
     parser = argparse.ArgumentParser(prog="bench_node", description=__doc__.split("\n", 1)[0])
     add_node_arguments(parser)
+    parser.add_argument(
+        "--against", type=pathlib.Path, help="a source tree (a checkout's root) to alternate with this one"
+    )
+    parser.add_argument("--rounds", type=int, default=2, help="runs of each tree with --against (2)")
     args = parser.parse_args(argv)
     if not args.node_duration > 0:
         parser.error("--node-duration must be positive")
+    if args.against is not None and not (args.against / "dualslip_ros" / "node").is_dir():
+        parser.error(f"--against {args.against}: not a source tree of this package (no dualslip_ros/node)")
+    if args.rounds < 1:
+        parser.error("--rounds must be at least 1")
     try:
-        node = run_node_benchmark(args.node_duration, args.rate, args.domain)
+        if args.against is not None:
+            ours, theirs = compare(args.against, args.rounds, args.node_duration, args.rate, args.domain)
+            print(format_comparison(args.against, ours, theirs))
+            print()
+            node = ours[-1]
+        else:
+            node = run_node_benchmark(args.node_duration, args.rate, args.domain)
     except DualSlipError as exc:
         print(user_message("bench_node", exc), file=sys.stderr)
         return 1

@@ -67,7 +67,7 @@ class Target:
 
 TARGETS = (
     Target("library load", "library_load_s", 0.5, "s"),
-    Target("node CPU at 3 x 1 kHz", "node_cpu_share_pct", 30.0, "% of one core"),
+    Target("node CPU at 3 x 1 kHz", "node_cpu_share_pct", 20.0, "% of one core"),
     Target("no lost input samples", "node_lost_samples", 0.0, "samples"),
     Target("no queue growth: actuation lag, last minus first tenth", "actuation_lag_growth_ms", 1.0, "ms"),
     Target("no queue growth: backlog after the last sample", "final_stamp_gap_ms", 2.0, "ms"),
@@ -79,6 +79,10 @@ TARGETS = (
     ),
     Target("intent within 5 ms, end to end (incl. DDS both ways), p99", "intent_latency_p99_ms", 5.0, "ms"),
     Target("intent within 5 ms, end to end (incl. DDS both ways), max", "intent_latency_max_ms", 5.0, "ms"),
+    Target("per-sample callback p99 (in process, real time)", "node_callback_p99_us", 200.0, "us"),
+    Target(
+        "per-sample callback p99 while a step is matched", "node_callback_during_match_p99_us", 200.0, "us"
+    ),
 )
 
 

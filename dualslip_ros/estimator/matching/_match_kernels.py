@@ -38,13 +38,15 @@ _F = TypeVar("_F", bound=Callable[..., Any])
 def _compiled(**options: object) -> Callable[[_F], _F]:
     """``njit`` with numba's on-disk cache where there is a writable place for it (beside this file, or
     the user's cache directory), else without: a read-only install run by a user without a home then
-    compiles at every start (about 4 s) instead of failing to import."""
+    compiles at every start (about 4 s) instead of failing to import. ``nogil``: the step's match runs on
+    the estimator's worker thread (:mod:`..step_worker`) while the node's sample path runs on its own; a
+    kernel holding the GIL would stall the samples for its whole call."""
 
     def wrap(function: _F) -> _F:
         try:
-            return njit(cache=True, **options)(function)
+            return njit(cache=True, nogil=True, **options)(function)
         except RuntimeError:  # numba: "cannot cache function ...: no locator available for file ..."
-            return njit(**options)(function)
+            return njit(nogil=True, **options)(function)
 
     return wrap
 
