@@ -98,7 +98,11 @@ def node_callback_cost(seconds: float, rate_hz: float, domain_id: int) -> dict[s
     mean, p99, worst = _summary(durations)
     step_mean, _, step_max = _summary(step)
     _, during_p99, during_max = _summary([d for d, m in zip(durations, during) if m])
+    lat_mean, lat_p99, lat_max = _summary([done - t0 for t0, done in intents])
     return {
+        "inprocess_intent_latency_mean_us": lat_mean,
+        "inprocess_intent_latency_p99_us": lat_p99,
+        "inprocess_intent_latency_max_us": lat_max,
         "node_callback_mean_us": mean,
         "node_callback_p99_us": p99,
         "node_callback_max_us": worst,
