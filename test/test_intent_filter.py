@@ -216,3 +216,34 @@ def test_the_2x2_inverse_is_numpys_and_not_finite_where_singular() -> None:
         a = rng.normal(size=(2, 2))
         np.testing.assert_allclose(inv2(a), np.linalg.inv(a), rtol=1e-9, atol=1e-12)
     assert not np.all(np.isfinite(inv2(np.array([[1.0, 2.0], [2.0, 4.0]]))))
+
+
+def test_a_change_the_templates_error_took_is_followed_from_the_kinematics() -> None:
+    """-6.6 to +6.9 deg (the evaluation set's test transition, its measurements in outline): the step that
+    holds the change is matched 3.4 deg off with a large misfit, which the template-error state takes; the
+    first step on the new slope is matched 5.4 deg short of it, no nearer the old. Its mean velocity refutes
+    the old intent by 13 deg and is tried as the change: the templates' error, which the filter holds at
+    several degrees after those misfits, must count in the template's agreement with the intent restarted
+    from the mean velocity (an intent from the kinematics does not hold it), so the change is taken and the
+    estimate is the new slope's, not the refuted old one."""
+    rng = np.random.default_rng(8)
+    flt = _filter()
+    v, old, new = 1.46, -6.6 * DEG, 6.9 * DEG
+    _walk(flt, rng, 10, v, old, 0.0, 0.0)
+    r_t, r_k = np.diag(SD_T**2), np.eye(2) * SD_K**2
+
+    def mean_velocity(th: float) -> np.ndarray:
+        return np.array([v * math.cos(th), v * math.sin(th)])
+
+    # the step holding the change: misfit kappa J^-1 (chi2 - dof) of (9 deg)^2, its mean velocity still old
+    flt.update((v, -3.2 * DEG), r_t, mean_velocity(-6.3 * DEG), r_k, misfit=np.array([0.0, (9 * DEG) ** 2]))
+    assert not flt.jumped and flt.x[5] > 2.0 * DEG  # the templates' error state took the match's move
+    # the first step on the new slope: the match short of it, the misfit (23 deg)^2
+    before = (float(flt.x[0]), float(flt.x[1]))
+    flt.update((v - 0.15, 1.5 * DEG), r_t, mean_velocity(new), r_k, misfit=np.array([0.0, (23 * DEG) ** 2]))
+    assert flt.jumped and flt.kinematics_used
+    assert abs(flt.x[1] - new) < 0.5 * DEG, flt.x[1] / DEG
+    # the step's measurements: the old intent refuted by the mean velocity, the new one within both gates
+    old_fit, new_fit = flt.step_fit(before), flt.step_fit()
+    assert old_fit is not None and old_fit.kinematics > 25.0, old_fit
+    assert new_fit is not None and new_fit.within(16.0, 25.0), new_fit

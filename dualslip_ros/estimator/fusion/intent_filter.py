@@ -38,7 +38,8 @@ change of intent: the intent restarts from the match (covariance
 ``R_T + J``: the step that holds the change is not periodic), the template error restarts from its prior (a
 new gait), the biases are kept. A kinematic innovation beyond ``kinematic_gate`` is tried as a change of
 intent the templates did not see as one (their error state took it): the intent restarts from the mean
-velocity with the biases known and is kept if the template agrees with it; otherwise the mean velocity is not
+velocity with the biases known and is kept if the template agrees with it, the templates' error counted (an
+intent from the mean velocity does not hold it, as one from a match does); otherwise the mean velocity is not
 used (a stumble, a turn, a CoM with its mean taken out) and the step is flagged.
 
 Without the templates a bias cannot be told from the intent: ``y`` has two components and the biases are two
@@ -61,6 +62,7 @@ restart the intent's error tied to the biases': ``P_IB = -c P_zB`` from a match,
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -69,6 +71,26 @@ N = 6
 _H_T = np.zeros((2, N))
 _H_T[0, 0] = _H_T[1, 1] = _H_T[0, 4] = _H_T[1, 5] = 1.0
 _I, _B, _E = slice(0, 2), slice(2, 4), slice(4, 6)
+
+
+class StepFit(NamedTuple):
+    """How well an intent explains a step: the squared Mahalanobis distances of the template match and of
+    the mean velocity from what it predicts (NaN: no such measurement), by the covariances the gates use."""
+
+    template: float
+    kinematics: float
+
+    def within(self, template_gate: float, kinematic_gate: float) -> bool:
+        """Neither measurement beyond its gate (a missing one refutes nothing)."""
+        return not (self.template > template_gate or self.kinematics > kinematic_gate)
+
+
+class _StepRecord(NamedTuple):
+    match: tuple[float, float] | None
+    r_t: np.ndarray
+    mean_velocity: np.ndarray | None
+    r_k: np.ndarray | None
+    predicted: tuple[np.ndarray, np.ndarray, np.ndarray] | None  # (x, P, P_err); None at the first step
 
 
 class IntentFilter:
@@ -129,6 +151,7 @@ class IntentFilter:
         self._misfit = np.zeros(2)  # running mean of kappa diag(J^-1) max(0, chi2 - dof)
         self.jumped = False  # the latest template update was a change of intent
         self.kinematics_used = False  # the latest step's mean velocity entered the update
+        self._step: _StepRecord | None = None  # the latest step's measurements and prediction
 
     @property
     def mean(self) -> np.ndarray | None:
@@ -196,7 +219,8 @@ class IntentFilter:
         corrected by (None: the filter's present estimate; 0: the raw velocity, so that no estimate of the
         bias is fed back into the match and the prediction of the match carries ``c b_z`` whole);
         ``model_error`` (2,): the templates' error variance ``E`` for this step (None: the constructor's), the
-        online measure of :class:`~.template_error.TemplateError`."""
+        online measure of :class:`~.template_error.TemplateError`.
+        Afterwards :meth:`step_fit` says how well an intent explains the step's two measurements."""
         self._b_used = float(self.x[2]) if bias_used is None else float(bias_used)
         self._h_t = _H_T.copy()
         if coupling is not None and np.all(np.isfinite(coupling)):
@@ -212,6 +236,7 @@ class IntentFilter:
         self._misfit = c if not self.started else self._phi * self._misfit + (1.0 - self._phi) * c
         base = self._model_error if model_error is None else np.asarray(model_error, dtype=float)
         error_var = base + self._misfit
+        predicted: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         if not self.started:
             self.started, self.jumped = True, True
             if match is None:  # nothing but the kinematics: start from them, unsure
@@ -248,20 +273,54 @@ class IntentFilter:
                         self.x, self.p, self.p_err = after
                 if not self.kinematics_used:
                     self._kinematic_jump(y, r_k, match, r_t, error_var, predicted)
+                self._step = _StepRecord(match, r_t, y, r_k, predicted)
                 return
         if mean_velocity is not None and r_k is not None:
             self.kinematics_used = self._kinematics(np.asarray(mean_velocity, dtype=float), r_k)
+        kin = None if mean_velocity is None else np.asarray(mean_velocity, dtype=float)
+        self._step = _StepRecord(match, r_t, kin, r_k, predicted)
+
+    def step_fit(self, intent: tuple[float, float] | None = None) -> StepFit | None:
+        """How well the latest step's measurements fit the updated intent (``intent`` None), or ``intent``
+        (library units) put in the prediction's place, with its template error, biases and covariance (None
+        before the first step, and for ``intent`` at the first step, which has no prediction)."""
+        step = self._step
+        if step is None:
+            return None
+        if intent is None:
+            return self._fit(self.x, self.p_err, step)
+        if step.predicted is None:
+            return None
+        x = step.predicted[0].copy()
+        x[_I] = intent
+        return self._fit(x, step.predicted[2], step)
+
+    def _fit(self, x: np.ndarray, p_err: np.ndarray, step: _StepRecord) -> StepFit:
+        """Both measurements' innovations at the state ``(x, P_err)``, judged as the gates judge them."""
+        template = kinematics = math.nan
+        if step.match is not None:
+            nu = np.asarray(step.match, dtype=float) - (self._h_t @ x - self._h_t[:, 2] * self._b_used)
+            template = float(nu @ inv2(self._h_t @ p_err @ self._h_t.T + step.r_t) @ nu)
+        if step.mean_velocity is not None and step.r_k is not None:
+            jac = _kinematic_jacobian(float(x[0]), float(x[1]), float(x[3]))
+            nu = step.mean_velocity - _kinematic_model(x)
+            kinematics = float(nu @ inv2(jac @ p_err @ jac.T + step.r_k) @ nu)
+        return StepFit(template, kinematics)
 
     def _match_prediction(self) -> np.ndarray:
         """``(v + e_v, theta + e_theta) + c (b_z - b_z,used)``: the template match the state predicts."""
         return self._h_t @ self.x - self._h_t[:, 2] * self._b_used
 
-    def _restart_intent(self, m: np.ndarray, cov: np.ndarray, error_var: np.ndarray) -> None:
+    def _restart_intent(
+        self, m: np.ndarray, cov: np.ndarray, error_var: np.ndarray, from_match: bool = True
+    ) -> None:
+        """The intent from ``m`` (covariance ``cov``), the template error from its prior (``from_match``:
+        ``m`` is a template match, which holds that error; else the mean velocity, independent of it)."""
         self.x[_I] = m
         for p in (self.p, self.p_err):
             p[_I, :], p[:, _I] = 0.0, 0.0
             p[_I, _I] = cov
-        self._restart_error(error_var)
+        self._restart_error(error_var, from_match)
 
     def _error_from_match(self) -> None:
         """``P_err`` after the intent restarted from a match ``m = x_I + e + c b_z + n``: the intent holds the
@@ -294,7 +353,8 @@ class IntentFilter:
         self.x, self.p, self.p_err = (a.copy() for a in predicted)
         bz, sc = float(self.x[2]), float(self.x[3])
         vx, vz = y[0] / (1.0 + sc), y[1] - bz
-        self._restart_intent(np.array([math.hypot(vx, vz), math.atan2(vz, abs(vx))]), self._jump, error_var)
+        kinematic = np.array([math.hypot(vx, vz), math.atan2(vz, abs(vx))])
+        self._restart_intent(kinematic, self._jump, error_var, from_match=False)
         # the intent's error moves with the biases' it was corrected by: d(v, theta) / d(b_z, s), with
         # d vz / d b_z = -1 and d vx / d s = -vx / (1 + s)
         v2 = max(vx * vx + vz * vz, 1e-12)
@@ -313,17 +373,19 @@ class IntentFilter:
         else:
             self.x, self.p, self.p_err = kept
 
-    def _restart_error(self, var: np.ndarray) -> None:
-        """The template error from its prior, after the intent was set from a match ``m = x_I + e``: the
-        intent
-        then carries the error's variance too, anticorrelated with it."""
+    def _restart_error(self, var: np.ndarray, from_match: bool = True) -> None:
+        """The template error from its prior. After the intent was set from a match ``m = x_I + e`` the intent
+        carries the error's variance too, anticorrelated with it (the template then predicts itself to within
+        its noise); an intent set from the mean velocity is independent of it, so the next match is predicted
+        to within the templates' error as well."""
         self.x[_E] = 0.0
         e = np.diag(var)
         for p in (self.p, self.p_err):
             p[_E, :], p[:, _E] = 0.0, 0.0
             p[_E, _E] = e
-            p[_I, _I] += e
-            p[_I, _E] = p[_E, _I] = -e
+            if from_match:
+                p[_I, _I] += e
+                p[_I, _E] = p[_E, _I] = -e
 
     def _predict(self, error_var: np.ndarray) -> None:
         """``x = F x``, ``P = F P F^T + Q`` with ``F = diag(1, 1, 1, 1, phi, phi)`` and the template error's
