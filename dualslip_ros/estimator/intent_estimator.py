@@ -26,6 +26,7 @@ import numpy as np
 
 from dualslip_ros.estimator.actuation.lookup import ActuationLookup
 from dualslip_ros.estimator.actuation.reference import ActuationReference, LegActuation
+from dualslip_ros.estimator.actuation.transition import Choice, choose_gait
 from dualslip_ros.estimator.config import (
     STREAMS,
     EstimatorConfig,
@@ -148,7 +149,6 @@ class IntentEstimator:
         self._template_error.clear()
         self._kinematic_scatter.clear()
         self._asymmetry.clear()
-        self._assess.reset()
         self._scale.clear()
         self._last_mean: float | None = None  # the end (s) of the previous step's mean velocity
         self._lookup.clear()
@@ -317,7 +317,15 @@ class IntentEstimator:
             flt.steps,
             mean_v,
             flt.kinematics_used,
-            flt.jumped,
+        )
+        # the gait the actuation follows: the estimate, the one followed so far (on a change), or none
+        followed = self._lookup.followed if flt.jumped else None
+        choice = choose_gait(
+            flt.step_fit(),
+            None if followed is None else flt.step_fit(followed),
+            verdict.settled,
+            red <= self.config.reject_fit,
+            self.config.kinematic_gate,
         )
         b_z, scale, _, _ = flt.bias
         sv = self._scale.verdict
@@ -327,6 +335,8 @@ class IntentEstimator:
         return self._publish(
             stamp,
             verdict,
+            choice,
+            win.td_a_next,
             cadence=60.0 / t_end if t_end > 0.0 else math.nan,
             step_time=float(win.td_a_next - win.td_b),
             reduced_chi2=float(red),
@@ -424,11 +434,14 @@ class IntentEstimator:
         t, v = self._com.window(item.start, item.end)
         verdict = self._assess.non_walk(item.flag, v[:, 2:4].mean(axis=0) if t.size >= 2 else np.zeros(2))
         self._log.note(f"not a walking step ({item.flag}) between {item.start:.3f} and {item.end:.3f} s")
-        return self._publish(stamp, verdict)
+        return self._publish(stamp, verdict, Choice.NONE)
 
-    def _publish(self, stamp: float, verdict: Verdict, **extra: object) -> IntentEstimate:
+    def _publish(
+        self, stamp: float, verdict: Verdict, choice: Choice, since: float = math.inf, **extra: object
+    ) -> IntentEstimate:
+        """``choice``: what the actuation follows after the estimate; ``since``: the step's last touchdown."""
         self.estimate = self._assess.publish(stamp, verdict, self._filter.steps, **extra)
-        self._lookup.follow(verdict.speed, verdict.slope, verdict.settled, self._member)
+        self._lookup.take(choice, (verdict.speed, verdict.slope, self._member), since)
         self._cos, self._sin = math.cos(verdict.slope), math.sin(verdict.slope)
         return self.estimate
 

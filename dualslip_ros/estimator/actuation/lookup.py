@@ -1,9 +1,18 @@
-"""The actuation lookup: the matched gait's reference for both legs at a CoM stamp, or nothing.
+"""The actuation lookup: the followed gait's reference for both legs at a CoM stamp, or nothing.
 
-A reference is given only while the estimate is settled (the assessment's verdict), every stream is live,
-both legs' contact states are known and agree with their latest events (stance after a touchdown, swing
-after a lift-off) and the matched gait is finite. The gait is interpolated when the actuation first asks
-for it after a step, so that the estimate is returned (and published) without waiting for it.
+A reference is given only while a gait is followed (:mod:`.transition`'s choice after each step), every stream
+is live, both legs' contact states are known and agree with their latest events (stance after a touchdown,
+swing after a lift-off) and the gait is finite. A gait is interpolated when the actuation first asks for it
+after a step, so that the estimate is returned (and published) without waiting for it.
+
+**Handover.** When a gait was followed before the step, each leg keeps it until its own next contact event
+from the touchdown that closed the step on, and takes the new gait there: a leg's reference never switches
+gait within a stance or a swing (a switch in stance steps the leg's free length, and its force by ``k`` times
+that: up to 0.7 mm a step on a clean walk of the evaluation set, 5.5 mm, 110 N at 20 kN/m, at the step
+after its -6.6 to +6.9 deg change). The
+estimate is returned at that touchdown, so the leg that made it starts its stance on the new gait at once;
+the other leg, at the end of its stance, finishes it on the old gait and lifts off into the new one's swing,
+one double support (about 0.1 s) later. The phase and the next touchdown's values are the new gait's.
 """
 
 from __future__ import annotations
@@ -18,6 +27,7 @@ from dualslip_ros.estimator.actuation.reference import (
     MatchedGait,
     free_length_bounds,
 )
+from dualslip_ros.estimator.actuation.transition import Choice
 from dualslip_ros.estimator.gait_members import GaitMembers
 from dualslip_ros.estimator.scaling import Similarity
 from dualslip_ros.estimator.segmentation.gait_events import LIFTOFF, SIDES, TOUCHDOWN
@@ -25,9 +35,11 @@ from dualslip_ros.estimator.segmentation.input_gate import ProblemLog
 from dualslip_ros.estimator.segmentation.segmenter import StepSegmenter
 from dualslip_ros.library.gait_library import GaitLibrary
 
+GaitAt = tuple[float, float, float | None]  # (speed, slope, member or None), library units
+
 
 class ActuationLookup:
-    """The matched gait of the latest settled estimate and its per-sample reference."""
+    """The followed gait and its per-sample reference, with the handover between two gaits."""
 
     def __init__(
         self,
@@ -49,25 +61,40 @@ class ActuationLookup:
 
     def clear(self) -> None:
         self.locked = False
-        self._matched: MatchedGait | None = None
-        self._matched_at: tuple[float, float, float | None] | None = (
-            None  # (speed, slope, member) to interpolate
-        )
+        self._gait: _Gait | None = None  # the followed gait (the latest one taken)
+        self._legs: dict[str, tuple[float, _Gait]] = {}  # side -> (its contact event's time, its gait)
 
-    def follow(self, speed: float, slope: float, settled: bool, member: float | None = None) -> None:
-        """The estimate of the latest step (library units, the family's member coordinate or None for the
-        default gait) and whether the actuation may follow it."""
-        self.locked = settled
-        self._matched = None
-        self._matched_at = (speed, slope, member)
+    @property
+    def followed(self) -> tuple[float, float] | None:
+        """(speed, slope) of the gait followed (library units), None while withheld."""
+        return (self._gait.at[0], self._gait.at[1]) if self.locked and self._gait is not None else None
+
+    def take(self, choice: Choice, at: GaitAt, since: float) -> None:
+        """After a step (``choice``, :func:`.transition.choose_gait`'s): follow the step's estimate ``at``,
+        keep the gait followed, or withhold; ``since``: the touchdown that closed the step (s), from which
+        each leg's next contact event takes a new gait that differs from the old one (module docstring)."""
+        if choice is Choice.OLD and self.locked:
+            return
+        if choice is not Choice.NEW:
+            self.locked = False
+            return
+        new = _Gait(at)
+        if self.locked:  # a leg whose latest event is the closing touchdown (or later) is on the new gait
+            self._legs = {s: (t, new if t >= since else g) for s, (t, g) in self._legs.items()}
+        else:  # nothing was followed: both legs take it at once
+            self._legs = {}
+        self._gait, self.locked = new, True
 
     def matched_gait(self) -> MatchedGait | None:
-        """The library's gait at the latest estimate (interpolated once per step, on first use)."""
-        if self._matched is None and self._matched_at is not None:
-            speed, slope, member = self._matched_at
-            self._matched_at = None
+        """The library's gait the actuation follows (interpolated once per step, on first use)."""
+        return None if self._gait is None else self._matched(self._gait)
+
+    def _matched(self, gait: _Gait) -> MatchedGait | None:
+        if not gait.tried:
+            gait.tried = True
+            speed, slope, member = gait.at
             try:
-                self._matched = MatchedGait.at(
+                gait.matched = MatchedGait.at(
                     self._lib,
                     self._threshold_events,
                     speed,
@@ -81,7 +108,16 @@ class ActuationLookup:
             except Exception as exc:  # noqa: BLE001 - a bad interpolation must only cost the actuation
                 self.locked = False
                 self._log.note(f"matched gait unavailable ({exc})")
-        return self._matched
+        return gait.matched
+
+    def _leg_gait(self, side: str, event_time: float) -> MatchedGait | None:
+        """The gait of leg ``side`` whose latest contact event is at ``event_time``: the one it was given at
+        that event, the followed one at a new event."""
+        held = self._legs.get(side)
+        if held is None or held[0] != event_time:
+            assert self._gait is not None  # reference() is asked only while locked
+            held = self._legs[side] = (event_time, self._gait)
+        return self._matched(held[1])
 
     def reference(self, t: float, segmenter: StepSegmenter) -> ActuationReference | None:
         """Both legs' reference at ``t`` (the caller has checked the stamp and the streams' liveness)."""
@@ -97,10 +133,13 @@ class ActuationLookup:
             det = segmenter.detector[side]
             if ev is None or not det.known:
                 return None
+            leg_gait = self._leg_gait(side, ev.time)
+            if leg_gait is None:
+                return None
             if det.in_contact and ev.kind == TOUCHDOWN:
-                legs[side] = gait.stance_leg(t - ev.time)
+                legs[side] = leg_gait.stance_leg(t - ev.time)
             elif not det.in_contact and ev.kind == LIFTOFF:
-                legs[side] = gait.swing_leg(t - ev.time)
+                legs[side] = leg_gait.swing_leg(t - ev.time)
             else:
                 return None
         if not math.isfinite(last_td):
@@ -115,6 +154,15 @@ class ActuationLookup:
             next_free_length_lo=gait.free_length_lo,
         )
         return ref if _finite_reference(ref) else None
+
+
+class _Gait:
+    """A gait to follow: where in the library, and its interpolation once tried."""
+
+    def __init__(self, at: GaitAt) -> None:
+        self.at = at
+        self.tried = False
+        self.matched: MatchedGait | None = None
 
 
 def _finite_reference(ref: ActuationReference) -> bool:

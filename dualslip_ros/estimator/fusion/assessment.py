@@ -8,12 +8,13 @@ gate and was not used), ``clamped`` (the estimate outside the feasible region by
 ``stiffness_mismatch``. ``in_library`` is False outside the range and when the fit is worse than
 ``reject_fit`` (far worse than any walk of the evaluation set).
 
-The actuation may follow (``settled``) an in-library estimate after ``lock_steps`` steps, not on a step that
-was a change of intent, and only when it is sure enough: its speed sd below ``settle_speed_sd`` and
-``v sd_theta`` below ``settle_vertical_sd`` (m/s). The slope's bound is on ``v sd_theta`` because the matched
-gait lifts the body at ``v sin theta``: a slope error costs ``m g v d_theta`` of mechanical power, and a CoM
-velocity offset ``b_z`` (which no number of steps removes, see the filter) is ``b_z / v`` of slope, so a
-bound in degrees would hold a slow or small walker to a CoM source better than a fast one's.
+The actuation may follow (``settled``) an in-library estimate after ``lock_steps`` steps, and only when it is
+sure enough: its speed sd below ``settle_speed_sd`` and ``v sd_theta`` below ``settle_vertical_sd`` (m/s).
+Which gait it follows after a step, above all on a change of intent, is :mod:`..actuation.transition`'s.
+The slope's bound is on ``v sd_theta`` because the matched gait lifts the body at ``v sin theta``: a slope
+error costs ``m g v d_theta`` of mechanical power, and a CoM velocity offset ``b_z`` (which no number of steps
+removes, see the filter) is ``b_z / v`` of slope, so a bound in degrees would hold a slow or small walker to a
+CoM source better than a fast one's.
 Model-free kinematics: over a whole periodic step the CoM returns to its height above the ground, so its
 mean velocity ``(vx, vz)`` lies along the ground: slope ``atan2(vz, |vx|)``, speed ``|v|``.
 
@@ -59,10 +60,6 @@ class Assessment:
         self._cfg = config
         self._stiffness_far = stiffness_far
         self.half_cell = (0.5 * spacing(lib.speeds), 0.5 * spacing(lib.slopes))
-        self._last: tuple[float, float] | None = None  # the previous step's (speed, slope), library units
-
-    def reset(self) -> None:
-        self._last = None
 
     def kinematics(self, mean_velocity: np.ndarray) -> tuple[float, float]:
         """Model-free speed (library units, negative when walking backwards) and slope (rad)."""
@@ -88,10 +85,9 @@ class Assessment:
         steps: int,
         mean_velocity: np.ndarray,
         kinematics_used: bool,
-        jumped: bool,
     ) -> Verdict:
         """The verdict on the filtered intent ``mean`` (cov) after a step of reduced chi2 ``red``, whose mean
-        CoM velocity (world, m/s) entered the update or not, and that was or was not a change of intent."""
+        CoM velocity (world, m/s) entered the update or not."""
         cfg = self._cfg
         flags: list[str] = []
         self.range_flags(float(mean[0]), float(mean[1]), flags)
@@ -117,18 +113,9 @@ class Assessment:
         conf = self.confidence(red, cov, in_library, steps)
         sd_speed = math.sqrt(max(cov[0, 0], 0.0)) * self._sim.speed
         sd_vertical = math.sqrt(max(cov[1, 1], 0.0)) * abs(speed) * self._sim.speed
-        # A change of intent withholds the actuation for its step, unless the restarted estimate lies within
-        # the settle bounds of the previous step's (a step that holds two gaits, matched as the old one): the
-        # matched gait, and so the reference, is then the one that was followed.
-        last, self._last = self._last, (speed, slope)
-        moved = last is None or (
-            abs(speed - last[0]) * self._sim.speed >= cfg.settle_speed_sd
-            or abs(slope - last[1]) * abs(speed) * self._sim.speed >= cfg.settle_vertical_sd
-        )
         settled = (
             in_library
             and steps >= cfg.lock_steps
-            and not (jumped and moved)
             and sd_speed < cfg.settle_speed_sd
             and sd_vertical < cfg.settle_vertical_sd
         )
