@@ -43,7 +43,7 @@ def lib() -> GaitLibrary:
 
 # ---- the decision ---------------------------------------------------------------------------------------
 @pytest.mark.parametrize(
-    ("new", "old", "settled", "explained", "expected"),
+    ("new", "old", "settled", "in_library", "expected"),
     [
         # not a change (no old gait to weigh): the estimate if settled and its own kinematics hold it
         (StepFit(0.5, 0.1), None, True, True, Choice.NEW),
@@ -55,7 +55,7 @@ def lib() -> GaitLibrary:
         (StepFit(0.4, 0.2), StepFit(30.0, 618.0), True, True, Choice.NEW),  # the old refuted
         (StepFit(0.4, 40.0), StepFit(30.0, 0.5), True, True, Choice.OLD),  # the new refuted, the old held
         (StepFit(0.4, 40.0), StepFit(30.0, 618.0), True, True, Choice.NONE),  # the kinematics hold neither
-        (StepFit(0.4, 40.0), StepFit(30.0, 0.5), True, False, Choice.NONE),  # no gait explains the step
+        (StepFit(0.4, 40.0), StepFit(30.0, 0.5), False, False, Choice.NONE),  # a walk the library lacks
         (StepFit(20.0, 3.0), StepFit(17.0, 1.0), True, True, Choice.OLD),  # both held: the smaller sum
         (StepFit(10.0, 3.0), StepFit(12.0, 1.0), True, True, Choice.NEW),  # a tie keeps the new
         (StepFit(10.0, 3.0), StepFit(12.0, 1.0), False, True, Choice.OLD),  # the new not settled yet
@@ -63,9 +63,9 @@ def lib() -> GaitLibrary:
     ],
 )
 def test_the_actuation_follows_the_more_likely_gait_the_kinematics_hold(
-    new: StepFit, old: StepFit | None, settled: bool, explained: bool, expected: Choice
+    new: StepFit, old: StepFit | None, settled: bool, in_library: bool, expected: Choice
 ) -> None:
-    assert choose_gait(new, old, settled, explained, GATE) is expected
+    assert choose_gait(new, old, settled, in_library, GATE) is expected
 
 
 # ---- the handover ---------------------------------------------------------------------------------------

@@ -324,7 +324,7 @@ class IntentEstimator:
             flt.step_fit(),
             None if followed is None else flt.step_fit(followed),
             verdict.settled,
-            red <= self.config.reject_fit,
+            verdict.in_library,
             self.config.kinematic_gate,
         )
         b_z, scale, _, _ = flt.bias

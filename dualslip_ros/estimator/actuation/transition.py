@@ -8,10 +8,11 @@ template match and of its mean CoM velocity from what that intent predicts):
 * a gait the step's mean velocity puts beyond ``kinematic_gate`` is never followed: the kinematics are
   model-free and a step's mean velocity is good to 0.002 m/s (0.1 deg of slope), so a gait they refute is
   wrong whatever the templates say; the old gait is not kept on a step whose own kinematics refute it;
-* the step's estimate is a candidate when the assessment has it settled (in the library's range, sure enough,
-  after ``lock_steps``, a fit within ``reject_fit``); the gait followed so far is one only on a change of
-  intent (the filter's ``jumped``), and where the step's fit is within ``reject_fit`` (if the best match is
-  rejected, no other gait fits): on any other step the estimate is that gait carried on by one more step;
+* the step's estimate is a candidate when the assessment has it settled (in the library's range, a fit within
+  ``reject_fit``, sure enough, after ``lock_steps``); the gait followed so far is one only on a change of
+  intent (the filter's ``jumped``: on any other step the estimate is that gait carried on by one more step),
+  and only while the step is a walk the library holds (in range, its best match within ``reject_fit``: no
+  other gait fits better, and a walk that has left the range is not actuated on the gait it left);
 * of the candidates, the more likely: the smaller sum of the two distances (the step's measurements'
   ``-2 log`` likelihood under it, up to a constant; a missing measurement adds nothing). None: withheld.
 
@@ -40,17 +41,15 @@ class Choice(Enum):
 
 
 def choose_gait(
-    new: StepFit | None, old: StepFit | None, new_settled: bool, explained: bool, kinematic_gate: float
+    new: StepFit | None, old: StepFit | None, new_settled: bool, in_library: bool, kinematic_gate: float
 ) -> Choice:
     """The gait to follow after a step (module docstring): ``new`` how the step's measurements fit its
     estimate, ``old`` how they fit the gait followed so far (None: no gait is followed, or the step is not a
-    change of intent), ``new_settled`` the assessment's verdict on the estimate, ``explained`` whether any
-    gait explains the step (its reduced chi2 within ``reject_fit``: where the best match is rejected, no
-    other gait fits better)."""
+    change of intent), ``new_settled`` and ``in_library`` the assessment's verdicts on the estimate."""
     candidates = []
     if new is not None and new_settled and not new.kinematics > kinematic_gate:
         candidates.append((_distance(new), Choice.NEW))
-    if old is not None and explained and not old.kinematics > kinematic_gate:
+    if old is not None and in_library and not old.kinematics > kinematic_gate:
         candidates.append((_distance(old), Choice.OLD))
     if not candidates:
         return Choice.NONE
