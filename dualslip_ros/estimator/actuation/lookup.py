@@ -72,7 +72,7 @@ class ActuationLookup:
     def take(self, choice: Choice, at: GaitAt, since: float) -> None:
         """After a step (``choice``, :func:`.transition.choose_gait`'s): follow the step's estimate ``at``,
         keep the gait followed, or withhold; ``since``: the touchdown that closed the step (s), from which
-        each leg's next contact event takes a new gait that differs from the old one (module docstring)."""
+        each leg's next contact event takes the new gait (module docstring)."""
         if choice is Choice.OLD and self.locked:
             return
         if choice is not Choice.NEW:
