@@ -2,6 +2,8 @@
 
 * :mod:`.reference` - the matched gait's free length, its rate and the axial leg force of each leg, aligned
   to the observed gait events (Eqs 4, 9, 14, 15);
-* :mod:`.lookup` - the reference at a CoM stamp, given only while the estimate is settled and every stream
-  is live.
+* :mod:`.transition` - which gait the actuation follows after a step (the estimate, on a change of intent
+  the gait it followed, or none): never one the step's own mean CoM velocity refutes;
+* :mod:`.lookup` - the followed gait's reference at a CoM stamp, given only while a gait is followed and
+  every stream is live, each leg passing to a new gait at its own next contact event.
 """
