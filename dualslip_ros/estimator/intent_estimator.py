@@ -30,6 +30,7 @@ import numpy as np
 from dualslip_ros.errors import ParameterError
 from dualslip_ros.estimator.actuation.lookup import ActuationLookup
 from dualslip_ros.estimator.actuation.reference import ActuationReference, LegActuation
+from dualslip_ros.estimator.actuation.transition import Choice
 from dualslip_ros.estimator.config import (
     STREAMS,
     EstimatorConfig,
@@ -355,13 +356,15 @@ class IntentEstimator:
     def _step(
         self, win: StepWindow, stamp: float, data: tuple[Window, ...] | None = None
     ) -> IntentEstimate | None:
-        got = self._fusion.measure(win, self._samples(win) if data is None else data)
+        with self._shared:  # the sample path's: only a job or a reset, not running now, changes it
+            followed = self._lookup.followed
+        got = self._fusion.measure(win, self._samples(win) if data is None else data, followed)
         if isinstance(got, str):
             self._log.note(got)
             return None
         self._segmenter.last_step_end = win.td_a_next
-        verdict, extra = got
-        return self._publish(stamp, verdict, **extra)
+        verdict, choice, extra = got
+        return self._publish(stamp, verdict, choice, win.td_a_next, **extra)
 
     def _non_walk(
         self, item: NonWalk, stamp: float, data: tuple[Window, ...] | None = None
@@ -372,13 +375,16 @@ class IntentEstimator:
             item.flag, v[:, 2:4].mean(axis=0) if t.size >= 2 else np.zeros(2)
         )
         self._log.note(f"not a walking step ({item.flag}) between {item.start:.3f} and {item.end:.3f} s")
-        return self._publish(stamp, verdict)
+        return self._publish(stamp, verdict, Choice.NONE)
 
-    def _publish(self, stamp: float, verdict: Verdict, **extra: object) -> IntentEstimate:
+    def _publish(
+        self, stamp: float, verdict: Verdict, choice: Choice, since: float = math.inf, **extra: object
+    ) -> IntentEstimate:
+        """``choice``: what the actuation follows after the estimate; ``since``: the step's last touchdown."""
         estimate = self._fusion.assess.publish(stamp, verdict, self._fusion.filter_steps, **extra)
         with self._shared:  # what the sample path reads
             self.estimate = estimate
-            self._lookup.follow(verdict.speed, verdict.slope, verdict.settled, self._fusion.member)
+            self._lookup.take(choice, (verdict.speed, verdict.slope, self._fusion.member), since)
             self._cos, self._sin = math.cos(verdict.slope), math.sin(verdict.slope)
         return estimate
 

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from dualslip_ros.estimator.actuation.transition import Choice, choose_gait
 from dualslip_ros.estimator.config import EstimatorConfig
 from dualslip_ros.estimator.fusion.assessment import Assessment, Verdict
 from dualslip_ros.estimator.fusion.com_scale import ScaleEvidence, step_scale
@@ -79,7 +80,6 @@ class StepFusion:
         self._template_error.clear()
         self._kinematic_scatter.clear()
         self._asymmetry.clear()
-        self.assess.reset()
         self._scale.clear()
         self._last_mean: float | None = None  # the end (s) of the previous step's mean velocity
         self.member: float | None = None  # the family's member coordinate of the latest match
@@ -90,9 +90,13 @@ class StepFusion:
         """Steps the filter has fused since its last restart."""
         return self._filter.steps
 
-    def measure(self, win: StepWindow, data: tuple[Window, ...]) -> tuple[Verdict, dict[str, object]] | str:
+    def measure(
+        self, win: StepWindow, data: tuple[Window, ...], followed: tuple[float, float] | None = None
+    ) -> tuple[Verdict, Choice, dict[str, object]] | str:
         """The step ``win`` with its samples ``data`` (CoM, GRF of leg A, of leg B): the match, the filter's
-        update and the assessment; what is published beside the verdict; or why the step was skipped."""
+        update and the assessment; which gait the actuation follows after it (:mod:`..actuation.transition`;
+        ``followed``: the (speed, slope) it follows now, library units); what is published beside the
+        verdict; or why the step was skipped."""
         (ct, cv), grf_a, grf_b = data
         # The templates see the CoM velocity as measured in the vertical (the filter models how the match
         # moves with the offset, its coupling, whole: a fed-back bias estimate would close a loop that, with
@@ -160,24 +164,40 @@ class StepFusion:
             flt.steps,
             mean_v,
             flt.kinematics_used,
-            flt.jumped,
+        )
+        # the gait the actuation follows: the estimate, the one followed so far (on a change), or none
+        choice = choose_gait(
+            flt.step_fit(),
+            flt.step_fit(followed) if flt.jumped and followed is not None else None,
+            verdict.settled,
+            verdict.in_library,
+            self.config.kinematic_gate,
         )
         b_z, scale, _, _ = flt.bias
         sv = self._scale.verdict
         members = self._bank.members
         self.member = meas.member if members.count > 1 else None
         t_end = members.interpolate(members.events, verdict.speed, verdict.slope, meas.member)[2] * sim.time
-        return verdict, {
-            "cadence": 60.0 / t_end if t_end > 0.0 else math.nan,
-            "step_time": float(win.td_a_next - win.td_b),
-            "reduced_chi2": float(red),
-            "family_member": math.nan if self.member is None else float(self.member),
-            "velocity_bias": (b_z * sim.speed, scale),
-            "template_error": (float(math.sqrt(error_var[0]) * sim.speed), float(math.sqrt(error_var[1]))),
-            "scale_evidence": (sv.scale, sv.z, sv.identified) if sv.steps else (math.nan, math.nan, False),
-            "template_speed": math.nan if edge else float(meas.speed * sim.speed),
-            "template_slope": math.nan if edge else float(meas.slope),
-        }
+        return (
+            verdict,
+            choice,
+            {
+                "cadence": 60.0 / t_end if t_end > 0.0 else math.nan,
+                "step_time": float(win.td_a_next - win.td_b),
+                "reduced_chi2": float(red),
+                "family_member": math.nan if self.member is None else float(self.member),
+                "velocity_bias": (b_z * sim.speed, scale),
+                "template_error": (
+                    float(math.sqrt(error_var[0]) * sim.speed),
+                    float(math.sqrt(error_var[1])),
+                ),
+                "scale_evidence": (sv.scale, sv.z, sv.identified)
+                if sv.steps
+                else (math.nan, math.nan, False),
+                "template_speed": math.nan if edge else float(meas.speed * sim.speed),
+                "template_slope": math.nan if edge else float(meas.slope),
+            },
+        )
 
     def _measure_scale(
         self,
