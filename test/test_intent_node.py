@@ -82,7 +82,7 @@ class FakeEstimator:
             self.rejected += 1
             self.problem = f"{key}: stamp not increasing"
 
-    def start_worker(self, on_estimate: Callable[[object, object], None]) -> None:
+    def start_worker(self, on_estimate: Callable[[object, object], None], process: bool = False) -> None:
         self.on_estimate = on_estimate  # called at once, on the caller's thread: the fake has no worker
 
     def wait_idle(self, timeout: float | None = None) -> bool:

@@ -19,6 +19,7 @@ import pytest
 from dualslip_ros.bags.bag_reader import read_bag
 from dualslip_ros.bags.walk_synthesis import SensorModel, scenario, synthesise
 from dualslip_ros.estimator.intent_estimator import IntentEstimate, IntentEstimator
+from dualslip_ros.estimator.step_process import RemoteFusion
 from dualslip_ros.estimator.step_worker import MAX_HELD, Job, StepWorker
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
 
@@ -46,12 +47,14 @@ def bag_samples(bag: Path) -> list[Sample]:
     return out
 
 
-def run(lib: GaitLibrary, samples: list[Sample], worker: bool) -> list[tuple[float, IntentEstimate]]:
+def run(
+    lib: GaitLibrary, samples: list[Sample], worker: bool, process: bool = False
+) -> list[tuple[float, IntentEstimate]]:
     """(completing stamp, estimate) of every step, in order."""
     est = IntentEstimator(lib)
     got: list[tuple[float, IntentEstimate]] = []
     if worker:
-        est.start_worker(lambda e, tag: got.append((float(tag), e)))  # type: ignore[arg-type]
+        est.start_worker(lambda e, tag: got.append((float(tag), e)), process)  # type: ignore[arg-type]
     for stream, stamp, vec, vel in samples:
         if vel is None:
             est.add_grf(stamp, stream, vec)
@@ -85,6 +88,26 @@ def test_worker_estimates_equal_the_synchronous_ones_on_every_shipped_bag(
     assert all(e.stamp == s for s, e in threaded)
     for (_, a), (_, b) in zip(sync, threaded):
         assert fields(b) == fields(a)
+
+
+@pytest.mark.parametrize("name", ["slope_step_0to6deg_1.30mps", "noisy_dropouts_-3deg_1.20mps"])
+def test_the_step_process_gives_the_synchronous_estimates(lib: GaitLibrary, name: str) -> None:
+    """``start_worker(process=True)``, the node's mode: the step path's state in a child process."""
+    samples = bag_samples(next(b for b in BAGS if b.stem == name))
+    sync = run(lib, samples, worker=False)
+    remote = run(lib, samples, worker=True, process=True)
+    assert len(sync) >= 8 and [s for s, _ in remote] == [s for s, _ in sync]
+    for (_, a), (_, b) in zip(sync, remote):
+        assert fields(b) == fields(a)
+
+
+def test_the_step_process_ends_with_the_estimator(lib: GaitLibrary) -> None:
+    est = IntentEstimator(lib)
+    est.start_worker(lambda e, tag: None, process=True)
+    remote = est._fusion
+    assert isinstance(remote, RemoteFusion) and remote.pid is not None
+    est.close()
+    assert not remote._proc.is_alive()
 
 
 def test_actuation_follows_the_current_gait_while_a_match_is_in_flight(lib: GaitLibrary) -> None:

@@ -40,13 +40,13 @@ from dualslip_ros.estimator.config import (
     with_com_source,
 )
 from dualslip_ros.estimator.fusion.assessment import Verdict
-from dualslip_ros.estimator.fusion.step_fusion import StepFusion, Window
-from dualslip_ros.estimator.matching.template_bank import TemplateBank
+from dualslip_ros.estimator.fusion.step_fusion import StepFusion, Window, template_bank
 from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.estimator.segmentation.gait_events import SIDES, StepWindow
 from dualslip_ros.estimator.segmentation.input_gate import InputGate, ProblemLog, Stamp
 from dualslip_ros.estimator.segmentation.sample_buffer import SampleBuffer
 from dualslip_ros.estimator.segmentation.segmenter import NonWalk, StepSegmenter
+from dualslip_ros.estimator.step_process import RemoteFusion
 from dualslip_ros.estimator.step_worker import Job, StepWorker
 from dualslip_ros.library.gait_library import GaitLibrary
 
@@ -82,24 +82,14 @@ class IntentEstimator:
         self.config = cfg = EstimatorConfig() if config is None else config
         self.library = library
         self._sim = sim = Similarity.between(wearer, library.mass, library.nominal_length, library.gravity)
-        on = cfg.contact_threshold / wearer.weight
-        self._bank = TemplateBank(
-            library,
-            on,
-            on * cfg.contact_hysteresis,
-            cfg.bins_per_phase,
-            cfg.model_error_scale,
-            cfg.outlier_threshold,
-            cfg.member_sd,
-            cfg.tangent_sd,
-            offset_free,
-        )
+        self._bank = template_bank(library, wearer, cfg, offset_free)
         self._log = ProblemLog()
         self._gate = InputGate(cfg, wearer.weight, self._log)
         self._segmenter = StepSegmenter(cfg, self._log)
         k_w, k_l = wearer.dimensionless_stiffness, library.dimensionless_stiffness
         far = stiffness_mismatch(k_w, k_l, cfg.stiffness_tolerance)
-        self._fusion = StepFusion(library, wearer, cfg, self._bank, far)
+        self._stiffness_far = far
+        self._fusion: StepFusion | RemoteFusion = StepFusion(library, wearer, cfg, self._bank, far)
         self._lookup = ActuationLookup(
             library, self._bank.members, self._bank.threshold_events, sim, wearer.leg_stiffness, self._log
         )
@@ -167,13 +157,21 @@ class IntentEstimator:
         return self._gate.stale_streams(now)
 
     # ---- asynchronous mode ---------------------------------------------------------------
-    def start_worker(self, on_estimate: Callable[[IntentEstimate, object], None]) -> None:
+    def start_worker(
+        self, on_estimate: Callable[[IntentEstimate, object], None], process: bool = False
+    ) -> None:
         """Match steps on a worker thread (:mod:`.step_worker`): ``add_com`` then returns None at once and
         ``on_estimate(estimate, tag)`` is called on that thread with what it would have returned, ``tag``
         being what the completing sample's ``add_com`` was given. The estimates are those of the synchronous
-        mode; only ``actuation()`` follows a new gait a match's duration later."""
+        mode; only ``actuation()`` follows a new gait a match's duration later. ``process``: the step path's
+        state in a child process (:mod:`.step_process`, the node's choice), started with ``spawn``: the
+        program's main module must import without side effects (``if __name__ == "__main__":``)."""
         if self._worker is not None:
             raise ParameterError("the estimator's worker is already running: start_worker() once")
+        if process:  # the step path's state in a child process (.step_process), before any step
+            self._fusion = RemoteFusion(
+                self.library, self.wearer, self.config, self._bank.offset_free, self._stiffness_far
+            )
         self._held_last: dict[str, float] = {}
         self._worker = StepWorker(self._run_job, self._replay, on_estimate)
         self._shared = self._worker.lock
@@ -189,6 +187,8 @@ class IntentEstimator:
         """Stop the worker after the jobs in flight (nothing to do in the synchronous mode)."""
         if self._worker is not None:
             self._worker.close()
+        if isinstance(self._fusion, RemoteFusion):
+            self._fusion.close()
 
     def _wait_idle(self) -> None:
         """Before a reset or a restart (lock held): let the worker finish and replay what it holds, so that
@@ -371,9 +371,7 @@ class IntentEstimator:
     ) -> IntentEstimate:
         self._segmenter.last_step_end = item.end
         ((t, v),) = self._samples(item) if data is None else data
-        verdict = self._fusion.assess.non_walk(
-            item.flag, v[:, 2:4].mean(axis=0) if t.size >= 2 else np.zeros(2)
-        )
+        verdict = self._fusion.non_walk(item.flag, v[:, 2:4].mean(axis=0) if t.size >= 2 else np.zeros(2))
         self._log.note(f"not a walking step ({item.flag}) between {item.start:.3f} and {item.end:.3f} s")
         return self._publish(stamp, verdict, Choice.NONE)
 
@@ -381,7 +379,7 @@ class IntentEstimator:
         self, stamp: float, verdict: Verdict, choice: Choice, since: float = math.inf, **extra: object
     ) -> IntentEstimate:
         """``choice``: what the actuation follows after the estimate; ``since``: the step's last touchdown."""
-        estimate = self._fusion.assess.publish(stamp, verdict, self._fusion.filter_steps, **extra)
+        estimate = self._fusion.publish(stamp, verdict, **extra)
         with self._shared:  # what the sample path reads
             self.estimate = estimate
             self._lookup.take(choice, (verdict.speed, verdict.slope, self._fusion.member), since)

@@ -180,7 +180,8 @@ class IntentNode(Node):
         wearer = self._wearer()
         self._config = config
         self._estimator = self._make_estimator(self._library, wearer, config)
-        self._estimator.start_worker(self._on_estimate)
+        # the step path in a process of its own: no GIL shared with the samples (estimator/step_process.py)
+        self._estimator.start_worker(self._on_estimate, process=True)
         self._guard = conv.actuation_guard(self._library, wearer)
         self._last_resets = self._estimator.status.resets
         self._frame = s.world_frame

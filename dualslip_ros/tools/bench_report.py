@@ -24,9 +24,26 @@ def summary(values: np.ndarray | list[float]) -> tuple[float, float, float]:
 
 
 def cpu_seconds(pid: int) -> float:
-    """User + system CPU time of process ``pid`` so far (s), from /proc/<pid>/stat (fields 14, 15)."""
-    fields = pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    """User + system CPU time of process ``pid`` and its live child processes so far (s), from
+    /proc/<pid>/stat (fields 14, 15): the node's step process counts as the node's."""
+    total = 0
+    for p in (pid, *_children(pid)):
+        try:
+            fields = pathlib.Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue  # ended meanwhile
+        total += int(fields[11]) + int(fields[12])
+    return total / os.sysconf("SC_CLK_TCK")
+
+
+def _children(pid: int) -> list[int]:
+    out: list[int] = []
+    for task in pathlib.Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            out += [int(c) for c in (task / "children").read_text().split()]
+        except OSError:
+            continue
+    return out
 
 
 def cpu_share(samples: list[tuple[int, float]], start_ns: int, end_ns: int) -> float:

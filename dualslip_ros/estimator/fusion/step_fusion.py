@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from dualslip_ros.estimator.actuation.transition import Choice, choose_gait
-from dualslip_ros.estimator.config import EstimatorConfig
+from dualslip_ros.estimator.config import EstimatorConfig, IntentEstimate
 from dualslip_ros.estimator.fusion.assessment import Assessment, Verdict
 from dualslip_ros.estimator.fusion.com_scale import ScaleEvidence, step_scale
 from dualslip_ros.estimator.fusion.intent_filter import IntentFilter, inv2
@@ -28,6 +28,24 @@ COUPLING_STEP = 0.01  # m/s: the vertical offset by which the match's dependence
 STEP_GAP = 0.05  # s: a step that starts further from the previous one's end does not follow it
 COUPLING_EVERY = 4  # steps between two measurements of that dependence
 Window = tuple[np.ndarray, np.ndarray]  # a stream's stamps and values over a span
+
+
+def template_bank(
+    library: GaitLibrary, wearer: WearerScaling, config: EstimatorConfig, offset_free: bool
+) -> TemplateBank:
+    """The library's templates for the wearer's contact thresholds (the estimator's and the step path's)."""
+    on = config.contact_threshold / wearer.weight
+    return TemplateBank(
+        library,
+        on,
+        on * config.contact_hysteresis,
+        config.bins_per_phase,
+        config.model_error_scale,
+        config.outlier_threshold,
+        config.member_sd,
+        config.tangent_sd,
+        offset_free,
+    )
 
 
 class StepFusion:
@@ -89,6 +107,14 @@ class StepFusion:
     def filter_steps(self) -> int:
         """Steps the filter has fused since its last restart."""
         return self._filter.steps
+
+    def non_walk(self, flag: str, mean_velocity: np.ndarray) -> Verdict:
+        """The verdict on an interval that is not a walking step (:meth:`.Assessment.non_walk`)."""
+        return self.assess.non_walk(flag, mean_velocity)
+
+    def publish(self, stamp: float, verdict: Verdict, **extra: object) -> IntentEstimate:
+        """The verdict as the estimate in the wearer's units (:meth:`.Assessment.publish`)."""
+        return self.assess.publish(stamp, verdict, self._filter.steps, **extra)
 
     def measure(
         self, win: StepWindow, data: tuple[Window, ...], followed: tuple[float, float] | None = None
