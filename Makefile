@@ -35,8 +35,8 @@ test: lint
 	DUALSLIP_FAIL_ON_SKIP=1 $(RUN)pytest test -q -p no:cacheprovider $(PYTEST_ARGS)
 
 lint: install
-	$(RUN)ruff check dualslip_ros test
-	$(RUN)ruff format --check dualslip_ros test
+	$(RUN)ruff check dualslip_ros test launch setup.py
+	$(RUN)ruff format --check dualslip_ros test launch setup.py
 	$(RUN)mypy
 	DUALSLIP_FAIL_ON_SKIP=1 $(RUN)pytest $(LINT_TESTS) -q -p no:cacheprovider
 

@@ -25,13 +25,27 @@ setup(
         (f"share/{PACKAGE}/launch", ["launch/intent_node.launch.py"]),
     ],
     python_requires=">=3.10",
-    # threadpoolctl: the library build holds BLAS to one thread so that a gait is the same float in any process.
-    install_requires=["numpy>=1.24", "scipy>=1.10", "numba>=0.58", "mcap>=1.6", "PyYAML>=5", "matplotlib>=3.6",
-                      "threadpoolctl>=3.1"],
+    # threadpoolctl: the library build holds BLAS to one thread, so a gait is the same float in any process.
+    install_requires=[
+        "numpy>=1.24",
+        "scipy>=1.10",
+        "numba>=0.58",
+        "mcap>=1.6",
+        "PyYAML>=5",
+        "matplotlib>=3.6",
+        "threadpoolctl>=3.1",
+    ],
     extras_require={
         "ros": ROS_WHEELS,
         # distributed: the cluster build's tests run a LocalCluster (a skipped test fails CI).
-        "test": ["pytest>=7", "hypothesis>=6", "rosbags>=0.11", "ruff>=0.4", "mypy>=1.8", "distributed>=2024.1"],
+        "test": [
+            "pytest>=7",
+            "hypothesis>=6",
+            "rosbags>=0.11",
+            "ruff>=0.4",
+            "mypy>=1.8",
+            "distributed>=2024.1",
+        ],
         # build_library --scheduler: the build's tasks on a Dask cluster (the standard of scientific Python
         # for spreading Python tasks over machines); the local pool needs nothing.
         "cluster": ["distributed>=2024.1"],
