@@ -79,6 +79,7 @@ MIN_COVERAGE = 0.9
 MAX_LOST_FRACTION = 0.01  # of each input stream, lost in transport
 RATE_ABS_TOL = 2e-3
 RATE_REL_TOL = 0.02
+SWITCH_WINDOW_S = 0.1  # s: a step's match done on a loaded machine, after which its gait is followed
 
 
 def rate_for(path: Path) -> float:
@@ -226,11 +227,12 @@ def assert_actuation(
     t = np.array([stamp_ns(m) for m in actuation]) / NS
     assert (np.diff(t) > 0).all(), f"{name}: actuation stamps must increase"
     # Pairs of consecutive samples where the leg stays in one phase (its rate is unchanged) and no new
-    # estimate (which may switch the matched gait) falls in between: in (t0, t1], since the node publishes
-    # the actuation of the sample that completes a step after that step's estimate, from its gait.
+    # estimate (which may switch the matched gait) can take effect in between: the node follows a step's
+    # gait once its match is done on the step process, from a sample within SWITCH_WINDOW_S of the
+    # completing sample's stamp (the intent's).
     estimates = np.array([stamp_ns(m) for m in intents]) / NS
     between = np.searchsorted(estimates, t[1:], side="right") != np.searchsorted(
-        estimates, t[:-1], side="right"
+        estimates + SWITCH_WINDOW_S, t[:-1], side="right"
     )
     dt = np.diff(t)
     checked = 0

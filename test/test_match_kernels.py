@@ -316,4 +316,4 @@ def test_kernels_compile_without_a_cache_where_numba_has_nowhere_to_write_one(
         return 2.0 * x
 
     assert K._compiled(fastmath=True)(f)(3.0) == 6.0
-    assert calls == [{"cache": True, "fastmath": True}, {"fastmath": True}]
+    assert calls == [{"cache": True, "nogil": True, "fastmath": True}, {"nogil": True, "fastmath": True}]

@@ -110,6 +110,35 @@ def test_the_step_process_ends_with_the_estimator(lib: GaitLibrary) -> None:
     assert not remote._proc.is_alive()
 
 
+def test_a_killed_step_process_is_replaced_and_the_estimates_go_on(lib: GaitLibrary) -> None:
+    """The step process killed mid-walk: the estimator says so, restarts in this process and estimates on."""
+    import os
+    import signal
+
+    walk = synthesise(lib, scenario("constant", 1.3, 2.0, 24), SensorModel(rate_hz=500.0))
+    est = IntentEstimator(lib)
+    got: list[float] = []
+    est.start_worker(lambda e, tag: got.append(float(tag)), process=True)  # type: ignore[arg-type]
+    remote = est._fusion
+    assert isinstance(remote, RemoteFusion) and remote.pid is not None
+    half = walk.t.size // 2
+    for i in range(walk.t.size):
+        if i == half:
+            assert est.wait_idle(10.0) and got, "no estimate before the kill"
+            before = len(got)
+            os.kill(remote.pid, signal.SIGKILL)
+            remote._proc.join(5.0)
+        t = float(walk.t[i])
+        est.add_grf(t, "left", walk.grf_left[i])
+        est.add_grf(t, "right", walk.grf_right[i])
+        est.add_com(t, walk.com_position[i], walk.com_velocity[i], tag=t)
+    assert est.wait_idle(10.0)
+    est.close()
+    assert not isinstance(est._fusion, RemoteFusion)
+    assert est.status.resets == 1  # the reset that said so (its text is in the log, since overwritten)
+    assert len(got) >= before + 5, (before, len(got))  # the walk's second half estimated again
+
+
 def test_actuation_follows_the_current_gait_while_a_match_is_in_flight(lib: GaitLibrary) -> None:
     assert 3 * HELD_INSTANTS < MAX_HELD  # all held: none waits for the worker (the back-pressure)
     walk = synthesise(lib, scenario("constant", 1.3, 2.0, 14), SensorModel(rate_hz=500.0))

@@ -216,6 +216,14 @@ class IntentEstimator:
         except Exception as exc:  # noqa: BLE001 - the safety net, as in add_com
             with self._shared:
                 self._log.reject(f"com: sample dropped ({type(exc).__name__}: {exc})")
+                fusion = self._fusion
+                if isinstance(fusion, RemoteFusion) and not fusion.alive:
+                    # the step process is gone (killed, out of memory): go on in this process, from scratch
+                    fusion.close()
+                    self._fusion = StepFusion(
+                        self.library, self.wearer, self.config, self._bank, self._stiffness_far
+                    )
+                    self._reset(f"the step process stopped ({exc}); steps are matched in this process")
             return None
 
     def _replay(self, entry: tuple[object, ...]) -> None:

@@ -83,6 +83,11 @@ class RemoteFusion:
     def pid(self) -> int | None:
         return self._proc.pid
 
+    @property
+    def alive(self) -> bool:
+        """Whether the child still runs (the estimator replaces a dead one by an in-process StepFusion)."""
+        return self._proc.is_alive()
+
     def _call(self, op: str, *args: Any, **kwargs: Any) -> Any:
         try:
             self._conn.send((op, args, kwargs))
