@@ -217,32 +217,39 @@ def _rms(values: Sequence[float]) -> float:
 
 @dataclass(frozen=True)
 class Processing:
-    """The node's callback cost as its diagnostics report it (None where not reported)."""
+    """The node's callback cost and intent latency as its diagnostics report them (None where not
+    reported)."""
 
     mean_us: float | None
     max_us: float | None
     callbacks: int
+    intent_max_ms: float | None = None
 
 
 def processing_from(diagnostics: Sequence[dict[str, str]]) -> Processing:
-    """Combine the per-period ``callback mean/max [us]`` and ``callbacks in period`` values."""
+    """Combine the per-period ``callback mean/max [us]``, ``callbacks in period`` and ``intent latency max
+    [ms]`` values."""
     total = weight = 0.0
     worst: float | None = None
+    intent: float | None = None
     count = 0
     for values in diagnostics:
         try:
             n = int(values.get("callbacks in period", "0"))
             mean = float(values.get("callback mean [us]", "nan"))
             peak = float(values.get("callback max [us]", "nan"))
+            late = float(values.get("intent latency max [ms]", "nan"))
         except ValueError:
             continue
+        if math.isfinite(late):
+            intent = late if intent is None else max(intent, late)
         if n > 0 and math.isfinite(mean):
             total += mean * n
             weight += n
             count += n
         if math.isfinite(peak):
             worst = peak if worst is None else max(worst, peak)
-    return Processing(total / weight if weight else None, worst, count)
+    return Processing(total / weight if weight else None, worst, count, intent)
 
 
 # ------------------------------------------------------------------------------------------ output
@@ -300,8 +307,9 @@ def format_summary(
     else:
         lines.append(
             f"node processing (diagnostics): callback mean {processing.mean_us or math.nan:.0f} us, "
-            f"max {processing.max_us or math.nan:.0f} us (a step's matching is in the max) over "
-            f"{processing.callbacks} callbacks"
+            f"max {processing.max_us or math.nan:.0f} us over {processing.callbacks} callbacks; intent at "
+            f"most {processing.intent_max_ms or math.nan:.1f} ms after its step's last sample (the match "
+            "runs in the node's step process)"
         )
     return lines
 
