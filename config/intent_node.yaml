@@ -7,7 +7,8 @@
 # An out-of-range value stops the node at start with one line naming the parameter and its range.
 /**:
   ros__parameters:
-    # gait library .npz file; empty = the library embedded in the package
+    # gait library .npz file (one leg stiffness), or a directory of stiffness slices; empty = the
+    # embedded set (the default library and its slices, k L/(m g) 16-36)
     # type string
     library: ""
 
@@ -19,9 +20,10 @@
     # type double, unit m, range [0.4, 1.5] m
     leg_length: 1.0
 
-    # wearer's leg spring stiffness
-    # type double, unit N/m, range [1000, 200000] N/m
-    leg_stiffness: 20000.0
+    # wearer's leg spring stiffness, if known: a prior of the estimate (20 % sd); 0: unset, the
+    # estimator finds it from the steps
+    # type double, unit N/m, range 0 (unset) or [1000, 200000] N/m
+    leg_stiffness: 0.0
 
     # frame_id the inputs must carry and the intent is published in
     # type string

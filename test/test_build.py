@@ -3,6 +3,7 @@ resumption, CLI errors."""
 
 from __future__ import annotations
 
+import math
 import os
 import random
 import signal
@@ -18,6 +19,7 @@ from dualslip_ros.library.build import BuildSpec, build_library
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
 from dualslip_ros.model import _kernels as K
 from dualslip_ros.model.dual_slip import DualSlipModel, simulate_step
+from dualslip_ros.model.optimiser import WALK_RATIO, passive_seed
 from dualslip_ros.tools.build_cli import main as build_main
 
 SUBGRID = BuildSpec(speeds=(1.25, 1.3), slopes_deg=tuple(np.round(np.arange(-1.0, 1.01, 0.25), 10)))
@@ -272,13 +274,27 @@ def test_bad_arguments_exit_2_with_a_clear_message(
 
 
 def test_a_wearer_without_gaits_is_named_with_its_stiffness(tmp_path: Path, capsys) -> None:
-    """k = 26667 N/m for 80 kg and 1 m (k L / (m g) = 34.0) has no walking gait at 1.3 m/s on level ground:
+    """k = 2354 N/m for 80 kg and 1 m (k L / (m g) = 3.0) has no walking gait at 1.3 m/s on level ground:
     the one line names the wearer's dimensionless stiffness, the region tried and what to do next."""
-    out = tmp_path / "stiff.npz"
-    argv = ["--speeds", "1.3", "--slopes", "0", "--stiffness", "26667", "--family-steps", "3", "--output"]
+    out = tmp_path / "soft.npz"
+    argv = ["--speeds", "1.3", "--slopes", "0", "--stiffness", "2354", "--family-steps", "3", "--output"]
     assert build_main([*argv, str(out), "--quiet"]) == 1
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1, err
-    assert "k L / (m g) = 34.0" in err and "1.3-1.3 m/s" in err and "0..0 deg" in err, err
-    assert "memory" not in err and "; try other speeds" in err, err
+    assert "k L / (m g) = 3.0" in err and "1.3-1.3 m/s" in err and "0..0 deg" in err, err
+    assert "memory" not in err and "; try other speeds" in err and "8-55" in err, err
     assert not out.exists()
+
+
+def test_a_stiff_wearer_is_seeded_by_a_shorter_passive_step(tmp_path: Path) -> None:
+    """k L / (m g) = 34.0 (26667 N/m) has no passive gait of the walk ratio's step time at 1.3 m/s (the build
+    used to end with no gait); a 10 % shorter one exists and seeds the level gait."""
+    model = DualSlipModel(mass=80.0, stiffness=26667.0, nominal_length=1.0)
+    seed = passive_seed(model, 1.3)
+    walk_ratio_time = math.sqrt(60.0 * WALK_RATIO * 1.3) / 1.3
+    assert seed.valid and seed.step_time_target < 0.97 * walk_ratio_time
+    out = tmp_path / "stiff.npz"
+    argv = ["--speeds", "1.3", "--slopes", "0", "--stiffness", "26667", "--family-steps", "1", "--output"]
+    assert build_main([*argv, str(out), "--quiet"]) == 0
+    lib = load_library(out)
+    assert lib.feasible.all() and math.isclose(lib.dimensionless_stiffness, 33.98, abs_tol=0.01)

@@ -25,7 +25,14 @@ STIFFNESS_TOLERANCE = 0.25  # relative difference of k L/(m g) that is flagged (
 # has no offset to estimate, and the states then stay at zero. tangent_sd 0 matches without the family's
 # unsampled directions.
 MAY_BE_ZERO = frozenset(
-    {"bias_vertical_sd", "bias_scale_sd", "bias_vertical_walk", "bias_scale_walk", "tangent_sd"}
+    {
+        "bias_vertical_sd",
+        "bias_scale_sd",
+        "bias_vertical_walk",
+        "bias_scale_walk",
+        "tangent_sd",
+        "stiffness_prior_sd",
+    }
 )
 
 
@@ -106,6 +113,10 @@ class EstimatorConfig:
     stiffness_tolerance: float = (
         STIFFNESS_TOLERANCE  # relative difference of k L/(m g) to the library's, flagged
     )
+    # relative sd of the told leg stiffness as a prior of the wearer's k L/(m g) (fusion/stiffness_fit.py); 0:
+    # not told (the node's leg_stiffness unset), the steps alone find it
+    stiffness_prior_sd: float = 0.0
+    stiffness_memory: float = 20.0  # steps of evidence the stiffness estimate keeps (it varies slowly)
     max_force_bw: float = 10.0  # GRF components above this many body weights are rejected
     max_pull_bw: float = 0.5  # GRF normal components below minus this many body weights are rejected
     max_velocity: float = 15.0  # m/s; faster CoM samples are rejected
@@ -159,6 +170,10 @@ class IntentEstimate:
     template_error: tuple[float, float] = (math.nan, math.nan)
     # the CoM's horizontal scale against the GRF impulse: (mean, mean / se, identified), fusion/com_scale.py
     scale_evidence: tuple[float, float, bool] = (math.nan, math.nan, False)
+    # the wearer's dimensionless leg stiffness k L/(m g) and its sd, found from the steps
+    # (fusion/stiffness_fit.py; sd NaN where the library has one stiffness: the value is then that library's)
+    stiffness: float = math.nan
+    stiffness_sd: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -174,6 +189,10 @@ class EstimatorStatus:
     library_dimensionless_stiffness: float
     cadence: float = math.nan  # steps per minute of the latest matched gait
     velocity_bias: tuple[float, float] = (0.0, 0.0)  # estimated CoM velocity (vertical offset m/s, scale)
+    # with stiffness slices: dimensionless_stiffness is the estimate (sd beside it) and the slices' range
+    stiffness_fitted: bool = False
+    stiffness_sd: float = math.nan
+    stiffness_range: tuple[float, float] = (math.nan, math.nan)
 
 
 COM_SOURCES: dict[str, tuple[float, float]] = {

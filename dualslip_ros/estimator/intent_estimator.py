@@ -28,7 +28,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from dualslip_ros.errors import ParameterError
-from dualslip_ros.estimator.actuation.lookup import ActuationLookup
+from dualslip_ros.estimator.actuation.lookup import ActuationLookup, SliceGaits
 from dualslip_ros.estimator.actuation.reference import ActuationReference, LegActuation
 from dualslip_ros.estimator.actuation.transition import Choice
 from dualslip_ros.estimator.config import (
@@ -40,7 +40,7 @@ from dualslip_ros.estimator.config import (
     with_com_source,
 )
 from dualslip_ros.estimator.fusion.assessment import Verdict
-from dualslip_ros.estimator.fusion.step_fusion import StepFusion, Window, template_bank
+from dualslip_ros.estimator.fusion.step_fusion import StepFusion, Window, slice_banks
 from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.estimator.segmentation.gait_events import SIDES, StepWindow
 from dualslip_ros.estimator.segmentation.input_gate import InputGate, ProblemLog, Stamp
@@ -49,6 +49,7 @@ from dualslip_ros.estimator.segmentation.segmenter import NonWalk, StepSegmenter
 from dualslip_ros.estimator.step_process import RemoteFusion
 from dualslip_ros.estimator.step_worker import Job, StepWorker
 from dualslip_ros.library.gait_library import GaitLibrary
+from dualslip_ros.library.stiffness_set import StiffnessSet
 
 __all__ = [
     "STREAMS",
@@ -68,7 +69,7 @@ class IntentEstimator:
 
     def __init__(
         self,
-        library: GaitLibrary,
+        library: GaitLibrary | StiffnessSet,
         wearer: WearerScaling | None = None,
         config: EstimatorConfig | None = None,
         offset_free: bool = False,
@@ -80,19 +81,31 @@ class IntentEstimator:
         templates that see the measured velocity (doc/estimator.md, section 4)."""
         self.wearer = wearer = WearerScaling() if wearer is None else wearer
         self.config = cfg = EstimatorConfig() if config is None else config
-        self.library = library
+        if isinstance(library, GaitLibrary):  # one library: the wearer's stiffness is the library's
+            library = StiffnessSet((library,), 0, library.source)
+        self.stiffness_set = stiffness_set = library
+        self.library = library = stiffness_set.primary_library
         self._sim = sim = Similarity.between(wearer, library.mass, library.nominal_length, library.gravity)
-        self._bank = template_bank(library, wearer, cfg, offset_free)
+        self._banks = slice_banks(stiffness_set, wearer, cfg, offset_free)
+        self._bank = self._banks.full[stiffness_set.primary]
         self._log = ProblemLog()
         self._gate = InputGate(cfg, wearer.weight, self._log)
         self._segmenter = StepSegmenter(cfg, self._log)
         k_w, k_l = wearer.dimensionless_stiffness, library.dimensionless_stiffness
-        far = stiffness_mismatch(k_w, k_l, cfg.stiffness_tolerance)
+        # with slices the estimate is checked against their range (flag stiffness_outside_library)
+        far = stiffness_set.size == 1 and stiffness_mismatch(k_w, k_l, cfg.stiffness_tolerance)
         self._stiffness_far = far
-        self._fusion: StepFusion | RemoteFusion = StepFusion(library, wearer, cfg, self._bank, far)
-        self._lookup = ActuationLookup(
-            library, self._bank.members, self._bank.threshold_events, sim, wearer.leg_stiffness, self._log
-        )
+        self._fusion: StepFusion | RemoteFusion = StepFusion(stiffness_set, wearer, cfg, self._banks, far)
+        unit = wearer.weight / wearer.leg_length  # N/m per unit of k L/(m g)
+        slices = [
+            SliceGaits(lib, bank.members, bank.threshold_events, lib.dimensionless_stiffness * unit)
+            for lib, bank in zip(stiffness_set.libraries, self._banks.full)
+        ]
+        if stiffness_set.size == 1:  # the gaits are the library's; the legs' force is the told stiffness's
+            slices = [
+                SliceGaits(library, self._bank.members, self._bank.threshold_events, wearer.leg_stiffness)
+            ]
+        self._lookup = ActuationLookup(slices, sim, self._log)
         self._com = SampleBuffer(4, cfg.buffer_samples)
         self._grf = {s: SampleBuffer(2, cfg.buffer_samples) for s in SIDES}
         self._resets = 0
@@ -139,17 +152,28 @@ class IntentEstimator:
                 "locked" if self._lookup.locked else ("tracking" if self.estimate is not None else "waiting")
             )
         est = self.estimate
+        fitted = self.stiffness_set.size > 1
+        told = self.wearer.dimensionless_stiffness
+        k_est = est.stiffness if est is not None and math.isfinite(est.stiffness) else math.nan
         return EstimatorStatus(
             state,
             self._fusion.steps_seen,
             self._log.rejected,
             self._resets,
             self._log.last,
-            self.wearer.dimensionless_stiffness,
+            (k_est if math.isfinite(k_est) else self.library.dimensionless_stiffness) if fitted else told,
             self.library.dimensionless_stiffness,
             est.cadence if est is not None else math.nan,
             est.velocity_bias if est is not None else (0.0, 0.0),
+            stiffness_fitted=fitted,
+            stiffness_sd=est.stiffness_sd if est is not None and fitted else math.nan,
+            stiffness_range=self.stiffness_set.range,
         )
+
+    @property
+    def followed_library(self) -> GaitLibrary:
+        """The library of the stiffness slice whose gaits the latest step was matched against."""
+        return self.stiffness_set.libraries[self._fusion.stiffness_slice]
 
     def stale_streams(self, now: float) -> tuple[str, ...]:
         """Streams silent for more than ``stale_timeout`` at ``now`` (never-seen ones count from the
@@ -170,7 +194,7 @@ class IntentEstimator:
             raise ParameterError("the estimator's worker is already running: start_worker() once")
         if process:  # the step path's state in a child process (.step_process), before any step
             self._fusion = RemoteFusion(
-                self.library, self.wearer, self.config, self._bank.offset_free, self._stiffness_far
+                self.stiffness_set, self.wearer, self.config, self._bank.offset_free, self._stiffness_far
             )
         self._held_last: dict[str, float] = {}
         self._worker = StepWorker(self._run_job, self._replay, on_estimate)
@@ -221,7 +245,7 @@ class IntentEstimator:
                     # the step process is gone (killed, out of memory): go on in this process, from scratch
                     fusion.close()
                     self._fusion = StepFusion(
-                        self.library, self.wearer, self.config, self._bank, self._stiffness_far
+                        self.stiffness_set, self.wearer, self.config, self._banks, self._stiffness_far
                     )
                     self._reset(f"the step process stopped ({exc}); steps are matched in this process")
             return None
@@ -390,7 +414,8 @@ class IntentEstimator:
         estimate = self._fusion.publish(stamp, verdict, **extra)
         with self._shared:  # what the sample path reads
             self.estimate = estimate
-            self._lookup.take(choice, (verdict.speed, verdict.slope, self._fusion.member), since)
+            at = (verdict.speed, verdict.slope, self._fusion.member, self._fusion.stiffness_slice)
+            self._lookup.take(choice, at, since)
             self._cos, self._sin = math.cos(verdict.slope), math.sin(verdict.slope)
         return estimate
 

@@ -21,25 +21,24 @@ from typing import Any
 from dualslip_ros.errors import StepFailure
 from dualslip_ros.estimator.config import EstimatorConfig, IntentEstimate
 from dualslip_ros.estimator.fusion.assessment import Verdict
-from dualslip_ros.estimator.fusion.step_fusion import StepFusion, template_bank
+from dualslip_ros.estimator.fusion.step_fusion import StepFusion, slice_banks
 from dualslip_ros.estimator.scaling import WearerScaling
-from dualslip_ros.library.gait_library import GaitLibrary
+from dualslip_ros.library.stiffness_set import StiffnessSet
 
 STOP_TIMEOUT_S = 5.0  # s: close() waits this long for the child before terminating it
 
 
 def _serve(
     conn: Connection,
-    library: GaitLibrary,
+    stiffness_set: StiffnessSet,
     wearer: WearerScaling,
     config: EstimatorConfig,
     offset_free: bool,
     stiffness_far: bool,
 ) -> None:
     """The child: a StepFusion built as the estimator builds its own, serving calls until "stop" or EOF."""
-    fusion = StepFusion(
-        library, wearer, config, template_bank(library, wearer, config, offset_free), stiffness_far
-    )
+    banks = slice_banks(stiffness_set, wearer, config, offset_free)
+    fusion = StepFusion(stiffness_set, wearer, config, banks, stiffness_far)
     while True:
         try:
             op, args, kwargs = conn.recv()
@@ -49,9 +48,10 @@ def _serve(
             return
         try:
             value = None if op == "ready" else getattr(fusion, op)(*args, **kwargs)
-            conn.send((True, value, fusion.steps_seen, fusion.member))
+            conn.send((True, value, fusion.steps_seen, fusion.member, fusion.stiffness_slice))
         except Exception as exc:  # noqa: BLE001 - the parent's safety net reports it
-            conn.send((False, f"{type(exc).__name__}: {exc}", fusion.steps_seen, fusion.member))
+            failure = f"{type(exc).__name__}: {exc}"
+            conn.send((False, failure, fusion.steps_seen, fusion.member, fusion.stiffness_slice))
 
 
 class RemoteFusion:
@@ -59,7 +59,7 @@ class RemoteFusion:
 
     def __init__(
         self,
-        library: GaitLibrary,
+        stiffness_set: StiffnessSet,
         wearer: WearerScaling,
         config: EstimatorConfig,
         offset_free: bool,
@@ -69,7 +69,7 @@ class RemoteFusion:
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(
             target=_serve,
-            args=(child, library, wearer, config, offset_free, stiffness_far),
+            args=(child, stiffness_set, wearer, config, offset_free, stiffness_far),
             name="dualslip_step",
             daemon=True,
         )
@@ -77,6 +77,7 @@ class RemoteFusion:
         child.close()
         self.steps_seen = 0
         self.member: float | None = None
+        self.stiffness_slice = stiffness_set.primary
         self._call("ready")  # the child has built its templates: the first step does not wait for it
 
     @property
@@ -91,7 +92,7 @@ class RemoteFusion:
     def _call(self, op: str, *args: Any, **kwargs: Any) -> Any:
         try:
             self._conn.send((op, args, kwargs))
-            ok, value, self.steps_seen, self.member = self._conn.recv()
+            ok, value, self.steps_seen, self.member, self.stiffness_slice = self._conn.recv()
         except (EOFError, OSError) as exc:
             raise StepFailure(f"the step process has stopped ({type(exc).__name__})") from None
         if not ok:

@@ -303,5 +303,6 @@ def no_gait_message(spec: BuildSpec) -> str:
         f"no feasible gait for dimensionless leg stiffness k L / (m g) = {k_dimless:.1f} "
         f"(k = {m.stiffness:g} N/m, m = {m.mass:g} kg, L = {m.nominal_length:g} m) over speeds "
         f"{min(spec.speeds):g}-{max(spec.speeds):g} m/s and slopes {min(spec.slopes_deg):g}.."
-        f"{max(spec.slopes_deg):g} deg"
+        f"{max(spec.slopes_deg):g} deg; walking gaits of this model were found for k L / (m g) 8-55 at "
+        "1.0-1.6 m/s and -10..10 deg (doc/stiffness.md)"
     )

@@ -156,10 +156,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     p.add_argument("library", type=Path, help="library .npz (rewritten in place)")
     p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument(
+        "--compact",
+        action="store_true",
+        help="store the templates and tangents as float16 (a stiffness slice: doc/stiffness.md)",
+    )
     args = p.parse_args(argv)
     start = time.perf_counter()
     lib = with_tangents(load_library(str(args.library)), max(1, args.jobs))
-    save_library(lib, args.library)
+    save_library(lib, args.library, compact=args.compact)
     fam = lib.family
     assert fam is not None and fam.tangents is not None
     have = np.all(np.isfinite(fam.tangents), axis=(-1, -2)) & fam.feasible

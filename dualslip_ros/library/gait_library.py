@@ -56,6 +56,9 @@ REQUIRED_CHANNELS: tuple[str, ...] = (
     "length_a",
     "length_b",
 )
+# The arrays a compact file holds as float16 (3 significant digits: 0.5 N of a 1 kN force, 1 mm/s of a
+# speed; doc/stiffness.md measures what that costs the match). Readers get float32.
+COMPACT_ARRAYS: tuple[str, ...] = ("templates", "family_templates", "family_tangents")
 # Channels that are defined over the whole step (free/actual lengths are NaN out of contact).
 _ALWAYS_DEFINED: tuple[str, ...] = REQUIRED_CHANNELS[:9]
 _SCALARS_FLOAT = ("mass", "stiffness", "gravity", "nominal_length")
@@ -268,6 +271,8 @@ def load_library(path: str | os.PathLike[str] | None = None) -> GaitLibrary:
             for name in npz.files:
                 if name in _KNOWN_ARRAYS:  # others (a later format's additions) are not read
                     arrays[name] = npz[name]
+                    if name in COMPACT_ARRAYS and arrays[name].dtype == np.float16:
+                        arrays[name] = arrays[name].astype(np.float32)  # a compact file, computed in float32
     except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, KeyError) as exc:
         raise LibraryError(
             f"{p}: not a readable .npz archive (truncated or not a gait library): {exc}"
@@ -437,8 +442,11 @@ def atomic_write_npz(path: pathlib.Path, arrays: dict[str, np.ndarray], compress
         os.close(dir_fd)
 
 
-def save_library(library: GaitLibrary, path: str | os.PathLike[str]) -> None:
-    """Check and write ``library`` atomically: temp file in the same directory, fsync, os.replace."""
+def save_library(library: GaitLibrary, path: str | os.PathLike[str], compact: bool = False) -> None:
+    """Check and write ``library`` atomically: temp file in the same directory, fsync, os.replace.
+
+    ``compact``: the arrays of :data:`COMPACT_ARRAYS` stored as float16 (a stiffness slice's file:
+    :mod:`.stiffness_set`), read back as float32."""
     check_library(library)
     dest = pathlib.Path(path)
     arrays: dict[str, np.ndarray] = {}
@@ -466,4 +474,8 @@ def save_library(library: GaitLibrary, path: str | os.PathLike[str]) -> None:
             arrays[f.name] = np.asarray(v).astype(str)
         else:
             arrays[f.name] = np.asarray(v)
+    if compact:
+        for name in COMPACT_ARRAYS:
+            if name in arrays:
+                arrays[name] = arrays[name].astype(np.float16)
     atomic_write_npz(dest, arrays, compressed=True)

@@ -51,6 +51,9 @@ PARAM_SCALE = np.array([0.05, 0.05, 0.1, 0.05, 0.05, 0.05, 0.05, 0.05, 0.1, 0.1,
 # (Sekiya & Nagasaki). It picks the passive seed out of the one-parameter family of passive gaits
 # that every speed has: step time = sqrt(60 W / v).
 WALK_RATIO = 0.0065
+# Step times (fractions of the walk ratio's) tried in turn for a passive seed where none of the walk ratio's
+# step time exists: nearest first, shorter before longer (stiff legs walk with short steps).
+SEED_STEP_TIME_FACTORS = (1.0, 0.95, 1.05, 0.9, 1.1, 0.85, 1.15, 0.8, 1.2, 0.75, 0.7)
 
 # Gauss-Newton steps with a refreshed Jacobian when the predictor's chord steps fail: a member next to
 # its seed converges in 2-3 (quadratically); more only spend Jacobians on a seed too far away.
@@ -411,15 +414,35 @@ class PassiveSeed:
 
 
 def passive_seed(model: DualSlipModel, speed: float) -> PassiveSeed:
-    """The passive level gait at ``speed`` whose step time matches the human walk ratio.
+    """The passive level gait at ``speed`` whose step time matches the human walk ratio, or the nearest one.
 
     Passive gaits at one speed form a one-parameter family (energy is conserved, so one periodicity
     condition is implied by the others); the walk ratio fixes the member. All lengths equal the
     nominal free length, betas are zero and ``x_i = 0`` by symmetry. A member with its mid-stance
     height above the free length (a pulling leg) is not a valid seed: ``problem`` says so.
+
+    A stiff leg has no passive gait of the walk ratio's step time (k L / (m g) = 34: none at 1.0-1.4 m/s,
+    while 10 % shorter steps exist), so where none is *found* the step times of
+    :data:`SEED_STEP_TIME_FACTORS` are tried in turn and the first found is the seed. Where one is found
+    but pulls, that answer stands (the caller seeds from a neighbouring speed).
     """
+    walk_ratio_time = math.sqrt(60.0 * WALK_RATIO * model.nominal_length * speed) / speed  # W scales with L
+    for factor in SEED_STEP_TIME_FACTORS:
+        seed = _passive_gait(model, speed, walk_ratio_time * factor)
+        if seed.params is not None:
+            return seed
+    lo, hi = min(SEED_STEP_TIME_FACTORS), max(SEED_STEP_TIME_FACTORS)
+    return PassiveSeed(
+        speed,
+        None,
+        walk_ratio_time,
+        f"no passive gait with step time {lo * walk_ratio_time:.3f}-{hi * walk_ratio_time:.3f} s found",
+    )
+
+
+def _passive_gait(model: DualSlipModel, speed: float, target: float) -> PassiveSeed:
+    """The passive level gait at ``speed`` with step time ``target``: valid, pulling, or none found."""
     length = model.nominal_length
-    target = math.sqrt(60.0 * WALK_RATIO * length * speed) / speed  # W scales with leg length
 
     def residuals(z: np.ndarray) -> np.ndarray:
         gait = GaitParameters.passive(z[0], z[1], z[2], length)

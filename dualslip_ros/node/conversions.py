@@ -250,13 +250,17 @@ class ActuationGuard:
         return None
 
 
-def actuation_guard(library: GaitLibrary, wearer: WearerScaling) -> ActuationGuard:
-    """The :class:`ActuationGuard` of ``library`` for ``wearer``: the free-length range of every feasible
-    gait of the family (:func:`~dualslip_ros.estimator.actuation.reference.free_length_bounds`), scaled
-    with leg
-    length. An empty range (no feasible gait) refuses everything."""
-    scale = Similarity.between(wearer, library.mass, library.nominal_length, library.gravity).length
-    low, high = free_length_bounds(library)
+def actuation_guard(libraries: GaitLibrary | Sequence[GaitLibrary], wearer: WearerScaling) -> ActuationGuard:
+    """The :class:`ActuationGuard` of ``libraries`` (the stiffness slices) for ``wearer``: the free-length
+    range of every feasible gait of their families
+    (:func:`~dualslip_ros.estimator.actuation.reference.free_length_bounds`), scaled with leg length. An
+    empty range (no feasible gait) refuses everything."""
+    if not isinstance(libraries, Sequence):
+        libraries = (libraries,)
+    lib = libraries[0]
+    scale = Similarity.between(wearer, lib.mass, lib.nominal_length, lib.gravity).length
+    bounds = [free_length_bounds(library) for library in libraries]
+    low, high = min(b[0] for b in bounds), max(b[1] for b in bounds)
     return ActuationGuard(low=low * scale, high=high * scale)
 
 

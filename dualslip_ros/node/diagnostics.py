@@ -49,7 +49,10 @@ class DiagnosticsInput:
 
 
 def stiffness_mismatch(status: EstimatorStatus, tolerance: float) -> bool:
-    """:func:`~dualslip_ros.estimator.config.stiffness_mismatch` on the estimator's status."""
+    """:func:`~dualslip_ros.estimator.config.stiffness_mismatch` on the estimator's status (a library of one
+    stiffness: the told one against it; with stiffness slices the estimate is checked instead)."""
+    if status.stiffness_fitted:
+        return False
     return estimator_stiffness_mismatch(
         status.dimensionless_stiffness, status.library_dimensionless_stiffness, tolerance
     )
@@ -100,6 +103,12 @@ def diagnostics_content(d: DiagnosticsInput) -> tuple[bytes, str, list[tuple[str
         )
     if stiffness_mismatch(status, d.stiffness_tolerance):
         warns.append(stiffness_text(status))
+    if estimate is not None and "stiffness_outside_library" in estimate.flags:
+        lo, hi = status.stiffness_range
+        warns.append(
+            f"estimated leg stiffness k L/(m g) = {_fmt(estimate.stiffness, 1)} lies outside the library's "
+            f"{lo:.1f}-{hi:.1f}: its gaits may not be the wearer's"
+        )
     if estimate is not None and not estimate.in_library:
         warns.append(f"walk outside the library ({', '.join(estimate.flags) or 'clamped'})")
     elif estimate is not None and "unlike_library" in estimate.flags:
@@ -147,11 +156,19 @@ def diagnostics_content(d: DiagnosticsInput) -> tuple[bytes, str, list[tuple[str
         ("intent latency mean [ms]", _fmt(in_sum / n_in / 1e6 if n_in else math.nan, 2)),
         ("intent latency max [ms]", _fmt(in_max / 1e6 if n_in else math.nan, 2)),
         ("dimensionless stiffness (wearer)", _fmt(status.dimensionless_stiffness, 3)),
-        ("dimensionless stiffness (library)", _fmt(status.library_dimensionless_stiffness, 3)),
+        ("dimensionless stiffness sd (estimated)", _fmt(status.stiffness_sd, 3)),
+        ("dimensionless stiffness (library)", _stiffness_range(status)),
         ("world frame", d.frame),
         ("last problem", status.last_problem),
     ]
     return level, message, values
+
+
+def _stiffness_range(status: EstimatorStatus) -> str:
+    if status.stiffness_fitted:
+        lo, hi = status.stiffness_range
+        return f"{lo:.3g}-{hi:.3g}"
+    return _fmt(status.library_dimensionless_stiffness, 3)
 
 
 def _bias(estimate: IntentEstimate | None) -> str:

@@ -47,7 +47,8 @@ from dualslip_ros.estimator.intent_estimator import (
     WearerScaling,
     with_com_source,
 )
-from dualslip_ros.library.gait_library import GaitLibrary, load_library
+from dualslip_ros.library.gait_library import GaitLibrary
+from dualslip_ros.library.stiffness_set import StiffnessSet, load_stiffness_set
 from dualslip_ros.node import conversions as conv
 from dualslip_ros.node.diagnostics import (
     DiagnosticsInput,
@@ -70,7 +71,10 @@ from dualslip_ros.node.stream_monitor import COM, GRF_LEFT, GRF_RIGHT, StreamMon
 WARN_THROTTLE_S = 5.0
 INPUT_QUEUE_DEPTH = 1000  # samples per input topic queued (sensor-data QoS keeps 5): a 1 s burst at 1 kHz
 
-EstimatorFactory = Callable[[GaitLibrary, WearerScaling, EstimatorConfig], IntentEstimator]
+EstimatorFactory = Callable[[StiffnessSet, WearerScaling, EstimatorConfig], IntentEstimator]
+STIFFNESS_PRIOR_SD = (
+    0.2  # relative sd of a told leg_stiffness: a person's walking stiffness is seldom known better
+)
 IntentHook = Callable[[int, int], None]
 """Called after each ``intent`` publish with the stamp (ns) of the sample that completed the step and the
 ``time.perf_counter_ns()`` at the entry of that sample's callback (the benchmark's latency probe)."""
@@ -88,7 +92,7 @@ class IntentNode(Node):
         *,
         context: Context | None = None,
         parameter_overrides: list[Parameter] | None = None,
-        library_loader: Callable[[str], GaitLibrary] = load_library,
+        library_loader: Callable[[str], StiffnessSet] = load_stiffness_set,
         estimator_factory: EstimatorFactory = IntentEstimator,
         on_intent: IntentHook | None = None,
     ) -> None:
@@ -96,8 +100,8 @@ class IntentNode(Node):
         self._load = library_loader
         self._make_estimator = estimator_factory
         self._settings = self._declare_parameters()
-        self._library = self._load(self._settings.library)
-        self._pending_libraries: dict[str, GaitLibrary] = {}
+        self._libraries = self._load(self._settings.library)
+        self._pending_libraries: dict[str, StiffnessSet] = {}
         self._stamp_now = math.nan
         self._counters = {"wrong_frame": 0, "dropped_actuation": 0, "internal_errors": 0}
         self._counters_reported = dict(self._counters)  # values at the last diagnostics message
@@ -161,9 +165,19 @@ class IntentNode(Node):
             ).value
         return settings_from(values)
 
+    @property
+    def _library(self) -> GaitLibrary:
+        """The primary library of the stiffness set (its model's constants, the grid the log names)."""
+        return self._libraries.primary_library
+
     def _wearer(self) -> WearerScaling:
+        """The wearer as told; an unset leg_stiffness stands in as the primary library's k L/(m g) (the
+        estimator then finds the wearer's own, and the told value is no prior)."""
         s = self._settings
-        return WearerScaling(body_mass=s.body_mass, leg_length=s.leg_length, leg_stiffness=s.leg_stiffness)
+        k = s.leg_stiffness
+        if k == 0.0:
+            k = self._library.dimensionless_stiffness * s.body_mass * self._library.gravity / s.leg_length
+        return WearerScaling(body_mass=s.body_mass, leg_length=s.leg_length, leg_stiffness=k)
 
     def _build_estimator(self) -> None:
         """A new estimator (the old one's worker stopped first), its step matches on its worker thread."""
@@ -173,16 +187,19 @@ class IntentNode(Node):
         s = self._settings
         config = with_com_source(
             dataclasses.replace(
-                EstimatorConfig(), contact_threshold=s.contact_threshold, stale_timeout=s.stale_timeout
+                EstimatorConfig(),
+                contact_threshold=s.contact_threshold,
+                stale_timeout=s.stale_timeout,
+                stiffness_prior_sd=STIFFNESS_PRIOR_SD if s.leg_stiffness > 0.0 else 0.0,
             ),
             *s.com_priors,
         )
         wearer = self._wearer()
         self._config = config
-        self._estimator = self._make_estimator(self._library, wearer, config)
+        self._estimator = self._make_estimator(self._libraries, wearer, config)
         # the step path in a process of its own: no GIL shared with the samples (estimator/step_process.py)
         self._estimator.start_worker(self._on_estimate, process=True)
-        self._guard = conv.actuation_guard(self._library, wearer)
+        self._guard = conv.actuation_guard(self._libraries.libraries, wearer)
         self._last_resets = self._estimator.status.resets
         self._frame = s.world_frame
         self._frame_bytes = self._frame.encode()
@@ -190,16 +207,26 @@ class IntentNode(Node):
     def _log_configuration(self) -> None:
         s, status = self._settings, self._estimator.status
         log = self.get_logger()
-        log.info(f"gait library: {self._library.describe()}")
+        log.info(f"gait library: {self._libraries.describe()}")
+        told = f"{s.leg_stiffness:g} N/m" if s.leg_stiffness > 0.0 else "unset"
+        lo, hi = self._libraries.range
+        k_w, k_l = status.dimensionless_stiffness, status.library_dimensionless_stiffness
+        if self._libraries.size == 1:
+            stiffness = f"k L/(m g) = {k_w:.3g} (library {k_l:.3g})"
+        else:
+            stiffness = f"k L/(m g) estimated from the steps within the library's {lo:.3g}-{hi:.3g}"
+            if s.leg_stiffness > 0.0:
+                stiffness += f" (prior {k_w:.3g}, sd {100 * STIFFNESS_PRIOR_SD:.0f} %)"
         log.info(
-            f"wearer: body_mass {s.body_mass:g} kg, leg_length {s.leg_length:g} m, leg_stiffness "
-            f"{s.leg_stiffness:g} N/m; k L/(m g) = {status.dimensionless_stiffness:.3g} "
-            f"(library {status.library_dimensionless_stiffness:.3g}); lengths and times scale with "
+            f"wearer: body_mass {s.body_mass:g} kg, leg_length {s.leg_length:g} m, leg_stiffness {told}; "
+            f"{stiffness}; lengths and times scale with "
             f"leg_length/{self._library.nominal_length:g} m; actuation lengths kept in "
             f"[{self._guard.low:.3f}, {self._guard.high:.3f}] m"
         )
         if self._stiffness_mismatch():
-            command = wearer_library_command(self._library, s.body_mass, s.leg_stiffness, s.leg_length)
+            command = wearer_library_command(
+                self._library, s.body_mass, self._wearer().leg_stiffness, s.leg_length
+            )
             log.warning(f"{self._stiffness_text()}; {command}")
         log.info(
             f"inputs com, grf/left, grf/right in frame '{s.world_frame}' (sensor-data QoS, depth "
@@ -342,7 +369,8 @@ class IntentNode(Node):
         if left == right:
             return  # double support or flight at the step boundary: no single stance leg to preview from
         member = None if math.isnan(estimate.family_member) else estimate.family_member
-        preview = conv.step_preview(self._library, self._wearer(), estimate.speed, estimate.slope, member)
+        library = self._estimator.followed_library
+        preview = conv.step_preview(library, self._wearer(), estimate.speed, estimate.slope, member)
         if preview is not None:
             self._pub_preview.publish(conv.preview_message(preview, "left" if left else "right", stamp))
 
@@ -390,7 +418,7 @@ class IntentNode(Node):
                 counters=dict(self._counters),
                 recent={k: v - self._counters_reported[k] for k, v in self._counters.items()},
                 callback_ns=(self._cb_ns_sum, self._cb_ns_max, self._cb_count),
-                library=self._library.describe(),
+                library=self._libraries.describe(),
                 frame=self._frame,
                 stiffness_tolerance=self._config.stiffness_tolerance,
                 intent_ns=(self._in_ns_sum, self._in_ns_max, self._in_count),
@@ -444,7 +472,7 @@ class IntentNode(Node):
         values = {spec.name: self.get_parameter(spec.name).value for spec in NODE_PARAMETERS}
         old, self._settings = self._settings, settings_from(values)
         if self._settings.library != old.library:
-            self._library = self._pending_libraries.pop(self._settings.library)
+            self._libraries = self._pending_libraries.pop(self._settings.library)
         self._pending_libraries = {}
         self._frame = self._settings.world_frame
         self._frame_bytes = self._frame.encode()

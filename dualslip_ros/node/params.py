@@ -31,6 +31,7 @@ class ParameterSpec:
     low: float = -math.inf
     high: float = math.inf
     preset: bool = False  # -1 also allowed: "take com_source's value" (the range then starts at 0)
+    unset: bool = False  # 0 also allowed: "not told" (the range then starts at 0)
 
     @property
     def is_float(self) -> bool:
@@ -41,14 +42,30 @@ class ParameterSpec:
         unit = f" {self.unit}" if self.unit else ""
         if self.preset:
             return f"-1 or [0, {self.high:g}]{unit}"
+        if self.unset:
+            return f"0 (unset) or [{self.low:g}, {self.high:g}]{unit}"
         return f"[{self.low:g}, {self.high:g}]{unit}"
 
 
 NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
-    ParameterSpec("library", "", "gait library .npz file; empty = the library embedded in the package"),
+    ParameterSpec(
+        "library",
+        "",
+        "gait library .npz file (one leg stiffness), or a directory of stiffness slices; empty = the "
+        "embedded set (the default library and its slices, k L/(m g) 16-36)",
+    ),
     ParameterSpec("body_mass", 80.0, "wearer's body mass", "kg", 20.0, 250.0),
     ParameterSpec("leg_length", 1.0, "wearer's leg length (hip joint to ground, standing)", "m", 0.4, 1.5),
-    ParameterSpec("leg_stiffness", 20000.0, "wearer's leg spring stiffness", "N/m", 1000.0, 200000.0),
+    ParameterSpec(
+        "leg_stiffness",
+        0.0,
+        "wearer's leg spring stiffness, if known: a prior of the estimate (20 % sd); 0: unset, the "
+        "estimator finds it from the steps",
+        "N/m",
+        1000.0,
+        200000.0,
+        unset=True,
+    ),
     ParameterSpec("world_frame", "odom", "frame_id the inputs must carry and the intent is published in"),
     ParameterSpec(
         "contact_threshold",
@@ -106,7 +123,8 @@ def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
     text = spec.description
     if spec.is_float:
         text = f"{text}; {spec.range_text()}"
-        rng = FloatingPointRange(from_value=spec.low, to_value=spec.high, step=0.0)
+        low = 0.0 if spec.unset else spec.low
+        rng = FloatingPointRange(from_value=low, to_value=spec.high, step=0.0)
         return ParameterDescriptor(
             name=spec.name, type=ParameterType.PARAMETER_DOUBLE, description=text, floating_point_range=[rng]
         )
@@ -123,6 +141,8 @@ def check_parameter(spec: ParameterSpec, value: object) -> str | None:
                 f"parameter {spec.name} must be a floating-point number in {spec.range_text()}{hint}, "
                 f"got {value!r}"
             )
+        if spec.unset and value == 0.0:
+            return None
         if not (math.isfinite(value) and spec.low <= value <= spec.high):
             return f"parameter {spec.name} = {value!r} is out of range {spec.range_text()}"
         if spec.preset and PRESET < value < 0.0:

@@ -18,6 +18,8 @@ one double support (about 0.1 s) later. The phase and the next touchdown's value
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -35,27 +37,29 @@ from dualslip_ros.estimator.segmentation.input_gate import ProblemLog
 from dualslip_ros.estimator.segmentation.segmenter import StepSegmenter
 from dualslip_ros.library.gait_library import GaitLibrary
 
-GaitAt = tuple[float, float, float | None]  # (speed, slope, member or None), library units
+# (speed, slope, member or None, stiffness slice), library units
+GaitAt = tuple[float, float, float | None, int]
+
+
+@dataclass(frozen=True)
+class SliceGaits:
+    """What the lookup needs of one stiffness slice's library: its gaits, the member axis, the template
+    instants the detector would see, and the leg stiffness of its gaits in the wearer's units (N/m)."""
+
+    lib: GaitLibrary
+    members: GaitMembers
+    threshold_events: np.ndarray
+    stiffness: float
 
 
 class ActuationLookup:
     """The followed gait and its per-sample reference, with the handover between two gaits."""
 
-    def __init__(
-        self,
-        lib: GaitLibrary,
-        members: GaitMembers,
-        threshold_events: np.ndarray,
-        sim: Similarity,
-        stiffness: float,
-        log: ProblemLog,
-    ) -> None:
-        self._lib = lib
-        self._members = members
-        self._bounds = free_length_bounds(lib, members)
-        self._threshold_events = threshold_events
+    def __init__(self, slices: Sequence[SliceGaits], sim: Similarity, log: ProblemLog) -> None:
+        """``slices``: one per stiffness slice, indexed as the ``at`` of :meth:`take` is."""
+        self._slices = tuple(slices)
+        self._bounds = [free_length_bounds(s.lib, s.members) for s in self._slices]
         self._sim = sim
-        self._stiffness = stiffness
         self._log = log
         self.clear()
 
@@ -92,18 +96,19 @@ class ActuationLookup:
     def _matched(self, gait: _Gait) -> MatchedGait | None:
         if not gait.tried:
             gait.tried = True
-            speed, slope, member = gait.at
+            speed, slope, member, k = gait.at
+            sl = self._slices[k]
             try:
                 gait.matched = MatchedGait.at(
-                    self._lib,
-                    self._threshold_events,
+                    sl.lib,
+                    sl.threshold_events,
                     speed,
                     slope,
                     self._sim,
-                    self._stiffness,
+                    sl.stiffness,
                     member,
-                    self._members,
-                    self._bounds,
+                    sl.members,
+                    self._bounds[k],
                 )
             except Exception as exc:  # noqa: BLE001 - a bad interpolation must only cost the actuation
                 self.locked = False

@@ -58,7 +58,8 @@ class Assessment:
         self._lib = lib
         self._sim = sim
         self._cfg = config
-        self._stiffness_far = stiffness_far
+        # the wearer's stiffness flag: told far from a single library's, or estimated outside the slices'
+        self.stiffness_flag = "stiffness_mismatch" if stiffness_far else ""
         self.half_cell = (0.5 * spacing(lib.speeds), 0.5 * spacing(lib.slopes))
 
     def kinematics(self, mean_velocity: np.ndarray) -> tuple[float, float]:
@@ -108,8 +109,8 @@ class Assessment:
         in_library = (
             not any(f.startswith("outside_") or f == "clamped" for f in flags) and red <= cfg.reject_fit
         )
-        if self._stiffness_far:
-            flags.append("stiffness_mismatch")
+        if self.stiffness_flag:
+            flags.append(self.stiffness_flag)
         conf = self.confidence(red, cov, in_library, steps)
         sd_speed = math.sqrt(max(cov[0, 0], 0.0)) * self._sim.speed
         sd_vertical = math.sqrt(max(cov[1, 1], 0.0)) * abs(speed) * self._sim.speed
@@ -134,8 +135,8 @@ class Assessment:
                 (kin_slope - slope) ** 2 + math.radians(5) ** 2,
             ]
         )
-        if self._stiffness_far:
-            flags.append("stiffness_mismatch")
+        if self.stiffness_flag:
+            flags.append(self.stiffness_flag)
         return Verdict(speed, slope, cov, 0.0, False, tuple(flags), False)
 
     def confidence(self, red: float, cov: np.ndarray, in_library: bool, steps: int) -> float:

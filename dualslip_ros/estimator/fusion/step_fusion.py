@@ -10,6 +10,7 @@ given a step's samples and reads nothing else, so the estimator may run it on it
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -18,11 +19,20 @@ from dualslip_ros.estimator.config import EstimatorConfig, IntentEstimate
 from dualslip_ros.estimator.fusion.assessment import Assessment, Verdict
 from dualslip_ros.estimator.fusion.com_scale import ScaleEvidence, step_scale
 from dualslip_ros.estimator.fusion.intent_filter import IntentFilter, inv2
+from dualslip_ros.estimator.fusion.stiffness_fit import StiffnessEstimate, StiffnessState
 from dualslip_ros.estimator.fusion.template_error import KinematicScatter, LegAsymmetry, TemplateError
-from dualslip_ros.estimator.matching.template_bank import Measurement, NoiseModel, TemplateBank
+from dualslip_ros.estimator.matching.stiffness_secant import stiffness_offset
+from dualslip_ros.estimator.matching.template_bank import (
+    FAMILY_MEMBER_SD_FLOOR,
+    Measurement,
+    NoiseModel,
+    Observation,
+    TemplateBank,
+)
 from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.estimator.segmentation.gait_events import StepWindow
 from dualslip_ros.library.gait_library import GaitLibrary
+from dualslip_ros.library.stiffness_set import StiffnessSet
 
 COUPLING_STEP = 0.01  # m/s: the vertical offset by which the match's dependence on the CoM bias is measured
 STEP_GAP = 0.05  # s: a step that starts further from the previous one's end does not follow it
@@ -48,19 +58,58 @@ def template_bank(
     )
 
 
+@dataclass(frozen=True)
+class SliceBanks:
+    """The templates of every stiffness slice: ``comparable`` on the slices' common grid (whose fits the
+    stiffness is found from), ``full`` the one a slice's measurement comes from (the primary at its own
+    resolution; the same object as ``comparable`` for the others)."""
+
+    comparable: tuple[TemplateBank, ...]
+    full: tuple[TemplateBank, ...]
+
+    @property
+    def size(self) -> int:
+        return len(self.full)
+
+    @property
+    def offset_free(self) -> bool:
+        return self.full[0].offset_free
+
+
+def slice_banks(
+    stiffness_set: StiffnessSet, wearer: WearerScaling, config: EstimatorConfig, offset_free: bool
+) -> SliceBanks:
+    """The set's templates for the wearer's contact thresholds (:func:`template_bank` for each slice)."""
+    full = [template_bank(lib, wearer, config, offset_free) for lib in stiffness_set.libraries]
+    if stiffness_set.size == 1:
+        return SliceBanks(tuple(full), tuple(full))
+    comparable = list(full)
+    p = stiffness_set.primary
+    comparable[p] = template_bank(stiffness_set.comparable()[p], wearer, config, offset_free)
+    return SliceBanks(tuple(comparable), tuple(full))
+
+
 class StepFusion:
     """The step path: :meth:`measure` per walking step (see the module docstring)."""
 
     def __init__(
         self,
-        library: GaitLibrary,
+        stiffness_set: StiffnessSet,
         wearer: WearerScaling,
         config: EstimatorConfig,
-        bank: TemplateBank,
+        banks: SliceBanks,
         stiffness_far: bool,
     ) -> None:
-        self.library, self.wearer, self.config = library, wearer, config
-        self._bank = bank
+        self.library, self.wearer, self.config = stiffness_set.primary_library, wearer, config
+        self._banks = banks
+        prior = None
+        if config.stiffness_prior_sd > 0.0:
+            prior = (wearer.dimensionless_stiffness, config.stiffness_prior_sd)
+        self._member_sd = max(config.member_sd, FAMILY_MEMBER_SD_FLOOR)
+        self._stiffness = StiffnessState(
+            stiffness_set.stiffness, stiffness_set.primary, config.stiffness_memory, prior
+        )
+        library = self.library
         cfg = config
         self._sim = sim = Similarity.between(wearer, library.mass, library.nominal_length, library.gravity)
         self._noise = NoiseModel(cfg.grf_noise, cfg.velocity_noise, cfg.event_time_noise)
@@ -82,7 +131,7 @@ class StepFusion:
             jump,
             model_error,
             cfg.model_error_memory,
-            estimate_biases=bank.offset_free,
+            estimate_biases=banks.offset_free,
         )
         self._template_error = TemplateError(np.diag(model_error), memory=cfg.model_error_memory)
         self._kinematic_scatter = KinematicScatter(prior_steps=0.1, memory=cfg.model_error_memory)
@@ -92,6 +141,11 @@ class StepFusion:
         self.steps_seen = 0
         self.clear()
 
+    @property
+    def _bank(self) -> TemplateBank:
+        """The templates of the slice nearest the wearer's stiffness estimate."""
+        return self._banks.full[self.stiffness_slice]
+
     def clear(self) -> None:
         """Forget what the steps taught (a reset)."""
         self._filter.reset()
@@ -99,6 +153,9 @@ class StepFusion:
         self._kinematic_scatter.clear()
         self._asymmetry.clear()
         self._scale.clear()
+        self._stiffness.clear()
+        self.stiffness: StiffnessEstimate = self._stiffness.estimate()
+        self.stiffness_slice = self.stiffness.slice  # the slice whose gaits are matched and actuated
         self._last_mean: float | None = None  # the end (s) of the previous step's mean velocity
         self.member: float | None = None  # the family's member coordinate of the latest match
         self._coupling_at: tuple[int, np.ndarray] | None = None  # (step, d match / d b_z) last measured
@@ -113,7 +170,10 @@ class StepFusion:
         return self.assess.non_walk(flag, mean_velocity)
 
     def publish(self, stamp: float, verdict: Verdict, **extra: object) -> IntentEstimate:
-        """The verdict as the estimate in the wearer's units (:meth:`.Assessment.publish`)."""
+        """The verdict as the estimate in the wearer's units (:meth:`.Assessment.publish`), with the wearer's
+        stiffness estimate as it stands (also on an interval that is not a walking step)."""
+        extra.setdefault("stiffness", self.stiffness.value)
+        extra.setdefault("stiffness_sd", self.stiffness.sd)
         return self.assess.publish(stamp, verdict, self._filter.steps, **extra)
 
     def measure(
@@ -132,22 +192,14 @@ class StepFusion:
         scale = self._filter.bias[1]
         vel = cv[:, 2:4].copy()
         vel[:, 0] /= 1.0 + scale
-        got = self._bank.match(
-            win,
-            (ct, vel),
-            *grf,
-            self.wearer,
-            self._noise,
-            self._filter.prior(),
-            self.config.change_gate,
-        )
+        got = self._match(win, (ct, vel), grf)
         if isinstance(got, str):
             return got
         meas, obs = got
         self.steps_seen += 1
         red = meas.chi2 / max(meas.dof, 1)
         flt, sim = self._filter, self._sim
-        j = int(np.argmin(np.abs(self.library.slopes - meas.slope)))
+        j = int(np.argmin(np.abs(self._bank.lib.slopes - meas.slope)))
         mean_v = obs.mean_velocity[j] * np.array([1.0 + scale, 1.0])  # the measured mean again
         samples = max(int(np.count_nonzero((ct >= obs.ms_a[j]) & (ct <= obs.ms_b[j]))), 1)
         prior_k = np.full(2, (self.config.velocity_noise**2 / samples + self.config.kinematic_noise**2))
@@ -222,8 +274,56 @@ class StepFusion:
                 else (math.nan, math.nan, False),
                 "template_speed": math.nan if edge else float(meas.speed * sim.speed),
                 "template_slope": math.nan if edge else float(meas.slope),
+                "stiffness": self.stiffness.value,
+                "stiffness_sd": self.stiffness.sd,
             },
         )
+
+    def _match(
+        self,
+        win: StepWindow,
+        com: Window,
+        grf: tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]],
+    ) -> tuple[Measurement, Observation] | str:
+        """The step's match against the templates of the stiffness slice that fits it best, carried to the
+        wearer's stiffness estimate, after that slice's measurement of the stiffness has been added to its
+        state (:mod:`.stiffness_fit`, :mod:`..matching.stiffness_secant`)."""
+        prior = self._filter.prior()
+
+        def run(bank: TemplateBank) -> tuple[Measurement, Observation] | str:
+            return bank.match(win, com, *grf, self.wearer, self._noise, prior, self.config.change_gate)
+
+        banks = self._banks
+        if banks.size == 1:
+            return run(banks.full[0])
+        got = [run(bank) for bank in banks.comparable]
+        chi2 = [math.inf if isinstance(g, str) else g[0].chi2 for g in got]
+        q = int(np.argmin(chi2))
+        fit = got[q]
+        log_k = self._stiffness.log_k
+        secant = None
+        if not isinstance(fit, str):
+            cfg = self.config
+            secant = stiffness_offset(banks.comparable, log_k, q, *fit, cfg.tangent_sd, self._member_sd)
+            if secant is not None:
+                self._stiffness.add(float(log_k[q]) + secant.offset, secant.var)
+        self.stiffness = est = self._stiffness.estimate()
+        self.assess.stiffness_flag = "stiffness_outside_library" if est.outside else ""
+        if isinstance(fit, str):  # no slice matched the step
+            return fit
+        self.stiffness_slice = q
+        match = fit if banks.full[q] is banks.comparable[q] else run(banks.full[q])
+        if isinstance(match, str) or secant is None:
+            return match
+        # the slice's match carried to the estimated stiffness between the slices (.stiffness_secant)
+        delta = math.log(est.value) - float(log_k[q])
+        meas = match[0]
+        moved = replace(
+            meas,
+            speed=meas.speed + secant.speed_per_u * delta,
+            slope=meas.slope + secant.slope_per_u * delta,
+        )
+        return moved, match[1]
 
     def _measure_scale(
         self,
@@ -301,7 +401,8 @@ class StepFusion:
     def _at_edge(self, speed: float, slope: float) -> bool:
         """Whether a match (library units) lies on the edge of the library's feasible region: the walk may be
         beyond it, so the match bounds the intent rather than measures it."""
-        lo, hi = self.library.speed_range
-        s_lo, s_hi = self.library.slope_range(speed)
+        lib = self._bank.lib
+        lo, hi = lib.speed_range
+        s_lo, s_hi = lib.slope_range(speed)
         eps = 1e-6
         return min(speed - lo, hi - speed) < eps or min(slope - s_lo, s_hi - slope) < eps

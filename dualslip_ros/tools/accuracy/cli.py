@@ -19,6 +19,7 @@ from pathlib import Path
 
 from dualslip_ros.errors import DualSlipError, ParameterError, user_message
 from dualslip_ros.library.gait_library import load_library
+from dualslip_ros.library.stiffness_set import load_stiffness_set
 from dualslip_ros.tools.accuracy.evaluation_set import KINDS, all_specs, evaluation_set
 from dualslip_ros.tools.accuracy.family import solve_all, solve_missing
 from dualslip_ros.tools.accuracy.methods import METHODS, MethodResult, run_method, templates_of
@@ -206,10 +207,10 @@ def run(
 ) -> list[Score]:
     """Evaluate every method on the set; write the CSV, the table and the plots into ``output``."""
     output.mkdir(parents=True, exist_ok=True)
-    library = load_library(library_path or None)
+    library = load_stiffness_set(library_path or None)  # the walks come from its primary library
     start = time.monotonic()
     sys.stderr.write("building the evaluation set...\n")
-    walks = evaluation_set(split, library_path)
+    walks = evaluation_set(split, library.primary_library.source if library_path else "")
     if names:
         unknown = set(names) - {w.name for w in walks}
         if unknown:
@@ -247,7 +248,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--split", choices=("train", "test"), default=None, help="only these walks (default: all)")
     p.add_argument("--walks", default="", help="only these walks, comma-separated names (default: all)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    p.add_argument("--library", default="", help="gait library (default: the embedded one)")
+    p.add_argument(
+        "--library",
+        default="",
+        help="gait library file, or a directory of stiffness slices (default: the embedded set)",
+    )
     p.add_argument(
         "--solve-gaits",
         type=Path,

@@ -11,7 +11,9 @@ must not be):
   5 % BW, a 10 ms GRF lag, each on a train and on a test walk;
 * ``human``: measured human GRF on an incline (train) and a decline (test) (:mod:`.human`);
 * ``transition``: one abrupt change of intent each (level to ramp, ramp to level, ramp to a ramp of the
-  other sign, a speed step), gaits of the family as above (:data:`TRANSITIONS`).
+  other sign, a speed step), gaits of the family as above (:data:`TRANSITIONS`);
+* ``wearer``: walkers of other bodies and legs (:data:`WEARERS`: k L / (m g) 16.6-32, 55-95 kg,
+  0.85-1.05 m), the estimator told their mass and leg length only.
 
 Every walk except those with their own noise level is measured with GRF noise 1 % BW and CoM velocity
 noise 0.01 m/s at 500 Hz: not the 2 % / 0.02 m/s the estimator assumes, so its coverage is not
@@ -34,12 +36,13 @@ from dualslip_ros.bags.walk_synthesis import (
     stitch,
 )
 from dualslip_ros.errors import ParameterError
+from dualslip_ros.estimator.scaling import Similarity
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
 from dualslip_ros.tools.accuracy import faults
 from dualslip_ros.tools.accuracy.family import GaitSpec, baseline_step, load_shipped, spec_params
 from dualslip_ros.tools.accuracy.human import MEAN_SUBJECT_MASS, human_walk
 
-KINDS = ("family", "mismatch", "sensor", "human", "transition")
+KINDS = ("family", "mismatch", "sensor", "human", "transition", "wearer")
 SPLITS = ("train", "test")
 RATE_HZ = 500.0
 GRF_NOISE_BW = 0.01
@@ -83,6 +86,8 @@ class _Recipe:
     seed: int = 0
     com_vertical_offset: float = 0.0  # m/s, the vertical CoM velocity offset ``fault`` adds
     com_scale_error: float = 0.0  # the horizontal CoM velocity's relative error ``fault`` makes
+    body_mass: float = 80.0  # kg, the walker's (the library's model: 80)
+    leg_length: float = 1.0  # m
 
 
 def _const(v: float, th: float, delta: float | None, steps: int = 20, **kw: float) -> tuple[_Segment, ...]:
@@ -358,7 +363,41 @@ def recipes(library: GaitLibrary) -> tuple[_Recipe, ...]:
             seed=52,
         ),
     )
-    return (*fam, *_spread(), *mis, *sens, *hum, *_transitions())
+    return (*fam, *_spread(), *mis, *sens, *hum, *_transitions(), *_wearers(library))
+
+
+# Walkers of other bodies and legs: (name, split, k L / (m g), mass kg, leg length m, speed m/s, slope deg,
+# step-time offset from the library's). Their stiffness spans where people's walking stiffness lies
+# (about 15-35), one in each split on either side of the library's 25.5 and one near it in train.
+WEARERS = (
+    ("wearer_k16.6", "train", 16.6, 80.0, 1.00, 1.10, 3.0, -0.05),
+    ("wearer_k22_95kg", "train", 22.0, 95.0, 1.05, 1.35, 4.0, 0.04),
+    ("wearer_k28_70kg", "train", 28.0, 70.0, 0.95, 1.25, -3.0, -0.06),
+    ("wearer_k21.7", "test", 21.7, 80.0, 1.00, 1.30, 2.2, 0.0),
+    ("wearer_k20_55kg", "test", 20.0, 55.0, 0.85, 1.05, -4.0, 0.05),
+    ("wearer_k30_65kg", "test", 30.0, 65.0, 0.90, 1.20, 2.0, -0.04),
+    ("wearer_k32_90kg", "test", 32.0, 90.0, 1.00, 1.40, -5.0, -0.03),
+)
+WEARER_STEPS = 20
+
+
+def _wearers(library: GaitLibrary) -> tuple[_Recipe, ...]:
+    k_lib = library.dimensionless_stiffness
+    return tuple(
+        _Recipe(
+            name,
+            "wearer",
+            split,
+            f"k L/(m g) = {k:g} ({k * mass * library.gravity / length / 1000:.1f} kN/m), {mass:g} kg, "
+            f"{length:g} m leg, told mass and leg length only; {v:.2f} m/s {th:+.1f} deg, step time "
+            f"{100 * d:+.0f} %, {WEARER_STEPS} steps",
+            _const(v, th, d, WEARER_STEPS, stiffness_factor=round(k / k_lib, 4)),
+            seed=90 + i,
+            body_mass=mass,
+            leg_length=length,
+        )
+        for i, (name, split, k, mass, length, v, th, d) in enumerate(WEARERS)
+    )
 
 
 def all_specs(library: GaitLibrary) -> list[GaitSpec]:
@@ -376,19 +415,23 @@ def build(recipe: _Recipe, library: GaitLibrary, shipped: dict[str, list[float]]
         wearer = similar_wearer(library, MEAN_SUBJECT_MASS, 0.92)
         clean = human_walk(recipe.human, 12, recipe.rate_hz, wearer)
     else:
-        wearer = similar_wearer(library)
+        wearer = similar_wearer(library, recipe.body_mass, recipe.leg_length)
+        sim = Similarity.between(wearer, library.mass, library.nominal_length, library.gravity)
         steps, conds = [], []
         gaits = {}
         for seg in recipe.segments:
             if seg.spec.key not in gaits:
                 gaits[seg.spec.key] = baseline_step(
-                    library, seg.spec, spec_params(library, seg.spec, shipped)
+                    library, seg.spec, spec_params(library, seg.spec, shipped), sim
                 )
             steps += [gaits[seg.spec.key]] * seg.steps
-            conds += [StepCondition(seg.spec.speed, math.radians(seg.spec.slope_deg))] * seg.steps
+            # the spec's speed is the library model's; the walker's is Froude-similar to it
+            speed = seg.spec.speed * sim.speed
+            conds += [StepCondition(speed, math.radians(seg.spec.slope_deg))] * seg.steps
         clean = stitch(steps, conds, SensorModel(rate_hz=recipe.rate_hz), wearer)
-        k = {s.spec.stiffness_factor for s in recipe.segments}.pop() * library.stiffness
-        clean = replace(clean, stiffness=k)
+        # the walker's true stiffness in its own units (the wearer is told the library's k L / (m g))
+        factor = {s.spec.stiffness_factor for s in recipe.segments}.pop()
+        clean = replace(clean, stiffness=factor * wearer.leg_stiffness)
     if recipe.fault is not None:
         clean = recipe.fault(clean)
     walk = faults.measured(clean, recipe.grf_noise_bw, COM_NOISE, recipe.drop_fraction, recipe.seed)

@@ -36,6 +36,7 @@ import numpy as np
 
 from dualslip_ros.bags.walk_synthesis import StepGait
 from dualslip_ros.errors import GaitNotFound, ParameterError
+from dualslip_ros.estimator.scaling import Similarity
 from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.model import baseline
 from dualslip_ros.model.dual_slip import PARAM_NAMES, DualSlipModel, GaitParameters
@@ -232,20 +233,27 @@ def spec_params(library: GaitLibrary, spec: GaitSpec, shipped: dict[str, list[fl
     return solve_spec(library, spec)
 
 
-def baseline_step(library: GaitLibrary, spec: GaitSpec, params: np.ndarray) -> StepGait:
-    """The step of ``params`` sampled with the baseline integrator (for ``walk_synthesis.stitch``)."""
+def baseline_step(
+    library: GaitLibrary, spec: GaitSpec, params: np.ndarray, sim: Similarity | None = None
+) -> StepGait:
+    """The step of ``params`` sampled with the baseline integrator (for ``walk_synthesis.stitch``), carried
+    over by ``sim`` to a dynamically similar walker of another mass and leg length (None: the library's)."""
     model = spec.model(library)
     slope = math.radians(spec.slope_deg)
     st = baseline.simulate(model, params, slope, spec.damping, dense=True)
     gait = GaitParameters.from_array(params)
+    sim = sim or Similarity(1.0, 1.0, 1.0, 1.0)
 
     def sample(local: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        return baseline.sample_dense(model, params, st, local, spec.damping)
+        pos, vel, fa, fb = baseline.sample_dense(
+            model, params, st, np.asarray(local) / sim.time, spec.damping
+        )
+        return pos * sim.length, vel * sim.speed, fa * sim.force, fb * sim.force
 
     return StepGait(
-        start=(gait.x_i, gait.y_i),
-        end=(float(st.state_end[0]), float(st.state_end[1])),
-        step_length=st.d,
-        duration=st.t_end,
+        start=(gait.x_i * sim.length, gait.y_i * sim.length),
+        end=(float(st.state_end[0]) * sim.length, float(st.state_end[1]) * sim.length),
+        step_length=st.d * sim.length,
+        duration=st.t_end * sim.time,
         sample=sample,
     )

@@ -37,6 +37,7 @@ from dualslip_ros.estimator.config import com_source_priors
 from dualslip_ros.estimator.intent_estimator import EstimatorConfig, IntentEstimator, with_com_source
 from dualslip_ros.estimator.kinematic_baseline import stride_velocities, touchdown_times
 from dualslip_ros.library.gait_library import GaitLibrary
+from dualslip_ros.library.stiffness_set import StiffnessSet
 from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk
 
 METHODS = ("estimator", "templates", "matched_source", "drift_free", "grf_only", "kinematic_baseline")
@@ -57,6 +58,8 @@ class StepEstimate:
     template_speed: float = math.nan
     template_slope: float = math.nan
     reduced_chi2: float = math.nan
+    stiffness: float = math.nan  # the wearer's k L/(m g) as estimated (NaN where the method has none)
+    stiffness_sd: float = math.nan
 
 
 def _no_stamps() -> np.ndarray:
@@ -81,7 +84,7 @@ class MethodResult:
 
 
 def run_method(
-    walk: EvalWalk, method: str, library: GaitLibrary, config: EstimatorConfig | None = None
+    walk: EvalWalk, method: str, library: GaitLibrary | StiffnessSet, config: EstimatorConfig | None = None
 ) -> MethodResult:
     """Run ``method`` (one of :data:`METHODS`) on ``walk``."""
     if method == "estimator":
@@ -95,7 +98,8 @@ def run_method(
     if method == "templates":
         return templates_of(_run_estimator(walk.walk, library, config or EstimatorConfig(), "estimator"))
     if method == "grf_only":
-        mid = 0.5 * (library.speeds[0] + library.speeds[-1])
+        primary = library.primary_library if isinstance(library, StiffnessSet) else library
+        mid = 0.5 * (primary.speeds[0] + primary.speeds[-1])
         return _run_estimator(
             without_mean_velocity(walk.walk, mid),
             library,
@@ -133,7 +137,16 @@ def unknown_mean(config: EstimatorConfig) -> EstimatorConfig:
 def templates_of(estimator: MethodResult) -> MethodResult:
     """The ``templates`` method from a run of the ``estimator`` method: its steps' template matches alone."""
     alone = tuple(
-        StepEstimate(e.stamp, e.template_speed, e.template_slope, math.nan, math.nan, e.flags)
+        StepEstimate(
+            e.stamp,
+            e.template_speed,
+            e.template_slope,
+            math.nan,
+            math.nan,
+            e.flags,
+            stiffness=e.stiffness,
+            stiffness_sd=e.stiffness_sd,
+        )
         for e in estimator.estimates
         if math.isfinite(e.template_speed) and math.isfinite(e.template_slope)
     )
@@ -141,7 +154,11 @@ def templates_of(estimator: MethodResult) -> MethodResult:
 
 
 def _run_estimator(
-    w: SynthesisedWalk, library: GaitLibrary, config: EstimatorConfig, method: str, offset_free: bool = False
+    w: SynthesisedWalk,
+    library: GaitLibrary | StiffnessSet,
+    config: EstimatorConfig,
+    method: str,
+    offset_free: bool = False,
 ) -> MethodResult:
     est = IntentEstimator(library, w.wearer, config, offset_free=offset_free)
     out: list[StepEstimate] = []
@@ -171,6 +188,8 @@ def _run_estimator(
                     float(e.template_speed),
                     float(e.template_slope),
                     float(e.reduced_chi2),
+                    float(e.stiffness),
+                    float(e.stiffness_sd),
                 )
             )
         ref = est.actuation(t)

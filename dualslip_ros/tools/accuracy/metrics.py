@@ -55,7 +55,12 @@ COLUMNS = (
     "seconds_to_within",
     "actuation_share_after_change",
     "slope_rmse_after_change_deg",
+    "true_stiffness",
+    "stiffness_after_10",
+    "stiffness_sd_after_10",
+    "stiffness_error_after_10",
 )
+STIFFNESS_STEPS = 10  # the stiffness estimate is scored after this many steps
 
 
 @dataclass(frozen=True)
@@ -84,6 +89,10 @@ class Score:
     seconds_to_within: float
     actuation_share_after_change: float
     slope_rmse_after_change_deg: float
+    true_stiffness: float = math.nan  # the walker's k L/(m g)
+    stiffness_after_10: float = math.nan  # the estimate published after STIFFNESS_STEPS steps
+    stiffness_sd_after_10: float = math.nan
+    stiffness_error_after_10: float = math.nan  # relative: estimate / truth - 1
 
     def row(self) -> list[str]:
         out = []
@@ -157,7 +166,25 @@ def score(walk: EvalWalk, result: MethodResult) -> Score:
         seconds_to_within=tr.seconds_to_within,
         actuation_share_after_change=tr.actuation_share_after_change,
         slope_rmse_after_change_deg=tr.slope_rmse_after_change_deg,
+        **_stiffness_scores(walk, result),
     )
+
+
+def _stiffness_scores(walk: EvalWalk, result: MethodResult) -> dict[str, float]:
+    """The walker's true k L/(m g) and the estimate published after STIFFNESS_STEPS steps, where the method
+    estimates it."""
+    w = walk.walk
+    true = w.stiffness * w.wearer.leg_length / w.wearer.weight
+    est = [e for e in result.estimates if math.isfinite(e.stiffness)]
+    if len(est) < STIFFNESS_STEPS:
+        return {"true_stiffness": true}
+    e = est[STIFFNESS_STEPS - 1]
+    return {
+        "true_stiffness": true,
+        "stiffness_after_10": e.stiffness,
+        "stiffness_sd_after_10": e.stiffness_sd,
+        "stiffness_error_after_10": e.stiffness / true - 1.0,
+    }
 
 
 def _rms(x: np.ndarray) -> float:
