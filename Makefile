@@ -53,11 +53,19 @@ accuracy: install
 	$(RUN)accuracy --output out/accuracy
 
 # Rebuild the shipped default library with its gait family (the progress bar shows the time taken), then
-# add the family's tangents (about 35 s).
+# add the family's tangents (about 35 s); then the stiffness slices (doc/stiffness.md): the same model at
+# k L/(m g) = 16, 20, 31, 36 (N/m for 80 kg and 1 m: k L/(m g) x 784.8), coarser grid, stored compact.
+SLICE_STIFFNESS := 16:12556.8 20:15696 31:24328.8 36:28252.8
 library: install
 	$(RUN)build_library --speeds 1.0:1.6:0.05 --slopes -10:10:0.25 --jobs 2 \
 		--output dualslip_ros/data/gait_library.npz
 	$(RUN)python -m dualslip_ros.library.family_tangents dualslip_ros/data/gait_library.npz --jobs 2
+	for pair in $(SLICE_STIFFNESS); do \
+		file=dualslip_ros/data/stiffness/gait_library_k$${pair%%:*}.npz; \
+		$(RUN)build_library --speeds 1.0:1.6:0.1 --slopes -10:10:0.5 --stiffness $${pair##*:} --jobs 2 \
+			--output $$file && \
+		$(RUN)python -m dualslip_ros.library.family_tangents $$file --jobs 2 --compact || exit 1; \
+	done
 
 report: install
 	$(RUN)report --output out/report

@@ -45,10 +45,11 @@ from sensor_msgs.msg import JointState
 from dualslip_ros.bags.replay import ReplayOptions, ReplaySchedule, _Player, replay_bag
 from dualslip_ros.bags.rosbag_io import BagWriter, bag_info, read_bag
 from dualslip_ros.errors import BagDamaged
-from dualslip_ros.estimator.scaling import WearerScaling
 from dualslip_ros.library.gait_library import load_library
+from dualslip_ros.library.stiffness_set import load_stiffness_set
 from dualslip_ros.node.conversions import actuation_guard
 from dualslip_ros.node.intent_node import IntentNode
+from dualslip_ros.node.params import wearer_of
 from dualslip_ros.tools.demo_summary import (
     FIRST_STEP_GUESS_S,
     StepRow,
@@ -212,12 +213,8 @@ def assert_actuation(
     vel = np.array([m.velocity for m in actuation])
     eff = np.array([m.effort for m in actuation])
     assert np.isfinite(pos).all() and np.isfinite(vel).all() and np.isfinite(eff).all(), f"{name}: NaN/inf"
-    wearer = WearerScaling(
-        body_mass=node_settings.body_mass,
-        leg_length=node_settings.leg_length,
-        leg_stiffness=node_settings.leg_stiffness,
-    )
-    guard = actuation_guard(load_library(""), wearer)
+    wearer = wearer_of(node_settings, load_library(""))
+    guard = actuation_guard(load_stiffness_set("").libraries, wearer)  # the node's: every slice's range
     assert guard.low < guard.high
     lo, hi = guard.low - guard.margin, guard.high + guard.margin
     assert (pos >= lo).all() and (pos <= hi).all(), (

@@ -21,12 +21,14 @@ SLICES = np.array([16.0, 20.0, 25.5, 31.0, 36.0])
 def test_state_before_any_step_is_the_primary_slice_unsure() -> None:
     state = StiffnessState(SLICES, 2)
     est = state.estimate()
-    assert est.value == pytest.approx(25.5, rel=1e-12) and math.isnan(est.sd) and est.slice == 2 and est.steps == 0
+    assert est.value == pytest.approx(25.5, rel=1e-12) and math.isnan(est.sd)
+    assert est.slice == 2 and est.steps == 0
     told = StiffnessState(SLICES, 2, prior=(20.0, 0.2)).estimate()
     assert told.value == pytest.approx(20.0) and told.sd == pytest.approx(4.0) and told.slice == 1
     alone = StiffnessState(SLICES[2:3], 0)
     alone.add(math.log(20.0), 0.01)
-    assert alone.estimate().value == pytest.approx(25.5, rel=1e-12) and math.isnan(alone.estimate().sd)  # one slice: nothing to fit
+    # one slice: nothing to fit
+    assert alone.estimate().value == pytest.approx(25.5, rel=1e-12) and math.isnan(alone.estimate().sd)
 
 
 def test_state_is_the_weighted_mean_of_the_steps_and_widens_with_their_scatter() -> None:

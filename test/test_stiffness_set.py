@@ -32,10 +32,11 @@ def test_embedded_set_spans_the_wearers(embedded: StiffnessSet) -> None:
     assert primary.source == str(default_library_path())
     assert math.isclose(primary.dimensionless_stiffness, 25.48, abs_tol=0.01)
     for lib in embedded.libraries:  # one model: only the stiffness differs
-        assert (lib.mass, lib.nominal_length, lib.gravity) == (primary.mass, primary.nominal_length, primary.gravity)
+        model = (lib.mass, lib.nominal_length, lib.gravity)
+        assert model == (primary.mass, primary.nominal_length, primary.gravity)
 
 
-def test_comparable_libraries_share_one_grid_and_the_primary_is_subsampled_exactly(embedded: StiffnessSet) -> None:
+def test_comparable_libraries_share_one_grid_and_the_primary_is_subsampled(embedded: StiffnessSet) -> None:
     libs = embedded.comparable()
     ref = libs[0]
     for lib in libs:

@@ -16,7 +16,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from dualslip_ros.estimator.actuation.lookup import ActuationLookup
+from dualslip_ros.estimator.actuation.lookup import ActuationLookup, SliceGaits
 from dualslip_ros.estimator.actuation.reference import ActuationReference, MatchedGait, free_length_bounds
 from dualslip_ros.estimator.actuation.transition import Choice, choose_gait
 from dualslip_ros.estimator.fusion.intent_filter import StepFit
@@ -102,7 +102,7 @@ def test_each_leg_takes_a_new_gait_at_its_own_next_contact_event(lib: GaitLibrar
         )
 
     level, incline, decline = gait(0.0), gait(6.0), gait(-4.0)
-    lookup = ActuationLookup(lib, members, thresholds, sim, wearer.leg_stiffness, ProblemLog())
+    lookup = ActuationLookup([SliceGaits(lib, members, thresholds, wearer.leg_stiffness)], sim, ProblemLog())
     legs = _Contacts()
 
     def ref(t: float) -> ActuationReference:
@@ -112,7 +112,7 @@ def test_each_leg_takes_a_new_gait_at_its_own_next_contact_event(lib: GaitLibrar
 
     legs.event("right", LIFTOFF, 0.95)
     legs.event("left", TOUCHDOWN, 1.00)
-    lookup.take(Choice.NEW, (1.2, 0.0, None), 1.00)
+    lookup.take(Choice.NEW, (1.2, 0.0, None, 0), 1.00)
     r = ref(1.20)
     assert r.left.free_length == level.stance_leg(0.20).free_length
     assert r.right.free_length == level.swing_leg(0.25).free_length
@@ -120,7 +120,7 @@ def test_each_leg_takes_a_new_gait_at_its_own_next_contact_event(lib: GaitLibrar
     # closed is published as a change of intent
     legs.event("right", TOUCHDOWN, 1.40)
     ref(1.40)
-    lookup.take(Choice.NEW, (1.2, 6.0 * DEG, None), 1.40)
+    lookup.take(Choice.NEW, (1.2, 6.0 * DEG, None, 0), 1.40)
     r = ref(1.42)
     assert r.right.free_length == incline.stance_leg(0.02).free_length
     assert r.left.free_length == level.stance_leg(0.42).free_length  # not switched within its stance ...
@@ -131,11 +131,11 @@ def test_each_leg_takes_a_new_gait_at_its_own_next_contact_event(lib: GaitLibrar
     assert r.left.free_length == incline.swing_leg(0.05).free_length
     assert r.right.free_length == incline.stance_leg(0.15).free_length
     # the old gait kept through a change, then withheld: nothing is given
-    lookup.take(Choice.OLD, (1.2, -4.0 * DEG, None), 1.55)
+    lookup.take(Choice.OLD, (1.2, -4.0 * DEG, None, 0), 1.55)
     assert ref(1.56).right.free_length == incline.stance_leg(0.16).free_length
-    lookup.take(Choice.NONE, (1.2, -4.0 * DEG, None), 1.60)
+    lookup.take(Choice.NONE, (1.2, -4.0 * DEG, None, 0), 1.60)
     assert lookup.reference(1.61, legs) is None  # type: ignore[arg-type]
-    lookup.take(Choice.NEW, (1.2, -4.0 * DEG, None), 1.62)
+    lookup.take(Choice.NEW, (1.2, -4.0 * DEG, None, 0), 1.62)
     r = ref(1.63)
     assert r.right.free_length == decline.stance_leg(0.23).free_length
     assert r.left.free_length == decline.swing_leg(0.13).free_length

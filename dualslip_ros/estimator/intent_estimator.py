@@ -49,7 +49,7 @@ from dualslip_ros.estimator.segmentation.segmenter import NonWalk, StepSegmenter
 from dualslip_ros.estimator.step_process import RemoteFusion
 from dualslip_ros.estimator.step_worker import Job, StepWorker
 from dualslip_ros.library.gait_library import GaitLibrary
-from dualslip_ros.library.stiffness_set import StiffnessSet
+from dualslip_ros.library.stiffness_set import StiffnessSet, as_stiffness_set
 
 __all__ = [
     "STREAMS",
@@ -81,9 +81,8 @@ class IntentEstimator:
         templates that see the measured velocity (doc/estimator.md, section 4)."""
         self.wearer = wearer = WearerScaling() if wearer is None else wearer
         self.config = cfg = EstimatorConfig() if config is None else config
-        if isinstance(library, GaitLibrary):  # one library: the wearer's stiffness is the library's
-            library = StiffnessSet((library,), 0, library.source)
-        self.stiffness_set = stiffness_set = library
+        # one library is a set of one: the wearer's stiffness is then the library's
+        self.stiffness_set = stiffness_set = as_stiffness_set(library)
         self.library = library = stiffness_set.primary_library
         self._sim = sim = Similarity.between(wearer, library.mass, library.nominal_length, library.gravity)
         self._banks = slice_banks(stiffness_set, wearer, cfg, offset_free)

@@ -158,6 +158,13 @@ def subsample(lib: GaitLibrary, speeds: np.ndarray, slopes: np.ndarray) -> GaitL
     return replace(lib, **kw)  # type: ignore[arg-type]
 
 
+def as_stiffness_set(library: GaitLibrary | StiffnessSet) -> StiffnessSet:
+    """``library`` as a stiffness set: a single library is a set of one (its stiffness then not fitted)."""
+    if isinstance(library, StiffnessSet):
+        return library
+    return StiffnessSet((library,), 0, library.source)
+
+
 def load_stiffness_set(path: str | os.PathLike[str] | None = None) -> StiffnessSet:
     """The libraries at ``path``: ``None`` or ``""`` the embedded set (the default library and its slices),
     a library file a set of that one (the wearer's stiffness is then the library's, not fitted), a

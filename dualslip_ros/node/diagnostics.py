@@ -63,6 +63,17 @@ def stiffness_text(status: EstimatorStatus) -> str:
     return stiffness_message(status.dimensionless_stiffness, status.library_dimensionless_stiffness)
 
 
+def stiffness_setup_text(status: EstimatorStatus, told: bool, prior_sd: float) -> str:
+    """How the wearer's stiffness is had, for the start log: fitted within the slices' range (with the told
+    one as a prior), or a single library's."""
+    k_w, k_l = status.dimensionless_stiffness, status.library_dimensionless_stiffness
+    if not status.stiffness_fitted:
+        return f"k L/(m g) = {k_w:.3g} (library {k_l:.3g})"
+    lo, hi = status.stiffness_range
+    text = f"k L/(m g) estimated from the steps within the library's {lo:.3g}-{hi:.3g}"
+    return text + (f" (prior {k_w:.3g}, sd {100 * prior_sd:.0f} %)" if told else "")
+
+
 def wearer_library_command(
     library: GaitLibrary, body_mass: float, leg_stiffness: float, leg_length: float
 ) -> str:

@@ -16,7 +16,6 @@ doc/node.md is the user documentation (topics, parameters, safety and failure be
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import struct
 import sys
@@ -45,25 +44,28 @@ from dualslip_ros.estimator.intent_estimator import (
     IntentEstimate,
     IntentEstimator,
     WearerScaling,
-    with_com_source,
 )
 from dualslip_ros.library.gait_library import GaitLibrary
-from dualslip_ros.library.stiffness_set import StiffnessSet, load_stiffness_set
+from dualslip_ros.library.stiffness_set import StiffnessSet, as_stiffness_set, load_stiffness_set
 from dualslip_ros.node import conversions as conv
 from dualslip_ros.node.diagnostics import (
     DiagnosticsInput,
     diagnostics_content,
     stiffness_mismatch,
+    stiffness_setup_text,
     stiffness_text,
     wearer_library_command,
 )
 from dualslip_ros.node.params import (
     NODE_PARAMETERS,
+    STIFFNESS_PRIOR_SD,
     NodeSettings,
     check_parameter,
     check_parameters,
     descriptor,
+    estimator_config,
     settings_from,
+    wearer_of,
 )
 from dualslip_ros.node.spin import run
 from dualslip_ros.node.stream_monitor import COM, GRF_LEFT, GRF_RIGHT, StreamMonitor
@@ -72,9 +74,6 @@ WARN_THROTTLE_S = 5.0
 INPUT_QUEUE_DEPTH = 1000  # samples per input topic queued (sensor-data QoS keeps 5): a 1 s burst at 1 kHz
 
 EstimatorFactory = Callable[[StiffnessSet, WearerScaling, EstimatorConfig], IntentEstimator]
-STIFFNESS_PRIOR_SD = (
-    0.2  # relative sd of a told leg_stiffness: a person's walking stiffness is seldom known better
-)
 IntentHook = Callable[[int, int], None]
 """Called after each ``intent`` publish with the stamp (ns) of the sample that completed the step and the
 ``time.perf_counter_ns()`` at the entry of that sample's callback (the benchmark's latency probe)."""
@@ -92,7 +91,7 @@ class IntentNode(Node):
         *,
         context: Context | None = None,
         parameter_overrides: list[Parameter] | None = None,
-        library_loader: Callable[[str], StiffnessSet] = load_stiffness_set,
+        library_loader: Callable[[str], StiffnessSet | GaitLibrary] = load_stiffness_set,
         estimator_factory: EstimatorFactory = IntentEstimator,
         on_intent: IntentHook | None = None,
     ) -> None:
@@ -100,7 +99,7 @@ class IntentNode(Node):
         self._load = library_loader
         self._make_estimator = estimator_factory
         self._settings = self._declare_parameters()
-        self._libraries = self._load(self._settings.library)
+        self._libraries = as_stiffness_set(self._load(self._settings.library))
         self._pending_libraries: dict[str, StiffnessSet] = {}
         self._stamp_now = math.nan
         self._counters = {"wrong_frame": 0, "dropped_actuation": 0, "internal_errors": 0}
@@ -171,13 +170,7 @@ class IntentNode(Node):
         return self._libraries.primary_library
 
     def _wearer(self) -> WearerScaling:
-        """The wearer as told; an unset leg_stiffness stands in as the primary library's k L/(m g) (the
-        estimator then finds the wearer's own, and the told value is no prior)."""
-        s = self._settings
-        k = s.leg_stiffness
-        if k == 0.0:
-            k = self._library.dimensionless_stiffness * s.body_mass * self._library.gravity / s.leg_length
-        return WearerScaling(body_mass=s.body_mass, leg_length=s.leg_length, leg_stiffness=k)
+        return wearer_of(self._settings, self._library)
 
     def _build_estimator(self) -> None:
         """A new estimator (the old one's worker stopped first), its step matches on its worker thread."""
@@ -185,15 +178,7 @@ class IntentNode(Node):
         if old is not None:
             old.close()
         s = self._settings
-        config = with_com_source(
-            dataclasses.replace(
-                EstimatorConfig(),
-                contact_threshold=s.contact_threshold,
-                stale_timeout=s.stale_timeout,
-                stiffness_prior_sd=STIFFNESS_PRIOR_SD if s.leg_stiffness > 0.0 else 0.0,
-            ),
-            *s.com_priors,
-        )
+        config = estimator_config(s)
         wearer = self._wearer()
         self._config = config
         self._estimator = self._make_estimator(self._libraries, wearer, config)
@@ -209,25 +194,18 @@ class IntentNode(Node):
         log = self.get_logger()
         log.info(f"gait library: {self._libraries.describe()}")
         told = f"{s.leg_stiffness:g} N/m" if s.leg_stiffness > 0.0 else "unset"
-        lo, hi = self._libraries.range
-        k_w, k_l = status.dimensionless_stiffness, status.library_dimensionless_stiffness
-        if self._libraries.size == 1:
-            stiffness = f"k L/(m g) = {k_w:.3g} (library {k_l:.3g})"
-        else:
-            stiffness = f"k L/(m g) estimated from the steps within the library's {lo:.3g}-{hi:.3g}"
-            if s.leg_stiffness > 0.0:
-                stiffness += f" (prior {k_w:.3g}, sd {100 * STIFFNESS_PRIOR_SD:.0f} %)"
+        stiffness = stiffness_setup_text(status, s.leg_stiffness > 0.0, STIFFNESS_PRIOR_SD)
         log.info(
             f"wearer: body_mass {s.body_mass:g} kg, leg_length {s.leg_length:g} m, leg_stiffness {told}; "
             f"{stiffness}; lengths and times scale with "
             f"leg_length/{self._library.nominal_length:g} m; actuation lengths kept in "
             f"[{self._guard.low:.3f}, {self._guard.high:.3f}] m"
         )
-        if self._stiffness_mismatch():
+        if stiffness_mismatch(status, self._config.stiffness_tolerance):
             command = wearer_library_command(
                 self._library, s.body_mass, self._wearer().leg_stiffness, s.leg_length
             )
-            log.warning(f"{self._stiffness_text()}; {command}")
+            log.warning(f"{stiffness_text(status)}; {command}")
         log.info(
             f"inputs com, grf/left, grf/right in frame '{s.world_frame}' (sensor-data QoS, depth "
             f"{INPUT_QUEUE_DEPTH}, header stamps); "
@@ -446,12 +424,6 @@ class IntentNode(Node):
             self._last_warn[key] = now
             self.get_logger().warning(text())
 
-    def _stiffness_mismatch(self) -> bool:
-        return stiffness_mismatch(self._estimator.status, self._config.stiffness_tolerance)
-
-    def _stiffness_text(self) -> str:
-        return stiffness_text(self._estimator.status)
-
     # ----------------------------------------------------------------------------------------- parameters
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         problem = check_parameters(parameters)
@@ -460,7 +432,7 @@ class IntentNode(Node):
         for param in parameters:
             if param.name == "library" and param.value != self._settings.library:
                 try:
-                    self._pending_libraries = {param.value: self._load(param.value)}
+                    self._pending_libraries = {param.value: as_stiffness_set(self._load(param.value))}
                 except (LibraryError, OSError) as exc:
                     return SetParametersResult(successful=False, reason=f"library not changed: {exc}")
         return SetParametersResult(successful=True)

@@ -9,15 +9,24 @@ whether it comes from ``--ros-args -p`` at startup or from a ``set_parameters`` 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
 from rclpy.parameter import Parameter
 
 from dualslip_ros.errors import ParameterError
-from dualslip_ros.estimator.config import COM_SOURCES, DEFAULT_COM_SOURCE, com_source_priors
+from dualslip_ros.estimator.config import (
+    COM_SOURCES,
+    DEFAULT_COM_SOURCE,
+    EstimatorConfig,
+    com_source_priors,
+    with_com_source,
+)
+from dualslip_ros.estimator.scaling import WearerScaling
+from dualslip_ros.library.gait_library import GaitLibrary
 
 PRESET = -1.0  # com_offset_sd / com_scale_sd: take com_source's value
+STIFFNESS_PRIOR_SD = 0.2  # relative sd of a told leg_stiffness: walking stiffness is seldom known better
 
 
 @dataclass(frozen=True)
@@ -198,6 +207,29 @@ class NodeSettings:
 
     diagnostics_period: float
     publish_preview: bool
+
+
+def estimator_config(settings: NodeSettings) -> EstimatorConfig:
+    """The estimator's configuration from the node's settings: contact threshold, stale timeout, the CoM
+    source's priors, and a told leg_stiffness as a prior of STIFFNESS_PRIOR_SD."""
+    s = settings
+    config = replace(
+        EstimatorConfig(),
+        contact_threshold=s.contact_threshold,
+        stale_timeout=s.stale_timeout,
+        stiffness_prior_sd=STIFFNESS_PRIOR_SD if s.leg_stiffness > 0.0 else 0.0,
+    )
+    return with_com_source(config, *s.com_priors)
+
+
+def wearer_of(settings: NodeSettings, library: GaitLibrary) -> WearerScaling:
+    """The wearer as told; an unset leg_stiffness stands in as ``library``'s k L/(m g) (the estimator then
+    finds the wearer's own from the steps, and the told value is no prior)."""
+    s = settings
+    k = s.leg_stiffness
+    if k == 0.0:
+        k = library.dimensionless_stiffness * s.body_mass * library.gravity / s.leg_length
+    return WearerScaling(body_mass=s.body_mass, leg_length=s.leg_length, leg_stiffness=k)
 
 
 def settings_from(values: dict[str, object]) -> NodeSettings:

@@ -28,7 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from dualslip_ros.estimator.config import EstimatorConfig
-from dualslip_ros.library.gait_library import GaitLibrary, load_library
+from dualslip_ros.library.gait_library import GaitLibrary
+from dualslip_ros.library.stiffness_set import StiffnessSet, load_stiffness_set
 from dualslip_ros.tools.accuracy import metrics
 from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk, evaluation_set
 from dualslip_ros.tools.accuracy.methods import drift_free, run_method
@@ -48,7 +49,9 @@ class TemplateError:
     com_scale_error: float = 0.0
 
 
-def template_error(walk: EvalWalk, library: GaitLibrary, config: EstimatorConfig) -> TemplateError:
+def template_error(
+    walk: EvalWalk, library: GaitLibrary | StiffnessSet, config: EstimatorConfig
+) -> TemplateError:
     """The mean error of the template match alone on ``walk``'s scored steps (biases held at zero)."""
     est = run_method(walk, "estimator", library, drift_free(config)).estimates
     conds = walk.walk.conditions
@@ -99,7 +102,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--split", choices=("train", "test"), default="train", help="walks to measure on")
     args = p.parse_args(argv)
-    library = load_library(None)
+    library = load_stiffness_set(None)  # the estimator's default: the wearer's stiffness fitted
     config = EstimatorConfig()
     errors = [template_error(w, library, config) for w in evaluation_set(args.split)]
     print(f"{'walk':32s} {'speed (m/s)':>12s} {'slope (deg)':>12s} {'chi2/dof':>9s} steps")
