@@ -7,7 +7,7 @@ import math
 import pytest
 
 from dualslip_ros.estimator.config import EstimatorConfig
-from dualslip_ros.library.gait_library import load_library
+from dualslip_ros.library.stiffness_set import load_stiffness_set
 from dualslip_ros.tools.accuracy.calibration import TemplateError, main, model_error, template_error
 from dualslip_ros.tools.accuracy.evaluation_set import evaluation_set
 
@@ -28,12 +28,12 @@ def test_model_error_is_the_rms_over_fitted_walks_with_an_unbiased_com() -> None
 
 def test_template_error_of_a_training_walk_and_the_command(capsys: pytest.CaptureFixture[str]) -> None:
     walk = next(w for w in evaluation_set("train") if w.name == "family_offgrid_1.27_3.6deg")
-    err = template_error(walk, load_library(None), EstimatorConfig())
+    err = template_error(walk, load_stiffness_set(None), EstimatorConfig())
     assert err.steps >= 10 and err.reduced_chi2 < 1.0 + EstimatorConfig().fit_tolerance
     assert abs(err.slope_deg) < 0.3 and abs(err.speed) < 0.03  # the search of earlier versions: 1.0 deg
     assert main(["--split", "train"]) == 0
     out = capsys.readouterr().out
-    assert "E on the train split:" in out and "(fitted worse: the misfit term's)" in out
+    assert "E on the train split:" in out and "wearer_k16.6" in out  # every training walk listed
     # The defaults are this measurement: a change of the set or the templates that moves E by more than
     # 10 % asks for the config to be measured again.
     line = next(x for x in out.splitlines() if x.startswith("E on the train split:"))

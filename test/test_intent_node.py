@@ -31,6 +31,7 @@ from trajectory_msgs.msg import JointTrajectory
 import dualslip_ros.estimator.intent_estimator as est
 from dualslip_ros.errors import ParameterError
 from dualslip_ros.library.gait_library import REQUIRED_CHANNELS, GaitLibrary, save_library
+from dualslip_ros.library.stiffness_set import StiffnessSet, as_stiffness_set
 from dualslip_ros.model.dual_slip import PARAM_NAMES
 from dualslip_ros.node import conversions as conv
 from dualslip_ros.node.intent_node import IntentNode
@@ -55,9 +56,16 @@ class FakeEstimator:
     """
 
     def __init__(
-        self, library: GaitLibrary, wearer: object, config: object, slope: float = TRUE_SLOPE, **opts: object
+        self,
+        library: GaitLibrary | StiffnessSet,
+        wearer: object,
+        config: object,
+        slope: float = TRUE_SLOPE,
+        **opts: object,
     ) -> None:
-        self.library, self.wearer, self.config, self.slope = library, wearer, config, slope
+        # the node hands its estimator a stiffness set (a single library as a set of one)
+        self.library = as_stiffness_set(library).primary_library
+        self.wearer, self.config, self.slope = wearer, config, slope
         self.samples_per_step = int(opts.get("samples_per_step", 100))
         self.fail_with = opts.get("fail_with")  # an exception to raise from add_com
         self.nan_actuation = bool(opts.get("nan_actuation", False))
@@ -164,6 +172,10 @@ class FakeEstimator:
             kappa,
             self.library.dimensionless_stiffness,
         )
+
+    @property
+    def followed_library(self) -> GaitLibrary:
+        return self.library
 
     def reset(self, reason: str) -> None:
         self.resets += 1

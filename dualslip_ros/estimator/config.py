@@ -68,9 +68,11 @@ class EstimatorConfig:
     # python -m dualslip_ros.tools.accuracy.calibration with the family's directions fitted; single
     # members gave 0.030 m/s and 0.64 deg, and the 8 training walks of earlier versions 0.020 and 0.22;
     # 0.011 m/s before the family fit extrapolated beyond the last feasible member, which moves the
-    # stiffness +25 % walk's speed from 0.049 to 0.082 m/s)
-    model_error_speed: float = 0.0174
-    model_error_slope_deg: float = 0.080  # deg: the same for the slope
+    # stiffness +25 % walk's speed from 0.049 to 0.082 m/s; 0.0174 m/s and 0.080 deg before the stiffness
+    # slices, whose fit takes the templates' stiffness error off the mismatch and wearer walks and puts a
+    # stiffness biased by a lagged GRF on the sensor walks: 0.0619 m/s on sensor_grf_lag_a)
+    model_error_speed: float = 0.0153
+    model_error_slope_deg: float = 0.104  # deg: the same for the slope
     model_error_memory: float = 10.0  # steps: correlation time of the templates' error
     # kappa of the misfit term kappa J^-1 (chi2 - dof): 30 against 1, 4, 10 and 100 on the training split
     # (mean slope RMSE 0.143 against 0.174, 0.151, 0.145 and 0.143 deg; human_incline 0.045 against 0.35);

@@ -14,6 +14,7 @@ import argparse
 import math
 import sys
 import time
+from typing import Any
 
 import numpy as np
 
@@ -37,17 +38,21 @@ def make_walk(duration_s: float, rate_hz: float) -> SynthesisedWalk:
 
 # ------------------------------------------------------------------------------------------------ estimator
 def run_estimator_benchmark(steps: int = 40, rate_hz: float = 1000.0) -> dict[str, float]:
-    """Library load time and per-call cost of the estimator on a ``steps``-step walk at ``rate_hz``."""
+    """Load time of the embedded stiffness set and per-call cost of the estimator on it (the node's default)
+    on a ``steps``-step walk at ``rate_hz``; and, in the same run, a step's cost with the default library
+    alone (the stiffness not fitted), for the ratio."""
     from dualslip_ros.bags.walk_synthesis import SensorModel, scenario, synthesise
     from dualslip_ros.estimator.intent_estimator import IntentEstimator
-    from dualslip_ros.library.gait_library import load_library
+    from dualslip_ros.library.stiffness_set import load_stiffness_set
 
     t0 = time.perf_counter()
-    library = load_library(None)
+    stiffness_set = load_stiffness_set(None)
     load_s = time.perf_counter() - t0
+    library = stiffness_set.primary_library
     sensor = SensorModel(rate_hz=rate_hz, grf_noise=0.02, com_velocity_noise=0.02)
     walk = synthesise(library, scenario("constant", WALK_SPEED, 0.0, max(2, steps)), sensor)
-    estimator = IntentEstimator(library)
+    single = _step_cost(IntentEstimator(library), walk)
+    estimator = IntentEstimator(stiffness_set)
     t, pos, vel = walk.t.tolist(), walk.com_position.tolist(), walk.com_velocity.tolist()
     left, right = walk.grf_left.tolist(), walk.grf_right.tolist()
     clock = time.perf_counter_ns
@@ -77,6 +82,9 @@ def run_estimator_benchmark(steps: int = 40, rate_hz: float = 1000.0) -> dict[st
     walk_s = float(t[-1] - t[0]) if len(t) > 1 else math.nan
     return {
         "library_load_s": load_s,
+        "stiffness_slices": float(stiffness_set.size),
+        "step_cost_single_library_mean_us": single,
+        "step_cost_ratio_to_single_library": step_mean / single if single > 0 else math.nan,
         "walk_samples_per_stream": float(len(t)),
         "steps_completed": float(len(step_ns)),
         "estimator_state_final_locked": float(estimator.status.state == "locked"),
@@ -92,6 +100,19 @@ def run_estimator_benchmark(steps: int = 40, rate_hz: float = 1000.0) -> dict[st
         "actuation_cost_max_us": act_max,
         "estimator_cpu_share_pct": 100.0 * busy_s / walk_s,
     }
+
+
+def _step_cost(estimator: Any, walk: SynthesisedWalk) -> float:
+    """Mean cost (us) of the calls that complete a step, ``estimator`` fed ``walk``."""
+    costs = []
+    for i, stamp in enumerate(walk.t.tolist()):
+        estimator.add_grf(stamp, "left", walk.grf_left[i])
+        estimator.add_grf(stamp, "right", walk.grf_right[i])
+        a = time.perf_counter_ns()
+        done = estimator.add_com(stamp, walk.com_position[i], walk.com_velocity[i]) is not None
+        if done:
+            costs.append(time.perf_counter_ns() - a)
+    return float(np.mean(costs)) * 1e-3 if costs else math.nan
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -106,6 +106,17 @@ class StepFusion:
         if config.stiffness_prior_sd > 0.0:
             prior = (wearer.dimensionless_stiffness, config.stiffness_prior_sd)
         self._member_sd = max(config.member_sd, FAMILY_MEMBER_SD_FLOOR)
+        # How far the templates' speed may lie from the step's measured mean speed (library m/s): their own
+        # error, the mean's, and the CoM's horizontal scale at the library's top speed. It weighs the slices'
+        # fits (_match: which slice the stiffness is measured from), never the estimate.
+        sim_speed = Similarity.between(
+            wearer, self.library.mass, self.library.nominal_length, self.library.gravity
+        ).speed
+        self._speed_sd = math.hypot(
+            config.model_error_speed / sim_speed,
+            config.kinematic_noise / sim_speed,
+            config.bias_scale_sd * float(self.library.speeds[-1]),
+        )
         self._stiffness = StiffnessState(
             stiffness_set.stiffness, stiffness_set.primary, config.stiffness_memory, prior
         )
@@ -289,15 +300,23 @@ class StepFusion:
         wearer's stiffness estimate, after that slice's measurement of the stiffness has been added to its
         state (:mod:`.stiffness_fit`, :mod:`..matching.stiffness_secant`)."""
         prior = self._filter.prior()
+        gate, sd = self.config.change_gate, self._speed_sd
 
         def run(bank: TemplateBank) -> tuple[Measurement, Observation] | str:
-            return bank.match(win, com, *grf, self.wearer, self._noise, prior, self.config.change_gate)
+            return bank.match(win, com, *grf, self.wearer, self._noise, prior, gate)
+
+        def fit_of(g: tuple[Measurement, Observation] | str, bank: TemplateBank) -> float:
+            """A slice's fit: its features' chi2 and its speed against the step's measured mean speed."""
+            if isinstance(g, str):
+                return math.inf
+            v_kin = bank.kinematic_speed(g[1], self.wearer)
+            return g[0].chi2 + (((g[0].speed - v_kin) / sd) ** 2 if math.isfinite(v_kin) else 0.0)
 
         banks = self._banks
         if banks.size == 1:
             return run(banks.full[0])
         got = [run(bank) for bank in banks.comparable]
-        chi2 = [math.inf if isinstance(g, str) else g[0].chi2 for g in got]
+        chi2 = [fit_of(g, bank) for g, bank in zip(got, banks.comparable)]
         q = int(np.argmin(chi2))
         fit = got[q]
         log_k = self._stiffness.log_k
@@ -311,12 +330,19 @@ class StepFusion:
         self.assess.stiffness_flag = "stiffness_outside_library" if est.outside else ""
         if isinstance(fit, str):  # no slice matched the step
             return fit
-        self.stiffness_slice = q
+        q = self.stiffness_slice = self._measuring_slice(est, chi2)
+        if q != int(np.argmin(chi2)):
+            fit = got[q]
+            if isinstance(fit, str):
+                return fit
+            secant = stiffness_offset(
+                banks.comparable, log_k, q, *fit, self.config.tangent_sd, self._member_sd
+            )
         match = fit if banks.full[q] is banks.comparable[q] else run(banks.full[q])
-        if isinstance(match, str) or secant is None:
-            return match
-        # the slice's match carried to the estimated stiffness between the slices (.stiffness_secant)
         delta = math.log(est.value) - float(log_k[q])
+        if isinstance(match, str) or secant is None or not abs(delta) > 2.0 * est.sd / est.value:
+            return match  # a carry within twice the estimate's own uncertainty is noise: the slice's as is
+        # the slice's match carried to the estimated stiffness between the slices (.stiffness_secant)
         meas = match[0]
         moved = replace(
             meas,
@@ -324,6 +350,21 @@ class StepFusion:
             slope=meas.slope + secant.slope_per_u * delta,
         )
         return moved, match[1]
+
+    def _measuring_slice(self, est: StiffnessEstimate, chi2: list[float]) -> int:
+        """The slice whose match is the step's measurement: the one nearest the stiffness estimate when that
+        lies within a quarter of the slices' spacing of it (the carry along the stiffness axis is then
+        short), else the better fitting of the two that bracket the estimate (measured: the ``k~`` 28 walker
+        carried from 25.5 is 0.046 m/s off, from 31, which fits it better, 0.006)."""
+        log_k = self._stiffness.log_k
+        u = math.log(est.value)
+        near = int(np.argmin(np.abs(log_k - u)))
+        if est.steps == 0:
+            return int(np.argmin(chi2))
+        if log_k.size == 1 or abs(log_k[near] - u) <= 0.25 * float(np.min(np.diff(log_k))):
+            return near
+        lo = int(np.clip(np.searchsorted(log_k, u) - 1, 0, log_k.size - 2))
+        return lo if chi2[lo] <= chi2[lo + 1] else lo + 1
 
     def _measure_scale(
         self,

@@ -263,6 +263,15 @@ class TemplateBank:
             obs.z, obs.var, self.model_var, self._rows32, self._rows_feasible, self.huber
         )
 
+    def kinematic_speed(self, obs: Observation, wearer: WearerScaling) -> float:
+        """The step's mean CoM speed, mid-stance to mid-stance (library m/s): the median over the candidate
+        slopes' windows of the mean velocity's magnitude (the speed along the ground whatever the slope,
+        hardly moved by a vertical CoM offset)."""
+        v = np.hypot(obs.mean_velocity[:, 0], obs.mean_velocity[:, 1])
+        v = v[np.isfinite(v)]
+        unit = wearer.speed_unit / math.sqrt(self.lib.gravity * self.lib.nominal_length)
+        return float(np.median(v)) / unit if v.size else math.nan
+
     def chi2_near(
         self, obs: Observation, prior: tuple[float, float, Sequence[Sequence[float]]] | None, gate: float
     ) -> np.ndarray:

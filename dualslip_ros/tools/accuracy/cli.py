@@ -102,7 +102,45 @@ def markdown(scores: list[Score]) -> str:
                 f"| {bound} |"
             )
     lines += ["", _pooled_coverage(scores), "", *_calibration(scores), *_transitions(scores)]
+    lines += _stiffness(scores)
     return "\n".join(lines) + "\n"
+
+
+def _stiffness(scores: list[Score]) -> list[str]:
+    """One row per walk of a walker of another leg stiffness (the wearer walks, the stiffness mismatches):
+    the estimator's estimate of it after 10 steps beside the truth, and the templates alone beside the
+    kinematic baseline."""
+    rows = {(s.walk, s.method): s for s in scores}
+    walks = [
+        s.walk
+        for s in scores
+        if s.method == "estimator" and (s.kind == "wearer" or s.walk.startswith("mismatch_stiffness"))
+    ]
+    if not walks:
+        return []
+    lines = [
+        "",
+        "Walkers of another leg stiffness (told mass and leg length only; k = k L/(m g)):",
+        "",
+        (
+            "| walk | split | k true | k after 10 steps (sd) | error | templates slope / speed RMSE "
+            "| estimator slope / speed RMSE | kinematic baseline | actuation |"
+        ),
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for walk in walks:
+        est, tmpl, base = (rows.get((walk, m)) for m in ("estimator", "templates", "kinematic_baseline"))
+        if est is None or tmpl is None or base is None:
+            continue
+        share = "-" if math.isnan(est.actuation_share) else f"{100 * est.actuation_share:.0f} %"
+        lines.append(
+            f"| {walk} | {est.split} | {_fmt(est.true_stiffness, 1)} | {_fmt(est.stiffness_after_10, 1)} "
+            f"({_fmt(est.stiffness_sd_after_10, 2)}) | {_fmt(100 * est.stiffness_error_after_10, 1)} % "
+            f"| {_fmt(tmpl.slope_rmse_deg, 3)} / {_fmt(tmpl.speed_rmse_mps, 4)} "
+            f"| {_fmt(est.slope_rmse_deg, 3)} / {_fmt(est.speed_rmse_mps, 4)} "
+            f"| {_fmt(base.slope_rmse_deg, 3)} / {_fmt(base.speed_rmse_mps, 4)} | {share} |"
+        )
+    return lines
 
 
 def _transitions(scores: list[Score]) -> list[str]:
