@@ -649,7 +649,12 @@ def test_out_of_range_parameters_are_refused_with_the_range(rig: Rig) -> None:
     assert not result.successful and "world_frame" in result.reason
     assert node.get_parameter("body_mass").value == 80.0
     desc = node.describe_parameter("leg_stiffness")
-    assert desc.floating_point_range[0].from_value == 1000.0 and "N/m" in desc.description
+    # 0 is "unset" (the estimator finds the stiffness), so the ROS range starts at 0 and the text says so
+    assert desc.floating_point_range[0].from_value == 0.0 and "N/m" in desc.description
+    assert "0 (unset) or [1000, 200000] N/m" in desc.description
+    low = node.set_parameters([Parameter("leg_stiffness", value=500.0)])[0]
+    assert not low.successful and "0 (unset) or [1000, 200000]" in low.reason
+    assert node.get_parameter("leg_stiffness").value == 0.0
     # an accepted change rebuilds the estimator with the new wearer
     old = node.estimator
     assert node.set_parameters([Parameter("body_mass", value=70.0)])[0].successful
