@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from dualslip_ros.estimator.fusion.stiffness_fit import StiffnessState
-from dualslip_ros.estimator.intent_estimator import EstimatorConfig, IntentEstimate, IntentEstimator
-from dualslip_ros.library.gait_library import load_library
+from dualslip_ros.library.gait_library import GaitLibrary, load_library
 from dualslip_ros.library.stiffness_set import StiffnessSet, load_stiffness_set
 from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk, evaluation_set
+from dualslip_ros.tools.accuracy.methods import StepEstimate, run_method
 
 SLICES = np.array([16.0, 20.0, 25.5, 31.0, 36.0])
 
@@ -69,21 +69,9 @@ def test_state_forgets_and_flags_an_estimate_beyond_the_slices() -> None:
     assert state.steps == 60  # unusable measurements are not counted
 
 
-def _run(walk: EvalWalk, library: StiffnessSet | object) -> list[IntentEstimate]:
-    w = walk.walk
-    est = IntentEstimator(library, w.wearer, EstimatorConfig())  # type: ignore[arg-type]
-    out = []
-    for i in range(w.t.size):
-        t = float(w.t[i])
-        if w.left_valid[i]:
-            est.add_grf(t, "left", w.grf_left[i])
-        if w.right_valid[i]:
-            est.add_grf(t, "right", w.grf_right[i])
-        if w.com_valid[i]:
-            e = est.add_com(t, w.com_position[i], w.com_velocity[i])
-            if e is not None:
-                out.append(e)
-    return out
+def _run(walk: EvalWalk, library: StiffnessSet | GaitLibrary) -> list[StepEstimate]:
+    """The estimator's estimates on ``walk`` as accuracy runs it (every sample in stamp order)."""
+    return list(run_method(walk, "estimator", library).estimates)
 
 
 @pytest.fixture(scope="module")
