@@ -554,7 +554,9 @@ def test_node_and_replay_as_two_processes(ros_context: Any, executor: Any, tmp_p
         def up() -> bool:
             return all(listener.count_publishers(t) > 0 for t in Outputs.TOPICS)
 
-        assert spin_until(executor, lambda: up() or node.poll() is not None, timeout=20.0) and up(), (
+        # the node builds the stiffness slices' templates in itself and in its step process before it
+        # advertises its topics (doc/stiffness.md, Limits): about 15-25 s here, as the demo's 60 s allows
+        assert spin_until(executor, lambda: up() or node.poll() is not None, timeout=60.0) and up(), (
             f"intent_node did not come up:\n{node_log.read_text()}"
         )
         spin_for(executor, 0.5)  # the listener's subscriptions matched on the node's side too
