@@ -511,14 +511,18 @@ def test_record_subprocess_sigint_finalises_the_bag(
     try:
         sent = _feed(executor, make_node("feeder", ros_context, executor), 50)
         spin_until(executor, lambda: False, 0.5)
-        proc.send_signal(signal.SIGINT)
-        proc.wait(timeout=8)
+        # An impatient Ctrl-C: signals keep coming while the recorder closes the bag.
+        deadline = time.monotonic() + 8.0
+        while proc.poll() is None and time.monotonic() < deadline:
+            proc.send_signal(signal.SIGINT)
+            time.sleep(0.002)
+        proc.wait(timeout=1)
     finally:
         if proc.poll() is None:
             proc.kill()
         _, err = proc.communicate(timeout=5)
     assert proc.returncode == 0, err
-    assert "Traceback" not in err
+    assert "Traceback" not in err and "was finalised" in err
     info = bag_info(out)
     assert info.damage is None and info.message_count == 50
     assert [m.msg for m in read_bag(out)] == sent

@@ -13,7 +13,9 @@ finalises the file properly.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -25,6 +27,7 @@ import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from dualslip_ros import __version__
 from dualslip_ros.bags.replay import split_ros_args
@@ -184,17 +187,18 @@ def record_topics(
     stop_after: int | None = None,
     chunk_size: int = 1024 * 1024,
     overwrite: bool = False,
+    stop: threading.Event | None = None,
 ) -> dict[str, int]:
     """Record on ``node`` (spun by ``executor``) into ``output`` until ``duration_s`` has passed, or
-    ``stop_after`` messages were recorded, or the context shuts down; the bag is always finalised.
-    Returns the per-topic message counts."""
+    ``stop_after`` messages were recorded, or ``stop`` is set, or the context shuts down; the bag is
+    always finalised. Returns the per-topic message counts."""
     writer = BagWriter(
         output, provenance(options.topics), chunk_size=chunk_size, atomic=False, overwrite=overwrite
     )
     recorder = Recorder(node, writer, options)
     deadline = None if duration_s is None else time.monotonic() + duration_s
     try:
-        while node.context.ok():
+        while node.context.ok() and not (stop is not None and stop.is_set()):
             if deadline is not None and time.monotonic() >= deadline:
                 break
             if stop_after is not None and sum(recorder.counts.values()) >= stop_after:
@@ -240,6 +244,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def stop_on_signals() -> threading.Event:
+    """An event that SIGINT and SIGTERM set, in place of rclpy's handlers.
+
+    rclpy's handler shuts the context down on a thread of its own and then chains to Python's, whose
+    KeyboardInterrupt can land inside ``BagWriter.close`` and leave the bag without its footer. A flag
+    the record loop polls (every 50 ms) lets the close run to the end; later signals only set it again
+    (``main`` ignores them once the bag is closed, as Python's exit would restore the killing default).
+    """
+    stop = threading.Event()
+
+    def _handler(signum: int, frame: Any) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, _handler)
+    signal.signal(signal.SIGTERM, _handler)
+    return stop
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """CLI entry point: parse, wire a node, record until Ctrl-C/SIGTERM/--duration, finalise the bag."""
     ours, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
@@ -254,7 +276,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ParameterError as exc:
         print(user_message("record", exc), file=sys.stderr)
         return 2
-    rclpy.init(args=["record", *ros_args])
+    stop = stop_on_signals()
+    rclpy.init(args=["record", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("dualslip_record")
     executor = SingleThreadedExecutor()
     executor.add_node(node)
@@ -269,9 +292,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             None,
             args.chunk_size,
             overwrite=args.overwrite,
+            stop=stop,
         )
+        if stop.is_set():
+            print(f"record: stopped; {args.output} was finalised", file=sys.stderr)
         print(f"record: wrote {sum(counts.values())} messages to {args.output}: {counts}")
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:  # shut down from elsewhere; record_topics closed the bag
         print(f"record: stopped; {args.output} was finalised", file=sys.stderr)
     except BagError as exc:
         print(user_message("record", exc), file=sys.stderr)
@@ -280,6 +306,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         executor.remove_node(node)
         node.destroy_node()
         rclpy.try_shutdown()
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
     return code
 
 
