@@ -192,6 +192,8 @@ def test_library_for_another_wearer(tmp_path: Path) -> None:
         "3",
         "--family-range",
         "6",
+        "--family-short",
+        "9",
         "--output",
         str(out),
         "--quiet",
@@ -201,7 +203,7 @@ def test_library_for_another_wearer(tmp_path: Path) -> None:
     assert (lib.mass, lib.stiffness, lib.nominal_length) == (62.0, 15000.0, 0.9)
     assert lib.feasible.all()
     assert np.nanmax(np.abs(lib.residual_eq)) < 1e-8
-    np.testing.assert_allclose(lib.family.relative_step_time, [-0.06, 0.0, 0.06])
+    np.testing.assert_allclose(lib.family.relative_step_time, [-0.09, 0.0, 0.06])  # the short side further
     assert _assert_members_are_gaits(lib) > 0
     # Another wearer walks another gait: the passive seed's walk ratio scales with leg length.
     shipped = load_library(None)
@@ -258,6 +260,7 @@ def test_killed_build_resumes_to_the_identical_library(tmp_path: Path) -> None:
         (["--speeds", "1.0", "--slopes", "0", "--jobs", "0"], "--jobs"),
         (["--speeds", "1.0", "--slopes", "0", "--family-steps", "4"], "odd number"),
         (["--speeds", "1.0", "--slopes", "0", "--family-range", "60"], "family range"),
+        (["--speeds", "1.0", "--slopes", "0", "--family-short", "0"], "family range"),
         (["--speeds", "1.0", "--slopes", "0", "--mass", "0"], "--mass"),
         (["--speeds", "1.0", "--slopes", "0", "--leg-length", "3"], "--leg-length"),
         (["--speeds", "1.0", "--slopes", "0", "--stiffness", "nan"], "--stiffness"),

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dualslip_ros.errors import LibraryError
-from dualslip_ros.library.family import FAMILY_ARRAYS, GaitFamily, family_to_arrays
+from dualslip_ros.errors import LibraryError, ParameterError
+from dualslip_ros.library.family import FAMILY_ARRAYS, GaitFamily, family_to_arrays, relative_step_time_grid
 from dualslip_ros.library.gait_library import GaitLibrary, default_library_path, load_library, save_library
 
 
@@ -64,6 +64,16 @@ def _write_raw(path: Path, lib: GaitLibrary, drop: tuple[str, ...] = (), **overr
         arrays[f.name] = np.array(list(v)) if isinstance(v, tuple) else np.asarray(v)
     np.savez_compressed(path, **arrays)
     return path
+
+
+def test_family_grid_may_reach_further_to_shorter_steps() -> None:
+    np.testing.assert_allclose(relative_step_time_grid(), np.linspace(-0.12, 0.12, 7))
+    r = relative_step_time_grid(9, 0.12, 0.36)
+    np.testing.assert_allclose(r, [-0.36, -0.27, -0.18, -0.09, 0.0, 0.03, 0.06, 0.09, 0.12])
+    assert r[r.size // 2] == 0.0  # the middle member is the default gait
+    np.testing.assert_array_equal(relative_step_time_grid(1, 0.12, 0.3), [0.0])
+    with pytest.raises(ParameterError, match="family range"):
+        relative_step_time_grid(7, 0.12, 0.5)
 
 
 def test_round_trip_keeps_every_array(small: GaitLibrary, tmp_path: Path) -> None:

@@ -88,20 +88,29 @@ OPTIONAL_FAMILY_ARRAYS: tuple[str, ...] = ("tangents", "tangent_setup")
 
 
 def relative_step_time_grid(
-    steps: int = DEFAULT_FAMILY_STEPS, half_range: float = DEFAULT_FAMILY_RANGE
+    steps: int = DEFAULT_FAMILY_STEPS,
+    half_range: float = DEFAULT_FAMILY_RANGE,
+    short_range: float | None = None,
 ) -> np.ndarray:
-    """``linspace(-half_range, half_range, steps)``; ``steps`` odd so that the default gait is a member."""
+    """The family's grid ``r_k``: ``(steps - 1) / 2`` members on each side of the default gait (``r = 0``,
+    the middle one), evenly spaced out to ``-short_range`` (default ``half_range``) and ``+half_range``.
+
+    The sides may differ because the family reaches much further to shorter steps (-18 .. -40 %) than to
+    longer ones (doc/gait_family.md); ``steps`` is odd so that the default gait is a member."""
+    short = half_range if short_range is None else short_range
     if not isinstance(steps, int) or steps < 1 or steps % 2 == 0:
         raise ParameterError(
             f"family steps must be an odd number >= 1 (the middle one is the default gait), got {steps!r}"
         )
-    if not (math.isfinite(half_range) and 0.0 < half_range < 0.5):
-        raise ParameterError(
-            f"family range must be in (0, 50) % of the step duration, got {100 * half_range:g} %"
-        )
+    for value in (half_range, short):
+        if not (math.isfinite(value) and 0.0 < value < 0.5):
+            raise ParameterError(
+                f"family range must be in (0, 50) % of the step duration, got {100 * value:g} %"
+            )
     if steps == 1:
         return np.zeros(1)
-    return np.linspace(-half_range, half_range, steps)
+    side = (steps - 1) // 2
+    return np.concatenate([np.linspace(-short, 0.0, side + 1), np.linspace(0.0, half_range, side + 1)[1:]])
 
 
 def family_settings(settings: OptimiserSettings) -> OptimiserSettings:

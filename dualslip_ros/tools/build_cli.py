@@ -98,6 +98,13 @@ def _parser() -> argparse.ArgumentParser:
         help=f"the family spans +-PCT %% of each cell's default step duration "
         f"(default {100 * DEFAULT_FAMILY_RANGE:g})",
     )
+    p.add_argument(
+        "--family-short",
+        type=float,
+        default=None,
+        metavar="PCT",
+        help="the family's short side reaches -PCT %% instead (default: --family-range)",
+    )
     p.add_argument("--mass", type=float, default=80.0, metavar="KG", help="wearer's mass (default 80 kg)")
     p.add_argument(
         "--stiffness",
@@ -164,9 +171,10 @@ def main(argv: list[str] | None = None) -> int:
         if not (math.isfinite(value) and lo <= value <= hi):
             parser.error(f"--{name.replace('_', '-')} {value:g}: must lie in [{lo:g}, {hi:g}] {unit}")
     try:
-        relative = relative_step_time_grid(args.family_steps, args.family_range / 100.0)
+        short = None if args.family_short is None else args.family_short / 100.0
+        relative = relative_step_time_grid(args.family_steps, args.family_range / 100.0, short)
     except ParameterError as exc:
-        parser.error(f"--family-steps/--family-range: {exc}")
+        parser.error(f"--family-steps/--family-range/--family-short: {exc}")
     model = DualSlipModel(mass=args.mass, stiffness=args.stiffness, nominal_length=args.leg_length)
     settings = OptimiserSettings(tie_break=args.tie_break).for_leg_length(args.leg_length)
     spec = BuildSpec(
