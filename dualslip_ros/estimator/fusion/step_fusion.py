@@ -37,6 +37,9 @@ from dualslip_ros.library.stiffness_set import StiffnessSet
 COUPLING_STEP = 0.01  # m/s: the vertical offset by which the match's dependence on the CoM bias is measured
 STEP_GAP = 0.05  # s: a step that starts further from the previous one's end does not follow it
 COUPLING_EVERY = 4  # steps between two measurements of that dependence
+# steps of stiffness evidence after which a step is matched against the two slices bracketing the estimate
+# only (once its sd is also within a quarter of the slices' least spacing)
+SETTLED_STEPS = 5
 Window = tuple[np.ndarray, np.ndarray]  # a stream's stamps and values over a span
 
 
@@ -315,7 +318,12 @@ class StepFusion:
         banks = self._banks
         if banks.size == 1:
             return run(banks.full[0])
-        got = [run(bank) for bank in banks.comparable]
+        active = self._bracket()
+        got: list[tuple[Measurement, Observation] | str] = [
+            run(bank) if q in active else "not matched" for q, bank in enumerate(banks.comparable)
+        ]
+        if all(isinstance(got[q], str) for q in active):  # the bracket matched nothing: every slice
+            got = [g if q in active else run(banks.comparable[q]) for q, g in enumerate(got)]
         chi2 = [fit_of(g, bank) for g, bank in zip(got, banks.comparable)]
         q = int(np.argmin(chi2))
         fit = got[q]
@@ -331,6 +339,8 @@ class StepFusion:
         if isinstance(fit, str):  # no slice matched the step
             return fit
         q = self.stiffness_slice = self._measuring_slice(est, chi2)
+        if q not in active and got[q] == "not matched":
+            got[q] = run(banks.comparable[q])
         if q != int(np.argmin(chi2)):
             fit = got[q]
             if isinstance(fit, str):
@@ -350,6 +360,22 @@ class StepFusion:
             slope=meas.slope + secant.slope_per_u * delta,
         )
         return moved, match[1]
+
+    def _bracket(self) -> range:
+        """The slices a step is matched against: every one until the stiffness estimate has settled
+        (``SETTLED_STEPS`` steps, its sd within a quarter of the slices' least spacing in ``log k~``), then
+        the two that bracket it (the two at the end it lies beyond). The slice that measures is one of
+        those unless the step's own evidence moves the estimate past a slice (:meth:`_measuring_slice`;
+        that one is then matched too), and the stiffness derivative between slices needs their features
+        only (:func:`..matching.stiffness_secant.stiffness_offset`): the far slices' matches changed
+        nothing but the cost."""
+        log_k = self._stiffness.log_k
+        est = self._stiffness.estimate()
+        every = range(log_k.size)
+        if est.steps < SETTLED_STEPS or not est.sd <= 0.25 * est.value * float(np.min(np.diff(log_k))):
+            return every
+        lo = int(np.clip(np.searchsorted(log_k, math.log(est.value)) - 1, 0, log_k.size - 2))
+        return range(lo, lo + 2)
 
     def _measuring_slice(self, est: StiffnessEstimate, chi2: list[float]) -> int:
         """The slice whose match is the step's measurement: the one nearest the stiffness estimate when that
