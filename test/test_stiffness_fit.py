@@ -5,14 +5,12 @@ template), told their mass and leg length only, beside the single library's matc
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pytest
 
-from dualslip_ros.estimator.config import IntentEstimate
 from dualslip_ros.estimator.fusion.stiffness_fit import StiffnessState
-from dualslip_ros.estimator.intent_estimator import IntentEstimator
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
 from dualslip_ros.library.stiffness_set import StiffnessSet, load_stiffness_set
 from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk, evaluation_set
@@ -120,45 +118,29 @@ def test_a_settled_stiffness_is_matched_at_its_two_bracketing_slices_only(
     stiffness_set, walk = load_stiffness_set(None), wearer_walks[0]
     settled = step_fusion.SETTLED_STEPS
     calls: list[int] = []
-    match = TemplateBank.match
+    per_step: list[int] = []
+    bank_match, step_match = TemplateBank.match, step_fusion.StepFusion._match
 
-    def counted(self: TemplateBank, *args: object) -> object:
+    def counted(self: TemplateBank, *args: Any) -> Any:
         calls.append(id(self))
-        return match(self, *args)  # type: ignore[arg-type]
+        return bank_match(self, *args)
+
+    def one_step(self: step_fusion.StepFusion, *args: Any) -> Any:
+        calls.clear()
+        got = step_match(self, *args)
+        per_step.append(len(calls))
+        return got
 
     monkeypatch.setattr(TemplateBank, "match", counted)
-    per_step: list[int] = []
-
-    def count() -> None:
-        per_step.append(len(calls))
-        calls.clear()
-
-    bracketed = _feed(IntentEstimator(stiffness_set, walk.walk.wearer), walk, count)
+    monkeypatch.setattr(step_fusion.StepFusion, "_match", one_step)
+    bracketed = _run(walk, stiffness_set)
+    steps = list(per_step)
     monkeypatch.setattr(step_fusion, "SETTLED_STEPS", 10**6)  # every slice, every step
-    every = _feed(IntentEstimator(stiffness_set, walk.walk.wearer), walk)
+    every = _run(walk, stiffness_set)
     assert len(every) == len(bracketed) >= 15
-    assert per_step[:settled] == [5] * settled  # at first all five
-    assert max(per_step[10:]) <= 3, per_step  # the bracket's two, and the primary where it measures
+    assert steps[:settled] == [5] * settled  # at first all five
+    assert max(steps[10:]) <= 3, steps  # the bracket's two, and the primary where it measures
     for a, b in zip(bracketed, every):
         assert a.speed == pytest.approx(b.speed, abs=0.005)
         assert math.degrees(abs(a.slope - b.slope)) < 0.1
         assert a.stiffness == pytest.approx(b.stiffness, rel=0.01)
-
-
-def _feed(
-    est: IntentEstimator, walk: EvalWalk, on_estimate: Callable[[], None] = lambda: None
-) -> list[IntentEstimate]:
-    """Every sample of ``walk`` in stamp order; the estimates published (``on_estimate`` called at each)."""
-    w, out = walk.walk, []
-    for i in range(w.t.size):
-        t = float(w.t[i])
-        if w.left_valid[i]:
-            est.add_grf(t, "left", w.grf_left[i])
-        if w.right_valid[i]:
-            est.add_grf(t, "right", w.grf_right[i])
-        if w.com_valid[i]:
-            e = est.add_com(t, w.com_position[i], w.com_velocity[i])
-            if e is not None:
-                out.append(e)
-                on_estimate()
-    return out
