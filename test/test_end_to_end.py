@@ -289,9 +289,14 @@ def replay_into_node(bag: Path, context: Any, executor: Any, rate: float) -> Run
     inputs = [t for t in INPUTS if t in info.topics]
 
     def matched() -> bool:
+        # Both ends of every input: the player's writers see the node's readers and the node sees the
+        # writers (best effort drops what a reader not yet matched would have got), and the listener sees
+        # the outputs.
         pubs = play._publishers  # the player's publishers by topic
-        return all(pubs[t].get_subscription_count() > 0 for t in inputs) and all(
-            listener.count_publishers(t) > 0 for t in Outputs.TOPICS
+        return (
+            all(pubs[t].get_subscription_count() > 0 for t in inputs)
+            and all(node.count_publishers(t) > 0 for t in inputs)
+            and all(listener.count_publishers(t) > 0 for t in Outputs.TOPICS)
         )
 
     stop = threading.Event()
@@ -307,6 +312,7 @@ def replay_into_node(bag: Path, context: Any, executor: Any, rate: float) -> Run
         while not matched():
             assert time.monotonic() < deadline, "DDS did not match the player, node and listener"
             time.sleep(0.01)
+        time.sleep(0.3)  # let the matches settle on both sides
         started = time.monotonic()
         published, damage = play.play_once(ReplaySchedule(info.start_ns, rate, 0, time.monotonic_ns()))
         play.finish(timeout_s=0.5)
