@@ -59,7 +59,7 @@ SLICE_STIFFNESS := 16:12556.8 20:15696 31:24328.8 36:28252.8
 library: install
 	$(RUN)build_library --speeds 1.0:1.6:0.05 --slopes -10:10:0.25 --jobs 2 \
 		--output dualslip_ros/data/gait_library.npz
-	$(RUN)python -m dualslip_ros.library.family_tangents dualslip_ros/data/gait_library.npz --jobs 2
+	$(RUN)python -m dualslip_ros.library.family_tangents dualslip_ros/data/gait_library.npz --jobs 2 --compact
 	for pair in $(SLICE_STIFFNESS); do \
 		file=dualslip_ros/data/stiffness/gait_library_k$${pair%%:*}.npz; \
 		$(RUN)build_library --speeds 1.0:1.6:0.1 --slopes -10:10:0.5 --stiffness $${pair##*:} --jobs 2 \

@@ -59,3 +59,8 @@
     # publish actuation/preview (next step's free-length schedule)
     # type bool
     publish_preview: true
+
+    # publish provisional intent estimates at the gait events within a step (leg B's touchdown, leg A's
+    # lift-off, leg B's mid-stance); the actuation follows the whole steps' alone
+    # type bool
+    provisional_estimates: true

@@ -64,6 +64,8 @@ def _cli(out: Path) -> list[str]:
         "5",
         "--family-range",
         "8",
+        "--family-short",
+        "8",
         "--output",
         str(out),
         "--quiet",
@@ -168,7 +170,7 @@ def test_subgrid_rebuilt_from_scratch_matches_shipped_library(subgrid: GaitLibra
 
 def test_family_members_are_periodic_gaits_of_the_asked_duration(subgrid: GaitLibrary) -> None:
     fam = subgrid.family
-    assert fam is not None and fam.size == 7
+    assert fam is not None and fam.size == 9
     assert _assert_members_are_gaits(subgrid) >= 0.7 * fam.feasible.size
     # Shorter steps are always reached here; the step length follows d = v T.
     assert fam.feasible[:, :, : fam.default_member + 1].all()

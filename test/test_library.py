@@ -67,9 +67,9 @@ def _write_raw(path: Path, lib: GaitLibrary, drop: tuple[str, ...] = (), **overr
 
 
 def test_family_grid_may_reach_further_to_shorter_steps() -> None:
-    np.testing.assert_allclose(relative_step_time_grid(), np.linspace(-0.12, 0.12, 7))
-    r = relative_step_time_grid(9, 0.12, 0.36)
+    r = relative_step_time_grid()  # the shipped libraries' grid
     np.testing.assert_allclose(r, [-0.36, -0.27, -0.18, -0.09, 0.0, 0.03, 0.06, 0.09, 0.12])
+    np.testing.assert_allclose(relative_step_time_grid(7, 0.12, None), np.linspace(-0.12, 0.12, 7))
     assert r[r.size // 2] == 0.0  # the middle member is the default gait
     np.testing.assert_array_equal(relative_step_time_grid(1, 0.12, 0.3), [0.0])
     with pytest.raises(ParameterError, match="family range"):
@@ -281,7 +281,7 @@ def test_family_arrays_are_checked(small: GaitLibrary, tmp_path: Path) -> None:
 def test_shipped_library_holds_the_family(shipped: GaitLibrary) -> None:
     fam = shipped.family
     assert shipped.format_version == 2 and fam is not None
-    np.testing.assert_allclose(fam.relative_step_time, np.linspace(-0.12, 0.12, 7), atol=1e-12)
+    np.testing.assert_allclose(fam.relative_step_time, relative_step_time_grid(), atol=1e-12)
     mid = fam.default_member
     f = shipped.feasible
     # Exact: one file, and the build stores the default gait itself as the middle member.

@@ -36,6 +36,13 @@ def test_embedded_set_spans_the_wearers(embedded: StiffnessSet) -> None:
         assert model == (primary.mass, primary.nominal_length, primary.gravity)
 
 
+def test_embedded_set_fits_the_size_budget_and_shares_one_member_grid(embedded: StiffnessSet) -> None:
+    files = [Path(lib.source) for lib in embedded.libraries]
+    assert sum(f.stat().st_size for f in files) < 60e6  # issue 23's budget for the shipped libraries
+    grids = {tuple(np.round(lib.family.relative_step_time, 9)) for lib in embedded.libraries if lib.family}
+    assert len(grids) == 1 and min(next(iter(grids))) <= -0.3  # the family's short side reaches far
+
+
 def test_comparable_libraries_share_one_grid_and_the_primary_is_subsampled(embedded: StiffnessSet) -> None:
     libs = embedded.comparable()
     ref = libs[0]
@@ -81,6 +88,11 @@ def test_bad_sets_are_refused_in_one_line(tmp_path: Path) -> None:
         StiffnessSet((lib, heavier), 0, "test")
     with pytest.raises(LibraryError, match="at least one"):
         StiffnessSet((), 0, "test")
+    assert lib.family is not None
+    other_grid = dataclasses.replace(lib.family, relative_step_time=lib.family.relative_step_time * 0.5)
+    regridded = dataclasses.replace(lib, family=other_grid, stiffness=lib.stiffness * 2.0, source="regridded")
+    with pytest.raises(LibraryError, match="shares one member grid"):
+        StiffnessSet((lib, regridded), 0, "test")
     primary = load_library(None)
     assert lib.dimensionless_stiffness < primary.dimensionless_stiffness
     narrow = subsample(lib, lib.speeds[:3], lib.slopes[:5])

@@ -19,6 +19,7 @@ import pytest
 from dualslip_ros.estimator.actuation.lookup import ActuationLookup, SliceGaits
 from dualslip_ros.estimator.actuation.reference import ActuationReference, MatchedGait, free_length_bounds
 from dualslip_ros.estimator.actuation.transition import Choice, choose_gait
+from dualslip_ros.estimator.config import PROVISIONAL
 from dualslip_ros.estimator.fusion.intent_filter import StepFit
 from dualslip_ros.estimator.gait_members import GaitMembers
 from dualslip_ros.estimator.intent_estimator import EstimatorConfig, IntentEstimator
@@ -30,6 +31,8 @@ from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk, evaluation_set
 from dualslip_ros.tools.accuracy.methods import kinematic_baseline
 from dualslip_ros.tools.accuracy.metrics import step_of
 from dualslip_ros.tools.accuracy.transitions import seconds_to_within, share_served, the_change
+
+from walks import feed_synthesised
 
 DEG = math.pi / 180.0
 GATE = EstimatorConfig().kinematic_gate
@@ -165,27 +168,11 @@ def test_a_change_of_intent_is_actuated_on_the_new_gait_and_never_on_a_refuted_o
     walk = w.walk
     change = the_change(walk)
     assert change is not None
-    est = IntentEstimator(lib, walk.wearer, EstimatorConfig())
-    stamps: list[float] = []
-    speeds: list[float] = []
-    slopes: list[float] = []
-    asked: list[float] = []
-    refs: list[ActuationReference | None] = []
-    for i in range(walk.t.size):
-        t = float(walk.t[i])
-        if walk.left_valid[i]:
-            est.add_grf(t, "left", walk.grf_left[i])
-        if walk.right_valid[i]:
-            est.add_grf(t, "right", walk.grf_right[i])
-        if not walk.com_valid[i]:
-            continue
-        e = est.add_com(t, walk.com_position[i], walk.com_velocity[i])
-        if e is not None:
-            stamps.append(e.stamp)
-            speeds.append(e.speed)
-            slopes.append(e.slope)
-        asked.append(t)
-        refs.append(est.actuation(t))
+    got, refs, asked = feed_synthesised(IntentEstimator(lib, walk.wearer, EstimatorConfig()), walk)
+    stamps = [e.stamp for e in got]
+    speeds = [e.speed for e in got]
+    slopes = [e.slope for e in got]
+    whole = [PROVISIONAL not in e.flags for e in got]  # a whole step's estimate (the actuation follows those)
     st, at = np.array(stamps), np.array(asked)
     served = np.array([r is not None for r in refs])
     base = kinematic_baseline(walk)
@@ -202,10 +189,13 @@ def test_a_change_of_intent_is_actuated_on_the_new_gait_and_never_on_a_refuted_o
     )
     assert share >= LEAST_SHARE, beside
     assert to_within < base_within, beside
-    # no reference while the latest estimate is about a new step and more than MAX_OFF_DEG off its slope
+    # no reference while the latest whole-step estimate is about a new step and more than MAX_OFF_DEG off its
+    # slope (a provisional estimate is published, not actuated)
+    keep = np.array(whole)
+    st, slopes_whole = st[keep], np.array(slopes)[keep]
     about = step_of(w, st)
     truth = np.array([walk.conditions[min(k, len(walk.conditions) - 1)].slope for k in about])
-    off = (about >= change.step) & (np.abs(np.degrees(np.array(slopes) - truth)) > MAX_OFF_DEG)
+    off = (about >= change.step) & (np.abs(np.degrees(slopes_whole - truth)) > MAX_OFF_DEG)
     latest = np.searchsorted(st, at, side="right") - 1
     driven = served & (latest >= 0) & off[np.maximum(latest, 0)]
     assert not driven.any(), f"{beside}; actuated on {int(driven.sum())} samples by an estimate off the slope"

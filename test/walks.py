@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dualslip_ros.bags.walk_synthesis import SynthesisedWalk
 from dualslip_ros.estimator.intent_estimator import IntentEstimator
 from dualslip_ros.estimator.scaling import Similarity
 from dualslip_ros.library.gait_library import GaitLibrary
@@ -274,6 +275,27 @@ def feed_samples(estimator: IntentEstimator, samples: list, actuation: bool = Fa
         else:
             estimator.add_grf(stamp, stream, vec)
     return estimates, refs
+
+
+def feed_synthesised(estimator: IntentEstimator, walk: SynthesisedWalk) -> tuple[list, list, list[float]]:
+    """Play an evaluation walk (``SynthesisedWalk``: its valid samples, GRF before CoM at a stamp) into
+    ``estimator``; return the estimates, and the actuation (None where withheld) at each CoM sample's stamp
+    with those stamps."""
+    estimates, refs, asked = [], [], []
+    for i in range(walk.t.size):
+        t = float(walk.t[i])
+        if walk.left_valid[i]:
+            estimator.add_grf(t, "left", walk.grf_left[i])
+        if walk.right_valid[i]:
+            estimator.add_grf(t, "right", walk.grf_right[i])
+        if not walk.com_valid[i]:
+            continue
+        est = estimator.add_com(t, walk.com_position[i], walk.com_velocity[i])
+        if est is not None:
+            estimates.append(est)
+        refs.append(estimator.actuation(t))
+        asked.append(t)
+    return estimates, refs, asked
 
 
 def optimiser_templates(lib: GaitLibrary) -> TemplateFn:

@@ -35,6 +35,8 @@ MAY_BE_ZERO = frozenset(
     }
 )
 
+PROVISIONAL = "provisional"  # the flag of an estimate about the step so far, made at a gait event
+
 
 @dataclass(frozen=True)
 class EstimatorConfig:
@@ -49,6 +51,10 @@ class EstimatorConfig:
     step_timeout: float = 2.0  # s without a completed step -> a flagged "no_steps" estimate
     max_step_time: float = 2.5  # s; longer event windows are not a step
     min_swing_time: float = 0.1  # s; a lift-off followed this soon by the same leg's touchdown is a GRF dip
+    # provisional estimates at the gait events within a step (leg B's touchdown, leg A's lift-off, leg B's
+    # mid-stance): the step so far matched against the templates' prefix, flagged "provisional"
+    provisional: bool = True
+    midstance_wait: float = 0.7  # single supports: how long after leg A's lift-off the whole-step one is due
     bins_per_phase: int = 10  # bins per gait phase in the step features
     grf_noise: float = 0.02  # GRF noise std assumed, fraction of body weight
     velocity_noise: float = 0.02  # CoM velocity noise std assumed, m/s
@@ -70,9 +76,11 @@ class EstimatorConfig:
     # 0.011 m/s before the family fit extrapolated beyond the last feasible member, which moves the
     # stiffness +25 % walk's speed from 0.049 to 0.082 m/s; 0.0174 m/s and 0.080 deg before the stiffness
     # slices, whose fit takes the templates' stiffness error off the mismatch and wearer walks and puts a
-    # stiffness biased by a lagged GRF on the sensor walks: 0.0619 m/s on sensor_grf_lag_a)
-    model_error_speed: float = 0.0153
-    model_error_slope_deg: float = 0.104  # deg: the same for the slope
+    # stiffness biased by a lagged GRF on the sensor walks: 0.0619 m/s on sensor_grf_lag_a; 0.0153 m/s and
+    # 0.104 deg before the family's short side, -36 % of the step time: 0.0038 on sensor_grf_lag_a, and
+    # human_incline is fitted at reduced chi2 1.9 now, so counted: 0.062 m/s, 0.39 deg)
+    model_error_speed: float = 0.0118
+    model_error_slope_deg: float = 0.100  # deg: the same for the slope
     model_error_memory: float = 10.0  # steps: correlation time of the templates' error
     # kappa of the misfit term kappa J^-1 (chi2 - dof): 30 against 1, 4, 10 and 100 on the training split
     # (mean slope RMSE 0.143 against 0.174, 0.151, 0.145 and 0.143 deg; human_incline 0.045 against 0.35);
@@ -129,6 +137,10 @@ class EstimatorConfig:
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
+            if f.type in ("bool", bool):  # a switch
+                if not isinstance(v, bool):
+                    raise ParameterError(f"EstimatorConfig.{f.name} must be True or False, got {v!r}")
+                continue
             zero_ok = f.name in MAY_BE_ZERO
             if (
                 isinstance(v, bool)

@@ -32,6 +32,7 @@ from dualslip_ros.estimator.actuation.lookup import ActuationLookup, SliceGaits
 from dualslip_ros.estimator.actuation.reference import ActuationReference, LegActuation
 from dualslip_ros.estimator.actuation.transition import Choice
 from dualslip_ros.estimator.config import (
+    PROVISIONAL,
     STREAMS,
     EstimatorConfig,
     EstimatorStatus,
@@ -40,9 +41,10 @@ from dualslip_ros.estimator.config import (
     with_com_source,
 )
 from dualslip_ros.estimator.fusion.assessment import Verdict
-from dualslip_ros.estimator.fusion.step_fusion import StepFusion, Window, slice_banks
+from dualslip_ros.estimator.fusion.slice_banks import slice_banks
+from dualslip_ros.estimator.fusion.step_fusion import StepFusion, Window
 from dualslip_ros.estimator.scaling import Similarity, WearerScaling
-from dualslip_ros.estimator.segmentation.gait_events import SIDES, StepWindow
+from dualslip_ros.estimator.segmentation.gait_events import SIDES, PartialStep, StepWindow
 from dualslip_ros.estimator.segmentation.input_gate import InputGate, ProblemLog, Stamp
 from dualslip_ros.estimator.segmentation.sample_buffer import SampleBuffer
 from dualslip_ros.estimator.segmentation.segmenter import NonWalk, StepSegmenter
@@ -51,7 +53,10 @@ from dualslip_ros.estimator.step_worker import Job, StepWorker
 from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.library.stiffness_set import StiffnessSet, as_stiffness_set
 
+Item = StepWindow | PartialStep | NonWalk  # what the segmenter hands the step path
+
 __all__ = [
+    "PROVISIONAL",
     "STREAMS",
     "ActuationReference",
     "EstimatorConfig",
@@ -342,26 +347,33 @@ class IntentEstimator:
         return None
 
     def _run_items(
-        self, t: float, items: tuple[tuple[StepWindow | NonWalk, tuple[Window, ...] | None], ...]
+        self, t: float, items: tuple[tuple[Item, tuple[Window, ...] | None], ...]
     ) -> IntentEstimate | None:
         result = None
         for item, data in items:
-            est = self._step(item, t, data) if isinstance(item, StepWindow) else self._non_walk(item, t, data)
+            if isinstance(item, StepWindow):
+                est = self._step(item, t, data)
+            elif isinstance(item, PartialStep):
+                est = self._provisional(item, t, data)
+            else:
+                est = self._non_walk(item, t, data)
             result = est if est is not None else result
         if result is None and (idle := self._segmenter.timed_out(t)) is not None:
             result = self._non_walk(idle, t, self._timeout_samples(idle, t))
         return result
 
-    def _samples(self, item: StepWindow | NonWalk, until: float | None = None) -> tuple[Window, ...]:
-        """The samples ``item`` reads: CoM, and for a step both legs' GRF, over its span; with ``until``
-        copies for the worker, as ``add_com`` at ``until`` saw them (no CoM sample after it)."""
+    def _samples(self, item: Item, until: float | None = None) -> tuple[Window, ...]:
+        """The samples ``item`` reads: CoM, and for a step (or the step so far) both legs' GRF, over its
+        span; with ``until`` copies for the worker, as ``add_com`` at ``until`` saw them (no CoM sample after
+        it)."""
         got: tuple[Window, ...]
-        if isinstance(item, StepWindow):
-            lo, hi = item.lo_b_prev, item.td_a_next
+        if isinstance(item, StepWindow | PartialStep):
+            win = item if isinstance(item, StepWindow) else item.window
+            lo, hi = win.lo_b_prev, win.td_a_next
             got = (
                 self._com.window(lo, hi),
-                self._grf[item.side_a].window(lo, hi),
-                self._grf[item.side_b].window(lo, hi),
+                self._grf[win.side_a].window(lo, hi),
+                self._grf[win.side_b].window(lo, hi),
             )
         else:
             got = (self._com.window(item.start, item.end),)
@@ -396,6 +408,21 @@ class IntentEstimator:
         self._segmenter.last_step_end = win.td_a_next
         verdict, choice, extra = got
         return self._publish(stamp, verdict, choice, win.td_a_next, **extra)
+
+    def _provisional(
+        self, item: PartialStep, stamp: float, data: tuple[Window, ...] | None = None
+    ) -> IntentEstimate | None:
+        """The provisional estimate about the step so far (:meth:`.StepFusion.provisional`): published, but
+        neither the actuation nor the ground estimate the GRF are resolved in follows it."""
+        samples = self._samples(item) if data is None else data
+        got = self._fusion.provisional(item.window, samples, item.phases)
+        if isinstance(got, str):
+            return None  # a step so far without an estimate: the whole step's match follows
+        verdict, extra = got
+        estimate = self._fusion.publish(stamp, verdict, **extra)
+        with self._shared:
+            self.estimate = estimate
+        return estimate
 
     def _non_walk(
         self, item: NonWalk, stamp: float, data: tuple[Window, ...] | None = None

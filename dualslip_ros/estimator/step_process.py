@@ -21,7 +21,8 @@ from typing import Any
 from dualslip_ros.errors import StepFailure
 from dualslip_ros.estimator.config import EstimatorConfig, IntentEstimate
 from dualslip_ros.estimator.fusion.assessment import Verdict
-from dualslip_ros.estimator.fusion.step_fusion import StepFusion, slice_banks
+from dualslip_ros.estimator.fusion.slice_banks import slice_banks
+from dualslip_ros.estimator.fusion.step_fusion import StepFusion
 from dualslip_ros.estimator.scaling import WearerScaling
 from dualslip_ros.library.stiffness_set import StiffnessSet
 
@@ -101,6 +102,9 @@ class RemoteFusion:
 
     def measure(self, *args: Any) -> tuple[Verdict, Any, dict[str, object]] | str:
         return self._call("measure", *args)
+
+    def provisional(self, *args: Any) -> tuple[Verdict, dict[str, object]] | str:
+        return self._call("provisional", *args)
 
     def non_walk(self, *args: Any) -> Verdict:
         return self._call("non_walk", *args)

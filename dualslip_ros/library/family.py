@@ -4,8 +4,8 @@ At one speed ``v`` and slope ``theta`` the constraints of Table 1 and Eqs 14-16 
 zero-cost periodic gaits, not one gait (doc/gait_family.md measures it: three-dimensional at every
 sampled cell). The library samples it along the step duration ``t_END``, the coordinate a walker
 chooses (cadence), at ``T_k = T_0 (1 + r_k)``, with ``T_0`` the step duration of the cell's default
-gait and ``r`` the relative grid (default ``linspace(-0.12, 0.12, 7)``; member ``nf // 2`` is the
-default gait, ``r = 0``).
+gait and ``r`` the relative grid (default -36 .. +12 %, :func:`relative_step_time_grid`; member ``nf // 2``
+is the default gait, ``r = 0``).
 
 Each member is the full optimiser's gait with ``t_END = T_k`` as an added equality, continued
 outwards from the default gait: member ``k +- 1`` seeds member ``k`` (warm start). Where a step fails
@@ -30,8 +30,11 @@ from dualslip_ros.library.template_features import feature_count
 from dualslip_ros.model.dual_slip import DualSlipModel, GaitParameters, simulate_step
 from dualslip_ros.model.optimiser import OptimiserSettings, solve_gait
 
-DEFAULT_FAMILY_STEPS = 7
-DEFAULT_FAMILY_RANGE = 0.12  # half-width of the grid, a fraction of T_0
+DEFAULT_FAMILY_STEPS = 9
+DEFAULT_FAMILY_RANGE = 0.12  # the long side of the grid, a fraction of T_0
+# The short side reaches three times further: the family does (-18 .. -40 %, doc/gait_family.md), and so do
+# the gaits of an independent implementation of the model (14-35 % shorter steps, doc/stiffness.md).
+DEFAULT_FAMILY_SHORT = 0.36
 # Family members are held to this residual (the default gaits are polished to it too).
 FAMILY_RESIDUAL_TOLERANCE = 1e-9
 # SLSQP iterations after the predictor: a member next to its seed takes 1-30; a solve that needs more
@@ -90,10 +93,11 @@ OPTIONAL_FAMILY_ARRAYS: tuple[str, ...] = ("tangents", "tangent_setup")
 def relative_step_time_grid(
     steps: int = DEFAULT_FAMILY_STEPS,
     half_range: float = DEFAULT_FAMILY_RANGE,
-    short_range: float | None = None,
+    short_range: float | None = DEFAULT_FAMILY_SHORT,
 ) -> np.ndarray:
     """The family's grid ``r_k``: ``(steps - 1) / 2`` members on each side of the default gait (``r = 0``,
-    the middle one), evenly spaced out to ``-short_range`` (default ``half_range``) and ``+half_range``.
+    the middle one), evenly spaced out to ``-short_range`` (None: ``half_range``) and ``+half_range``; the
+    default grid is -36, -27, -18, -9, 0, +3, +6, +9, +12 %.
 
     The sides may differ because the family reaches much further to shorter steps (-18 .. -40 %) than to
     longer ones (doc/gait_family.md); ``steps`` is odd so that the default gait is a member."""

@@ -70,6 +70,12 @@ class StiffnessSet:
                     f"{self.source}: {lib.source} has another mass, leg length or gravity than "
                     f"{first.source} (a stiffness set holds one model at several leg stiffnesses)"
                 )
+            if _members(lib) != _members(first):  # the member coordinate of a fit must mean one step time
+                raise LibraryError(
+                    f"{self.source}: {lib.source} samples the gait family at relative step times "
+                    f"{_members(lib)}, {first.source} at {_members(first)} (a stiffness set shares one "
+                    "member grid)"
+                )
 
     @property
     def stiffness(self) -> np.ndarray:
@@ -116,6 +122,13 @@ class StiffnessSet:
         out = list(self.libraries)
         out[self.primary] = subsample(self.primary_library, ref.speeds, ref.slopes)
         return tuple(out)
+
+
+def _members(lib: GaitLibrary) -> tuple[float, ...]:
+    """``lib``'s family grid in % (rounded: equal grids built from one recipe), ``()`` without a family."""
+    if lib.family is None:
+        return ()
+    return tuple(round(100.0 * float(r), 6) for r in lib.family.relative_step_time)
 
 
 def _same(a: np.ndarray, b: np.ndarray) -> bool:

@@ -120,6 +120,12 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
     ),
     ParameterSpec("diagnostics_period", 1.0, "period of the diagnostics message", "s", 0.1, 10.0),
     ParameterSpec("publish_preview", True, "publish actuation/preview (next step's free-length schedule)"),
+    ParameterSpec(
+        "provisional_estimates",
+        True,
+        "publish provisional intent estimates at the gait events within a step (leg B's touchdown, leg A's "
+        "lift-off, leg B's mid-stance); the actuation follows the whole steps' alone",
+    ),
 )
 """All parameters of ``intent_node`` in declaration order (the README's Parameters section has the same
 table)."""
@@ -207,17 +213,20 @@ class NodeSettings:
 
     diagnostics_period: float
     publish_preview: bool
+    provisional_estimates: bool
 
 
 def estimator_config(settings: NodeSettings) -> EstimatorConfig:
     """The estimator's configuration from the node's settings: contact threshold, stale timeout, the CoM
-    source's priors, and a told leg_stiffness as a prior of STIFFNESS_PRIOR_SD."""
+    source's priors, a told leg_stiffness as a prior of STIFFNESS_PRIOR_SD, and the provisional estimates
+    on or off."""
     s = settings
     config = replace(
         EstimatorConfig(),
         contact_threshold=s.contact_threshold,
         stale_timeout=s.stale_timeout,
         stiffness_prior_sd=STIFFNESS_PRIOR_SD if s.leg_stiffness > 0.0 else 0.0,
+        provisional=s.provisional_estimates,
     )
     return with_com_source(config, *s.com_priors)
 

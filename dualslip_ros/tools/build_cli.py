@@ -20,7 +20,12 @@ import numpy as np
 from dualslip_ros.errors import DualSlipError, ParameterError, user_message
 from dualslip_ros.library.build import BuildSpec, Progress, build_library
 from dualslip_ros.library.cluster import dask_runner
-from dualslip_ros.library.family import DEFAULT_FAMILY_RANGE, DEFAULT_FAMILY_STEPS, relative_step_time_grid
+from dualslip_ros.library.family import (
+    DEFAULT_FAMILY_RANGE,
+    DEFAULT_FAMILY_SHORT,
+    DEFAULT_FAMILY_STEPS,
+    relative_step_time_grid,
+)
 from dualslip_ros.model.dual_slip import DualSlipModel
 from dualslip_ros.model.optimiser import TIE_BREAKS, OptimiserSettings
 
@@ -101,9 +106,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--family-short",
         type=float,
-        default=None,
+        default=100 * DEFAULT_FAMILY_SHORT,
         metavar="PCT",
-        help="the family's short side reaches -PCT %% instead (default: --family-range)",
+        help=f"the family's short side reaches -PCT %% of it (default {100 * DEFAULT_FAMILY_SHORT:g}: the "
+        "family reaches much further to shorter steps)",
     )
     p.add_argument("--mass", type=float, default=80.0, metavar="KG", help="wearer's mass (default 80 kg)")
     p.add_argument(
@@ -171,8 +177,9 @@ def main(argv: list[str] | None = None) -> int:
         if not (math.isfinite(value) and lo <= value <= hi):
             parser.error(f"--{name.replace('_', '-')} {value:g}: must lie in [{lo:g}, {hi:g}] {unit}")
     try:
-        short = None if args.family_short is None else args.family_short / 100.0
-        relative = relative_step_time_grid(args.family_steps, args.family_range / 100.0, short)
+        relative = relative_step_time_grid(
+            args.family_steps, args.family_range / 100.0, args.family_short / 100.0
+        )
     except ParameterError as exc:
         parser.error(f"--family-steps/--family-range/--family-short: {exc}")
     model = DualSlipModel(mass=args.mass, stiffness=args.stiffness, nominal_length=args.leg_length)

@@ -9,18 +9,21 @@ given a step's samples and reads nothing else, so the estimator may run it on it
 
 from __future__ import annotations
 
+import copy
 import math
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
 from dualslip_ros.estimator.actuation.transition import Choice, choose_gait
-from dualslip_ros.estimator.config import EstimatorConfig, IntentEstimate
+from dualslip_ros.estimator.config import PROVISIONAL, EstimatorConfig, IntentEstimate
 from dualslip_ros.estimator.fusion.assessment import Assessment, Verdict
 from dualslip_ros.estimator.fusion.com_scale import ScaleEvidence, step_scale
 from dualslip_ros.estimator.fusion.intent_filter import IntentFilter, inv2
+from dualslip_ros.estimator.fusion.slice_banks import SliceBanks
 from dualslip_ros.estimator.fusion.stiffness_fit import StiffnessEstimate, StiffnessState
 from dualslip_ros.estimator.fusion.template_error import KinematicScatter, LegAsymmetry, TemplateError
+from dualslip_ros.estimator.matching.step_prefix import PHASES
 from dualslip_ros.estimator.matching.stiffness_secant import stiffness_offset
 from dualslip_ros.estimator.matching.template_bank import (
     FAMILY_MEMBER_SD_FLOOR,
@@ -31,7 +34,6 @@ from dualslip_ros.estimator.matching.template_bank import (
 )
 from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.estimator.segmentation.gait_events import StepWindow
-from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.library.stiffness_set import StiffnessSet
 
 COUPLING_STEP = 0.01  # m/s: the vertical offset by which the match's dependence on the CoM bias is measured
@@ -41,55 +43,6 @@ COUPLING_EVERY = 4  # steps between two measurements of that dependence
 # only (once its sd is also within a quarter of the slices' least spacing)
 SETTLED_STEPS = 5
 Window = tuple[np.ndarray, np.ndarray]  # a stream's stamps and values over a span
-
-
-def template_bank(
-    library: GaitLibrary, wearer: WearerScaling, config: EstimatorConfig, offset_free: bool
-) -> TemplateBank:
-    """The library's templates for the wearer's contact thresholds (the estimator's and the step path's)."""
-    on = config.contact_threshold / wearer.weight
-    return TemplateBank(
-        library,
-        on,
-        on * config.contact_hysteresis,
-        config.bins_per_phase,
-        config.model_error_scale,
-        config.outlier_threshold,
-        config.member_sd,
-        config.tangent_sd,
-        offset_free,
-    )
-
-
-@dataclass(frozen=True)
-class SliceBanks:
-    """The templates of every stiffness slice: ``comparable`` on the slices' common grid (whose fits the
-    stiffness is found from), ``full`` the one a slice's measurement comes from (the primary at its own
-    resolution; the same object as ``comparable`` for the others)."""
-
-    comparable: tuple[TemplateBank, ...]
-    full: tuple[TemplateBank, ...]
-
-    @property
-    def size(self) -> int:
-        return len(self.full)
-
-    @property
-    def offset_free(self) -> bool:
-        return self.full[0].offset_free
-
-
-def slice_banks(
-    stiffness_set: StiffnessSet, wearer: WearerScaling, config: EstimatorConfig, offset_free: bool
-) -> SliceBanks:
-    """The set's templates for the wearer's contact thresholds (:func:`template_bank` for each slice)."""
-    full = [template_bank(lib, wearer, config, offset_free) for lib in stiffness_set.libraries]
-    if stiffness_set.size == 1:
-        return SliceBanks(tuple(full), tuple(full))
-    comparable = list(full)
-    p = stiffness_set.primary
-    comparable[p] = template_bank(stiffness_set.comparable()[p], wearer, config, offset_free)
-    return SliceBanks(tuple(comparable), tuple(full))
 
 
 class StepFusion:
@@ -213,13 +166,7 @@ class StepFusion:
         self.steps_seen += 1
         red = meas.chi2 / max(meas.dof, 1)
         flt, sim = self._filter, self._sim
-        j = int(np.argmin(np.abs(self._bank.lib.slopes - meas.slope)))
-        mean_v = obs.mean_velocity[j] * np.array([1.0 + scale, 1.0])  # the measured mean again
-        samples = max(int(np.count_nonzero((ct >= obs.ms_a[j]) & (ct <= obs.ms_b[j]))), 1)
-        prior_k = np.full(2, (self.config.velocity_noise**2 / samples + self.config.kinematic_noise**2))
-        r_k = np.diag(prior_k / sim.speed**2)  # the noise model of this step's mean
-        start, end = float(obs.ms_a[j]), float(obs.ms_b[j])
-        step_v = mean_v - self._asymmetry.correction(win.side_b)  # the legs' asymmetry taken off
+        mean_v, step_v, r_k, (start, end) = self._kinematics(meas, obs, ct, scale, win.side_b)
         # the noise of what the filter is given, measured on the walker's own steps
         last, self._last_mean = self._last_mean, end
         contiguous = last is not None and abs(last - start) <= STEP_GAP
@@ -265,33 +212,113 @@ class StepFusion:
             verdict.in_library,
             self.config.kinematic_gate,
         )
+        step_time = win.td_a_next - win.td_b
+        return verdict, choice, self._diagnostics(verdict, meas, red, edge, step_time, error_var)
+
+    def _kinematics(
+        self, meas: Measurement, obs: Observation, ct: np.ndarray, scale: float, side_b: str
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, float]]:
+        """The step's mean CoM velocity from mid-stance to mid-stance at the match's slope (world m/s, the
+        horizontal scale ``scale`` undone), that with the legs' asymmetry taken off (leg B ``side_b``
+        touching down), its noise model (library units) and the span ``(ms_a, ms_b)`` (s)."""
+        j = int(np.argmin(np.abs(self._bank.lib.slopes - meas.slope)))
+        mean_v = obs.mean_velocity[j] * np.array([1.0 + scale, 1.0])  # the measured mean again
+        samples = max(int(np.count_nonzero((ct >= obs.ms_a[j]) & (ct <= obs.ms_b[j]))), 1)
+        prior_k = np.full(2, (self.config.velocity_noise**2 / samples + self.config.kinematic_noise**2))
+        r_k = np.diag(prior_k / self._sim.speed**2)
+        step_v = mean_v - self._asymmetry.correction(side_b)
+        return mean_v, step_v, r_k, (float(obs.ms_a[j]), float(obs.ms_b[j]))
+
+    def provisional(
+        self, win: StepWindow, data: tuple[Window, ...], phases: int
+    ) -> tuple[Verdict, dict[str, object]] | str:
+        """The step so far, its first ``phases`` phases (``win``: the step's window as a gait event sees it,
+        :class:`..segmentation.gait_events.PartialStep`), matched against the templates' matching prefix
+        (:meth:`.TemplateBank.prefix`) of the slice followed and fused into a copy of the filter, with the
+        step's mean velocity once leg B's mid-stance has passed (``phases`` 3): issue 25's provisional
+        estimate, with the covariance of that update and the flag ``provisional``. Nothing the step path
+        keeps changes: the whole step's match at its end stays the measurement. Or why there is none (before
+        the first step, a match on the library's edge or one no gait explains)."""
+        flt = self._filter
+        if not flt.started:
+            return "no provisional estimate before the first step"
+        (ct, cv), grf_a, grf_b = data
+        vel = cv[:, 2:4].copy()
+        vel[:, 0] /= 1.0 + flt.bias[1]  # the CoM scale as the whole step's match takes it
+        bank = self._bank.prefix(phases)
+        got = bank.match(
+            win, (ct, vel), grf_a, grf_b, self.wearer, self._noise, flt.prior(), self.config.change_gate
+        )
+        if isinstance(got, str):
+            return got
+        meas, obs = got
+        red = meas.chi2 / max(meas.dof, 1)
+        if self._at_edge(meas.speed, meas.slope) or red > self.config.reject_fit:
+            return "no provisional estimate: the step so far lies on the library's edge or fits no gait"
+        # the whole step (to leg B's mid-stance) has its mean velocity, as the step's match at its end has
+        step_v = r_k = None
+        mean_v = np.zeros(2)
+        if phases == PHASES:
+            mean_v, step_v, r_k0, _ = self._kinematics(meas, obs, ct, flt.bias[1], win.side_b)
+            step_v = step_v / self._sim.speed
+            r_k = np.diag(self._kinematic_scatter.value(np.diag(r_k0)))
+        flt = copy.deepcopy(flt)
+        flt.update(
+            (meas.speed, meas.slope),
+            flt.template_covariance(meas.information, max(1.0, red)),
+            step_v,
+            r_k,
+            self._misfit(meas.information, meas.chi2 - meas.dof),
+            None if self._coupling_at is None else self._coupling_at[1],
+            bias_used=0.0,
+            model_error=self._template_error.value,
+        )
+        assert flt.mean is not None  # update() has set the state
+        # before leg B's mid-stance no mean velocity: the kinematics neither enter the update nor are judged
+        used = flt.kinematics_used or step_v is None
+        verdict = self.assess.step(flt.mean, flt.error_cov, red, flt.steps, mean_v, used)
+        verdict = replace(verdict, flags=(*verdict.flags, PROVISIONAL), settled=False)
+        error_var = self._template_error.value
+        return verdict, self._diagnostics(verdict, meas, red, False, math.nan, error_var, flt)
+
+    def _diagnostics(
+        self,
+        verdict: Verdict,
+        meas: Measurement,
+        red: float,
+        edge: bool,
+        step_time: float,
+        error_var: np.ndarray,
+        flt: IntentFilter | None = None,
+    ) -> dict[str, object]:
+        """What is published beside ``verdict`` (the estimate's diagnostic fields), from the match ``meas``,
+        the templates' error variance ``error_var`` it was fused with and the filter ``flt`` (None: the step
+        path's own, whose member coordinate it then keeps)."""
+        flt = self._filter if flt is None else flt
+        sim = self._sim
         b_z, scale, _, _ = flt.bias
         sv = self._scale.verdict
         members = self._bank.members
-        self.member = meas.member if members.count > 1 else None
+        member = meas.member if members.count > 1 else None
+        if flt is self._filter:
+            self.member = member
         t_end = members.interpolate(members.events, verdict.speed, verdict.slope, meas.member)[2] * sim.time
-        return (
-            verdict,
-            choice,
-            {
-                "cadence": 60.0 / t_end if t_end > 0.0 else math.nan,
-                "step_time": float(win.td_a_next - win.td_b),
-                "reduced_chi2": float(red),
-                "family_member": math.nan if self.member is None else float(self.member),
-                "velocity_bias": (b_z * sim.speed, scale),
-                "template_error": (
-                    float(math.sqrt(error_var[0]) * sim.speed),
-                    float(math.sqrt(error_var[1])),
-                ),
-                "scale_evidence": (sv.scale, sv.z, sv.identified)
-                if sv.steps
-                else (math.nan, math.nan, False),
-                "template_speed": math.nan if edge else float(meas.speed * sim.speed),
-                "template_slope": math.nan if edge else float(meas.slope),
-                "stiffness": self.stiffness.value,
-                "stiffness_sd": self.stiffness.sd,
-            },
-        )
+        return {
+            "cadence": 60.0 / t_end if t_end > 0.0 else math.nan,
+            "step_time": float(step_time),
+            "reduced_chi2": float(red),
+            "family_member": math.nan if member is None else float(member),
+            "velocity_bias": (b_z * sim.speed, scale),
+            "template_error": (
+                float(math.sqrt(error_var[0]) * sim.speed),
+                float(math.sqrt(error_var[1])),
+            ),
+            "scale_evidence": (sv.scale, sv.z, sv.identified) if sv.steps else (math.nan, math.nan, False),
+            "template_speed": math.nan if edge else float(meas.speed * sim.speed),
+            "template_slope": math.nan if edge else float(meas.slope),
+            "stiffness": self.stiffness.value,
+            "stiffness_sd": self.stiffness.sd,
+        }
 
     def _match(
         self,

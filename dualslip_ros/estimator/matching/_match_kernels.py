@@ -247,7 +247,9 @@ def observe(
     variance of a bin mean is the sample variance over the samples in the bin (at least one), and each
     event time contributes twice its jitter variance to a duration. ``ok`` is False (the arrays
     unfilled) when a mid-stance cannot be found. ``mean_v`` is the world CoM velocity averaged from
-    ``ms_a`` to ``ms_b``.
+    ``ms_a`` to ``ms_b``. The step so far (a provisional match at a gait event): ``td_a_next <= lo_a`` ends
+    it at ``lo_a`` (``ms_b = lo_a``), and ``lo_a = td_b`` too at ``td_b``; the bins of the phases not yet
+    walked then have zero width, and the caller leaves them out.
     """
     nt = sin_s.size
     nbins = 3 * bins
@@ -267,8 +269,11 @@ def observe(
         step_z = (_integral(td_a_next, ct, cv, cum_v, i1, 1) - _integral(td_b, ct, cv, cum_v, i0, 1)) / period
     if not midstance(ct, cv, lo_b_prev, td_b, sin_s, cos_s, ms_a, step_x, step_z):
         return False, z, var, ms, mean_v
-    if not midstance(ct, cv, lo_a, td_a_next, sin_s, cos_s, ms_b, step_x, step_z):
-        return False, z, var, ms, mean_v
+    if td_a_next > lo_a:
+        if not midstance(ct, cv, lo_a, td_a_next, sin_s, cos_s, ms_b, step_x, step_z):
+            return False, z, var, ms, mean_v
+    else:  # the step so far ends at lo_a (or td_b): its later phases have no width, their bins are void
+        ms_b[:] = lo_a
     inv_speed, inv_weight = 1.0 / speed_unit, 1.0 / weight
     cum_a = cumulative(ta, fa)
     cum_b = cumulative(tb, fb)

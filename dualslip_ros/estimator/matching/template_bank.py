@@ -32,16 +32,25 @@ the nuisances, and gives the measurement covariance.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from dualslip_ros.errors import ParameterError
 from dualslip_ros.estimator.gait_members import GaitMembers
 from dualslip_ros.estimator.matching import _match_kernels as _kernels
 from dualslip_ros.estimator.matching import _search_kernels as _search
 from dualslip_ros.estimator.matching.family_fit import FamilyFit, huber_weight
+from dualslip_ros.estimator.matching.step_prefix import (
+    PHASES,
+    durations_of,
+    prefix_mask,
+    prefix_weights,
+    restrict,
+)
 from dualslip_ros.estimator.matching.warm_up import compile_kernels
 from dualslip_ros.estimator.scaling import WearerScaling
 from dualslip_ros.estimator.segmentation.gait_events import StepWindow
@@ -151,9 +160,12 @@ class TemplateBank:
                 threshold_off_bw,
                 self.bins,
             )
-        self.model_var = self._model_variance()
+        self.phases = PHASES  # the whole step; prefix() gives the templates of the step so far
+        self.observed = nf  # the features an observation holds (a prefix's fewer)
+        self._tangent_sd, self._member_sd = tangent_sd, max(member_sd, FAMILY_MEMBER_SD_FLOOR)
+        self._prefixes: dict[int, TemplateBank] = {}
         fam = lib.family
-        self.family_fit: FamilyFit | None = None
+        tangents = None
         if (
             tangent_sd > 0.0
             and nm > 1
@@ -162,15 +174,31 @@ class TemplateBank:
             and fam.tangent_setup is not None
             and int(fam.tangent_setup[0]) == self.bins
         ):
+            tangents = np.asarray(fam.tangents, dtype=float)
+        self._index(tangents)
+        # Per step constants: the candidate slopes' sines and cosines.
+        self._cos_slopes = np.ascontiguousarray(np.cos(lib.slopes), dtype=np.float64)
+        self._sin_slopes = np.ascontiguousarray(np.sin(lib.slopes), dtype=np.float64)
+        self._slopes = _c(lib.slopes)
+        compile_kernels()  # compile now, not in the first step
+
+    def _index(self, tangents: np.ndarray | None) -> None:
+        """What the search and the fits read, from ``features``: the model error, the family fit (with the
+        family's ``tangents``, None: no family fit) and the search's layouts."""
+        lib = self.lib
+        ns, nt, nm, nf = self.features.shape
+        self.model_var = self._model_variance()
+        self.family_fit: FamilyFit | None = None
+        if tangents is not None:
             self.family_fit = FamilyFit(
                 self.features,
                 self.feasible,
-                np.asarray(fam.tangents, dtype=float),
+                tangents,
                 self.model_var,
                 _c(lib.speeds),
                 _c(lib.slopes),
-                tangent_sd,
-                max(member_sd, FAMILY_MEMBER_SD_FLOOR),
+                self._tangent_sd,
+                self._member_sd,
                 self.huber,
             )
         # The grid search's layout: members as rows (float32: half the memory traffic, rounding far below
@@ -194,11 +222,31 @@ class TemplateBank:
                     i1, j1 = min(i0 + 1, ns - 1), min(j0 + 1, nt - 1)
                     ok[i0, j0] = bool(self.feasible[[i0, i1, i0, i1], [j0, j0, j1, j1], k].all())
             self._cell_ok.append(ok)
-        # Per step constants: the candidate slopes' sines and cosines.
-        self._cos_slopes = np.ascontiguousarray(np.cos(lib.slopes), dtype=np.float64)
-        self._sin_slopes = np.ascontiguousarray(np.sin(lib.slopes), dtype=np.float64)
-        self._slopes = _c(lib.slopes)
-        compile_kernels()  # compile now, not in the first step
+
+    def prefix(self, phases: int) -> TemplateBank:
+        """The templates of the step so far, its first ``phases`` phases (:mod:`.step_prefix`): this bank
+        itself for the whole step, else a bank whose features (and family tangents) are the prefix's and
+        whose :meth:`observe` and :meth:`match` take a window of the step so far (built once, then kept)."""
+        if phases == self.phases:
+            return self
+        if self.phases != PHASES:
+            raise ParameterError("a prefix is taken of the whole step's templates")
+        got = self._prefixes.get(phases)
+        if got is None:
+            got = copy.copy(self)  # the library, members and events shared; the arrays below its own
+            got._prefixes = {}
+            got.phases = phases
+            got.observed = int(np.count_nonzero(prefix_mask(self.bins, phases)))
+            w = prefix_weights(durations_of(self.features, self.bins), self.bins, phases)
+            got.features = restrict(self.features, w, self.bins, phases)
+            got.features[~self.feasible] = np.nan
+            tangents = None
+            if self.family_fit is not None:  # the family's two directions (zero where the library has none)
+                two = self.family_fit.directions[..., :2, :]
+                tangents = restrict(two, w[..., None, :], self.bins, phases)
+            got._index(tangents)
+            self._prefixes[phases] = got
+        return got
 
     def _model_variance(self) -> np.ndarray:
         h = self.features
@@ -252,7 +300,14 @@ class TemplateBank:
             self.bins,
             axis=1,
         )
-        centre_velocity(z, widths, self.bins)
+        if self.phases < PHASES:  # the step so far: its walked bins centred on their own mean, the rest void
+            mask = prefix_mask(self.bins, self.phases)
+            widths[:, self.phases * self.bins :] = 0.0
+            centre_velocity(z, widths, self.bins)
+            z[:, ~mask] = 0.0
+            var[:, ~mask] = 1.0
+        else:
+            centre_velocity(z, widths, self.bins)
         return Observation(z=z, var=var, ms_a=ms[:, 0], ms_b=ms[:, 1], mean_velocity=mean_v)
 
     # ---- the likelihood over the grid ------------------------------------------------------
@@ -350,7 +405,7 @@ class TemplateBank:
         kb, cost, speed, slope, info = best
         member = float(kb)
         if len(fits) == 1:
-            return Measurement(speed, slope, info, float(cost), self.nf - 2, (i, j), member, kb)
+            return Measurement(speed, slope, info, float(cost), self.observed - 2, (i, j), member, kb)
         # The member is a nuisance: the information about (speed, slope) is the marginal one,
         # Cov = J^-1 + var(m) g g^T with g = d(speed, slope)/dm along the profile of best fits and
         # var(m) = 2 / (d^2 chi2 / dm^2) from the parabola (that of the family's whole range where it has no
@@ -372,7 +427,7 @@ class TemplateBank:
             info = np.linalg.inv(cov) if np.all(np.isfinite(cov)) else info
         except np.linalg.LinAlgError:
             pass
-        return Measurement(speed, slope, info, float(cost), self.nf - 3, (i, j), member, kb)
+        return Measurement(speed, slope, info, float(cost), self.observed - 3, (i, j), member, kb)
 
     def refit(self, obs: Observation, meas: Measurement) -> tuple[float, float]:
         """``(speed, slope)`` of ``meas``'s member refined again near its node on another observation of the
@@ -393,7 +448,7 @@ class TemplateBank:
             got = self.family_fit.fit(obs.z, obs.var, (i, node[1]), k)
             if got is not None:
                 speed, slope, info, chi2, cell, kb, m = got
-                return Measurement(speed, slope, info, chi2, self.nf - 5, cell, m, kb)
+                return Measurement(speed, slope, info, chi2, self.observed - 5, cell, m, kb)
         return self.refine(obs, node, chi2_grid)
 
     def _refine_member(

@@ -50,6 +50,19 @@ class StepWindow:
         return self.td_a_next - self.lo_b_prev
 
 
+@dataclass(frozen=True)
+class PartialStep:
+    """The step so far at a gait event, for a provisional estimate: the first ``phases`` phases walked.
+    ``window``'s events not yet seen are the last one seen (the convention of the match's observation): at
+    leg B's touchdown (1) ``lo_a = td_a_next = td_b``; at leg A's lift-off (2) ``td_a_next = lo_a``; at the
+    candidate mid-stance of leg B (3, the whole step) ``td_a_next = end``. ``end`` (s): the CoM stream's
+    stamp from which it is due."""
+
+    window: StepWindow
+    phases: int
+    end: float
+
+
 class ContactDetector:
     """Hysteresis + debounce contact state of one leg on the normal GRF ``F_n`` (N)."""
 
@@ -121,3 +134,26 @@ def walking_step(events: list[GaitEvent]) -> StepWindow | None:
     if not (e0.time < e1.time < e2.time < e3.time):
         return None
     return StepWindow(e0.time, e1.time, e2.time, e3.time, side_a=e2.side, side_b=e1.side)
+
+
+def partial_steps(events: list[GaitEvent], midstance_wait: float) -> list[PartialStep]:
+    """The steps so far that the last event opens: at ``TD_B`` after ``TD_A, LO_B`` the first phase, at
+    ``LO_A`` after ``LO_B, TD_B`` the first two and the whole step, due ``midstance_wait`` times single
+    support A's duration after ``LO_A`` (leg B's mid-stance has passed by then in a symmetric gait: it
+    lies halfway through single support)."""
+    if len(events) < 3:
+        return []
+    e0, e1, e2 = events[-3:]
+    if not e0.time < e1.time < e2.time:
+        return []
+    if (e0.kind, e1.kind, e2.kind) == (TOUCHDOWN, LIFTOFF, TOUCHDOWN) and e0.side != e1.side == e2.side:
+        t = e2.time
+        return [PartialStep(StepWindow(e1.time, t, t, t, side_a=e0.side, side_b=e2.side), 1, t)]
+    if (e0.kind, e1.kind, e2.kind) == (LIFTOFF, TOUCHDOWN, LIFTOFF) and e0.side == e1.side != e2.side:
+        lo_b, td_b, lo_a = e0.time, e1.time, e2.time
+        end = lo_a + midstance_wait * (td_b - lo_b)
+        return [
+            PartialStep(StepWindow(lo_b, td_b, lo_a, lo_a, side_a=e2.side, side_b=e1.side), 2, lo_a),
+            PartialStep(StepWindow(lo_b, td_b, lo_a, end, side_a=e2.side, side_b=e1.side), 3, end),
+        ]
+    return []

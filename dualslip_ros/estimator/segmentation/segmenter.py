@@ -26,10 +26,14 @@ from dualslip_ros.estimator.segmentation.gait_events import (
     TOUCHDOWN,
     ContactDetector,
     GaitEvent,
+    PartialStep,
     StepWindow,
+    partial_steps,
     walking_step,
 )
 from dualslip_ros.estimator.segmentation.input_gate import ProblemLog
+
+MAX_PENDING = 16  # items: 4 steps with their steps so far
 
 
 @dataclass(frozen=True)
@@ -58,7 +62,7 @@ class StepSegmenter:
         """Forget the events and the pending steps (after a gap or a reset); the detectors start unknown."""
         self.events: list[GaitEvent] = []
         self._summary: tuple[dict[str, GaitEvent | None], float] | None = None
-        self.pending: list[StepWindow | NonWalk] = []
+        self.pending: list[StepWindow | NonWalk | PartialStep] = []
         self._flight_since: float | None = None
         for d in self.detector.values():
             d.reset()
@@ -99,6 +103,12 @@ class StepSegmenter:
                 self._summary = None
                 if self._flight_since == prev.time:
                     self._flight_since = None
+                # the steps so far that lift-off opened
+                self.pending = [
+                    p
+                    for p in self.pending
+                    if not (isinstance(p, PartialStep) and p.window.lo_a == prev.time and p.phases > 1)
+                ]
                 return
         self.events.append(ev)
         del self.events[:-8]
@@ -107,7 +117,10 @@ class StepSegmenter:
         if ev.kind == LIFTOFF and other.known and not other.in_contact:
             self._flight_since = ev.time
         if ev.kind != TOUCHDOWN:
+            self._add_partial()
             return
+        # a step closes: the steps so far it outlives are not due any more
+        self.pending = [p for p in self.pending if not (isinstance(p, PartialStep) and p.end > ev.time)]
         if self._flight_since is not None:
             start = self._flight_since
             self._flight_since = None
@@ -118,19 +131,28 @@ class StepSegmenter:
         win = walking_step(self.events)
         if win is not None and win.duration <= cfg.max_step_time:
             self.pending.append(win)
-        if len(self.pending) > 4:  # the CoM stream lags far behind: keep the latest steps only
-            del self.pending[:-4]
+        self._add_partial()  # after the step it closes: the next step's first phase
+        if len(self.pending) > MAX_PENDING:  # the CoM stream lags far behind: keep the latest steps only
+            del self.pending[:-MAX_PENDING]
             self._log.note("steps dropped: the com stream lags the grf streams")
 
-    def due(self, t: float) -> list[StepWindow | NonWalk]:
-        """The pending items that end at or before ``t`` (the CoM stream's stamp), oldest first."""
-        out: list[StepWindow | NonWalk] = []
+    def _add_partial(self) -> None:
+        """Queue the steps so far the latest event opens (with ``provisional`` set)."""
+        if self._cfg.provisional:
+            self.pending.extend(partial_steps(self.events, self._cfg.midstance_wait))
+
+    def due(self, t: float) -> list[StepWindow | NonWalk | PartialStep]:
+        """The pending items that end at or before ``t`` (the CoM stream's stamp), oldest first; a step so far
+        only alone (one estimate per CoM sample: it waits for the next one after another item)."""
+        out: list[StepWindow | NonWalk | PartialStep] = []
         while self.pending:
             item = self.pending[0]
             end = item.td_a_next if isinstance(item, StepWindow) else item.end
-            if end > t:
+            if end > t or (isinstance(item, PartialStep) and out):
                 break
             out.append(self.pending.pop(0))
+            if isinstance(item, PartialStep):
+                break
         return out
 
     def timed_out(self, t: float) -> NonWalk | None:

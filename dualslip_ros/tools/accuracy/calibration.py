@@ -23,7 +23,7 @@ from __future__ import annotations
 import argparse
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -52,8 +52,9 @@ class TemplateError:
 def template_error(
     walk: EvalWalk, library: GaitLibrary | StiffnessSet, config: EstimatorConfig
 ) -> TemplateError:
-    """The mean error of the template match alone on ``walk``'s scored steps (biases held at zero)."""
-    est = run_method(walk, "estimator", library, drift_free(config)).estimates
+    """The mean error of the whole steps' template match alone on ``walk``'s scored steps (biases held at
+    zero; the provisional estimates are not made)."""
+    est = run_method(walk, "estimator", library, drift_free(replace(config, provisional=False))).estimates
     conds = walk.walk.conditions
     first = metrics.segments(walk)
     k = metrics.step_of(walk, np.array([e.stamp for e in est]))

@@ -33,7 +33,7 @@ import numpy as np
 
 from dualslip_ros.bags.walk_synthesis import SynthesisedWalk
 from dualslip_ros.errors import ParameterError
-from dualslip_ros.estimator.config import com_source_priors
+from dualslip_ros.estimator.config import PROVISIONAL, com_source_priors
 from dualslip_ros.estimator.intent_estimator import EstimatorConfig, IntentEstimator, with_com_source
 from dualslip_ros.estimator.kinematic_baseline import stride_velocities, touchdown_times
 from dualslip_ros.library.gait_library import GaitLibrary
@@ -135,7 +135,8 @@ def unknown_mean(config: EstimatorConfig) -> EstimatorConfig:
 
 
 def templates_of(estimator: MethodResult) -> MethodResult:
-    """The ``templates`` method from a run of the ``estimator`` method: its steps' template matches alone."""
+    """The ``templates`` method from a run of the ``estimator`` method: its whole steps' template matches
+    alone (not the provisional ones')."""
     alone = tuple(
         StepEstimate(
             e.stamp,
@@ -148,7 +149,7 @@ def templates_of(estimator: MethodResult) -> MethodResult:
             stiffness_sd=e.stiffness_sd,
         )
         for e in estimator.estimates
-        if math.isfinite(e.template_speed) and math.isfinite(e.template_slope)
+        if math.isfinite(e.template_speed) and math.isfinite(e.template_slope) and PROVISIONAL not in e.flags
     )
     return MethodResult("templates", alone, math.nan)
 

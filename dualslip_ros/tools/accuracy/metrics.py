@@ -13,7 +13,13 @@
   new intent (NaN without a change, inf when it never does);
 * ``change``, ``steps_to_within``, ``seconds_to_within``, ``actuation_share_after_change``,
   ``slope_rmse_after_change_deg``: around the change of a walk with one change of intent
-  (:mod:`.transitions`; empty and NaN on other walks).
+  (:mod:`.transitions`; empty and NaN on other walks), over every published estimate, the provisional
+  ones included;
+* ``n_provisional``, ``provisional_slope_rmse_deg``, ``provisional_speed_rmse_mps``: the provisional
+  estimates (flag ``provisional``, made at the gait events within a step) and their RMSEs against the
+  intent of the step their stamp falls in, scored from the 4th step of each segment on as above.
+
+Every other column is of the whole-step estimates alone.
 """
 
 from __future__ import annotations
@@ -25,8 +31,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from dualslip_ros.bags.walk_synthesis import StepCondition
+from dualslip_ros.estimator.config import PROVISIONAL
 from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk
-from dualslip_ros.tools.accuracy.methods import MethodResult
+from dualslip_ros.tools.accuracy.methods import MethodResult, StepEstimate
 from dualslip_ros.tools.accuracy.transitions import WITHIN_SLOPE_DEG, WITHIN_SPEED, transition_score
 
 SETTLE_STEPS = 3  # estimates about steps 0..2 of a segment are not scored
@@ -55,6 +62,9 @@ COLUMNS = (
     "seconds_to_within",
     "actuation_share_after_change",
     "slope_rmse_after_change_deg",
+    "n_provisional",
+    "provisional_slope_rmse_deg",
+    "provisional_speed_rmse_mps",
     "true_stiffness",
     "stiffness_after_10",
     "stiffness_sd_after_10",
@@ -89,6 +99,9 @@ class Score:
     seconds_to_within: float
     actuation_share_after_change: float
     slope_rmse_after_change_deg: float
+    n_provisional: int = 0
+    provisional_slope_rmse_deg: float = math.nan
+    provisional_speed_rmse_mps: float = math.nan
     true_stiffness: float = math.nan  # the walker's k L/(m g)
     stiffness_after_10: float = math.nan  # the estimate published after STIFFNESS_STEPS steps
     stiffness_sd_after_10: float = math.nan
@@ -120,7 +133,7 @@ def step_of(walk: EvalWalk, stamps: np.ndarray) -> np.ndarray:
 
 def score(walk: EvalWalk, result: MethodResult) -> Score:
     """The row of ``result`` on ``walk``."""
-    est = result.estimates
+    est = [e for e in result.estimates if PROVISIONAL not in e.flags]
     conds = walk.walk.conditions
     first = segments(walk)
     stamps = np.array([e.stamp for e in est])
@@ -141,6 +154,7 @@ def score(walk: EvalWalk, result: MethodResult) -> Score:
     flags = Counter(f for i, e in enumerate(est) if scored[i] for f in e.flags)
     n = int(scored.sum())
     tr = transition_score(walk.walk, result)
+    n_provisional, provisional_slope, provisional_speed = _provisional_scores(walk, result)
     return Score(
         walk=walk.name,
         kind=walk.kind,
@@ -166,16 +180,35 @@ def score(walk: EvalWalk, result: MethodResult) -> Score:
         seconds_to_within=tr.seconds_to_within,
         actuation_share_after_change=tr.actuation_share_after_change,
         slope_rmse_after_change_deg=tr.slope_rmse_after_change_deg,
-        **_stiffness_scores(walk, result),
+        n_provisional=n_provisional,
+        provisional_slope_rmse_deg=provisional_slope,
+        provisional_speed_rmse_mps=provisional_speed,
+        **_stiffness_scores(walk, est),
     )
 
 
-def _stiffness_scores(walk: EvalWalk, result: MethodResult) -> dict[str, float]:
-    """The walker's true k L/(m g) and the estimate published after STIFFNESS_STEPS steps, where the method
-    estimates it."""
+def _provisional_scores(walk: EvalWalk, result: MethodResult) -> tuple[int, float, float]:
+    """``n_provisional`` and the provisional estimates' slope (deg) and speed (m/s) RMSEs (module
+    docstring)."""
+    est = [e for e in result.estimates if PROVISIONAL in e.flags]
+    if not est:
+        return 0, math.nan, math.nan
+    conds, first = walk.walk.conditions, segments(walk)
+    stamps = np.array([e.stamp for e in est])
+    k = np.searchsorted(walk.walk.step_start, stamps, side="right") - 1
+    kk = np.clip(k, 0, len(conds) - 1)
+    scored = (k >= 0) & (k < len(conds)) & (kk - first[kk] >= SETTLE_STEPS)
+    e_speed = np.array([e.speed - conds[i].speed for e, i in zip(est, kk)])[scored]
+    e_slope = np.degrees([e.slope - conds[i].slope for e, i in zip(est, kk)])[scored]
+    return len(est), _rms(e_slope), _rms(e_speed)
+
+
+def _stiffness_scores(walk: EvalWalk, estimates: list[StepEstimate]) -> dict[str, float]:
+    """The walker's true k L/(m g) and the whole-step estimate published after STIFFNESS_STEPS steps, where
+    the method estimates it."""
     w = walk.walk
     true = w.stiffness * w.wearer.leg_length / w.wearer.weight
-    est = [e for e in result.estimates if math.isfinite(e.stiffness)]
+    est = [e for e in estimates if math.isfinite(e.stiffness)]
     if len(est) < STIFFNESS_STEPS:
         return {"true_stiffness": true}
     e = est[STIFFNESS_STEPS - 1]

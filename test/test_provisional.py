@@ -1,0 +1,146 @@
+"""Provisional estimates within a step (issue 25): the steps so far that the gait events open, the
+templates' prefix, and the estimator on evaluation walks of the test split (made by the baseline
+generator, not from the library's templates), beside the estimator without them and the kinematic baseline.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dualslip_ros.errors import ParameterError
+from dualslip_ros.estimator.config import PROVISIONAL, EstimatorConfig
+from dualslip_ros.estimator.intent_estimator import IntentEstimator
+from dualslip_ros.estimator.matching.step_prefix import prefix_mask, prefix_weights, restrict
+from dualslip_ros.estimator.segmentation.gait_events import (
+    LIFTOFF,
+    TOUCHDOWN,
+    GaitEvent,
+    PartialStep,
+    StepWindow,
+    partial_steps,
+)
+from dualslip_ros.library.gait_library import GaitLibrary, load_library
+from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk, evaluation_set
+from dualslip_ros.tools.accuracy.methods import kinematic_baseline
+from dualslip_ros.tools.accuracy.transitions import held_rmse_deg, seconds_to_within, the_change
+
+from walks import feed_synthesised
+
+BINS = 10
+
+
+def test_the_gait_events_open_the_steps_so_far() -> None:
+    ev = [GaitEvent(0.0, TOUCHDOWN, "right"), GaitEvent(0.1, LIFTOFF, "left")]
+    assert partial_steps(ev, 0.7) == []  # leg B has lifted off: nothing walked of the step yet
+    ev.append(GaitEvent(0.5, TOUCHDOWN, "left"))
+    one = StepWindow(0.1, 0.5, 0.5, 0.5, side_a="right", side_b="left")
+    assert partial_steps(ev, 0.7) == [PartialStep(one, 1, 0.5)]
+    ev.append(GaitEvent(0.6, LIFTOFF, "right"))
+    got = partial_steps(ev, 0.7)
+    assert [(p.phases, p.end) for p in got] == [(2, 0.6), (3, pytest.approx(0.6 + 0.7 * 0.4))]
+    assert got[0].window == StepWindow(0.1, 0.5, 0.6, 0.6, side_a="right", side_b="left")
+    assert got[1].window.td_a_next == got[1].end
+    # not a walking pattern: a flight (both legs off) and a leg touching down twice
+    assert partial_steps([GaitEvent(0.0, LIFTOFF, "right"), *ev[1:3]], 0.7) == []
+    assert partial_steps([*ev[:2], GaitEvent(0.5, TOUCHDOWN, "right")], 0.7) == []
+
+
+def test_the_prefix_holds_the_walked_phases_centred_and_nothing_else() -> None:
+    rng = np.random.default_rng(3)
+    f = rng.normal(size=(4, 6 * 3 * BINS + 3))
+    f[:, -3:] = rng.uniform(0.5, 2.0, size=(4, 3))  # phase durations
+    with pytest.raises(ParameterError, match="1 to 3 phases"):
+        prefix_mask(BINS, 0)
+    for phases in (1, 2):
+        mask = prefix_mask(BINS, phases)
+        assert mask.sum() == 6 * phases * BINS + phases
+        w = prefix_weights(f[:, -3:], BINS, phases)
+        np.testing.assert_allclose(w.sum(axis=1), 1.0)
+        got = restrict(f, w, BINS, phases)
+        assert np.all(got[:, ~mask] == 0.0)
+        for signal in (0, 1):  # the CoM velocity: about its own mean over the walked bins
+            block = got[:, signal * 3 * BINS : signal * 3 * BINS + phases * BINS]
+            np.testing.assert_allclose(np.sum(block * w, axis=1), 0.0, atol=1e-12)
+        forces = slice(2 * 3 * BINS, 2 * 3 * BINS + phases * BINS)
+        np.testing.assert_array_equal(got[:, forces], f[:, forces])  # the GRF as they are
+        # linear for given weights: the family's tangents map as the features do
+        g = rng.normal(size=f.shape)
+        np.testing.assert_allclose(restrict(f + g, w, BINS, phases), got + restrict(g, w, BINS, phases))
+
+
+@pytest.fixture(scope="module")
+def lib() -> GaitLibrary:
+    return load_library(None)
+
+
+@pytest.fixture(scope="module")
+def walks() -> dict[str, EvalWalk]:
+    return {w.name: w for w in evaluation_set("test")}
+
+
+def _run(lib: GaitLibrary, w: EvalWalk, provisional: bool) -> tuple[list, list]:
+    """The estimates published and the actuation at every CoM sample."""
+    est = IntentEstimator(lib, w.walk.wearer, EstimatorConfig(provisional=provisional))
+    estimates, refs, _ = feed_synthesised(est, w.walk)
+    return estimates, refs
+
+
+def test_provisional_estimates_come_between_the_steps_and_change_none_of_theirs(
+    lib: GaitLibrary, walks: dict[str, EvalWalk]
+) -> None:
+    """On a constant walk (1.10 m/s, +6 deg, step time 7 % off the library's): up to three provisional
+    estimates a step, each stamped between two whole-step estimates, within 1 deg and 0.05 m/s once the
+    filter has three steps; the whole-step estimates and the actuation are those of the estimator without
+    them, number for number."""
+    w = walks["family_incline_1.10_6deg"]
+    plain, plain_refs = _run(lib, w, provisional=False)
+    both, refs = _run(lib, w, provisional=True)
+    whole = [e for e in both if PROVISIONAL not in e.flags]
+    prov = [e for e in both if PROVISIONAL in e.flags]
+    assert [(e.stamp, e.speed, e.slope) for e in whole] == [(e.stamp, e.speed, e.slope) for e in plain]
+    for a, b in zip(whole, plain):
+        np.testing.assert_array_equal(a.covariance, b.covariance)
+    assert refs == plain_refs
+    stamps = np.array([e.stamp for e in whole])
+    per_step = np.bincount(np.searchsorted(stamps, [e.stamp for e in prov]), minlength=stamps.size + 1)
+    assert per_step[1:-1].max() <= 3 and np.median(per_step[1:-1]) >= 2
+    assert not set(stamps) & {e.stamp for e in prov}
+    truth_v, truth_th = float(np.median(w.walk.truth_speed)), float(np.median(w.walk.truth_slope))
+    late = [e for e in prov if e.steps > 3]
+    assert late
+    assert max(abs(e.speed - truth_v) for e in late) < 0.05
+    assert max(abs(math.degrees(e.slope - truth_th)) for e in late) < 1.0
+    assert all(e.covariance[1, 1] > 0.0 for e in prov)
+
+
+@pytest.mark.parametrize("name", ["transition_slope_-6.6to+6.9_1.46", "transition_slope_0to-3.1_1.12"])
+def test_at_a_change_the_provisional_estimates_take_the_new_slope_sooner(
+    lib: GaitLibrary, walks: dict[str, EvalWalk], name: str
+) -> None:
+    """Test-split transitions: with the provisional estimates the estimate is within 1 deg and 0.05 m/s for
+    good sooner than without them, and the slope held over the 3 steps from the change is nearer the truth
+    than without them and than the kinematic baseline's (the figures beside each other in the message)."""
+    walk = walks[name].walk
+    change = the_change(walk)
+    assert change is not None
+    window = walk.com_valid & (walk.t >= change.time) & (walk.t < change.window_end)
+    at, truth = walk.t[window], walk.truth_slope[window]
+
+    def scores(est: list) -> tuple[float, float]:
+        st = np.array([e.stamp for e in est])
+        v, th = np.array([e.speed for e in est]), np.array([e.slope for e in est])
+        return seconds_to_within(change, st, v, th) / change.step_time, held_rmse_deg(st, th, at, truth)
+
+    with_prov, without = scores(_run(lib, walks[name], True)[0]), scores(_run(lib, walks[name], False)[0])
+    base = kinematic_baseline(walk)
+    base_rmse = held_rmse_deg(np.array([b.stamp for b in base]), np.array([b.slope for b in base]), at, truth)
+    beside = (
+        f"{name}: steps to within {with_prov[0]:.2f} (without provisional {without[0]:.2f}); held slope "
+        f"RMSE over 3 steps {with_prov[1]:.2f} deg (without {without[1]:.2f}, kinematic baseline "
+        f"{base_rmse:.2f})"
+    )
+    assert with_prov[0] < without[0], beside
+    assert with_prov[1] < min(without[1], base_rmse), beside
