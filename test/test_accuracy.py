@@ -158,9 +158,18 @@ def test_score_of_known_estimates() -> None:
         ests.append(
             StepEstimate(stamp, c.speed + 0.01, slope, 0.02, math.radians(0.2), ("x",) if k == 3 else ())
         )
-    s = score(walk, MethodResult("m", tuple(ests), 0.5))
+    # provisional estimates (stamped within steps 4 and 10, 2 deg off) are scored apart from the whole steps'
+    prov = [
+        StepEstimate(
+            t0 + 0.5 * k + 0.25, 1.2, conds[k].slope + math.radians(2.0), 0.02, 0.01, (), provisional=True
+        )
+        for k in (4, 10)
+    ]
+    s = score(walk, MethodResult("m", tuple(sorted(ests + prov, key=lambda e: e.stamp)), 0.5))
+    assert s.n_provisional == 2 and s.provisional_slope_rmse_deg == pytest.approx(2.0)
+    assert s.provisional_speed_rmse_mps == pytest.approx(0.0)
     # scored: steps 3-5 and 9-11 (from the 4th step of each segment)
-    assert s.n_scored == 6
+    assert s.n_scored == 6 and s.n_estimates == len(ests)
     assert s.speed_rmse_mps == pytest.approx(0.01) and s.speed_bias_mps == pytest.approx(0.01)
     assert s.slope_rmse_deg == pytest.approx(0.1) and s.slope_bias_deg == pytest.approx(0.1)
     assert s.coverage_2sigma == pytest.approx(1.0)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from dualslip_ros.errors import ParameterError
-from dualslip_ros.estimator.config import PROVISIONAL, EstimatorConfig
+from dualslip_ros.estimator.config import EstimatorConfig
 from dualslip_ros.estimator.intent_estimator import IntentEstimator
 from dualslip_ros.estimator.matching.step_prefix import prefix_mask, prefix_weights, restrict
 from dualslip_ros.estimator.segmentation.gait_events import (
@@ -98,8 +98,8 @@ def test_provisional_estimates_come_between_the_steps_and_change_none_of_theirs(
     w = walks["family_incline_1.10_6deg"]
     plain, plain_refs = _run(lib, w, provisional=False)
     both, refs = _run(lib, w, provisional=True)
-    whole = [e for e in both if PROVISIONAL not in e.flags]
-    prov = [e for e in both if PROVISIONAL in e.flags]
+    whole = [e for e in both if not e.provisional]
+    prov = [e for e in both if e.provisional]
     assert [(e.stamp, e.speed, e.slope) for e in whole] == [(e.stamp, e.speed, e.slope) for e in plain]
     for a, b in zip(whole, plain):
         np.testing.assert_array_equal(a.covariance, b.covariance)

@@ -19,7 +19,6 @@ import pytest
 from dualslip_ros.estimator.actuation.lookup import ActuationLookup, SliceGaits
 from dualslip_ros.estimator.actuation.reference import ActuationReference, MatchedGait, free_length_bounds
 from dualslip_ros.estimator.actuation.transition import Choice, choose_gait
-from dualslip_ros.estimator.config import PROVISIONAL
 from dualslip_ros.estimator.fusion.intent_filter import StepFit
 from dualslip_ros.estimator.gait_members import GaitMembers
 from dualslip_ros.estimator.intent_estimator import EstimatorConfig, IntentEstimator
@@ -172,7 +171,7 @@ def test_a_change_of_intent_is_actuated_on_the_new_gait_and_never_on_a_refuted_o
     stamps = [e.stamp for e in got]
     speeds = [e.speed for e in got]
     slopes = [e.slope for e in got]
-    whole = [PROVISIONAL not in e.flags for e in got]  # a whole step's estimate (the actuation follows those)
+    whole = [not e.provisional for e in got]  # a whole step's estimate (the actuation follows those)
     st, at = np.array(stamps), np.array(asked)
     served = np.array([r is not None for r in refs])
     base = kinematic_baseline(walk)

@@ -255,18 +255,23 @@ def standing(duration: float = 6.0, rate: float = 500.0, mass: float = 80.0, see
     return Walk(t, pos, vel, t.copy(), left, right, np.array([t[-1]]), np.zeros(1), np.zeros(1))
 
 
-def feed(estimator: IntentEstimator, walk: Walk, actuation: bool = False) -> tuple[list, list]:
-    """Play ``walk`` into ``estimator`` in stamp order; return the estimates and actuation references."""
-    return feed_samples(estimator, walk.samples(), actuation)
+def feed(
+    estimator: IntentEstimator, walk: Walk, actuation: bool = False, provisional: bool = False
+) -> tuple[list, list]:
+    """Play ``walk`` into ``estimator`` in stamp order; return the whole steps' estimates (``provisional``:
+    the provisional ones within the steps too) and the actuation references."""
+    return feed_samples(estimator, walk.samples(), actuation, provisional)
 
 
-def feed_samples(estimator: IntentEstimator, samples: list, actuation: bool = False) -> tuple[list, list]:
+def feed_samples(
+    estimator: IntentEstimator, samples: list, actuation: bool = False, provisional: bool = False
+) -> tuple[list, list]:
     """Play ``(stamp, stream, vec, vel)`` samples in the given order (see :meth:`Walk.samples`)."""
     estimates, refs = [], []
     for stamp, stream, vec, vel in samples:
         if stream == "com":
             est = estimator.add_com(stamp, vec, vel)
-            if est is not None:
+            if est is not None and (provisional or not est.provisional):
                 estimates.append(est)
             if actuation:
                 ref = estimator.actuation(stamp)

@@ -35,8 +35,6 @@ MAY_BE_ZERO = frozenset(
     }
 )
 
-PROVISIONAL = "provisional"  # the flag of an estimate about the step so far, made at a gait event
-
 
 @dataclass(frozen=True)
 class EstimatorConfig:
@@ -188,6 +186,8 @@ class IntentEstimate:
     # (fusion/stiffness_fit.py; sd NaN where the library has one stiffness: the value is then that library's)
     stiffness: float = math.nan
     stiffness_sd: float = math.nan
+    # an estimate about the step so far, made at a gait event within it (not followed by the actuation)
+    provisional: bool = False
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,6 @@ from dualslip_ros.estimator.actuation.lookup import ActuationLookup, SliceGaits
 from dualslip_ros.estimator.actuation.reference import ActuationReference, LegActuation
 from dualslip_ros.estimator.actuation.transition import Choice
 from dualslip_ros.estimator.config import (
-    PROVISIONAL,
     STREAMS,
     EstimatorConfig,
     EstimatorStatus,
@@ -56,7 +55,6 @@ from dualslip_ros.library.stiffness_set import StiffnessSet, as_stiffness_set
 Item = StepWindow | PartialStep | NonWalk  # what the segmenter hands the step path
 
 __all__ = [
-    "PROVISIONAL",
     "STREAMS",
     "ActuationReference",
     "EstimatorConfig",

@@ -144,6 +144,7 @@ def diagnostics_content(d: DiagnosticsInput) -> tuple[bytes, str, list[tuple[str
         ("confidence", _fmt(estimate.confidence if estimate else math.nan, 2)),
         ("in library", str(bool(estimate.in_library)) if estimate else "n/a"),
         ("flags", ", ".join(estimate.flags) if estimate else ""),
+        ("provisional", str(bool(estimate.provisional)) if estimate else "n/a"),
         ("cadence [steps/min]", _fmt(estimate.cadence if estimate else math.nan, 1)),
         ("step time [s]", _fmt(estimate.step_time if estimate else math.nan, 3)),
         ("reduced chi2", _fmt(estimate.reduced_chi2 if estimate else math.nan, 1)),

@@ -38,7 +38,6 @@ from trajectory_msgs.msg import JointTrajectory
 
 from dualslip_ros.errors import CdrError, LibraryError, ParameterError
 from dualslip_ros.estimator.intent_estimator import (
-    PROVISIONAL,
     STREAMS,
     ActuationReference,
     EstimatorConfig,
@@ -289,7 +288,7 @@ class IntentNode(Node):
             self._in_ns_sum += dt
             self._in_ns_max = max(self._in_ns_max, dt)
             self._in_count += 1
-            if not self._monitor.any_stale and PROVISIONAL not in estimate.flags:  # the actuation's next step
+            if not self._monitor.any_stale and not estimate.provisional:  # the actuation's next step
                 self._publish_preview(estimate, self._estimator.actuation(estimate.stamp), stamp_msg)
         except Exception as exc:  # noqa: BLE001 - see _com
             self._internal_error(exc)

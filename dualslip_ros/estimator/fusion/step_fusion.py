@@ -16,7 +16,7 @@ from dataclasses import replace
 import numpy as np
 
 from dualslip_ros.estimator.actuation.transition import Choice, choose_gait
-from dualslip_ros.estimator.config import PROVISIONAL, EstimatorConfig, IntentEstimate
+from dualslip_ros.estimator.config import EstimatorConfig, IntentEstimate
 from dualslip_ros.estimator.fusion.assessment import Assessment, Verdict
 from dualslip_ros.estimator.fusion.com_scale import ScaleEvidence, step_scale
 from dualslip_ros.estimator.fusion.intent_filter import IntentFilter, inv2
@@ -232,13 +232,11 @@ class StepFusion:
     def provisional(
         self, win: StepWindow, data: tuple[Window, ...], phases: int
     ) -> tuple[Verdict, dict[str, object]] | str:
-        """The step so far, its first ``phases`` phases (``win``: the step's window as a gait event sees it,
-        :class:`..segmentation.gait_events.PartialStep`), matched against the templates' matching prefix
-        (:meth:`.TemplateBank.prefix`) of the slice followed and fused into a copy of the filter, with the
-        step's mean velocity once leg B's mid-stance has passed (``phases`` 3): issue 25's provisional
-        estimate, with the covariance of that update and the flag ``provisional``. Nothing the step path
-        keeps changes: the whole step's match at its end stays the measurement. Or why there is none (before
-        the first step, a match on the library's edge or one no gait explains)."""
+        """The step so far, its first ``phases`` phases (``win``: a ``PartialStep``'s), matched against the
+        templates' prefix (:meth:`.TemplateBank.prefix`) of the slice followed, fused into a filter copy
+        with the step's mean velocity once leg B's mid-stance has passed (``phases`` 3): the provisional
+        estimate, with that update's covariance and ``provisional`` set; nothing the step path keeps
+        changes. Or why there is none (before the first step, on the library's edge, no gait fits it)."""
         flt = self._filter
         if not flt.started:
             return "no provisional estimate before the first step"
@@ -277,9 +275,8 @@ class StepFusion:
         # before leg B's mid-stance no mean velocity: the kinematics neither enter the update nor are judged
         used = flt.kinematics_used or step_v is None
         verdict = self.assess.step(flt.mean, flt.error_cov, red, flt.steps, mean_v, used)
-        verdict = replace(verdict, flags=(*verdict.flags, PROVISIONAL), settled=False)
-        error_var = self._template_error.value
-        return verdict, self._diagnostics(verdict, meas, red, False, math.nan, error_var, flt)
+        extra = self._diagnostics(verdict, meas, red, False, math.nan, self._template_error.value, flt)
+        return replace(verdict, settled=False), {**extra, "provisional": True}
 
     def _diagnostics(
         self,

@@ -62,3 +62,24 @@ def durations_of(features: np.ndarray, bins: int) -> np.ndarray:
     """The three phase durations ``(..., 3)`` held at the end of features ``(..., nf)``."""
     start = N_SIGNALS * PHASES * bins
     return features[..., start : start + PHASES]
+
+
+def prefix_arrays(
+    features: np.ndarray, tangents: np.ndarray | None, feasible: np.ndarray, bins: int, phases: int
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """A bank's features (ns, nt, nm, nf) and family tangents (ns, nt, nm, 2, nf; None: none) as the prefix
+    of ``phases`` phases sees them, each member with its own phase durations as weights; infeasible
+    members NaN."""
+    w = prefix_weights(durations_of(features, bins), bins, phases)
+    out = restrict(features, w, bins, phases)
+    out[~feasible] = np.nan
+    return out, None if tangents is None else restrict(tangents, w[..., None, :], bins, phases)
+
+
+def void_unwalked(z: np.ndarray, var: np.ndarray, bins: int, phases: int) -> None:
+    """An observation's features ``z`` and their variances ``var`` (n, nf) of the step so far, in place:
+    the features not walked yet zero (the templates' are too) with unit variance."""
+    if phases < PHASES:
+        unwalked = ~prefix_mask(bins, phases)
+        z[:, unwalked] = 0.0
+        var[:, unwalked] = 1.0

@@ -1,33 +1,32 @@
 """Comparing one observed step with every gait of the library (the measurement of the estimator).
 
-Features (all dimensionless, see :mod:`dualslip_ros.estimator.scaling`): the step is cut into its three
-phases (SS_A, DS, SS_B, Fig. 2) at the observed gait events and each phase into ``nb`` equal bins;
-per bin the time averages of the CoM velocity ``(xdot, ydot) / sqrt(g L)`` and of both legs' GRF
-``(F_x, F_y) / (m g)`` in the ground frame, plus the three phase durations ``/ sqrt(L / g)``.
+Features (all dimensionless, see :mod:`dualslip_ros.estimator.scaling`): the step is cut into its three phases
+(SS_A, DS, SS_B, Fig. 2) at the observed gait events and each phase into ``nb`` equal bins; per bin the time
+averages of the CoM velocity ``(xdot, ydot) / sqrt(g L)`` and of both legs' GRF ``(F_x, F_y) / (m g)`` in
+the ground frame, plus the three phase durations ``/ sqrt(L / g)``.
 
-The ground frame depends on the slope, so the observation is built once per candidate slope
-``theta_j`` of the grid: world vectors are rotated by ``R(-theta_j)``
-(``x_g = x cos + z sin``, ``y_g = -x sin + z cos``), and mid-stance, where the ground-normal CoM
-velocity ``ydot_g`` crosses zero downwards (the start and end of the paper's step), is found per
-candidate on a polynomial fit of the world velocity over each single-support phase. The library side
-is cut at the instants where the template's normal leg force crosses the same contact thresholds
-as the detector (not at the model's exact TD/LO), so detection delays cancel.
+The ground frame depends on the slope, so the observation is built once per candidate slope ``theta_j`` of
+the grid: world vectors are rotated by ``R(-theta_j)`` (``x_g = x cos + z sin``, ``y_g = -x sin + z cos``),
+and mid-stance, where the ground-normal CoM velocity ``ydot_g`` crosses zero downwards (the start and end of
+the paper's step), is found per candidate on a polynomial fit of the world velocity over each single-support
+phase. The library side is cut at the instants where the template's normal leg force crosses the same
+contact thresholds as the detector (not at the model's exact TD/LO), so detection delays cancel.
 
-Likelihood: ``chi2_ij = sum_f (z_jf - h_ijf)^2 / (s_noise_jf^2 + s_model_f^2)`` with the sensor
-noise of a bin average (``sigma^2 / samples in the bin``) and a model-error term estimated from
-the library itself: the RMS second difference of each feature between neighbouring grid cells
-over sqrt(6), which is what linear interpolation between cells cannot follow (curvature and
-solver jitter). Huber's rho bounds what one feature far off its template can add.
+Likelihood: ``chi2_ij = sum_f (z_jf - h_ijf)^2 / (s_noise_jf^2 + s_model_f^2)`` with the sensor noise of a
+bin average (``sigma^2 / samples in the bin``) and a model-error term estimated from the library itself: the
+RMS second difference of each feature between neighbouring grid cells over sqrt(6), which is what linear
+interpolation between cells cannot follow (curvature and solver jitter). Huber's rho bounds what one
+feature far off its template can add.
 
 Search and refinement (:meth:`TemplateBank.match`): ``chi2`` on every ``COARSE_STRIDE``-th slope column of
-every member (the whole grid), then in full on the ``FINE_SPEEDS`` x ``FINE_SLOPES`` window around the
-coarse minimum; the best node adds the prior's Mahalanobis distance, capped at the gate. From that node the
-continuous match is, where the library ships the family's tangents, :mod:`.family_fit` (one Gauss-Newton
-step over speed, slope and the family's three nuisance coordinates, or the profile's quadratic where that
-step leaves its cell); otherwise :meth:`TemplateBank.refine`: per member, Gauss-Newton on the bilinear
-interpolation of the features in the cells around the node, and a parabola through three members' minima
-for the member coordinate. Either way the information returned is the marginal one on (speed, slope) over
-the nuisances, and gives the measurement covariance.
+every member (the whole grid), then in full on the ``FINE_SPEEDS`` x ``FINE_SLOPES`` window around the coarse
+minimum; the best node adds the prior's Mahalanobis distance, capped at the gate. From that node the
+continuous match is, where the library ships the family's tangents, :mod:`.family_fit` (one Gauss-Newton step
+over speed, slope and the family's three nuisance coordinates, or the profile's quadratic where that step
+leaves its cell); otherwise :meth:`TemplateBank.refine`: per member, Gauss-Newton on the bilinear
+interpolation of the features in the cells around the node, and a parabola through three members' minima for
+the member coordinate. Either way the information returned is the marginal one on (speed, slope) over the
+nuisances, and gives the measurement covariance.
 """
 
 from __future__ import annotations
@@ -44,13 +43,7 @@ from dualslip_ros.estimator.gait_members import GaitMembers
 from dualslip_ros.estimator.matching import _match_kernels as _kernels
 from dualslip_ros.estimator.matching import _search_kernels as _search
 from dualslip_ros.estimator.matching.family_fit import FamilyFit, huber_weight
-from dualslip_ros.estimator.matching.step_prefix import (
-    PHASES,
-    durations_of,
-    prefix_mask,
-    prefix_weights,
-    restrict,
-)
+from dualslip_ros.estimator.matching.step_prefix import PHASES, prefix_arrays, prefix_mask, void_unwalked
 from dualslip_ros.estimator.matching.warm_up import compile_kernels
 from dualslip_ros.estimator.scaling import WearerScaling
 from dualslip_ros.estimator.segmentation.gait_events import StepWindow
@@ -224,9 +217,9 @@ class TemplateBank:
             self._cell_ok.append(ok)
 
     def prefix(self, phases: int) -> TemplateBank:
-        """The templates of the step so far, its first ``phases`` phases (:mod:`.step_prefix`): this bank
-        itself for the whole step, else a bank whose features (and family tangents) are the prefix's and
-        whose :meth:`observe` and :meth:`match` take a window of the step so far (built once, then kept)."""
+        """The templates of the step so far, its first ``phases`` phases (:mod:`.step_prefix`): this bank for
+        the whole step, else a bank of the prefix's features and tangents whose :meth:`observe` and
+        :meth:`match` take the window of the step so far (built once, then kept)."""
         if phases == self.phases:
             return self
         if self.phases != PHASES:
@@ -234,16 +227,10 @@ class TemplateBank:
         got = self._prefixes.get(phases)
         if got is None:
             got = copy.copy(self)  # the library, members and events shared; the arrays below its own
-            got._prefixes = {}
-            got.phases = phases
+            got._prefixes, got.phases = {}, phases
             got.observed = int(np.count_nonzero(prefix_mask(self.bins, phases)))
-            w = prefix_weights(durations_of(self.features, self.bins), self.bins, phases)
-            got.features = restrict(self.features, w, self.bins, phases)
-            got.features[~self.feasible] = np.nan
-            tangents = None
-            if self.family_fit is not None:  # the family's two directions (zero where the library has none)
-                two = self.family_fit.directions[..., :2, :]
-                tangents = restrict(two, w[..., None, :], self.bins, phases)
+            two = None if self.family_fit is None else self.family_fit.directions[..., :2, :]
+            got.features, tangents = prefix_arrays(self.features, two, self.feasible, self.bins, phases)
             got._index(tangents)
             self._prefixes[phases] = got
         return got
@@ -301,13 +288,9 @@ class TemplateBank:
             axis=1,
         )
         if self.phases < PHASES:  # the step so far: its walked bins centred on their own mean, the rest void
-            mask = prefix_mask(self.bins, self.phases)
             widths[:, self.phases * self.bins :] = 0.0
-            centre_velocity(z, widths, self.bins)
-            z[:, ~mask] = 0.0
-            var[:, ~mask] = 1.0
-        else:
-            centre_velocity(z, widths, self.bins)
+        centre_velocity(z, widths, self.bins)
+        void_unwalked(z, var, self.bins, self.phases)
         return Observation(z=z, var=var, ms_a=ms[:, 0], ms_b=ms[:, 1], mean_velocity=mean_v)
 
     # ---- the likelihood over the grid ------------------------------------------------------
@@ -334,10 +317,7 @@ class TemplateBank:
         every ``COARSE_STRIDE``-th slope column first, its best node with the prior; then every member within
         ``FINE_SPEEDS`` speed rows and ``FINE_SLOPES`` slope columns of it, every column.
 
-        Every member enters the coarse stage: members a few rows apart differ by thousands in ``chi2`` at one
-        (speed, slope), so a first search over the default gaits alone lands up to 3.5 deg off on another
-        member's walk (``family_level_1.30``: 527 against 54 at the truth) and the window around it misses
-        the walk's member. Without a family (one member) this is :meth:`chi2`.
+        Every member enters the coarse stage (doc/estimator.md, section 3). Without a family: :meth:`chi2`.
         """
         nm = self.members.count
         if nm == 1:
@@ -516,6 +496,5 @@ def spacing(grid: np.ndarray) -> float:
 
 
 def _c(a: np.ndarray) -> np.ndarray:
-    """``a`` as C-contiguous float64 (the kernels are compiled for that layout); no copy when it already
-    is."""
+    """``a`` as C-contiguous float64 (the kernels' layout); no copy when it already is."""
     return np.ascontiguousarray(a, dtype=np.float64)

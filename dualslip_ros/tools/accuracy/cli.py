@@ -102,6 +102,7 @@ def markdown(scores: list[Score]) -> str:
                 f"| {bound} |"
             )
     lines += ["", _pooled_coverage(scores), "", *_calibration(scores), *_transitions(scores)]
+    lines += _provisional(scores)
     lines += _stiffness(scores)
     return "\n".join(lines) + "\n"
 
@@ -170,6 +171,28 @@ def _transitions(scores: list[Score]) -> list[str]:
             f"| {_fmt(est.steps_to_within, 2)} / {_fmt(base.steps_to_within, 2)} "
             f"| {_fmt(est.seconds_to_within, 2)} / {_fmt(base.seconds_to_within, 2)} | {act} "
             f"| {_fmt(est.slope_rmse_after_change_deg, 2)} / {_fmt(base.slope_rmse_after_change_deg, 2)} |"
+        )
+    return lines
+
+
+def _provisional(scores: list[Score]) -> list[str]:
+    """One row per walk with provisional estimates: theirs beside the whole steps' RMSEs (the estimator)."""
+    rows = [s for s in scores if s.method == "estimator" and s.n_provisional > 0]
+    if not rows:
+        return []
+    lines = [
+        "",
+        "Provisional estimates (the estimator's, at the gait events within a step; scored as the steps):",
+        "",
+        "| walk | split | provisional estimates | their slope / speed RMSE | the whole steps' slope / speed "
+        "RMSE |",
+        "|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r.walk} | {r.split} | {r.n_provisional} "
+            f"| {_fmt(r.provisional_slope_rmse_deg, 3)} deg / {_fmt(r.provisional_speed_rmse_mps, 4)} m/s "
+            f"| {_fmt(r.slope_rmse_deg, 3)} deg / {_fmt(r.speed_rmse_mps, 4)} m/s |"
         )
     return lines
 

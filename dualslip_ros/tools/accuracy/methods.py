@@ -33,7 +33,7 @@ import numpy as np
 
 from dualslip_ros.bags.walk_synthesis import SynthesisedWalk
 from dualslip_ros.errors import ParameterError
-from dualslip_ros.estimator.config import PROVISIONAL, com_source_priors
+from dualslip_ros.estimator.config import com_source_priors
 from dualslip_ros.estimator.intent_estimator import EstimatorConfig, IntentEstimator, with_com_source
 from dualslip_ros.estimator.kinematic_baseline import stride_velocities, touchdown_times
 from dualslip_ros.library.gait_library import GaitLibrary
@@ -60,6 +60,7 @@ class StepEstimate:
     reduced_chi2: float = math.nan
     stiffness: float = math.nan  # the wearer's k L/(m g) as estimated (NaN where the method has none)
     stiffness_sd: float = math.nan
+    provisional: bool = False  # an estimate about the step so far (the estimator's, at a gait event)
 
 
 def _no_stamps() -> np.ndarray:
@@ -149,7 +150,7 @@ def templates_of(estimator: MethodResult) -> MethodResult:
             stiffness_sd=e.stiffness_sd,
         )
         for e in estimator.estimates
-        if math.isfinite(e.template_speed) and math.isfinite(e.template_slope) and PROVISIONAL not in e.flags
+        if math.isfinite(e.template_speed) and math.isfinite(e.template_slope) and not e.provisional
     )
     return MethodResult("templates", alone, math.nan)
 
@@ -191,6 +192,7 @@ def _run_estimator(
                     float(e.reduced_chi2),
                     float(e.stiffness),
                     float(e.stiffness_sd),
+                    bool(e.provisional),
                 )
             )
         ref = est.actuation(t)

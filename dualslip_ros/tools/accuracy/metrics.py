@@ -16,7 +16,7 @@
   (:mod:`.transitions`; empty and NaN on other walks), over every published estimate, the provisional
   ones included;
 * ``n_provisional``, ``provisional_slope_rmse_deg``, ``provisional_speed_rmse_mps``: the provisional
-  estimates (flag ``provisional``, made at the gait events within a step) and their RMSEs against the
+  estimates (``provisional``: made at the gait events within a step) and their RMSEs against the
   intent of the step their stamp falls in, scored from the 4th step of each segment on as above.
 
 Every other column is of the whole-step estimates alone.
@@ -31,7 +31,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from dualslip_ros.bags.walk_synthesis import StepCondition
-from dualslip_ros.estimator.config import PROVISIONAL
 from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk
 from dualslip_ros.tools.accuracy.methods import MethodResult, StepEstimate
 from dualslip_ros.tools.accuracy.transitions import WITHIN_SLOPE_DEG, WITHIN_SPEED, transition_score
@@ -133,7 +132,7 @@ def step_of(walk: EvalWalk, stamps: np.ndarray) -> np.ndarray:
 
 def score(walk: EvalWalk, result: MethodResult) -> Score:
     """The row of ``result`` on ``walk``."""
-    est = [e for e in result.estimates if PROVISIONAL not in e.flags]
+    est = [e for e in result.estimates if not e.provisional]
     conds = walk.walk.conditions
     first = segments(walk)
     stamps = np.array([e.stamp for e in est])
@@ -190,7 +189,7 @@ def score(walk: EvalWalk, result: MethodResult) -> Score:
 def _provisional_scores(walk: EvalWalk, result: MethodResult) -> tuple[int, float, float]:
     """``n_provisional`` and the provisional estimates' slope (deg) and speed (m/s) RMSEs (module
     docstring)."""
-    est = [e for e in result.estimates if PROVISIONAL in e.flags]
+    est = [e for e in result.estimates if e.provisional]
     if not est:
         return 0, math.nan, math.nan
     conds, first = walk.walk.conditions, segments(walk)
