@@ -5,6 +5,7 @@ generator, not from the library's templates), beside the estimator without them 
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -34,18 +35,20 @@ BINS = 10
 
 def test_the_gait_events_open_the_steps_so_far() -> None:
     ev = [GaitEvent(0.0, TOUCHDOWN, "right"), GaitEvent(0.1, LIFTOFF, "left")]
-    assert partial_steps(ev, 0.7) == []  # leg B has lifted off: nothing walked of the step yet
+    assert (
+        partial_steps(ev, 0.7, touchdown=True) == []
+    )  # leg B has lifted off: nothing walked of the step yet
     ev.append(GaitEvent(0.5, TOUCHDOWN, "left"))
     one = StepWindow(0.1, 0.5, 0.5, 0.5, side_a="right", side_b="left")
-    assert partial_steps(ev, 0.7) == [PartialStep(one, 1, 0.5)]
+    assert partial_steps(ev, 0.7, touchdown=True) == [PartialStep(one, 1, 0.5)]
+    assert partial_steps(ev, 0.7) == []  # the touchdown's prefix only when asked for
     ev.append(GaitEvent(0.6, LIFTOFF, "right"))
-    got = partial_steps(ev, 0.7)
-    assert [(p.phases, p.end) for p in got] == [(2, 0.6), (3, pytest.approx(0.6 + 0.7 * 0.4))]
-    assert got[0].window == StepWindow(0.1, 0.5, 0.6, 0.6, side_a="right", side_b="left")
-    assert got[1].window.td_a_next == got[1].end
+    got = partial_steps(ev, 0.7, touchdown=True)
+    assert [(p.phases, p.end) for p in got] == [(3, pytest.approx(0.6 + 0.7 * 0.4))]
+    assert got[0].window == StepWindow(0.1, 0.5, 0.6, got[0].end, side_a="right", side_b="left")
     # not a walking pattern: a flight (both legs off) and a leg touching down twice
-    assert partial_steps([GaitEvent(0.0, LIFTOFF, "right"), *ev[1:3]], 0.7) == []
-    assert partial_steps([*ev[:2], GaitEvent(0.5, TOUCHDOWN, "right")], 0.7) == []
+    assert partial_steps([GaitEvent(0.0, LIFTOFF, "right"), *ev[1:3]], 0.7, touchdown=True) == []
+    assert partial_steps([*ev[:2], GaitEvent(0.5, TOUCHDOWN, "right")], 0.7, touchdown=True) == []
 
 
 def test_the_prefix_holds_the_walked_phases_centred_and_nothing_else() -> None:
@@ -81,9 +84,10 @@ def walks() -> dict[str, EvalWalk]:
     return {w.name: w for w in evaluation_set("test")}
 
 
-def _run(lib: GaitLibrary, w: EvalWalk, provisional: bool) -> tuple[list, list]:
+def _run(lib: GaitLibrary, w: EvalWalk, provisional: bool, touchdown: bool = False) -> tuple[list, list]:
     """The estimates published and the actuation at every CoM sample."""
-    est = IntentEstimator(lib, w.walk.wearer, EstimatorConfig(provisional=provisional))
+    cfg = EstimatorConfig(provisional=provisional, provisional_touchdown=touchdown)
+    est = IntentEstimator(lib, w.walk.wearer, cfg)
     estimates, refs, _ = feed_synthesised(est, w.walk)
     return estimates, refs
 
@@ -91,13 +95,20 @@ def _run(lib: GaitLibrary, w: EvalWalk, provisional: bool) -> tuple[list, list]:
 def test_provisional_estimates_come_between_the_steps_and_change_none_of_theirs(
     lib: GaitLibrary, walks: dict[str, EvalWalk]
 ) -> None:
-    """On a constant walk (1.10 m/s, +6 deg, step time 7 % off the library's): up to three provisional
-    estimates a step, each stamped between two whole-step estimates, within 1 deg and 0.05 m/s once the
-    filter has three steps; the whole-step estimates and the actuation are those of the estimator without
-    them, number for number."""
+    """On a constant walk (1.10 m/s, +6 deg, step time 7 % off the library's), with the touchdown's too: up
+    to two provisional estimates a step, each stamped between two whole-step estimates, within 1 deg and
+    0.05 m/s once the filter has three steps; the whole-step estimates and the actuation are those of the
+    estimator without them, number for number. By default (the mid-stance's alone) one a step, within 0.1 deg
+    of the whole step's that follows it."""
     w = walks["family_incline_1.10_6deg"]
     plain, plain_refs = _run(lib, w, provisional=False)
-    both, refs = _run(lib, w, provisional=True)
+    default = _run(lib, w, provisional=True)[0]
+    assert [(e.stamp, e.slope) for e in default if not e.provisional] == [(e.stamp, e.slope) for e in plain]
+    assert len(default) > 1.8 * len(plain)
+    for a, b in itertools.pairwise(default):
+        if a.provisional and not b.provisional and b.steps > 3:
+            assert abs(math.degrees(a.slope - b.slope)) < 0.1 and abs(a.speed - b.speed) < 0.005
+    both, refs = _run(lib, w, provisional=True, touchdown=True)
     whole = [e for e in both if not e.provisional]
     prov = [e for e in both if e.provisional]
     assert [(e.stamp, e.speed, e.slope) for e in whole] == [(e.stamp, e.speed, e.slope) for e in plain]
@@ -106,7 +117,7 @@ def test_provisional_estimates_come_between_the_steps_and_change_none_of_theirs(
     assert refs == plain_refs
     stamps = np.array([e.stamp for e in whole])
     per_step = np.bincount(np.searchsorted(stamps, [e.stamp for e in prov]), minlength=stamps.size + 1)
-    assert per_step[1:-1].max() <= 3 and np.median(per_step[1:-1]) >= 2
+    assert per_step[1:-1].max() <= 2 and np.median(per_step[1:-1]) == 2
     assert not set(stamps) & {e.stamp for e in prov}
     truth_v, truth_th = float(np.median(w.walk.truth_speed)), float(np.median(w.walk.truth_slope))
     late = [e for e in prov if e.steps > 3]

@@ -49,10 +49,13 @@ class EstimatorConfig:
     step_timeout: float = 2.0  # s without a completed step -> a flagged "no_steps" estimate
     max_step_time: float = 2.5  # s; longer event windows are not a step
     min_swing_time: float = 0.1  # s; a lift-off followed this soon by the same leg's touchdown is a GRF dip
-    # provisional estimates at the gait events within a step (leg B's touchdown, leg A's lift-off, leg B's
-    # mid-stance): the step so far matched against the templates' prefix, flagged "provisional"
+    # a provisional estimate at leg B's mid-stance within each step: the whole step's match, before the step
+    # has ended (doc/estimator.md, section 5)
     provisional: bool = True
-    midstance_wait: float = 0.7  # single supports: how long after leg A's lift-off the whole-step one is due
+    midstance_wait: float = 0.7  # single supports: how long after leg A's lift-off it is due
+    # and one at leg B's touchdown too, the step so far against the templates' prefix: a change of slope is
+    # followed sooner, but on steady ground these are 2-30 times the whole steps' error (doc/estimator.md)
+    provisional_touchdown: bool = False
     bins_per_phase: int = 10  # bins per gait phase in the step features
     grf_noise: float = 0.02  # GRF noise std assumed, fraction of body weight
     velocity_noise: float = 0.02  # CoM velocity noise std assumed, m/s

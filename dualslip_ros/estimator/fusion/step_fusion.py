@@ -20,6 +20,7 @@ from dualslip_ros.estimator.config import EstimatorConfig, IntentEstimate
 from dualslip_ros.estimator.fusion.assessment import Assessment, Verdict
 from dualslip_ros.estimator.fusion.com_scale import ScaleEvidence, step_scale
 from dualslip_ros.estimator.fusion.intent_filter import IntentFilter, inv2
+from dualslip_ros.estimator.fusion.provisional import at_predicted_speed
 from dualslip_ros.estimator.fusion.slice_banks import SliceBanks
 from dualslip_ros.estimator.fusion.stiffness_fit import StiffnessEstimate, StiffnessState
 from dualslip_ros.estimator.fusion.template_error import KinematicScatter, LegAsymmetry, TemplateError
@@ -253,10 +254,12 @@ class StepFusion:
         red = meas.chi2 / max(meas.dof, 1)
         if self._at_edge(meas.speed, meas.slope) or red > self.config.reject_fit:
             return "no provisional estimate: the step so far lies on the library's edge or fits no gait"
-        # the whole step (to leg B's mid-stance) has its mean velocity, as the step's match at its end has
+        # the whole step has its mean velocity; a shorter prefix tells the slope at the predicted speed
         step_v = r_k = None
         mean_v = np.zeros(2)
-        if phases == PHASES:
+        if phases < PHASES:
+            meas = at_predicted_speed(meas, flt.prior(), (self.config.jump_speed_sd / self._sim.speed) ** 2)
+        else:
             mean_v, step_v, r_k0, _ = self._kinematics(meas, obs, ct, flt.bias[1], win.side_b)
             step_v = step_v / self._sim.speed
             r_k = np.diag(self._kinematic_scatter.value(np.diag(r_k0)))
@@ -388,10 +391,8 @@ class StepFusion:
     def _bracket(self) -> range:
         """The slices a step is matched against: every one until the stiffness estimate has settled
         (``SETTLED_STEPS`` steps, its sd within a quarter of the slices' least spacing in ``log k~``), then
-        the two that bracket it (the two at the end it lies beyond). The slice that measures is one of
-        those unless the step's own evidence moves the estimate past a slice (:meth:`_measuring_slice`;
-        that one is then matched too), and the stiffness derivative between slices needs their features
-        only (:func:`..matching.stiffness_secant.stiffness_offset`): the far slices' matches changed
+        the two that bracket it (at an end, the two there); the measuring slice (:meth:`_measuring_slice`)
+        too if it is neither. The stiffness secant needs the features only: the far slices' matches changed
         nothing but the cost."""
         log_k = self._stiffness.log_k
         est = self._stiffness.estimate()

@@ -136,24 +136,29 @@ def walking_step(events: list[GaitEvent]) -> StepWindow | None:
     return StepWindow(e0.time, e1.time, e2.time, e3.time, side_a=e2.side, side_b=e1.side)
 
 
-def partial_steps(events: list[GaitEvent], midstance_wait: float) -> list[PartialStep]:
-    """The steps so far that the last event opens: at ``TD_B`` after ``TD_A, LO_B`` the first phase, at
-    ``LO_A`` after ``LO_B, TD_B`` the first two and the whole step, due ``midstance_wait`` times single
-    support A's duration after ``LO_A`` (leg B's mid-stance has passed by then in a symmetric gait: it
-    lies halfway through single support)."""
+def partial_steps(
+    events: list[GaitEvent], midstance_wait: float, touchdown: bool = False
+) -> list[PartialStep]:
+    """The steps so far that the last event opens: at ``LO_A`` after ``LO_B, TD_B`` the whole step, due
+    ``midstance_wait`` times single support A's duration after ``LO_A`` (leg B's mid-stance has passed by
+    then in a symmetric gait: it lies halfway through single support); with ``touchdown``, at ``TD_B``
+    after ``TD_A, LO_B`` the first phase too. The first two phases at ``LO_A`` are not queued: on the
+    evaluation set's training transitions that prefix's slope was up to 2.5 deg off on steady ground
+    (doc/estimator.md, section 5)."""
     if len(events) < 3:
         return []
     e0, e1, e2 = events[-3:]
     if not e0.time < e1.time < e2.time:
         return []
-    if (e0.kind, e1.kind, e2.kind) == (TOUCHDOWN, LIFTOFF, TOUCHDOWN) and e0.side != e1.side == e2.side:
+    if (
+        touchdown
+        and (e0.kind, e1.kind, e2.kind) == (TOUCHDOWN, LIFTOFF, TOUCHDOWN)
+        and e0.side != e1.side == e2.side
+    ):
         t = e2.time
         return [PartialStep(StepWindow(e1.time, t, t, t, side_a=e0.side, side_b=e2.side), 1, t)]
     if (e0.kind, e1.kind, e2.kind) == (LIFTOFF, TOUCHDOWN, LIFTOFF) and e0.side == e1.side != e2.side:
         lo_b, td_b, lo_a = e0.time, e1.time, e2.time
         end = lo_a + midstance_wait * (td_b - lo_b)
-        return [
-            PartialStep(StepWindow(lo_b, td_b, lo_a, lo_a, side_a=e2.side, side_b=e1.side), 2, lo_a),
-            PartialStep(StepWindow(lo_b, td_b, lo_a, end, side_a=e2.side, side_b=e1.side), 3, end),
-        ]
+        return [PartialStep(StepWindow(lo_b, td_b, lo_a, end, side_a=e2.side, side_b=e1.side), 3, end)]
     return []

@@ -139,7 +139,8 @@ class StepSegmenter:
     def _add_partial(self) -> None:
         """Queue the steps so far the latest event opens (with ``provisional`` set)."""
         if self._cfg.provisional:
-            self.pending.extend(partial_steps(self.events, self._cfg.midstance_wait))
+            cfg = self._cfg
+            self.pending.extend(partial_steps(self.events, cfg.midstance_wait, cfg.provisional_touchdown))
 
     def due(self, t: float) -> list[StepWindow | NonWalk | PartialStep]:
         """The pending items that end at or before ``t`` (the CoM stream's stamp), oldest first; a step so far
