@@ -60,7 +60,7 @@
     # type bool
     publish_preview: true
 
-    # publish provisional intent estimates at the gait events within a step (leg B's touchdown, leg A's
-    # lift-off, leg B's mid-stance); the actuation follows the whole steps' alone
+    # publish a provisional intent estimate within each step, at leg B's mid-stance; the actuation
+    # follows the whole steps' estimates alone
     # type bool
     provisional_estimates: true

@@ -29,16 +29,17 @@ from dualslip_ros.tools.accuracy.methods import (
 )
 from dualslip_ros.tools.accuracy.metrics import Score, score
 
-# What the estimator scored (slope RMSE deg, speed RMSE m/s) on these test walks, from `accuracy` (the
-# issue-22 estimator: the CoM biases held as known by the gains and published, the horizontal scale measured
-# against the GRF impulse, the templates' error, the kinematics' noise and the legs' asymmetry learnt online).
+# What the estimator's whole-step estimates scored (slope RMSE deg, speed RMSE m/s) on these test walks, from
+# `accuracy` (the CoM biases held as known by the gains and published, the horizontal scale measured against
+# the GRF impulse, the templates' error, the kinematics' noise and the legs' asymmetry learnt online; the
+# family's short side, -36 .. +12 %).
 MEASURED = {
     "family_offgrid_1.42_-5.3deg": (0.029, 0.0005),
-    "family_slope_step_0to6_1.30": (0.037, 0.0011),
-    "sensor_vz_bias_b": (1.009, 0.0027),
-    "sensor_odometry_b": (0.055, 0.0141),
-    "sensor_100hz_dropouts_b": (0.082, 0.0016),
-    "human_decline": (0.037, 0.0007),
+    "family_slope_step_0to6_1.30": (0.044, 0.0011),
+    "sensor_vz_bias_b": (1.010, 0.0027),
+    "sensor_odometry_b": (0.057, 0.0140),
+    "sensor_100hz_dropouts_b": (0.091, 0.0015),
+    "human_decline": (0.038, 0.0006),
 }
 # The largest median published slope sd on the walks above with the default com_source (imu): the share of a
 # possible 0.02 m/s CoM offset, which no measurement tells from a slope (0.75-1.07 deg on every walk).

@@ -55,6 +55,8 @@ from dualslip_ros.tools.demo_summary import (
     StepRow,
     Summary,
     Truth,
+    bag_step_time,
+    estimate_row,
     intent_from_twist,
     load_truth,
     summarise,
@@ -131,17 +133,15 @@ class Outputs:
         return back
 
 
-def rows_of(intents: Sequence[TwistWithCovarianceStamped], truth: Truth) -> list[StepRow]:
-    """One row per estimate against the truth midway between its stamp and the previous estimate's
-    (the step it measured), as the demo's collector does."""
+def rows_of(intents: Sequence[TwistWithCovarianceStamped], truth: Truth, step_time: float) -> list[StepRow]:
+    """One row per estimate against the truth of the step it measured, as the demo's collector does
+    (:func:`~dualslip_ros.tools.demo_summary.estimate_row`)."""
     rows: list[StepRow] = []
     for msg in intents:
         stamp = stamp_ns(msg) / NS
         lin = msg.twist.twist.linear
         sample = intent_from_twist(stamp, lin.x, lin.z, msg.twist.covariance)
-        start = rows[-1].estimate.stamp if rows else stamp - FIRST_STEP_GUESS_S
-        speed, slope = truth.at(0.5 * (start + stamp))
-        rows.append(StepRow(len(rows) + 1, sample, speed, slope, start))
+        rows.append(estimate_row(len(rows) + 1, sample, truth, step_time))
     return rows
 
 
@@ -161,8 +161,9 @@ def assert_intent_targets(
     truth: Truth,
     expected_steps: int,
     node: IntentNode | None = None,
+    step_time: float = FIRST_STEP_GUESS_S,
 ) -> Summary:
-    rows = rows_of(intents, truth)
+    rows = rows_of(intents, truth, step_time)
     summary = summarise(rows, truth)
     text = describe(summary)
     if node is not None:  # what the node's estimator saw, for a failure's message
@@ -372,7 +373,7 @@ def test_shipped_walk_end_to_end(bag: Path, ros_context: Any, executor: Any, tmp
     want = tuple(info.topics[t].message_count for t in INPUTS)
     assert_received(got, want, rate_for(bag))
     recorded = run.outputs.record(tmp_path / f"outputs_{bag.stem}.mcap")
-    assert_intent_targets(bag.stem, recorded.intent, truth, expected_steps(bag), run.node)
+    assert_intent_targets(bag.stem, recorded.intent, truth, expected_steps(bag), run.node, bag_step_time(bag))
     assert_actuation(bag.stem, recorded.actuation, recorded.intent, run.node.settings)
     assert_diagnostics(bag.stem, recorded.diagnostics)
 
@@ -416,9 +417,8 @@ def test_bag_written_by_rosbags_replays_into_the_node(
     want = tuple(info.topics[t].message_count for t in INPUTS)
     assert_received(run.node.samples_received, want, rate_for(ROSBAGS_BAG))
     recorded = run.outputs.record(tmp_path / "outputs.mcap")
-    assert_intent_targets(
-        "rosbags-written " + ROSBAGS_BAG.stem, recorded.intent, truth, expected_steps(ROSBAGS_BAG), run.node
-    )
+    name, steps = "rosbags-written " + ROSBAGS_BAG.stem, expected_steps(ROSBAGS_BAG)
+    assert_intent_targets(name, recorded.intent, truth, steps, run.node, bag_step_time(ROSBAGS_BAG))
     assert_actuation("rosbags-written", recorded.actuation, recorded.intent, run.node.settings)
     assert_diagnostics("rosbags-written", recorded.diagnostics)
 
@@ -513,7 +513,7 @@ def test_damaged_shipped_bag_replays_up_to_the_damage(
     assert_received(node.samples_received, want, rate_for(DAMAGE_BAG))
     truth = load_truth_prefix(bad)
     assert len(outputs.intent) >= 8, f"only {len(outputs.intent)} estimates from the walk before the damage"
-    rows = rows_of(outputs.intent, truth)
+    rows = rows_of(outputs.intent, truth, bag_step_time(DAMAGE_BAG))  # the walk the damaged copy is of
     summary = summarise(rows, truth)
     print(f"\n{kind} {DAMAGE_BAG.stem}: {describe(summary)}")
     assert summary.rmse_speed <= MAX_RMSE_SPEED and summary.rmse_slope_deg <= MAX_RMSE_SLOPE_DEG, describe(
@@ -610,6 +610,8 @@ def test_node_and_replay_as_two_processes(ros_context: Any, executor: Any, tmp_p
     )
     print("\nlast diagnostics of the node process:", last)
     name = f"two processes {PROCESS_BAG.stem} (node's last diagnostics: {last})"
-    assert_intent_targets(name, recorded.intent, load_truth(PROCESS_BAG), expected_steps(PROCESS_BAG))
+    truth = load_truth(PROCESS_BAG)
+    steps, step_time = expected_steps(PROCESS_BAG), bag_step_time(PROCESS_BAG)
+    assert_intent_targets(name, recorded.intent, truth, steps, step_time=step_time)
     assert_diagnostics(name, recorded.diagnostics)
     assert len(recorded.actuation) > 100

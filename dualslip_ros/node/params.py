@@ -123,8 +123,8 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
         "provisional_estimates",
         True,
-        "publish provisional intent estimates at the gait events within a step (leg B's touchdown, leg A's "
-        "lift-off, leg B's mid-stance); the actuation follows the whole steps' alone",
+        "publish a provisional intent estimate within each step, at leg B's mid-stance; the actuation "
+        "follows the whole steps' estimates alone",
     ),
 )
 """All parameters of ``intent_node`` in declaration order (the README's Parameters section has the same

@@ -33,10 +33,11 @@ from typing import IO, Any
 
 from dualslip_ros.errors import BagError, DemoFailure, DualSlipError, user_message
 from dualslip_ros.tools.demo_summary import (
-    FIRST_STEP_GUESS_S,
     HEADER,
     StepRow,
     Truth,
+    bag_step_time,
+    estimate_row,
     format_baseline,
     format_row,
     format_summary,
@@ -115,8 +116,9 @@ class DemoOptions:
 class _Collector:
     """What the listener heard: rows as they come (printed at once), diagnostics, actuation count."""
 
-    def __init__(self, truth: Truth, echo: Callable[[str], None]) -> None:
+    def __init__(self, truth: Truth, step_time: float, echo: Callable[[str], None]) -> None:
         self.truth = truth
+        self.step_time = step_time
         self.rows: list[StepRow] = []
         self.diagnostics: list[dict[str, str]] = []
         self.actuation = 0
@@ -126,9 +128,7 @@ class _Collector:
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         lin = msg.twist.twist.linear
         sample = intent_from_twist(stamp, lin.x, lin.z, msg.twist.covariance)
-        start = self.rows[-1].estimate.stamp if self.rows else stamp - FIRST_STEP_GUESS_S
-        speed, slope = self.truth.at(0.5 * (start + stamp))
-        row = StepRow(len(self.rows) + 1, sample, speed, slope, start)
+        row = estimate_row(len(self.rows) + 1, sample, self.truth, self.step_time)
         self.rows.append(row)
         self._echo(format_row(row))
 
@@ -305,7 +305,7 @@ def run(options: DemoOptions, echo: Callable[[str], None]) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     truth = load_truth(options.bag)
-    collector = _Collector(truth, echo)
+    collector = _Collector(truth, bag_step_time(options.bag), echo)
     # No rclpy signal handlers: Ctrl-C is a KeyboardInterrupt here, so the children get stopped and
     # what arrived is still summarised.
     rclpy.init(args=["demo"], signal_handler_options=SignalHandlerOptions.NO)

@@ -94,6 +94,32 @@ def load_truth(path: Path) -> Truth:
     return Truth(data[:, 0], data[:, 1], data[:, 2])
 
 
+def bag_step_time(path: Path) -> float:
+    """The median interval between the bag's touchdowns (either foot, from ``/grf/*`` as the kinematic
+    baseline detects them): the walk's step time (s); FIRST_STEP_GUESS_S without two touchdowns."""
+    from dualslip_ros.bags.rosbag_io import read_bag  # rclpy's CDR, as in load_truth
+
+    grf: dict[str, list[tuple[float, float]]] = {"left": [], "right": []}
+    for item in read_bag(path, ["/grf/left", "/grf/right"]):
+        stamp = item.msg.header.stamp.sec + item.msg.header.stamp.nanosec * 1e-9
+        grf[item.topic.rsplit("/", 1)[1]].append((stamp, item.msg.wrench.force.z))
+    if not all(grf.values()):
+        return FIRST_STEP_GUESS_S
+    feet = {side: np.array(sorted(rows)) for side, rows in grf.items()}
+    weight = sum(float(np.mean(f[:, 1])) for f in feet.values())
+    tds = np.sort([t for f in feet.values() for t in touchdown_times(f[:, 0], f[:, 1], weight)])
+    return float(np.median(np.diff(tds))) if tds.size > 2 else FIRST_STEP_GUESS_S
+
+
+def estimate_row(n: int, sample: IntentSample, truth: Truth, step_time: float) -> StepRow:
+    """The ``n``-th estimate against the truth of the step it measured, half a step time before its stamp:
+    the estimate about a step comes at the touchdown that ends its second single support, 0.3-0.4 of a
+    step after the step (mid-stance to mid-stance) ended, and a provisional one 0.1-0.2 of a step after it
+    (doc/estimator.md, section 5); the step measured is taken to start a step time before the stamp."""
+    speed, slope = truth.at(sample.stamp - 0.5 * step_time)
+    return StepRow(n, sample, speed, slope, sample.stamp - step_time)
+
+
 def kinematic_baseline_rows(path: Path, truth: Truth) -> list[StepRow]:
     """The model-free baseline on the bag's own ``/com`` and ``/grf/*`` (the mean CoM velocity of each
     stride, :mod:`dualslip_ros.estimator.kinematic_baseline`), as rows against the truth at mid-stride.
