@@ -24,6 +24,7 @@ from dualslip_ros.estimator.scaling import Similarity
 from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.model.dual_slip import DualSlipModel, GaitParameters, trajectory
 from dualslip_ros.model.optimiser import solve_gait
+from dualslip_ros.tools.accuracy.methods import play
 
 TemplateFn = Callable[[float, float], np.ndarray]
 
@@ -283,22 +284,14 @@ def feed_samples(
 
 
 def feed_synthesised(estimator: IntentEstimator, walk: SynthesisedWalk) -> tuple[list, list, list[float]]:
-    """Play an evaluation walk (``SynthesisedWalk``: its valid samples, GRF before CoM at a stamp) into
-    ``estimator``; return the estimates, and the actuation (None where withheld) at each CoM sample's stamp
-    with those stamps."""
+    """Play an evaluation walk into ``estimator`` (``accuracy``'s :func:`~dualslip_ros.tools.accuracy.methods
+    .play`); return the estimates, and the actuation (None where withheld) at each CoM sample's stamp with
+    those stamps."""
     estimates, refs, asked = [], [], []
-    for i in range(walk.t.size):
-        t = float(walk.t[i])
-        if walk.left_valid[i]:
-            estimator.add_grf(t, "left", walk.grf_left[i])
-        if walk.right_valid[i]:
-            estimator.add_grf(t, "right", walk.grf_right[i])
-        if not walk.com_valid[i]:
-            continue
-        est = estimator.add_com(t, walk.com_position[i], walk.com_velocity[i])
+    for t, est, ref in play(estimator, walk):
         if est is not None:
             estimates.append(est)
-        refs.append(estimator.actuation(t))
+        refs.append(ref)
         asked.append(t)
     return estimates, refs, asked
 

@@ -213,8 +213,9 @@ class StepFusion:
             verdict.in_library,
             self.config.kinematic_gate,
         )
+        self.member = meas.member if self._bank.members.count > 1 else None
         step_time = win.td_a_next - win.td_b
-        return verdict, choice, self._diagnostics(verdict, meas, red, edge, step_time, error_var)
+        return verdict, choice, self._diagnostics(verdict, meas, red, edge, step_time, error_var, flt)
 
     def _kinematics(
         self, meas: Measurement, obs: Observation, ct: np.ndarray, scale: float, side_b: str
@@ -289,19 +290,15 @@ class StepFusion:
         edge: bool,
         step_time: float,
         error_var: np.ndarray,
-        flt: IntentFilter | None = None,
+        flt: IntentFilter,
     ) -> dict[str, object]:
         """What is published beside ``verdict`` (the estimate's diagnostic fields), from the match ``meas``,
-        the templates' error variance ``error_var`` it was fused with and the filter ``flt`` (None: the step
-        path's own, whose member coordinate it then keeps)."""
-        flt = self._filter if flt is None else flt
+        the templates' error variance ``error_var`` it was fused with and the filter ``flt`` updated by it."""
         sim = self._sim
         b_z, scale, _, _ = flt.bias
         sv = self._scale.verdict
         members = self._bank.members
         member = meas.member if members.count > 1 else None
-        if flt is self._filter:
-            self.member = member
         t_end = members.interpolate(members.events, verdict.speed, verdict.slope, meas.member)[2] * sim.time
         return {
             "cadence": 60.0 / t_end if t_end > 0.0 else math.nan,

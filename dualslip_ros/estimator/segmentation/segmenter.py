@@ -138,8 +138,8 @@ class StepSegmenter:
 
     def _add_partial(self) -> None:
         """Queue the steps so far the latest event opens (with ``provisional`` set)."""
-        if self._cfg.provisional:
-            cfg = self._cfg
+        cfg = self._cfg
+        if cfg.provisional:
             self.pending.extend(partial_steps(self.events, cfg.midstance_wait, cfg.provisional_touchdown))
 
     def due(self, t: float) -> list[StepWindow | NonWalk | PartialStep]:

@@ -27,6 +27,7 @@ Touchdowns for the last two are read from the measured vertical GRF (that module
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -34,7 +35,13 @@ import numpy as np
 from dualslip_ros.bags.walk_synthesis import SynthesisedWalk
 from dualslip_ros.errors import ParameterError
 from dualslip_ros.estimator.config import com_source_priors
-from dualslip_ros.estimator.intent_estimator import EstimatorConfig, IntentEstimator, with_com_source
+from dualslip_ros.estimator.intent_estimator import (
+    ActuationReference,
+    EstimatorConfig,
+    IntentEstimate,
+    IntentEstimator,
+    with_com_source,
+)
 from dualslip_ros.estimator.kinematic_baseline import stride_velocities, touchdown_times
 from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.library.stiffness_set import StiffnessSet
@@ -168,15 +175,7 @@ def _run_estimator(
     after = w.step_start[4] if w.step_start.size > 4 else math.inf
     asked: list[float] = []
     given: list[bool] = []
-    for i in range(w.t.size):
-        t = float(w.t[i])
-        if w.left_valid[i]:
-            est.add_grf(t, "left", w.grf_left[i])
-        if w.right_valid[i]:
-            est.add_grf(t, "right", w.grf_right[i])
-        if not w.com_valid[i]:
-            continue
-        e = est.add_com(t, w.com_position[i], w.com_velocity[i])
+    for t, e, ref in play(est, w):
         if e is not None:
             cov = np.asarray(e.covariance, dtype=float)
             out.append(
@@ -195,7 +194,6 @@ def _run_estimator(
                     bool(e.provisional),
                 )
             )
-        ref = est.actuation(t)
         asked.append(t)
         given.append(ref is not None)
         if t >= after:
@@ -208,6 +206,22 @@ def _run_estimator(
         np.array(asked),
         np.array(given, dtype=bool),
     )
+
+
+def play(
+    estimator: IntentEstimator, w: SynthesisedWalk
+) -> Iterator[tuple[float, IntentEstimate | None, ActuationReference | None]]:
+    """Feed ``w``'s valid samples to ``estimator`` in stamp order (a stamp's GRF before its CoM); per CoM
+    sample, its stamp, the estimate ``add_com`` returned and the actuation there (None where withheld)."""
+    for i in range(w.t.size):
+        t = float(w.t[i])
+        if w.left_valid[i]:
+            estimator.add_grf(t, "left", w.grf_left[i])
+        if w.right_valid[i]:
+            estimator.add_grf(t, "right", w.grf_right[i])
+        if w.com_valid[i]:
+            e = estimator.add_com(t, w.com_position[i], w.com_velocity[i])
+            yield t, e, estimator.actuation(t)
 
 
 def touchdowns(w: SynthesisedWalk) -> list[tuple[float, str]]:
