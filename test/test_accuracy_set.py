@@ -30,7 +30,7 @@ from dualslip_ros.tools.accuracy.evaluation_set import (
 )
 from dualslip_ros.tools.accuracy.family import GaitSpec, load_shipped, solve_missing
 from dualslip_ros.tools.accuracy.human import human_walk
-from dualslip_ros.tools.accuracy.methods import MethodResult, StepEstimate
+from dualslip_ros.tools.accuracy.methods import MethodResult, StepEstimate, touchdowns
 from dualslip_ros.tools.accuracy.metrics import score
 from dualslip_ros.tools.accuracy.transitions import (
     NO_CHANGE,
@@ -321,6 +321,18 @@ def test_transition_score_on_a_walk(walks: dict[str, EvalWalk]) -> None:
     assert res.steps_to_within == pytest.approx(1.5)
     assert res.actuation_share_after_change == pytest.approx(1.0 / 3.0, abs=0.01)
     assert res.slope_rmse_after_change_deg == pytest.approx(3.1 * math.sqrt(0.5), abs=0.05)
+    assert res.steps_observed_to_within == pytest.approx(1.5)  # no observed_until: its stamp
+    # the floor: the old slope held to leg B's first touchdown on the new ground, within the first step
+    contact = min(t for t, _ in touchdowns(w) if t >= change.time)
+    assert 0.2 < (contact - change.time) / change.step_time < 0.7
+    window = w.com_valid & (w.t >= change.time) & (w.t < change.window_end)
+    share = float(np.mean(w.t[window] < contact))
+    assert res.slope_rmse_floor_deg == pytest.approx(3.1 * math.sqrt(share), abs=1e-9)
+    assert res.slope_rmse_floor_deg < res.slope_rmse_after_change_deg
+    # an estimate about the first new step, published half a step after that step's end
+    about = replace(ests[1], observed_until=change.time + change.step_time)
+    late = score(walk, MethodResult("m", (ests[0], about), math.nan, valid, served))
+    assert late.steps_to_within == pytest.approx(1.5) and late.steps_observed_to_within == pytest.approx(1.0)
     never = transition_score(w, MethodResult("m", ests[:1], math.nan))
     assert never.seconds_to_within == math.inf and never.steps_to_within == math.inf
     assert math.isnan(never.actuation_share_after_change)  # no actuation
@@ -333,7 +345,9 @@ def test_transition_table_puts_the_estimator_beside_the_baseline(walks: dict[str
     walk = walks["transition_slope_0to-3.1_1.12"]
     base = score(walk, MethodResult("estimator", (), math.nan))
     est = replace(base, steps_to_within=1.25, seconds_to_within=0.6, actuation_share_after_change=0.9)
-    est = replace(est, slope_rmse_after_change_deg=0.5)
+    est = replace(
+        est, slope_rmse_after_change_deg=0.5, steps_observed_to_within=1.0, slope_rmse_floor_deg=0.4
+    )
     kin = replace(
         base, method="kinematic_baseline", steps_to_within=math.inf, slope_rmse_after_change_deg=2.0
     )
@@ -341,4 +355,4 @@ def test_transition_table_puts_the_estimator_beside_the_baseline(walks: dict[str
     row = (
         "| transition_slope_0to-3.1_1.12 | test | +0.0 -> -3.1 deg at 1.12 m/s | 1.25 / never | 0.60 / never"
     )
-    assert row + " | 90 % | 0.50 / 2.00 |" in md
+    assert row + " | 1.00 | 90 % | 0.50 / 2.00 / 0.40 |" in md

@@ -52,9 +52,11 @@ class EstimatorConfig:
     # a provisional estimate at leg B's mid-stance within each step: the whole step's match, before the step
     # has ended (doc/estimator.md, section 5)
     provisional: bool = True
-    midstance_wait: float = 0.7  # single supports: how long after leg A's lift-off it is due
-    # and one at leg B's touchdown too, the step so far against the templates' prefix: a change of slope is
-    # followed sooner, but on steady ground these are 2-30 times the whole steps' error (doc/estimator.md)
+    midstance_wait: float = 0.6  # single supports: how long after leg A's lift-off it is due (0.5: too soon)
+    # and one at leg B's touchdown too, the step so far against the templates' prefix, published only where
+    # it says a change of intent (beyond change_gate of the prediction, the prefix's error measured online on
+    # the walker's steps): a large change is followed sooner, but a prefix cut by dropouts can say one
+    # falsely (doc/estimator.md, section 5)
     provisional_touchdown: bool = False
     bins_per_phase: int = 10  # bins per gait phase in the step features
     grf_noise: float = 0.02  # GRF noise std assumed, fraction of body weight
@@ -191,6 +193,10 @@ class IntentEstimate:
     stiffness_sd: float = math.nan
     # an estimate about the step so far, made at a gait event within it (not followed by the actuation)
     provisional: bool = False
+    # s: the latest instant the step's match describes (leg B's mid-stance ending the step; for a provisional
+    # estimate at a touchdown, that touchdown); NaN where no step was matched. It lags the stamp by the time
+    # the step's end took to be recognised
+    observed_until: float = math.nan
 
 
 @dataclass(frozen=True)

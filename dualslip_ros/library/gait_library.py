@@ -152,6 +152,13 @@ class GaitLibrary:
             raise LibraryError(f"{self.source}: the library has no feasible gait")
         return float(self.speeds[rows[0]]), float(self.speeds[rows[-1]])
 
+    def on_edge(self, speed: float, slope: float) -> bool:
+        """Whether ``(speed, slope)`` (m/s, rad) lies on the edge of the feasible region: a walk may be beyond
+        it, so a match there bounds the intent rather than measures it."""
+        lo, hi = self.speed_range
+        s_lo, s_hi = self.slope_range(speed)
+        return min(speed - lo, hi - speed) < 1e-6 or min(slope - s_lo, s_hi - slope) < 1e-6
+
     def slope_range(self, speed: float) -> tuple[float, float]:
         """Feasible slope interval (rad) at ``speed``, linear between the speed rows' feasible extremes.
 

@@ -19,11 +19,17 @@ from dualslip_ros.estimator.actuation.transition import Choice, choose_gait
 from dualslip_ros.estimator.config import EstimatorConfig, IntentEstimate
 from dualslip_ros.estimator.fusion.assessment import Assessment, Verdict
 from dualslip_ros.estimator.fusion.com_scale import ScaleEvidence, step_scale
-from dualslip_ros.estimator.fusion.intent_filter import IntentFilter, inv2
+from dualslip_ros.estimator.fusion.intent_filter import IntentFilter
 from dualslip_ros.estimator.fusion.provisional import at_predicted_speed
 from dualslip_ros.estimator.fusion.slice_banks import SliceBanks
 from dualslip_ros.estimator.fusion.stiffness_fit import StiffnessEstimate, StiffnessState
-from dualslip_ros.estimator.fusion.template_error import KinematicScatter, LegAsymmetry, TemplateError
+from dualslip_ros.estimator.fusion.template_error import (
+    KinematicScatter,
+    LegAsymmetry,
+    PrefixError,
+    TemplateError,
+    misfit_variance,
+)
 from dualslip_ros.estimator.matching.step_prefix import PHASES
 from dualslip_ros.estimator.matching.stiffness_secant import stiffness_offset
 from dualslip_ros.estimator.matching.template_bank import (
@@ -77,8 +83,7 @@ class StepFusion:
         self._stiffness = StiffnessState(
             stiffness_set.stiffness, stiffness_set.primary, config.stiffness_memory, prior
         )
-        library = self.library
-        cfg = config
+        library, cfg = self.library, config
         self._sim = sim = Similarity.between(wearer, library.mass, library.nominal_length, library.gravity)
         self._noise = NoiseModel(cfg.grf_noise, cfg.velocity_noise, cfg.event_time_noise)
         q = np.diag([cfg.process_speed / sim.speed, math.radians(cfg.process_slope_deg)]) ** 2
@@ -102,6 +107,7 @@ class StepFusion:
             estimate_biases=banks.offset_free,
         )
         self._template_error = TemplateError(np.diag(model_error), memory=cfg.model_error_memory)
+        self._prefix_error = PrefixError(np.diag(model_error), memory=cfg.model_error_memory)
         self._kinematic_scatter = KinematicScatter(prior_steps=0.1, memory=cfg.model_error_memory)
         self._asymmetry = LegAsymmetry(cfg.model_error_memory, STEP_GAP)
         self._scale = ScaleEvidence(cfg.scale_z, cfg.scale_min_steps)
@@ -118,6 +124,7 @@ class StepFusion:
         """Forget what the steps taught (a reset)."""
         self._filter.reset()
         self._template_error.clear()
+        self._prefix_error.clear()
         self._kinematic_scatter.clear()
         self._asymmetry.clear()
         self._scale.clear()
@@ -174,15 +181,17 @@ class StepFusion:
         scatter = self._kinematic_scatter
         scatter.add(step_v / sim.speed, np.diag(r_k), restart=not contiguous)
         r_k = np.diag(scatter.value(np.diag(r_k)))
-        edge = self._at_edge(meas.speed, meas.slope)
+        edge = self._bank.lib.on_edge(meas.speed, meas.slope)
         r_t = flt.template_covariance(meas.information, max(1.0, red))
         error_var = self._template_error.value
+        if not edge:
+            self._prefix_error.settle(win.td_b, np.array([meas.speed, meas.slope]), np.diag(r_t))
         flt.update(
             None if edge else (meas.speed, meas.slope),
             r_t,
             step_v / sim.speed,
             r_k,
-            self._misfit(meas.information, meas.chi2 - meas.dof),
+            misfit_variance(meas.information, meas.chi2 - meas.dof, self.config.model_error_misfit),
             # A step the templates do not explain (a stumble, a half step between dropouts) tells nothing of
             # the CoM's bias: its match may move the intent, not the bias states. Offset-free templates do not
             # move with the offset at all (c = 0 by construction: nothing to measure).
@@ -215,7 +224,8 @@ class StepFusion:
         )
         self.member = meas.member if self._bank.members.count > 1 else None
         step_time = win.td_a_next - win.td_b
-        return verdict, choice, self._diagnostics(verdict, meas, red, edge, step_time, error_var, flt)
+        extra = self._diagnostics(verdict, meas, red, edge, step_time, error_var, flt)
+        return verdict, choice, {**extra, "observed_until": end}
 
     def _kinematics(
         self, meas: Measurement, obs: Observation, ct: np.ndarray, scale: float, side_b: str
@@ -253,34 +263,41 @@ class StepFusion:
             return got
         meas, obs = got
         red = meas.chi2 / max(meas.dof, 1)
-        if self._at_edge(meas.speed, meas.slope) or red > self.config.reject_fit:
+        if self._bank.lib.on_edge(meas.speed, meas.slope) or red > self.config.reject_fit:
             return "no provisional estimate: the step so far lies on the library's edge or fits no gait"
-        # the whole step has its mean velocity; a shorter prefix tells the slope at the predicted speed
+        # the whole step has its mean velocity; a shorter prefix tells the slope at the predicted speed, and
+        # counts with the error its walker's prefixes have shown against their whole steps
         step_v = r_k = None
-        mean_v = np.zeros(2)
+        mean_v, error_var, until = np.zeros(2), self._template_error.value, win.td_a_next
         if phases < PHASES:
             meas = at_predicted_speed(meas, flt.prior(), (self.config.jump_speed_sd / self._sim.speed) ** 2)
+        r_t = flt.template_covariance(meas.information, max(1.0, red))
+        if phases < PHASES:
+            self._prefix_error.expect(win.td_b, np.array([meas.speed, meas.slope]), np.diag(r_t))
+            error_var = error_var + self._prefix_error.value
         else:
-            mean_v, step_v, r_k0, _ = self._kinematics(meas, obs, ct, flt.bias[1], win.side_b)
+            mean_v, step_v, r_k0, (_, until) = self._kinematics(meas, obs, ct, flt.bias[1], win.side_b)
             step_v = step_v / self._sim.speed
             r_k = np.diag(self._kinematic_scatter.value(np.diag(r_k0)))
         flt = copy.deepcopy(flt)
         flt.update(
             (meas.speed, meas.slope),
-            flt.template_covariance(meas.information, max(1.0, red)),
+            r_t,
             step_v,
             r_k,
-            self._misfit(meas.information, meas.chi2 - meas.dof),
+            misfit_variance(meas.information, meas.chi2 - meas.dof, self.config.model_error_misfit),
             None if self._coupling_at is None else self._coupling_at[1],
             bias_used=0.0,
-            model_error=self._template_error.value,
+            model_error=error_var,
         )
         assert flt.mean is not None  # update() has set the state
+        if phases < PHASES and not flt.jumped:
+            return "no provisional estimate: the step so far agrees with the prediction"
         # before leg B's mid-stance no mean velocity: the kinematics neither enter the update nor are judged
         used = flt.kinematics_used or step_v is None
         verdict = self.assess.step(flt.mean, flt.error_cov, red, flt.steps, mean_v, used)
-        extra = self._diagnostics(verdict, meas, red, False, math.nan, self._template_error.value, flt)
-        return replace(verdict, settled=False), {**extra, "provisional": True}
+        extra = self._diagnostics(verdict, meas, red, False, math.nan, error_var, flt)
+        return replace(verdict, settled=False), {**extra, "provisional": True, "observed_until": until}
 
     def _diagnostics(
         self,
@@ -479,19 +496,3 @@ class StepFusion:
         value = np.array([speed - meas.speed, slope - meas.slope]) * (self._sim.speed / COUPLING_STEP)
         self._coupling_at = (self.steps_seen, value)
         return value
-
-    def _misfit(self, information: np.ndarray, excess: float) -> np.ndarray:
-        """``kappa diag(J^-1) max(0, chi2 - dof)``: how far a misfit of that chi2 can move the match."""
-        inv = inv2(0.5 * (information + information.T) + 1e-12 * np.eye(2))
-        if not np.all(np.isfinite(inv)):
-            return np.zeros(2)
-        return self.config.model_error_misfit * np.abs(np.diag(inv)) * max(float(excess), 0.0)
-
-    def _at_edge(self, speed: float, slope: float) -> bool:
-        """Whether a match (library units) lies on the edge of the library's feasible region: the walk may be
-        beyond it, so the match bounds the intent rather than measures it."""
-        lib = self._bank.lib
-        lo, hi = lib.speed_range
-        s_lo, s_hi = lib.slope_range(speed)
-        eps = 1e-6
-        return min(speed - lo, hi - speed) < eps or min(slope - s_lo, s_hi - slope) < eps

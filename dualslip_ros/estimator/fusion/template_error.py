@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from dualslip_ros.estimator.fusion.intent_filter import inv2
+
 
 class TemplateError:
     """``E`` (2,) of ``(speed, slope)`` in library units, from its prior and the steps' disagreements."""
@@ -50,6 +52,41 @@ class TemplateError:
         excess = np.maximum(d * d - np.asarray(noise_var, dtype=float), 0.0)
         self._sum = self._lam * self._sum + excess
         self._weight = self._lam * self._weight + 1.0
+
+
+class PrefixError:
+    """How far this walker's step prefixes are off the whole step's match, measured online (the touchdown's
+    provisional estimate, issue 25). A prefix matched at leg B's touchdown (key: that touchdown's stamp)
+    is kept until the whole step it began is matched; ``d = m_prefix - m_step`` is then one sample of the
+    prefix's own error beyond the whole step's (both made of the same step's samples), and its variance is
+    estimated as :class:`TemplateError` does, ``E_p = max(E_0, running mean of max(d^2 - var, 0))``, with the
+    calibrated model error as ``E_0``. The prefix's update adds ``E_p`` to the templates' error, so that a
+    walker whose prefixes wander moves its provisional estimates as little as they deserve."""
+
+    def __init__(self, prior: np.ndarray, prior_steps: float = 3.0, memory: float = 10.0) -> None:
+        self._error = TemplateError(prior, prior_steps, memory)
+        self._pending: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+
+    def clear(self) -> None:
+        self._error.clear()
+        self._pending.clear()
+
+    @property
+    def value(self) -> np.ndarray:
+        """``E_p`` per component (variances, library units)."""
+        return self._error.value
+
+    def expect(self, key: float, match: np.ndarray, var: np.ndarray) -> None:
+        """A prefix's match ``(v, theta)`` and its variance (2,), made at leg B's touchdown ``key`` (s)."""
+        self._pending = {key: (np.asarray(match, dtype=float), np.asarray(var, dtype=float))}
+
+    def settle(self, key: float, match: np.ndarray, var: np.ndarray) -> None:
+        """The whole step begun at leg B's touchdown ``key`` (s), matched at ``match`` with variance ``var``:
+        the prefix made at that touchdown, if any, is scored against it and forgotten."""
+        got = self._pending.pop(key, None)
+        self._pending.clear()  # a prefix whose step was never matched is stale
+        if got is not None:
+            self._error.add(got[0] - np.asarray(match, dtype=float), got[1] + np.asarray(var, dtype=float))
 
 
 class KinematicScatter:
@@ -152,3 +189,12 @@ class LegAsymmetry:
             return
         self._sum = self._lam * self._sum + half
         self._weight = self._lam * self._weight + 1.0
+
+
+def misfit_variance(information: np.ndarray, excess: float, kappa: float) -> np.ndarray:
+    """``kappa diag(J^-1) max(0, chi2 - dof)`` (2,): how far a misfit of that excess chi2 can move a match of
+    Fisher information ``J`` (zeros where ``J`` is singular)."""
+    inv = inv2(0.5 * (information + information.T) + 1e-12 * np.eye(2))
+    if not np.all(np.isfinite(inv)):
+        return np.zeros(2)
+    return kappa * np.abs(np.diag(inv)) * max(float(excess), 0.0)

@@ -156,9 +156,10 @@ def _transitions(scores: list[Score]) -> list[str]:
         "",
         (
             "| walk | split | change | steps to within (est / base) | seconds to within (est / base) "
-            "| actuation after change (est) | slope RMSE after change, deg (est / base) |"
+            "| steps observed to within (est) | actuation after change (est) "
+            "| slope RMSE after change, deg (est / base / floor) |"
         ),
-        "|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for walk in walks:
         est, base = rows.get((walk, "estimator")), rows.get((walk, "kinematic_baseline"))
@@ -169,8 +170,10 @@ def _transitions(scores: list[Score]) -> list[str]:
         lines.append(
             f"| {walk} | {est.split} | {est.change} "
             f"| {_fmt(est.steps_to_within, 2)} / {_fmt(base.steps_to_within, 2)} "
-            f"| {_fmt(est.seconds_to_within, 2)} / {_fmt(base.seconds_to_within, 2)} | {act} "
-            f"| {_fmt(est.slope_rmse_after_change_deg, 2)} / {_fmt(base.slope_rmse_after_change_deg, 2)} |"
+            f"| {_fmt(est.seconds_to_within, 2)} / {_fmt(base.seconds_to_within, 2)} "
+            f"| {_fmt(est.steps_observed_to_within, 2)} | {act} "
+            f"| {_fmt(est.slope_rmse_after_change_deg, 2)} / {_fmt(base.slope_rmse_after_change_deg, 2)} "
+            f"/ {_fmt(est.slope_rmse_floor_deg, 2)} |"
         )
     return lines
 

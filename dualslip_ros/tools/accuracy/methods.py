@@ -68,6 +68,7 @@ class StepEstimate:
     stiffness: float = math.nan  # the wearer's k L/(m g) as estimated (NaN where the method has none)
     stiffness_sd: float = math.nan
     provisional: bool = False  # an estimate about the step so far (the estimator's, at a gait event)
+    observed_until: float = math.nan  # s: the latest instant its step's match describes (NaN: the stamp)
 
 
 def _no_stamps() -> np.ndarray:
@@ -192,6 +193,7 @@ def _run_estimator(
                     float(e.stiffness),
                     float(e.stiffness_sd),
                     bool(e.provisional),
+                    float(e.observed_until),
                 )
             )
         asked.append(t)

@@ -11,10 +11,10 @@
 * ``steps_to_follow_change``: over the changes of intent into a segment of 4 steps or more, the
   largest number of steps after the change until the estimate stays within 1 deg and 0.05 m/s of the
   new intent (NaN without a change, inf when it never does);
-* ``change``, ``steps_to_within``, ``seconds_to_within``, ``actuation_share_after_change``,
-  ``slope_rmse_after_change_deg``: around the change of a walk with one change of intent
-  (:mod:`.transitions`; empty and NaN on other walks), over every published estimate, the provisional
-  ones included;
+* ``change``, ``steps_to_within``, ``seconds_to_within``, ``steps_observed_to_within``,
+  ``actuation_share_after_change``, ``slope_rmse_after_change_deg``, ``slope_rmse_floor_deg``: around the
+  change of a walk with one change of intent (:mod:`.transitions`; empty and NaN on other walks), over
+  every published estimate, the provisional ones included;
 * ``n_provisional``, ``provisional_slope_rmse_deg``, ``provisional_speed_rmse_mps``: the provisional
   estimates (``provisional``: made at the gait events within a step) and their RMSEs against the
   intent of the step their stamp falls in, scored from the 4th step of each segment on as above.
@@ -59,8 +59,10 @@ COLUMNS = (
     "change",
     "steps_to_within",
     "seconds_to_within",
+    "steps_observed_to_within",
     "actuation_share_after_change",
     "slope_rmse_after_change_deg",
+    "slope_rmse_floor_deg",
     "n_provisional",
     "provisional_slope_rmse_deg",
     "provisional_speed_rmse_mps",
@@ -98,6 +100,8 @@ class Score:
     seconds_to_within: float
     actuation_share_after_change: float
     slope_rmse_after_change_deg: float
+    steps_observed_to_within: float = math.nan
+    slope_rmse_floor_deg: float = math.nan
     n_provisional: int = 0
     provisional_slope_rmse_deg: float = math.nan
     provisional_speed_rmse_mps: float = math.nan
@@ -179,6 +183,8 @@ def score(walk: EvalWalk, result: MethodResult) -> Score:
         seconds_to_within=tr.seconds_to_within,
         actuation_share_after_change=tr.actuation_share_after_change,
         slope_rmse_after_change_deg=tr.slope_rmse_after_change_deg,
+        steps_observed_to_within=tr.steps_observed_to_within,
+        slope_rmse_floor_deg=tr.slope_rmse_floor_deg,
         n_provisional=n_provisional,
         provisional_slope_rmse_deg=provisional_slope,
         provisional_speed_rmse_mps=provisional_speed,

@@ -8,12 +8,19 @@ step timing). An estimate counts from its stamp, which is when it was published 
   are within 1 deg and 0.05 m/s of the new intent and stay so to the end of the new segment (estimates
   stamped from the change on); inf when the last one is not within, or none is published after the change;
 * ``steps_to_within``: the same over the new gait's step time (a fraction of a step, not a count);
+* ``steps_observed_to_within``: from the change to the instant that estimate's step match describes (its
+  ``observed_until``: leg B's mid-stance ending the step, a touchdown for a touchdown's prefix; the stamp
+  for a method without one), over the step time: 1.0 is the estimate about the first step on the new
+  condition, whatever the latency of its publication, below 1 one about a part of it;
 * ``actuation_share_after_change``: the share of the CoM samples of the 3 steps from the change at which
   ``actuation()`` returned a reference (NaN for a method without actuation);
 * ``slope_rmse_after_change_deg``: the RMSE of the published slope over the valid CoM samples of those 3
   steps, each sample taking the latest estimate stamped at or before it (zero-order hold, what a consumer
   of the topic holds), against the intent of the step the sample is in; samples before the first estimate
-  are left out.
+  are left out;
+* ``slope_rmse_floor_deg``: the same RMSE of a reference that holds the old intent until leg B's first
+  touchdown after the change (the first contact that can feel the new ground) and the true slope from
+  then on: what a causal estimate that is exact from that contact on would score.
 """
 
 from __future__ import annotations
@@ -24,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dualslip_ros.bags.walk_synthesis import StepCondition, SynthesisedWalk
-from dualslip_ros.tools.accuracy.methods import MethodResult
+from dualslip_ros.tools.accuracy.methods import MethodResult, touchdowns
 
 WITHIN_SLOPE_DEG = 1.0  # the tolerance of "followed", also steps_to_follow_change's
 WITHIN_SPEED = 0.05  # m/s
@@ -64,11 +71,13 @@ class TransitionScore:
     change: str
     steps_to_within: float
     seconds_to_within: float
+    steps_observed_to_within: float
     actuation_share_after_change: float
     slope_rmse_after_change_deg: float
+    slope_rmse_floor_deg: float
 
 
-NO_CHANGE = TransitionScore("", math.nan, math.nan, math.nan, math.nan)
+NO_CHANGE = TransitionScore("", math.nan, math.nan, math.nan, math.nan, math.nan, math.nan)
 
 
 def the_change(w: SynthesisedWalk) -> Change | None:
@@ -97,20 +106,35 @@ def the_change(w: SynthesisedWalk) -> Change | None:
     )
 
 
-def seconds_to_within(change: Change, stamps: np.ndarray, speed: np.ndarray, slope: np.ndarray) -> float:
-    """Seconds from the change to the first estimate of the final run within tolerance of the new intent
-    (``stamps`` s, ``speed`` m/s, ``slope`` rad, one per published estimate); inf if there is none."""
+def first_within(change: Change, stamps: np.ndarray, speed: np.ndarray, slope: np.ndarray) -> int | None:
+    """The index of the first estimate of the final run within tolerance of the new intent (``stamps`` s,
+    ``speed`` m/s, ``slope`` rad, one per published estimate, in time order); None if there is none."""
     idx = np.nonzero((stamps >= change.time) & (stamps < change.end))[0]
     if not idx.size:
-        return math.inf
+        return None
     good = (np.abs(speed[idx] - change.after.speed) < WITHIN_SPEED) & (
         np.abs(np.degrees(slope[idx] - change.after.slope)) < WITHIN_SLOPE_DEG
     )
     if not good[-1]:
-        return math.inf
+        return None
     bad = np.nonzero(~good)[0]
-    first = idx[bad[-1] + 1] if bad.size else idx[0]
-    return float(stamps[first] - change.time)
+    return int(idx[bad[-1] + 1] if bad.size else idx[0])
+
+
+def seconds_to_within(change: Change, stamps: np.ndarray, speed: np.ndarray, slope: np.ndarray) -> float:
+    """Seconds from the change to the stamp of :func:`first_within`'s estimate; inf if there is none."""
+    first = first_within(change, stamps, speed, slope)
+    return math.inf if first is None else float(stamps[first] - change.time)
+
+
+def floor_rmse_deg(w: SynthesisedWalk, change: Change, at: np.ndarray, truth: np.ndarray) -> float:
+    """The held slope's RMSE (deg) at ``at`` (truth ``truth``, rad) of the reference that holds the old
+    slope until the first touchdown after the change, the truth from then on (module docstring)."""
+    after = [t for t, _ in touchdowns(w) if t >= change.time]
+    contact = after[0] if after else math.inf
+    ref = np.where(at < contact, change.before.slope, truth)
+    err = np.degrees(ref - truth)
+    return float(np.sqrt(np.mean(err * err))) if err.size else math.nan
 
 
 def held(stamps: np.ndarray, values: np.ndarray, at: np.ndarray) -> np.ndarray:
@@ -145,14 +169,22 @@ def transition_score(w: SynthesisedWalk, result: MethodResult) -> TransitionScor
     stamps = np.array([e.stamp for e in est])
     speed = np.array([e.speed for e in est])
     slope = np.array([e.slope for e in est])
-    seconds = seconds_to_within(change, stamps, speed, slope)
+    first = first_within(change, stamps, speed, slope)
+    seconds = observed = math.inf
+    if first is not None:
+        seconds = float(stamps[first] - change.time)
+        until = est[first].observed_until
+        observed = float((stamps[first] if math.isnan(until) else until) - change.time)
     window = w.com_valid & (w.t >= change.time) & (w.t < change.window_end)
+    at, truth = w.t[window], w.truth_slope[window]
     return TransitionScore(
         change=change.describe(),
         steps_to_within=seconds / change.step_time,
         seconds_to_within=seconds,
+        steps_observed_to_within=observed / change.step_time,
         actuation_share_after_change=share_served(
             result.actuation_stamps, result.actuation_served, change.time, change.window_end
         ),
-        slope_rmse_after_change_deg=held_rmse_deg(stamps, slope, w.t[window], w.truth_slope[window]),
+        slope_rmse_after_change_deg=held_rmse_deg(stamps, slope, at, truth),
+        slope_rmse_floor_deg=floor_rmse_deg(w, change, at, truth),
     )
