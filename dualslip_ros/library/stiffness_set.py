@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import os
 import pathlib
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
@@ -198,6 +199,9 @@ def load_stiffness_set(path: str | os.PathLike[str] | None = None) -> StiffnessS
             source = str(p)
         else:
             files, primary, source = [p], p, str(p)
-    libs = [load_library(f) for f in files]
+    # zlib's inflate and the float16 widening release the GIL: the files load side by side, one per core
+    # (the default library on one, its four slices, as large together, on the other)
+    with ThreadPoolExecutor(max_workers=max(1, min(len(files), os.cpu_count() or 1))) as pool:
+        libs = list(pool.map(load_library, files))
     order = sorted(range(len(libs)), key=lambda i: libs[i].dimensionless_stiffness)
     return StiffnessSet(tuple(libs[i] for i in order), order.index(files.index(primary)), source)
