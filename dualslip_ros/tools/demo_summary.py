@@ -114,7 +114,7 @@ def bag_step_time(path: Path) -> float:
 def estimate_row(n: int, sample: IntentSample, truth: Truth, step_time: float) -> StepRow:
     """The ``n``-th estimate against the truth of the step it measured, half a step time before its stamp:
     the estimate about a step comes at the touchdown that ends its second single support, 0.3-0.4 of a
-    step after the step (mid-stance to mid-stance) ended, and a provisional one 0.1-0.2 of a step after it
+    step after the step (mid-stance to mid-stance) ended, and a provisional one 0.04-0.14 of a step after it
     (doc/estimator.md, section 5); the step measured is taken to start a step time before the stamp."""
     speed, slope = truth.at(sample.stamp - 0.5 * step_time)
     return StepRow(n, sample, speed, slope, sample.stamp - step_time)
