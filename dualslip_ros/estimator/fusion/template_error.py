@@ -65,11 +65,11 @@ class PrefixError:
 
     def __init__(self, prior: np.ndarray, prior_steps: float = 3.0, memory: float = 10.0) -> None:
         self._error = TemplateError(prior, prior_steps, memory)
-        self._pending: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._pending: tuple[float, np.ndarray, np.ndarray] | None = None  # the latest: key, match, var
 
     def clear(self) -> None:
         self._error.clear()
-        self._pending.clear()
+        self._pending = None
 
     @property
     def value(self) -> np.ndarray:
@@ -78,15 +78,14 @@ class PrefixError:
 
     def expect(self, key: float, match: np.ndarray, var: np.ndarray) -> None:
         """A prefix's match ``(v, theta)`` and its variance (2,), made at leg B's touchdown ``key`` (s)."""
-        self._pending = {key: (np.asarray(match, dtype=float), np.asarray(var, dtype=float))}
+        self._pending = (float(key), np.asarray(match, dtype=float), np.asarray(var, dtype=float))
 
     def settle(self, key: float, match: np.ndarray, var: np.ndarray) -> None:
         """The whole step begun at leg B's touchdown ``key`` (s), matched at ``match`` with variance ``var``:
         the prefix made at that touchdown, if any, is scored against it and forgotten."""
-        got = self._pending.pop(key, None)
-        self._pending.clear()  # a prefix whose step was never matched is stale
-        if got is not None:
-            self._error.add(got[0] - np.asarray(match, dtype=float), got[1] + np.asarray(var, dtype=float))
+        got, self._pending = self._pending, None  # a prefix whose step was never matched is stale
+        if got is not None and got[0] == key:
+            self._error.add(got[1] - np.asarray(match, dtype=float), got[2] + np.asarray(var, dtype=float))
 
 
 class KinematicScatter:
