@@ -23,6 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from dualslip_ros.estimator.fusion.intent_filter import inv2
+from dualslip_ros.estimator.fusion.running_mean import RunningMean
 
 
 class TemplateError:
@@ -30,28 +31,22 @@ class TemplateError:
 
     def __init__(self, prior: np.ndarray, prior_steps: float = 3.0, memory: float = 10.0) -> None:
         self.prior = np.asarray(prior, dtype=float)
-        self._w0 = float(prior_steps)
-        self._lam = 1.0 - 1.0 / max(float(memory), 1.0)
-        self.clear()
+        self._mean = RunningMean(prior_steps, memory, forget_prior=False)
 
     def clear(self) -> None:
-        self._sum = np.zeros(2)
-        self._weight = 0.0
+        self._mean.clear()
 
     @property
     def value(self) -> np.ndarray:
         """``E`` per component (variances), at least the prior."""
-        mean = (self._w0 * self.prior + self._sum) / (self._w0 + self._weight)
-        return np.maximum(self.prior, mean)
+        return np.maximum(self.prior, self._mean.mean(self.prior))
 
     def add(self, disagreement: np.ndarray, noise_var: np.ndarray) -> None:
         """One step's ``d = m - k`` (2,) and the variance of ``n_T - n_K`` (2,)."""
         d = np.asarray(disagreement, dtype=float)
         if not np.all(np.isfinite(d)):
             return
-        excess = np.maximum(d * d - np.asarray(noise_var, dtype=float), 0.0)
-        self._sum = self._lam * self._sum + excess
-        self._weight = self._lam * self._weight + 1.0
+        self._mean.add(np.maximum(d * d - np.asarray(noise_var, dtype=float), 0.0))
 
 
 class PrefixError:
@@ -102,20 +97,16 @@ class KinematicScatter:
     GATE = 5.0
 
     def __init__(self, prior_steps: float = 1.0, memory: float = 10.0) -> None:
-        self._w0 = float(prior_steps)
-        self._lam = 1.0 - 1.0 / max(float(memory), 1.0)
+        self._mean = RunningMean(prior_steps, memory, forget_prior=True)
         self.clear()
 
     def clear(self) -> None:
-        self._sum = np.zeros(2)
-        self._weight = 0.0
-        self._prior_weight = self._w0
+        self._mean.clear()
         self._history: list[np.ndarray] = []
 
     def value(self, prior: np.ndarray) -> np.ndarray:
         """``R`` per component (variances) for a mean velocity whose noise model says ``prior`` (2,)."""
-        w0 = self._prior_weight
-        return (w0 * np.asarray(prior, dtype=float) + self._sum) / (w0 + self._weight)
+        return self._mean.mean(prior)
 
     def add(self, mean_velocity: np.ndarray, prior: np.ndarray, restart: bool = False) -> None:
         """One step's mean velocity (2,); ``restart``: it does not follow the previous step (a gap), and the
@@ -130,9 +121,7 @@ class KinematicScatter:
             # the gate never below the noise model's: an estimate from a few steps could lock out the walker's
             # real noise
             if np.all(half <= self.GATE**2 * np.maximum(self.value(prior), prior)):
-                self._sum = self._lam * self._sum + half
-                self._weight = self._lam * self._weight + 1.0
-                self._prior_weight *= self._lam
+                self._mean.add(half)
         self._history = [*self._history[-1:], y]
 
 
@@ -147,13 +136,12 @@ class LegAsymmetry:
     GATE = 5.0
 
     def __init__(self, memory: float = 10.0, gap: float = 0.05) -> None:
-        self._lam = 1.0 - 1.0 / max(float(memory), 1.0)
+        self._mean = RunningMean(0.0, memory, forget_prior=False)
         self._gap = float(gap)
         self.clear()
 
     def clear(self) -> None:
-        self._sum = np.zeros(2)
-        self._weight = 0.0
+        self._mean.clear()
         self._prev: tuple[np.ndarray, float, float] | None = None
 
     @staticmethod
@@ -162,9 +150,9 @@ class LegAsymmetry:
 
     def correction(self, side: str) -> np.ndarray:
         """What to take off the mean of a step in which ``side`` touches down (m/s, (2,))."""
-        if self._weight <= 0.0:
+        if not self._mean.has_samples:
             return np.zeros(2)
-        return self._sign(side) * self._sum / self._weight
+        return self._sign(side) * self._mean.mean(np.zeros(2))
 
     def add(
         self,
@@ -186,8 +174,7 @@ class LegAsymmetry:
         half = 0.5 * sign * (y - prev[0])
         if not np.all(np.isfinite(half)) or np.any(np.abs(half) > self.GATE * np.asarray(noise_sd)):
             return
-        self._sum = self._lam * self._sum + half
-        self._weight = self._lam * self._weight + 1.0
+        self._mean.add(half)
 
 
 def misfit_variance(information: np.ndarray, excess: float, kappa: float) -> np.ndarray:
