@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 
+from dualslip_ros.estimator.fusion.intent_drift import IntentDrift
 from dualslip_ros.estimator.fusion.intent_filter import IntentFilter, inv2, step_information
 
 DEG = math.pi / 180.0
@@ -247,3 +248,26 @@ def test_a_change_the_templates_error_took_is_followed_from_the_kinematics() -> 
     old_fit, new_fit = flt.step_fit(before), flt.step_fit()
     assert old_fit is not None and old_fit.kinematics > 25.0, old_fit
     assert new_fit is not None and new_fit.within(16.0, 25.0), new_fit
+
+
+def test_a_filter_told_the_walks_measured_drift_averages_the_steps() -> None:
+    """The filter's error on a held intent with the intent's walk measured online (:mod:`.intent_drift`),
+    against the configured one (0.5 deg per step, which takes each step's mean velocity nearly whole)."""
+    rng = np.random.default_rng(7)
+    sd_k = 0.0005
+    errors = {}
+    for name in ("configured", "measured"):
+        flt = _filter()
+        drift = IntentDrift(np.array([0.03, 0.5 * DEG]) ** 2, prior_steps=0.01, memory=10.0)  # _filter()'s Q
+        err = []
+        for _ in range(40):
+            v, th = 1.2, 4.0 * DEG
+            y = np.array([v * math.cos(th), v * math.sin(th)]) + rng.normal(0.0, sd_k, 2)
+            if name == "measured":
+                flt.set_process(drift.value)
+            # templates far worse than the kinematics: the kinematics carry the estimate
+            flt.update((v, th), np.diag([0.05, 2.0 * DEG]) ** 2, y, np.eye(2) * sd_k**2)
+            drift.add(y, changed=flt.jumped)
+            err.append(flt.x[1] - th)
+        errors[name] = math.sqrt(np.mean(np.square(err[10:])))
+    assert errors["measured"] < 0.7 * errors["configured"], errors

@@ -64,6 +64,7 @@ class EstimatorConfig:
     event_time_noise: float = 0.004  # gait-event time jitter assumed, s
     model_error_scale: float = 1.0  # scales the library's interpolation-error estimate
     outlier_threshold: float = 3.0  # sigmas: a feature's residual beyond counts linearly (Huber), not squared
+    # the intent's random walk at the start: the walker's own is measured online (fusion/intent_drift)
     process_speed: float = 0.03  # m/s per step: random-walk std of the intended speed
     process_slope_deg: float = 0.5  # deg per step: random-walk std of the slope
     change_gate: float = 16.0  # squared Mahalanobis distance that is a change of intent

@@ -8,13 +8,14 @@ templates' systematic error ``e = (e_v, e_theta)``, what the match of this walke
 many steps are averaged (another member of the gait family, a leg that is not the model's, a human).
 
 Between steps the intent and the biases are random walks, ``x_k = x_{k-1} + w``, ``w ~ N(0, Q)``: the intent
-by its changes per step, the biases by a slow drift; the biases start at ``N(0, B)``. The template error is a
-first-order Gauss-Markov process, ``e_k = phi e_{k-1} + w_e``, ``phi = 1 - 1 / memory``, whose stationary
-variance is what the fits say it may be: the running mean (over the same memory) of each step's
-``E + kappa J^-1 max(0, chi2 - dof)``, ``E`` the templates' error measured online for this walker
-(:mod:`.template_error`, the evaluation set's calibration its floor) and ``kappa`` chosen on its training
-walks. The second term is the size a systematic residual of that chi2 can move the estimate by: a shift
-``d`` that a misfit explains has ``d^T J d <= chi2 - dof`` (``kappa = 1`` is that worst case).
+by its changes per step (measured online, :meth:`IntentFilter.set_process`), the biases by a slow drift;
+the biases start at ``N(0, B)``. The template error is a first-order Gauss-Markov process,
+``e_k = phi e_{k-1} + w_e``, ``phi = 1 - 1 / memory``, whose stationary variance is what the fits say it
+may be: the running mean (over the same memory) of each step's ``E + kappa J^-1 max(0, chi2 - dof)``, ``E``
+the templates' error measured online for this walker (:mod:`.template_error`, the evaluation set's
+calibration its floor) and ``kappa`` chosen on its training walks. The second term is the size a
+systematic residual of that chi2 can move the estimate by: a shift ``d`` that a misfit explains has
+``d^T J d <= chi2 - dof`` (``kappa = 1`` is that worst case).
 
 A step gives two measurements of the one state, taken in one update (sequentially, which for a linearised
 Gaussian model is the same as one joint fit):
@@ -185,6 +186,14 @@ class IntentFilter:
             return None
         inv = inv2(self.p[_I, _I] + self._q2)
         return float(self.x[0]), float(self.x[1]), ((inv[0, 0], inv[0, 1]), (inv[1, 0], inv[1, 1]))
+
+    def set_process(self, process: np.ndarray) -> None:
+        """The intent's random walk ``Q`` (2,) (variances per step, library units) from the next step on: the
+        walker's own, measured online (:mod:`.intent_drift`), in place of the constructor's."""
+        q = np.diag(np.asarray(process, dtype=float))
+        self._q[_I, _I] = q
+        self._q_err[_I, _I] = q
+        self._q2 = q
 
     def set_scale(self, scale: float, variance: float) -> None:
         """The CoM's horizontal scale error as measured elsewhere (:mod:`.com_scale`): ``scale`` the value the

@@ -19,6 +19,7 @@ from dualslip_ros.estimator.actuation.transition import Choice, choose_gait
 from dualslip_ros.estimator.config import EstimatorConfig, IntentEstimate
 from dualslip_ros.estimator.fusion.assessment import Assessment, Verdict
 from dualslip_ros.estimator.fusion.com_scale import ScaleEvidence, step_scale
+from dualslip_ros.estimator.fusion.intent_drift import IntentDrift
 from dualslip_ros.estimator.fusion.intent_filter import IntentFilter
 from dualslip_ros.estimator.fusion.provisional import at_predicted_speed
 from dualslip_ros.estimator.fusion.slice_banks import SliceBanks
@@ -72,19 +73,16 @@ class StepFusion:
         # How far the templates' speed may lie from the step's measured mean speed (library m/s): their own
         # error, the mean's, and the CoM's horizontal scale at the library's top speed. It weighs the slices'
         # fits (_match: which slice the stiffness is measured from), never the estimate.
-        sim_speed = Similarity.between(
-            wearer, self.library.mass, self.library.nominal_length, self.library.gravity
-        ).speed
+        library, cfg = self.library, config
+        self._sim = sim = Similarity.between(wearer, library.mass, library.nominal_length, library.gravity)
         self._speed_sd = math.hypot(
-            config.model_error_speed / sim_speed,
-            config.kinematic_noise / sim_speed,
-            config.bias_scale_sd * float(self.library.speeds[-1]),
+            cfg.model_error_speed / sim.speed,
+            cfg.kinematic_noise / sim.speed,
+            cfg.bias_scale_sd * float(library.speeds[-1]),
         )
         self._stiffness = StiffnessState(
             stiffness_set.stiffness, stiffness_set.primary, config.stiffness_memory, prior
         )
-        library, cfg = self.library, config
-        self._sim = sim = Similarity.between(wearer, library.mass, library.nominal_length, library.gravity)
         self._noise = NoiseModel(cfg.grf_noise, cfg.velocity_noise, cfg.event_time_noise)
         q = np.diag([cfg.process_speed / sim.speed, math.radians(cfg.process_slope_deg)]) ** 2
         floor = np.diag([cfg.speed_floor / sim.speed, math.radians(cfg.slope_floor_deg)]) ** 2
@@ -109,6 +107,7 @@ class StepFusion:
         self._template_error = TemplateError(np.diag(model_error), memory=cfg.model_error_memory)
         self._prefix_error = PrefixError(np.diag(model_error), memory=cfg.model_error_memory)
         self._kinematic_scatter = KinematicScatter(prior_steps=0.1, memory=cfg.model_error_memory)
+        self._drift = IntentDrift(np.diag(q), prior_steps=0.01, memory=cfg.model_error_memory)
         self._asymmetry = LegAsymmetry(cfg.model_error_memory, STEP_GAP)
         self._scale = ScaleEvidence(cfg.scale_z, cfg.scale_min_steps)
         self.assess = Assessment(library, sim, cfg, stiffness_far)
@@ -126,6 +125,7 @@ class StepFusion:
         self._template_error.clear()
         self._prefix_error.clear()
         self._kinematic_scatter.clear()
+        self._drift.clear()
         self._asymmetry.clear()
         self._scale.clear()
         self._stiffness.clear()
@@ -186,6 +186,7 @@ class StepFusion:
         error_var = self._template_error.value
         if not edge:
             self._prefix_error.settle(win.td_b, np.array([meas.speed, meas.slope]), np.diag(r_t))
+        flt.set_process(self._drift.value)
         flt.update(
             None if edge else (meas.speed, meas.slope),
             r_t,
@@ -202,6 +203,7 @@ class StepFusion:
             model_error=error_var,
         )
         assert flt.mean is not None  # update() has set the state
+        self._drift.add(step_v / sim.speed, restart=not contiguous, changed=flt.jumped)
         noise_sd = np.sqrt(np.diag(r_k)) * sim.speed
         self._asymmetry.add(mean_v, win.side_b, start, end, flt.jumped, noise_sd)
         if not edge and not flt.jumped:
