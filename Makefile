@@ -7,7 +7,7 @@ BIN    := $(VENV)/bin
 RUN    := PATH=$(abspath $(BIN)):$$PATH AMENT_PREFIX_PATH=$(abspath $(VENV)) $(BIN)/
 PYTEST_ARGS ?=
 
-.PHONY: all venv install test lint demo bench accuracy library report bags clean
+.PHONY: all venv install test test-all lint demo bench accuracy library report bags clean
 
 all: test
 
@@ -30,9 +30,16 @@ venv: install
 LINT_TESTS := test/test_layers.py test/test_errors.py
 
 # DUALSLIP_FAIL_ON_SKIP: every test dependency is installed here, so a skipped test is a failure
-# (test/conftest.py).
+# (test/conftest.py). Two tiers: `make test` leaves out the tests marked slow (evaluations over many walks,
+# library builds, cluster runs, node processes: setup.cfg's markers); `make test-all` runs every test, as
+# .ci/run does.
+PYTEST := DUALSLIP_FAIL_ON_SKIP=1 $(RUN)pytest test -q -p no:cacheprovider
+
 test: lint
-	DUALSLIP_FAIL_ON_SKIP=1 $(RUN)pytest test -q -p no:cacheprovider $(PYTEST_ARGS)
+	$(PYTEST) -m "not slow" $(PYTEST_ARGS)
+
+test-all: lint
+	$(PYTEST) $(PYTEST_ARGS)
 
 lint: install
 	$(RUN)ruff check dualslip_ros test launch setup.py

@@ -64,6 +64,7 @@ def scored(lib: GaitLibrary) -> dict[str, tuple[EvalWalk, dict[str, MethodResult
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(MEASURED))
 def test_estimator_accuracy_on_a_test_walk(scored, name: str) -> None:
     _, _, s = scored[name]
@@ -79,6 +80,7 @@ def test_estimator_accuracy_on_a_test_walk(scored, name: str) -> None:
     assert base.n_scored >= 10 and math.isfinite(base.slope_rmse_deg)
 
 
+@pytest.mark.slow
 def test_the_default_is_no_worse_than_the_mean_com_velocity_it_is_given(scored) -> None:
     """With its defaults (``com_source`` imu) the estimator holds the CoM's biases as known unless measured:
     on a clean CoM it is within 1.1 x (or +0.03 deg / +0.003 m/s) of the kinematic baseline, where the CoM
@@ -99,6 +101,7 @@ def test_the_default_is_no_worse_than_the_mean_com_velocity_it_is_given(scored) 
         assert est.actuation_share >= 0.9, f"{name}: actuation {est.actuation_share:.2f}"
 
 
+@pytest.mark.slow
 def test_told_the_com_source_the_covariance_is_the_errors(scored) -> None:
     """Run with the ``com_source`` that describes its CoM (motion_capture on a clean one), the estimate's
     published covariance holds its error: pooled 2-sigma coverage 85-99 % over these walks, and on a clean
@@ -116,6 +119,7 @@ def test_told_the_com_source_the_covariance_is_the_errors(scored) -> None:
     assert 0.85 <= hits / n <= 0.99, f"pooled coverage {hits / n:.3f}"
 
 
+@pytest.mark.slow
 def test_slope_step_is_followed_within_two_steps(scored) -> None:
     _, _, s = scored["family_slope_step_0to6_1.30"]
     est, base = s["estimator"], s["kinematic_baseline"]
@@ -125,6 +129,7 @@ def test_slope_step_is_followed_within_two_steps(scored) -> None:
     assert base.steps_to_follow_change <= 3  # one stride window behind, by construction
 
 
+@pytest.mark.slow
 def test_coverage_and_reported_spread(scored) -> None:
     """The truth inside 2 sigma on at least 85 % of the scored steps of every walk, the vertical-bias one
     included (its published slope sd is the size of its error, not a fifth of it as the gains' covariance
@@ -190,6 +195,7 @@ def test_kinematic_baseline_is_the_truth_on_a_clean_model_walk(lib: GaitLibrary)
     assert np.all(np.abs(speeds - 1.30) < 0.003)
 
 
+@pytest.mark.slow
 def test_accuracy_command_writes_the_table_and_plots(tmp_path) -> None:
     out = tmp_path / "acc"
     assert main(["--output", str(out), "--walks", "human_incline,family_level_1.30"]) == 0

@@ -66,6 +66,7 @@ def test_targets_are_each_stated_with_the_value_and_whether_met() -> None:
     assert "NOT MET  intent within 5 ms, node side" in text and "n/a" in text
 
 
+@pytest.mark.slow
 def test_estimator_benchmark_reports_finite_costs() -> None:
     result = run_estimator_benchmark(steps=3, rate_hz=1000.0)
     assert all(isinstance(v, float) for v in result.values()), result
@@ -75,6 +76,7 @@ def test_estimator_benchmark_reports_finite_costs() -> None:
     assert result["step_cost_mean_us"] >= result["sample_cost_mean_us"]  # a step's work is in those calls
 
 
+@pytest.mark.slow
 def test_node_benchmark_reports_finite_numbers() -> None:
     result = run_node_benchmark(
         duration_s=4.0, rate_hz=1000.0, domain_id=ROS_DOMAIN_ID, warmup_s=0.5, callback_seconds=1.5

@@ -139,6 +139,7 @@ def _assert_flip_is_at_the_familys_end(lib: GaitLibrary, i: int, j: int, k: int,
     pytest.fail(f"member {k} of cell {(i, j)} is in one build only, and the family goes on beyond it")
 
 
+@pytest.mark.slow
 def test_subgrid_rebuilt_from_scratch_matches_shipped_library(subgrid: GaitLibrary) -> None:
     shipped = load_library(None)
     lib = subgrid
@@ -168,6 +169,7 @@ def test_subgrid_rebuilt_from_scratch_matches_shipped_library(subgrid: GaitLibra
     assert lib.format_version == 2
 
 
+@pytest.mark.slow
 def test_family_members_are_periodic_gaits_of_the_asked_duration(subgrid: GaitLibrary) -> None:
     fam = subgrid.family
     assert fam is not None and fam.size == 9
@@ -223,6 +225,7 @@ def test_shipped_library_meets_the_constraints() -> None:
     assert np.all(lib.reason[~ok] != "")
 
 
+@pytest.mark.slow
 def test_killed_build_resumes_to_the_identical_library(tmp_path: Path) -> None:
     reference = tmp_path / "reference.npz"
     assert subprocess.run(_cli(reference), check=False, capture_output=True, timeout=120).returncode == 0

@@ -26,6 +26,7 @@ def test_model_error_is_the_rms_over_fitted_walks_with_an_unbiased_com() -> None
     assert all(math.isnan(x) for x in model_error(errors[2:], fit_tolerance=4.0))
 
 
+@pytest.mark.slow
 def test_template_error_of_a_training_walk_and_the_command(capsys: pytest.CaptureFixture[str]) -> None:
     walk = next(w for w in evaluation_set("train") if w.name == "family_offgrid_1.27_3.6deg")
     err = template_error(walk, load_stiffness_set(None), EstimatorConfig())

@@ -57,6 +57,7 @@ def _assert_same(a: GaitLibrary, b: GaitLibrary) -> None:
         )
 
 
+@pytest.mark.slow
 def test_cluster_build_is_identical_to_the_local_pool(
     cluster, pool_library: GaitLibrary, tmp_path: Path
 ) -> None:
@@ -80,6 +81,7 @@ def test_cluster_build_is_identical_to_the_local_pool(
     assert all(b.done + b.failed >= a.done + a.failed for a, b in itertools.pairwise(seen))
 
 
+@pytest.mark.slow
 def test_worker_killed_mid_build_still_gives_the_same_library(
     cluster, pool_library: GaitLibrary, tmp_path: Path
 ) -> None:
@@ -121,6 +123,7 @@ def test_scheduler_without_dask_says_how_to_install_it(
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_unreachable_scheduler_is_one_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "x.npz"
     code = build_main(

@@ -363,7 +363,14 @@ def expected_steps(bag: Path) -> int:
     return len(json.loads(bag_info(bag).metadata["dualslip_ros"]["conditions"]))
 
 
-@pytest.mark.parametrize("bag", BAGS, ids=[b.stem for b in BAGS])
+# One shipped walk in the fast tier (the shortest), every one in make test-all.
+FAST_BAG = "decline_6deg_1.50mps"
+
+
+@pytest.mark.parametrize(
+    "bag",
+    [pytest.param(b, marks=() if b.stem == FAST_BAG else pytest.mark.slow, id=b.stem) for b in BAGS],
+)
 def test_shipped_walk_end_to_end(bag: Path, ros_context: Any, executor: Any, tmp_path: Path) -> None:
     truth = load_truth(bag)
     info = bag_info(bag)
@@ -382,6 +389,7 @@ def test_shipped_walk_end_to_end(bag: Path, ros_context: Any, executor: Any, tmp
 ROSBAGS_BAG = REPO / "bags" / "decline_6deg_1.50mps.mcap"  # the shortest walk
 
 
+@pytest.mark.slow
 def test_bag_written_by_rosbags_replays_into_the_node(
     ros_context: Any, executor: Any, tmp_path: Path
 ) -> None:
@@ -468,6 +476,7 @@ def _damaged_copy(kind: str, out: Path) -> Path:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["truncated", "corrupt"])
 def test_damaged_shipped_bag_replays_up_to_the_damage(
     kind: str, ros_context: Any, executor: Any, tmp_path: Path
@@ -539,6 +548,7 @@ def load_truth_prefix(bag: Path) -> Truth:
 PROCESS_BAG = REPO / "bags" / "decline_6deg_1.50mps.mcap"
 
 
+@pytest.mark.slow
 def test_node_and_replay_as_two_processes(ros_context: Any, executor: Any, tmp_path: Path) -> None:
     listener = rclpy.create_node("e2e_listener", context=ros_context)
     outputs = Outputs()

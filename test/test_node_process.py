@@ -164,6 +164,7 @@ def interrupt(proc: subprocess.Popen[str]) -> tuple[int, str, str]:
     return proc.returncode, out, err
 
 
+@pytest.mark.slow
 def test_node_talks_over_dds_and_exits_cleanly_on_sigint(
     running_node: subprocess.Popen[str], probe: Probe, executor: object
 ) -> None:
@@ -188,6 +189,7 @@ def test_node_talks_over_dds_and_exits_cleanly_on_sigint(
     assert "gait library" in log and "body_mass 70 kg" in log  # the clean start logs library and wearer
 
 
+@pytest.mark.slow
 def test_node_exits_cleanly_on_sigterm(probe: Probe, executor: object) -> None:
     """SIGTERM (``timeout``, systemd, a supervisor) ends the node as Ctrl-C does: exit 0, no traceback."""
     proc = subprocess.Popen(

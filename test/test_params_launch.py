@@ -154,6 +154,7 @@ def node_on_file(tmp_path: Path) -> Iterator[tuple[subprocess.Popen[str], dict[s
         proc.communicate(timeout=10)
 
 
+@pytest.mark.slow
 def test_node_takes_the_values_of_its_params_file(
     node_on_file: tuple[subprocess.Popen[str], dict[str, Any]], client: Node, executor: Any
 ) -> None:

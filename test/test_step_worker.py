@@ -90,6 +90,7 @@ def test_worker_estimates_equal_the_synchronous_ones_on_every_shipped_bag(
         assert fields(b) == fields(a)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["slope_step_0to6deg_1.30mps", "noisy_dropouts_-3deg_1.20mps"])
 def test_the_step_process_gives_the_synchronous_estimates(lib: GaitLibrary, name: str) -> None:
     """``start_worker(process=True)``, the node's mode: the step path's state in a child process."""
@@ -101,6 +102,7 @@ def test_the_step_process_gives_the_synchronous_estimates(lib: GaitLibrary, name
         assert fields(b) == fields(a)
 
 
+@pytest.mark.slow
 def test_the_step_process_ends_with_the_estimator(lib: GaitLibrary) -> None:
     est = IntentEstimator(lib)
     est.start_worker(lambda e, tag: None, process=True)
@@ -110,6 +112,7 @@ def test_the_step_process_ends_with_the_estimator(lib: GaitLibrary) -> None:
     assert not remote._proc.is_alive()
 
 
+@pytest.mark.slow
 def test_a_killed_step_process_is_replaced_and_the_estimates_go_on(lib: GaitLibrary) -> None:
     """The step process killed mid-walk: the estimator says so, restarts in this process and estimates on."""
     import os
