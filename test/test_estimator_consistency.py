@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from dualslip_ros.estimator.intent_estimator import IntentEstimate, IntentEstimator, WearerScaling
-from dualslip_ros.estimator.scaling import Similarity
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
+from dualslip_ros.model.similarity import Similarity
 
 from walks import TemplateFn, Walk, feed, make_walk, optimiser_templates
 

@@ -18,8 +18,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from dualslip_ros.estimator.intent_estimator import EstimatorConfig, IntentEstimate, IntentEstimator
-from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
+from dualslip_ros.model.similarity import Similarity, WearerScaling
 
 from walks import Walk, feed, make_walk, mirrored, rotated, running, standing
 

@@ -20,10 +20,10 @@ import numpy as np
 
 from dualslip_ros.bags.walk_synthesis import SynthesisedWalk
 from dualslip_ros.estimator.intent_estimator import IntentEstimator
-from dualslip_ros.estimator.scaling import Similarity
 from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.model.dual_slip import DualSlipModel, GaitParameters, trajectory
 from dualslip_ros.model.optimiser import solve_gait
+from dualslip_ros.model.similarity import Similarity
 from dualslip_ros.tools.accuracy.methods import play
 
 TemplateFn = Callable[[float, float], np.ndarray]

@@ -14,7 +14,7 @@ Ground frame -> world frame (x forward horizontal, z up) for slope ``theta``:
 ``x_w = x cos(theta) - y sin(theta)``, ``z_w = x sin(theta) + y cos(theta)``.
 
 A wearer of other mass ``m'`` and leg length ``L'`` walks the dynamically similar gait (same
-dimensionless stiffness ``k L / (m g)``), carried over by :class:`~dualslip_ros.estimator.scaling.Similarity`:
+dimensionless stiffness ``k L / (m g)``), carried over by :class:`~dualslip_ros.model.similarity.Similarity`:
 lengths scale by ``L'/L``, times and speeds by ``sqrt(L'/L)``, forces by ``m'/m``.
 """
 
@@ -27,7 +27,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from dualslip_ros.errors import GaitNotFound, ParameterError
-from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.model.dual_slip import (
     DualSlipModel,
@@ -37,6 +36,7 @@ from dualslip_ros.model.dual_slip import (
     trajectory,
 )
 from dualslip_ros.model.optimiser import GaitSolution, solve_gait
+from dualslip_ros.model.similarity import Similarity, WearerScaling
 
 SCENARIOS = ("constant", "slope-step", "speed-ramp", "level-incline-level", "decline")
 

@@ -42,7 +42,6 @@ from dualslip_ros.estimator.config import (
 from dualslip_ros.estimator.fusion.assessment import Verdict
 from dualslip_ros.estimator.fusion.slice_banks import slice_banks
 from dualslip_ros.estimator.fusion.step_fusion import StepFusion, Window
-from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.estimator.segmentation.gait_events import SIDES, PartialStep, StepWindow
 from dualslip_ros.estimator.segmentation.input_gate import InputGate, ProblemLog, Stamp
 from dualslip_ros.estimator.segmentation.sample_buffer import SampleBuffer
@@ -51,6 +50,7 @@ from dualslip_ros.estimator.step_process import RemoteFusion
 from dualslip_ros.estimator.step_worker import Job, StepWorker
 from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.library.stiffness_set import StiffnessSet, as_stiffness_set
+from dualslip_ros.model.similarity import Similarity, WearerScaling
 
 Item = StepWindow | PartialStep | NonWalk  # what the segmenter hands the step path
 

@@ -23,8 +23,8 @@ from dualslip_ros.estimator.config import EstimatorConfig, IntentEstimate
 from dualslip_ros.estimator.fusion.assessment import Verdict
 from dualslip_ros.estimator.fusion.slice_banks import slice_banks
 from dualslip_ros.estimator.fusion.step_fusion import StepFusion
-from dualslip_ros.estimator.scaling import WearerScaling
 from dualslip_ros.library.stiffness_set import StiffnessSet
+from dualslip_ros.model.similarity import WearerScaling
 
 STOP_TIMEOUT_S = 5.0  # s: close() waits this long for the child before terminating it
 

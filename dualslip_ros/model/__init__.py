@@ -4,7 +4,9 @@
 * :mod:`._kernels` - the compiled RK4 integrator and event location behind it (numba);
 * :mod:`.optimiser` - a periodic gait as the constrained optimisation of Table 1 and Eqs 14-16;
 * :mod:`.continuation` - passive seeds and the continuation over slope;
-* :mod:`.baseline` - the same problem transcribed to scipy (solve_ivp + SLSQP), the benchmark's reference.
+* :mod:`.baseline` - the same problem transcribed to scipy (solve_ivp + SLSQP), the benchmark's reference;
+* :mod:`.similarity` - dynamic similarity: the wearer (:class:`~.similarity.WearerScaling`) and the factors
+  that carry the model's gaits over to them (:class:`~.similarity.Similarity`).
 
 May import: numpy, scipy, numba, :mod:`dualslip_ros.errors`. Never rclpy, nor any other layer.
 """

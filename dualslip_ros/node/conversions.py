@@ -24,7 +24,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from dualslip_ros.errors import CdrError, ParameterError
 from dualslip_ros.estimator.actuation.reference import FreeLengthSchedule, free_length_bounds, step_schedule
-from dualslip_ros.estimator.scaling import Similarity
+from dualslip_ros.model.similarity import Similarity
 
 if TYPE_CHECKING:  # types only: the estimator and library modules stay free of rclpy and vice versa
     from dualslip_ros.estimator.intent_estimator import ActuationReference, IntentEstimate, WearerScaling

@@ -22,8 +22,8 @@ from dualslip_ros.estimator.config import (
     com_source_priors,
     with_com_source,
 )
-from dualslip_ros.estimator.scaling import WearerScaling
 from dualslip_ros.library.gait_library import GaitLibrary
+from dualslip_ros.model.similarity import WearerScaling
 
 PRESET = -1.0  # com_offset_sd / com_scale_sd: take com_source's value
 STIFFNESS_PRIOR_SD = 0.2  # relative sd of a told leg_stiffness: walking stiffness is seldom known better

@@ -32,8 +32,8 @@ import numpy as np
 
 from dualslip_ros.estimator.config import EstimatorConfig, IntentEstimate
 from dualslip_ros.estimator.matching.template_bank import spacing
-from dualslip_ros.estimator.scaling import Similarity
 from dualslip_ros.library.gait_library import GaitLibrary
+from dualslip_ros.model.similarity import Similarity
 
 
 @dataclass(frozen=True)

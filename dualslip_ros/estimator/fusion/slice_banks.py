@@ -6,9 +6,9 @@ from dataclasses import dataclass
 
 from dualslip_ros.estimator.config import EstimatorConfig
 from dualslip_ros.estimator.matching.template_bank import TemplateBank
-from dualslip_ros.estimator.scaling import WearerScaling
 from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.library.stiffness_set import StiffnessSet
+from dualslip_ros.model.similarity import WearerScaling
 
 
 def template_bank(

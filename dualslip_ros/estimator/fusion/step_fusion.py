@@ -40,9 +40,9 @@ from dualslip_ros.estimator.matching.template_bank import (
     Observation,
     TemplateBank,
 )
-from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.estimator.segmentation.gait_events import StepWindow
 from dualslip_ros.library.stiffness_set import StiffnessSet
+from dualslip_ros.model.similarity import Similarity, WearerScaling
 
 COUPLING_STEP = 0.01  # m/s: the vertical offset by which the match's dependence on the CoM bias is measured
 STEP_GAP = 0.05  # s: a step that starts further from the previous one's end does not follow it

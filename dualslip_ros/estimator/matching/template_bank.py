@@ -45,7 +45,6 @@ from dualslip_ros.estimator.matching import _search_kernels as _search
 from dualslip_ros.estimator.matching.family_fit import FamilyFit, huber_weight
 from dualslip_ros.estimator.matching.step_prefix import PHASES, prefix_arrays, prefix_mask, void_unwalked
 from dualslip_ros.estimator.matching.warm_up import compile_kernels
-from dualslip_ros.estimator.scaling import WearerScaling
 from dualslip_ros.estimator.segmentation.gait_events import StepWindow
 from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.library.template_features import (
@@ -55,6 +54,7 @@ from dualslip_ros.library.template_features import (
     feature_count,
     template_features,
 )
+from dualslip_ros.model.similarity import WearerScaling
 
 _FLOOR = np.array([1e-3, 1e-3, 3e-3, 3e-3, 3e-3, 3e-3])  # model-error floors per channel (dimensionless)
 _DURATION_FLOOR = 2e-3

@@ -36,8 +36,8 @@ from dualslip_ros.bags.walk_synthesis import (
     stitch,
 )
 from dualslip_ros.errors import ParameterError
-from dualslip_ros.estimator.scaling import Similarity
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
+from dualslip_ros.model.similarity import Similarity
 from dualslip_ros.tools.accuracy import faults
 from dualslip_ros.tools.accuracy.family import GaitSpec, baseline_step, load_shipped, spec_params
 from dualslip_ros.tools.accuracy.human import MEAN_SUBJECT_MASS, human_walk

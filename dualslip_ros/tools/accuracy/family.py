@@ -36,11 +36,11 @@ import numpy as np
 
 from dualslip_ros.bags.walk_synthesis import StepGait
 from dualslip_ros.errors import GaitNotFound, ParameterError
-from dualslip_ros.estimator.scaling import Similarity
 from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.model import baseline
 from dualslip_ros.model.dual_slip import PARAM_NAMES, DualSlipModel, GaitParameters
 from dualslip_ros.model.optimiser import OptimiserSettings
+from dualslip_ros.model.similarity import Similarity
 
 SLOPE_INCREMENT_DEG = 1.0
 MIN_INCREMENT_DEG = 0.125

@@ -23,7 +23,7 @@ import numpy as np
 
 from dualslip_ros.bags.walk_synthesis import StepCondition, SynthesisedWalk
 from dualslip_ros.errors import ParameterError
-from dualslip_ros.estimator.scaling import WearerScaling
+from dualslip_ros.model.similarity import WearerScaling
 
 FILES = {"incline": "human_gt24_incline_grf_mean.csv", "decline": "human_gt24_decline_grf_mean.csv"}
 MEAN_SUBJECT_MASS = 78.5  # kg, the 22 subjects' mean (locohub_gt24_subject_masses.csv)
