@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from dualslip_ros.estimator.actuation.reference import free_length_bounds, step_schedule
-from dualslip_ros.estimator.gait_members import GaitMembers
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
+from dualslip_ros.library.gait_members import GaitMembers
 from dualslip_ros.model.similarity import WearerScaling
 
 DEG = math.pi / 180.0

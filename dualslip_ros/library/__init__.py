@@ -7,6 +7,8 @@
 * :mod:`.family_tangents` - the family's two directions the library does not sample, and the step
   features' derivatives along them;
 * :mod:`.template_features` - the step features of one template (what the estimator compares);
+* :mod:`.gait_members` - the library's gaits as members of the gait family
+  (:class:`~.gait_members.GaitMembers`: one view with or without a family, interpolated between members);
 * :mod:`.spec` - what determines a library's numbers (:class:`~.spec.BuildSpec`);
 * :mod:`.tasks` - the build's units of work, pure functions run in any worker;
 * :mod:`.checkpoint` - per-speed checkpoints of a build;

@@ -30,11 +30,11 @@ from dualslip_ros.estimator.actuation.reference import (
     free_length_bounds,
 )
 from dualslip_ros.estimator.actuation.transition import Choice
-from dualslip_ros.estimator.gait_members import GaitMembers
 from dualslip_ros.estimator.segmentation.gait_events import LIFTOFF, SIDES, TOUCHDOWN
 from dualslip_ros.estimator.segmentation.input_gate import ProblemLog
 from dualslip_ros.estimator.segmentation.segmenter import StepSegmenter
 from dualslip_ros.library.gait_library import GaitLibrary
+from dualslip_ros.library.gait_members import GaitMembers
 from dualslip_ros.model.similarity import Similarity
 
 # (speed, slope, member or None, stiffness slice), library units

@@ -25,8 +25,8 @@ from math import isnan
 
 import numpy as np
 
-from dualslip_ros.estimator.gait_members import GaitMembers
 from dualslip_ros.library.gait_library import GaitLibrary
+from dualslip_ros.library.gait_members import GaitMembers
 from dualslip_ros.model.similarity import Similarity, WearerScaling
 
 

@@ -39,7 +39,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from dualslip_ros.errors import ParameterError
-from dualslip_ros.estimator.gait_members import GaitMembers
 from dualslip_ros.estimator.matching import _match_kernels as _kernels
 from dualslip_ros.estimator.matching import _search_kernels as _search
 from dualslip_ros.estimator.matching.family_fit import FamilyFit, huber_weight
@@ -47,6 +46,7 @@ from dualslip_ros.estimator.matching.step_prefix import PHASES, prefix_arrays, p
 from dualslip_ros.estimator.matching.warm_up import compile_kernels
 from dualslip_ros.estimator.segmentation.gait_events import StepWindow
 from dualslip_ros.library.gait_library import GaitLibrary
+from dualslip_ros.library.gait_members import GaitMembers
 from dualslip_ros.library.template_features import (
     FEATURE_CHANNELS,
     FeatureUnits,
