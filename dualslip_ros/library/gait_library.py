@@ -6,7 +6,7 @@ still loads, with ``family = None``. This module reads, checks and writes it, an
 questions the estimator asks of it: which cells are feasible, what the slope limits are at a
 speed, and what the gait looks like at a continuous ``(speed, slope)`` between grid points.
 
-Interpolation is bilinear over the four surrounding grid cells,
+Interpolation is bilinear over the four surrounding grid cells (:mod:`.grid`),
 ``g(v, theta) = sum_c w_c g_c`` with ``w_c = (1 - |u_c|)(1 - |s_c|)`` and ``u, s`` the fractional
 grid coordinates, renormalised over the corners that are feasible. Between neighbouring periodic
 gaits this is a first-order approximation of the periodic gait at the intermediate condition; it
@@ -29,6 +29,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from dualslip_ros.errors import LibraryError
+from dualslip_ros.library import grid
 from dualslip_ros.library.family import (
     FAMILY_ARRAYS,
     OPTIONAL_FAMILY_ARRAYS,
@@ -192,27 +193,12 @@ class GaitLibrary:
         """Feasible corner cells ``(i, j)`` around ``(speed, slope)`` and their bilinear weights.
 
         The point is clamped to the grid; weights are renormalised over the feasible corners. If
-        no corner is feasible the nearest feasible cell is returned with weight 1.
+        no corner is feasible the nearest feasible cell is returned with weight 1 (:func:`.grid.corners`).
         """
-        i0, u = _bracket(self.speeds, speed)
-        j0, s = _bracket(self.slopes, slope)
-        ci = np.array([i0, i0 + 1, i0, i0 + 1])
-        cj = np.array([j0, j0, j0 + 1, j0 + 1])
-        w = np.array([(1 - u) * (1 - s), u * (1 - s), (1 - u) * s, u * s])
-        ci = np.minimum(ci, self.speeds.size - 1)
-        cj = np.minimum(cj, self.slopes.size - 1)
-        w = np.where(self.feasible[ci, cj], w, 0.0)
-        total = w.sum()
-        if total > 1e-12:
-            keep = w > 0.0
-            return ci[keep], cj[keep], w[keep] / total
-        ii, jj = np.nonzero(self.feasible)
-        if ii.size == 0:
-            raise LibraryError(f"{self.source}: the library has no feasible gait")
-        ds = (self.speeds[ii] - speed) / _spacing(self.speeds)
-        dt = (self.slopes[jj] - slope) / _spacing(self.slopes)
-        k = int(np.argmin(ds * ds + dt * dt))
-        return ii[k : k + 1], jj[k : k + 1], np.ones(1)
+        (ci, cj), w = grid.corners(
+            (self.speeds, self.slopes), (speed, slope), self.feasible, f"{self.source}: the library"
+        )
+        return ci, cj, w
 
     def interpolate_params(self, speed: float, slope: float) -> np.ndarray:
         """Gait parameters (11,) at a continuous ``(speed, slope)``, bilinear between feasible cells."""
@@ -238,20 +224,6 @@ _KNOWN_ARRAYS = frozenset(
     [f.name for f in fields(GaitLibrary) if f.name not in ("source", "family")]
     + [f"family_{n}" for n in (*FAMILY_ARRAYS, *OPTIONAL_FAMILY_ARRAYS)]
 )
-
-
-def _spacing(grid: np.ndarray) -> float:
-    return float(np.min(np.diff(grid))) if grid.size > 1 else 1.0
-
-
-def _bracket(grid: np.ndarray, value: float) -> tuple[int, float]:
-    """Index ``i`` and fraction ``u`` with ``value = grid[i] + u (grid[i+1] - grid[i])``, clamped."""
-    if grid.size == 1 or not math.isfinite(value):
-        return 0, 0.0
-    v = min(max(float(value), float(grid[0])), float(grid[-1]))
-    i = int(np.clip(np.searchsorted(grid, v, side="right") - 1, 0, grid.size - 2))
-    u = (v - float(grid[i])) / float(grid[i + 1] - grid[i])
-    return i, min(max(u, 0.0), 1.0)
 
 
 # ---- reading, checking, writing ----------------------------------------------------------------
