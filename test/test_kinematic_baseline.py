@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from dualslip_ros.estimator.kinematic_baseline import stride_velocities, time_mean, touchdown_times
+from dualslip_ros.tools.accuracy.kinematic_baseline import stride_velocities, time_mean, touchdown_times
 
 WEIGHT = 800.0
 STRIDE = 1.1  # s

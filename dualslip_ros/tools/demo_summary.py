@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from dualslip_ros.errors import BagError
-from dualslip_ros.estimator.kinematic_baseline import stride_velocities, touchdown_times
+from dualslip_ros.tools.accuracy.kinematic_baseline import stride_velocities, touchdown_times
 
 TRUTH_TOPIC = "/truth/intent"
 SETTLE_ESTIMATES = 3  # RMSE and coverage from the third estimate on
@@ -122,7 +122,7 @@ def estimate_row(n: int, sample: IntentSample, truth: Truth, step_time: float) -
 
 def kinematic_baseline_rows(path: Path, truth: Truth) -> list[StepRow]:
     """The model-free baseline on the bag's own ``/com`` and ``/grf/*`` (the mean CoM velocity of each
-    stride, :mod:`dualslip_ros.estimator.kinematic_baseline`), as rows against the truth at mid-stride.
+    stride, :mod:`dualslip_ros.tools.accuracy.kinematic_baseline`), as rows against the truth at mid-stride.
 
     The walker's weight for the touchdown threshold is the time mean of both feet's vertical force, which
     in steady walking is ``m g`` whatever the slope; no parameter of the node or the library is used."""

@@ -18,7 +18,7 @@
   ground, for every walk (the position integrated from it), and told that this mean says nothing of the
   intent (:func:`unknown_mean`: CoM-bias priors of 1 m/s and 100 %): what it gets right comes from the
   GRF, the gait timing and the velocity's fluctuation within the step, filtered over steps;
-* ``kinematic_baseline``: :mod:`dualslip_ros.estimator.kinematic_baseline`, at every touchdown the mean
+* ``kinematic_baseline``: :mod:`dualslip_ros.tools.accuracy.kinematic_baseline`, at every touchdown the mean
   CoM velocity since the same leg's previous touchdown. No uncertainty, no actuation.
 
 Touchdowns for the last two are read from the measured vertical GRF (that module's thresholds).
@@ -42,10 +42,10 @@ from dualslip_ros.estimator.intent_estimator import (
     IntentEstimator,
     with_com_source,
 )
-from dualslip_ros.estimator.kinematic_baseline import stride_velocities, touchdown_times
 from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.library.stiffness_set import StiffnessSet
 from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk
+from dualslip_ros.tools.accuracy.kinematic_baseline import stride_velocities, touchdown_times
 
 METHODS = ("estimator", "templates", "matched_source", "drift_free", "grf_only", "kinematic_baseline")
 UNKNOWN_MEAN_SD = 1.0  # m/s and relative: grf_only's CoM-bias priors, far beyond any walk's mean velocity
