@@ -8,6 +8,13 @@ run, so debouncing delays the detection but not the time stamped on the event. N
 percent of body weight therefore neither chatters the contact state nor shifts events by more than
 its crossing jitter.
 
+:class:`ContactDetector` is the package's one touchdown detector: the estimator's segmenter runs it on
+``F_n`` with ``contact_threshold`` and its hysteresis, and the kinematic baseline of ``accuracy``
+(:mod:`dualslip_ros.tools.accuracy.kinematic_baseline`) on the vertical GRF through
+:func:`touchdown_times`, with its own thresholds in body weights and the three rules in which the two
+differ given as options: a minimum swing before a touchdown counts, event times at the samples'
+stamps rather than interpolated, and the first sample deciding the initial state.
+
 A walking step of the paper (mid-stance of leg A to mid-stance of leg B) is bracketed by the event
 pattern ``LO_B, TD_B, LO_A, TD_A`` (leg B's previous lift-off, its touchdown, leg A's lift-off, leg
 A's next touchdown): the single support of A, which holds leg A's mid-stance, lies between the first
@@ -19,6 +26,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+import numpy as np
 
 TOUCHDOWN = "td"
 LIFTOFF = "lo"
@@ -64,15 +73,44 @@ class PartialStep:
 
 
 class ContactDetector:
-    """Hysteresis + debounce contact state of one leg on the normal GRF ``F_n`` (N)."""
+    """Hysteresis + debounce contact state of one leg on its contact force ``F_n`` (N).
 
-    def __init__(self, side: str, threshold_on: float, threshold_off: float, debounce: int) -> None:
+    Contact begins when the force stays above ``threshold_on`` for ``debounce`` consecutive samples and
+    ends when it stays below ``threshold_off`` as long; each change is a :class:`GaitEvent` (``"td"``,
+    ``"lo"``). The options (keyword-only; the defaults are the estimator's rule):
+
+    * ``min_swing`` (s): a touchdown less than this after the leg's contact ended changes the state but
+      is no event (a short dip of the force in stance, not a swing). A swing counts from the lift-off
+      event, or from the sample at which the detector first knew the leg out of contact. 0: every
+      touchdown is an event.
+    * ``interpolate``: an event's time is the interpolated threshold crossing at the start of its run
+      (True), or the stamp of the run's first sample (False).
+    * ``first_sample_decides``: the first sample sets the state, in contact above ``threshold_on`` and
+      out of contact otherwise (True), instead of the first full debounce run outside the band between
+      the thresholds (False: until then the state is not :attr:`known`).
+    """
+
+    def __init__(
+        self,
+        side: str,
+        threshold_on: float,
+        threshold_off: float,
+        debounce: int,
+        *,
+        min_swing: float = 0.0,
+        interpolate: bool = True,
+        first_sample_decides: bool = False,
+    ) -> None:
         self.side = side
         self.on, self.off, self.debounce = threshold_on, threshold_off, max(int(debounce), 1)
+        self.min_swing = min_swing
+        self.interpolate = interpolate
+        self.first_sample_decides = first_sample_decides
         self.in_contact = False
-        self.known = False  # False until the first full debounce run decided the state
+        self.known = False  # False until the first sample or debounce run decided the state
         self._run = 0
         self._run_start = 0.0
+        self._swing_start = -math.inf  # s: when the current swing began (-inf: before anything was seen)
         self._prev_t = float("nan")
         self._prev_f = float("nan")
 
@@ -80,6 +118,7 @@ class ContactDetector:
         self.in_contact = False
         self.known = False
         self._run = 0
+        self._swing_start = -math.inf
         self._prev_t = self._prev_f = float("nan")
 
     def update(self, t: float, f_n: float) -> GaitEvent | None:
@@ -87,7 +126,30 @@ class ContactDetector:
         level = self.off if self.in_contact else self.on
         beyond = f_n < level if self.in_contact else f_n > level
         if not self.known:
-            # The first state is whatever the signal says for a debounce run; no event for it.
+            self._decide(t, f_n)
+            self._prev_t, self._prev_f = t, f_n
+            return None
+        event = None
+        if beyond:
+            if self._run == 0:
+                self._run_start = self._crossing(t, f_n, level) if self.interpolate else t
+            self._run += 1
+            if self._run >= self.debounce:
+                self.in_contact = not self.in_contact
+                self._run = 0
+                event = self._event()
+        else:
+            self._run = 0
+        self._prev_t, self._prev_f = t, f_n
+        return event
+
+    def _decide(self, t: float, f_n: float) -> None:
+        """The first state: whatever the first sample says (``first_sample_decides``) or the signal says
+        for a debounce run outside the band; no event for it."""
+        if self.first_sample_decides:
+            self.in_contact = f_n > self.on
+            self.known = True
+        else:
             want = f_n > self.on
             if want or f_n < self.off:
                 self._run = self._run + 1 if (self._run and self.in_contact == want) else 1
@@ -97,21 +159,19 @@ class ContactDetector:
                     self._run = 0
             else:
                 self._run = 0
-            self._prev_t, self._prev_f = t, f_n
+        if self.known and not self.in_contact:
+            self._swing_start = t
+
+    def _event(self) -> GaitEvent | None:
+        """The event of the contact change just confirmed at ``_run_start``; None for a touchdown after a
+        swing shorter than ``min_swing``."""
+        at = self._run_start
+        if not self.in_contact:
+            self._swing_start = at
+            return GaitEvent(at, LIFTOFF, self.side)
+        if self.min_swing > 0.0 and at - self._swing_start < self.min_swing:
             return None
-        event = None
-        if beyond:
-            if self._run == 0:
-                self._run_start = self._crossing(t, f_n, level)
-            self._run += 1
-            if self._run >= self.debounce:
-                self.in_contact = not self.in_contact
-                self._run = 0
-                event = GaitEvent(self._run_start, TOUCHDOWN if self.in_contact else LIFTOFF, self.side)
-        else:
-            self._run = 0
-        self._prev_t, self._prev_f = t, f_n
-        return event
+        return GaitEvent(at, TOUCHDOWN, self.side)
 
     def _crossing(self, t: float, f: float, level: float) -> float:
         """Time at which the straight line between the previous and this sample crosses ``level``."""
@@ -120,6 +180,36 @@ class ContactDetector:
             return t
         u = (level - pf) / (f - pf)
         return pt + min(max(u, 0.0), 1.0) * (t - pt)
+
+
+def touchdown_times(
+    t: np.ndarray,
+    f_n: np.ndarray,
+    threshold_on: float,
+    threshold_off: float,
+    *,
+    debounce: int = 1,
+    min_swing: float = 0.0,
+    interpolate: bool = True,
+    first_sample_decides: bool = False,
+) -> list[float]:
+    """The touchdown times (s) a :class:`ContactDetector` of these thresholds (N) and options finds in one
+    leg's contact force ``f_n`` (N) sampled at ``t`` (s), in time order."""
+    detector = ContactDetector(
+        "",
+        threshold_on,
+        threshold_off,
+        debounce,
+        min_swing=min_swing,
+        interpolate=interpolate,
+        first_sample_decides=first_sample_decides,
+    )
+    times = []
+    for stamp, force in zip(t.tolist(), f_n.tolist()):
+        event = detector.update(stamp, force)
+        if event is not None and event.kind == TOUCHDOWN:
+            times.append(event.time)
+    return times
 
 
 def walking_step(events: list[GaitEvent]) -> StepWindow | None:

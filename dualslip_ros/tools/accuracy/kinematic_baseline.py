@@ -3,8 +3,12 @@
 A stride runs from a touchdown of one leg to that leg's next touchdown. The time average of the CoM
 velocity over it, ``(vx, vz)`` in the world frame, gives the speed ``hypot(vx, vz)`` and the slope
 ``atan2(vz, vx)``: the interface's convention for ``intent``. A touchdown is the foot's vertical GRF
-rising above ``TOUCHDOWN_BW`` body weights after at least ``MIN_SWING`` s below ``RELEASE_BW``. It knows
-nothing of the model or the library, which is the point of it.
+rising above ``TOUCHDOWN_BW`` body weights after at least ``MIN_SWING`` s below ``RELEASE_BW``, the
+event at the stamp of the first sample above, the first sample deciding whether the foot starts in
+contact: the package's contact detector
+(:class:`~dualslip_ros.estimator.segmentation.gait_events.ContactDetector`) with these thresholds and
+rules, which are the baseline's own and part of every accuracy figure. It knows nothing of the model or
+the library, which is the point of it.
 """
 
 from __future__ import annotations
@@ -14,6 +18,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
+from dualslip_ros.estimator.segmentation import gait_events
 
 TOUCHDOWN_BW = 0.2
 RELEASE_BW = 0.05
@@ -33,19 +39,15 @@ def touchdown_times(t: np.ndarray, fz: np.ndarray, weight: float) -> list[float]
     """Touchdowns (s) in one foot's vertical GRF ``fz(t)`` (N) for a walker of ``weight`` (N).
 
     A walk that starts in stance has no touchdown at its first sample."""
-    events: list[float] = []
-    if not t.size:
-        return events
-    on = bool(fz[0] > TOUCHDOWN_BW * weight)
-    below_since = -math.inf if on else float(t[0])
-    for stamp, force in zip(t.tolist(), fz.tolist()):
-        if on and force < RELEASE_BW * weight:
-            on, below_since = False, stamp
-        elif not on and force > TOUCHDOWN_BW * weight:
-            if stamp - below_since >= MIN_SWING:
-                events.append(stamp)
-            on = True
-    return events
+    return gait_events.touchdown_times(
+        t,
+        fz,
+        TOUCHDOWN_BW * weight,
+        RELEASE_BW * weight,
+        min_swing=MIN_SWING,
+        interpolate=False,
+        first_sample_decides=True,
+    )
 
 
 def time_mean(t: np.ndarray, x: np.ndarray, t0: float, t1: float) -> float:
