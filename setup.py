@@ -65,7 +65,7 @@ setup(
             f"replay = {PACKAGE}.bags.replay:main",
             f"record = {PACKAGE}.bags.record:main",
             f"demo = {PACKAGE}.tools.demo:main",
-            f"bench = {PACKAGE}.tools.bench:main",
+            f"bench = {PACKAGE}.tools.bench.cli:main",
             f"accuracy = {PACKAGE}.tools.accuracy.cli:main",
         ],
     },

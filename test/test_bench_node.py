@@ -1,4 +1,4 @@
-"""Smoke test of the benchmark (dualslip_ros.tools.bench_node): both halves run briefly and report numbers.
+"""Smoke test of the benchmark (dualslip_ros.tools.bench.node): both halves run briefly and report numbers.
 
 Benchmarks are not timed tests: nothing here asserts a performance target, only that every measurement
 comes back, with the keys the ``bench`` command prints, as a finite number.
@@ -10,9 +10,9 @@ import math
 
 import pytest
 
-from dualslip_ros.tools.bench_estimator import run_estimator_benchmark
-from dualslip_ros.tools.bench_node import COMPARED, format_comparison, main, run_node_benchmark
-from dualslip_ros.tools.bench_report import TARGETS, format_targets, summary
+from dualslip_ros.tools.bench.estimator import run_estimator_benchmark
+from dualslip_ros.tools.bench.figures import TARGETS, format_targets, summary
+from dualslip_ros.tools.bench.node import COMPARED, format_comparison, main, run_node_benchmark
 
 from conftest import test_domain
 

@@ -8,7 +8,7 @@ callback is timed with ``perf_counter_ns``: decoding, estimation, actuation and 
 DDS transport and the executor are not. Callbacks that start while a step is being matched (from the
 completing sample's callback entry to its intent's publish) are also reported alone.
 
-Run as a script (``python PATH/bench_callbacks.py OUT.json``) it imports ``dualslip_ros`` from
+Run as a script (``python PATH/callbacks.py OUT.json``) it imports ``dualslip_ros`` from
 ``PYTHONPATH``: the node benchmark's ``--against TREE`` times another source tree's node with it.
 """
 
@@ -39,7 +39,11 @@ def node_callback_cost(seconds: float, rate_hz: float, domain_id: int) -> dict[s
 
     from dualslip_ros.node import spin
     from dualslip_ros.node.intent_node import IntentNode
-    from dualslip_ros.tools.bench_estimator import make_walk
+
+    try:
+        from dualslip_ros.tools.bench.estimator import make_walk
+    except ImportError:  # a source tree whose benchmarks lie flat in tools/ (bench_estimator.py)
+        from dualslip_ros.tools.bench_estimator import make_walk
 
     # as the node process runs (node/spin.py), where that tree sets it
     sys.setswitchinterval(getattr(spin, "SWITCH_INTERVAL_S", sys.getswitchinterval()))
@@ -118,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     """``OUT.json [SECONDS RATE_HZ DOMAIN]``: write :func:`node_callback_cost` as JSON."""
     args = sys.argv[1:] if argv is None else argv
     if not args:
-        print("usage: bench_callbacks.py OUT.json [SECONDS RATE_HZ DOMAIN]", file=sys.stderr)
+        print("usage: callbacks.py OUT.json [SECONDS RATE_HZ DOMAIN]", file=sys.stderr)
         return 2
     seconds = float(args[1]) if len(args) > 1 else DEFAULT_SECONDS
     rate = float(args[2]) if len(args) > 2 else 1000.0

@@ -1,7 +1,7 @@
 """The node benchmark's feeder process: a saved walk published on ``com``, ``grf/left``, ``grf/right``.
 
 Publishing 3 kHz from Python is CPU-heavy on its own, so the feeder gets its own process and GIL
-(``python -m dualslip_ros.tools.bench_feeder WALK OUT --domain D``). Its header stamps are the walk's
+(``python -m dualslip_ros.tools.bench.feeder WALK OUT --domain D``). Its header stamps are the walk's
 sample times moved onto the current wall time; what it did is saved to ``OUT`` (:class:`FeedResult`).
 """
 
@@ -163,7 +163,7 @@ def load_feed(path: pathlib.Path) -> FeedResult:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``WALK OUT --domain D``: the feeder process that :func:`~.bench_node.run_node_benchmark` starts."""
+    """``WALK OUT --domain D``: the feeder process that :func:`~.node.run_node_benchmark` starts."""
     parser = argparse.ArgumentParser(prog="bench_feeder", description=__doc__.split("\n", 1)[0])
     parser.add_argument("walk", type=pathlib.Path, help="walk saved by save_walk (.npz)")
     parser.add_argument("out", type=pathlib.Path, help="where the FeedResult goes (.npz)")

@@ -5,7 +5,7 @@
 :class:`~dualslip_ros.estimator.intent_estimator.IntentEstimator` and times each call; calls of
 ``add_com`` that complete a step carry the per-step work (segmentation, features, library match, Bayes
 update).
-``python -m dualslip_ros.tools.bench_estimator`` runs it alone.
+``python -m dualslip_ros.tools.bench.estimator`` runs it alone.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from dualslip_ros.bags.walk_synthesis import SynthesisedWalk
-from dualslip_ros.tools.bench_report import ESTIMATOR_TARGETS, format_table, format_targets, summary
+from dualslip_ros.tools.bench.figures import ESTIMATOR_TARGETS, format_table, format_targets, summary
 
 STEP_TIME_S = 0.5  # s, a little under the step time of the walk below: steps needed to cover a duration
 WALK_SPEED = 1.3  # m/s on level ground: inside the embedded library's range

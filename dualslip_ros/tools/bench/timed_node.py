@@ -1,7 +1,8 @@
 """The intent node with the node-side latency of each intent recorded, for the node benchmark.
 
-``python -m dualslip_ros.tools.bench_timed_node OUT [--ros-args ...]`` runs the ordinary node (the same
-:func:`~dualslip_ros.node.spin.run`) with an ``on_intent`` hook and, when it stops, writes ``OUT``:
+``python -m dualslip_ros.tools.bench.timed_node OUT [--ros-args ...]`` (the node benchmark runs it by
+path, ``python PATH/timed_node.py OUT``, so that the node comes from ``PYTHONPATH``) runs the ordinary node
+(the same :func:`~dualslip_ros.node.spin.run`) with an ``on_intent`` hook and, when it stops, writes ``OUT``:
 one ``stamp_ns entry_ns published_ns`` line per intent, CLOCK_REALTIME, where ``entry_ns`` is the entry of
 the callback of the sample that completed the step and ``published_ns`` the moment after the publish.
 """
@@ -48,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
 
     args = sys.argv[1:] if argv is None else argv
     if not args:
-        print("usage: python -m dualslip_ros.tools.bench_timed_node OUT [--ros-args ...]", file=sys.stderr)
+        print("usage: python -m dualslip_ros.tools.bench.timed_node OUT [--ros-args ...]", file=sys.stderr)
         return 2
     timing = IntentTiming()
     status = run(lambda: IntentNode(on_intent=timing.record), ["bench_timed_node", *args[1:]])

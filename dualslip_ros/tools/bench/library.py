@@ -6,7 +6,7 @@
    continuation, same seeds; time per gait, their ratio, and how far apart the solutions are.
 2. The full library grid (13 x 81) built from scratch with ``--jobs 2``: wall time.
 
-``python -m dualslip_ros.tools.bench_library`` runs it alone; ``bench`` runs it first.
+``python -m dualslip_ros.tools.bench.library`` runs it alone; ``bench`` runs it first.
 Not a test: nothing here asserts a time. Ratios come from one run, so machine noise cancels.
 """
 
@@ -27,7 +27,7 @@ from dualslip_ros.model import _kernels as K
 from dualslip_ros.model import baseline
 from dualslip_ros.model.dual_slip import DualSlipModel, GaitParameters, simulate_step
 from dualslip_ros.model.optimiser import passive_seed, solve_gait
-from dualslip_ros.tools.bench_report import format_table
+from dualslip_ros.tools.bench.figures import format_table
 
 
 def optimiser_comparison(speed: float = 1.3, n_gaits: int = 6) -> dict[str, float]:

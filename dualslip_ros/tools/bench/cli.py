@@ -2,10 +2,10 @@
 
 Three benchmarks, each also runnable alone with ``python -m``:
 
-1. :mod:`~dualslip_ros.tools.bench_library` - the paper's method in scipy against the fast path, per gait,
+1. :mod:`~dualslip_ros.tools.bench.library` - the paper's method in scipy against the fast path, per gait,
    and the full library grid with ``--jobs 2``;
-2. :mod:`~dualslip_ros.tools.bench_estimator` - the estimator in-process on a 1 kHz walk;
-3. :mod:`~dualslip_ros.tools.bench_node` - the node as a separate process at 3 x 1 kHz.
+2. :mod:`~dualslip_ros.tools.bench.estimator` - the estimator in-process on a 1 kHz walk;
+3. :mod:`~dualslip_ros.tools.bench.node` - the node as a separate process at 3 x 1 kHz.
 
 Not a test: nothing here asserts a time. Ratios come from one run, so machine noise cancels; every target
 is printed with the value measured in this run.
@@ -17,14 +17,14 @@ import argparse
 import sys
 
 from dualslip_ros.errors import DualSlipError, user_message
-from dualslip_ros.tools.bench_estimator import run_estimator_benchmark
-from dualslip_ros.tools.bench_library import (
+from dualslip_ros.tools.bench.estimator import run_estimator_benchmark
+from dualslip_ros.tools.bench.figures import ESTIMATOR_TARGETS, TARGETS, format_table, format_targets
+from dualslip_ros.tools.bench.library import (
     add_library_arguments,
     print_library_benchmark,
     run_library_benchmark,
 )
-from dualslip_ros.tools.bench_node import add_node_arguments, run_node_benchmark
-from dualslip_ros.tools.bench_report import ESTIMATOR_TARGETS, TARGETS, format_table, format_targets
+from dualslip_ros.tools.bench.node import add_node_arguments, run_node_benchmark
 
 
 def main(argv: list[str] | None = None) -> int:

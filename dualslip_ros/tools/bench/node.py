@@ -1,9 +1,9 @@
 """The node benchmark: the real ``intent_node`` as a process, fed 3 x 1 kHz by a second, heard by this one.
 
-:func:`run_node_benchmark` starts the node (``python -m dualslip_ros.tools.bench_timed_node``: the ordinary
-node with each intent's node-side latency recorded) on its own DDS domain and the feeder
-(:mod:`~dualslip_ros.tools.bench_feeder`), listens to ``intent``, ``actuation`` and ``diagnostics``
-(:mod:`~dualslip_ros.tools.bench_listener`) and reports
+:func:`run_node_benchmark` starts the node (:mod:`~dualslip_ros.tools.bench.timed_node`: the ordinary node
+with each intent's node-side latency recorded) on its own DDS domain and the feeder
+(:mod:`~dualslip_ros.tools.bench.feeder`), listens to ``intent``, ``actuation`` and ``diagnostics``
+(:mod:`~dualslip_ros.tools.bench.listener`) and reports
 
 - CPU share of the node: ``(utime + stime) / wall`` from ``/proc/<pid>/stat``, after a warm-up;
 - publish latency: receive time of an ``intent`` (``actuation``) minus the publish wall time of the ``com``
@@ -15,7 +15,7 @@ node with each intent's node-side latency recorded) on its own DDS domain and th
   cost (mean, p99, max) of an :class:`~dualslip_ros.node.intent_node.IntentNode` built in this process whose
   subscription callbacks are called directly with the same messages (no DDS in the timing).
 
-``python -m dualslip_ros.tools.bench_node`` runs it alone; ``bench`` runs it after the other benchmarks.
+``python -m dualslip_ros.tools.bench.node`` runs it alone; ``bench`` runs it after the other benchmarks.
 """
 
 from __future__ import annotations
@@ -36,10 +36,9 @@ import numpy as np
 
 from dualslip_ros.bags.walk_synthesis import SynthesisedWalk
 from dualslip_ros.errors import DualSlipError, user_message
-from dualslip_ros.tools.bench_estimator import make_walk
-from dualslip_ros.tools.bench_feeder import START_TIMEOUT_S, FeedResult, load_feed, save_walk
-from dualslip_ros.tools.bench_listener import Listener, diagnostics_callback_cost, received_counts
-from dualslip_ros.tools.bench_report import (
+from dualslip_ros.tools.bench.estimator import make_walk
+from dualslip_ros.tools.bench.feeder import START_TIMEOUT_S, FeedResult, load_feed, save_walk
+from dualslip_ros.tools.bench.figures import (
     NODE_TARGETS,
     cpu_seconds,
     cpu_share,
@@ -48,9 +47,13 @@ from dualslip_ros.tools.bench_report import (
     latencies_ms,
     summary,
 )
-from dualslip_ros.tools.bench_timed_node import load_intent_timing
+from dualslip_ros.tools.bench.listener import Listener, diagnostics_callback_cost, received_counts
+from dualslip_ros.tools.bench.timed_node import load_intent_timing
 from dualslip_ros.tools.processes import PACKAGE_ROOT, child_env, stop, tail
 
+# Run by path, as callbacks.py: the node it wraps is imported from ``tree`` (PYTHONPATH), whatever that tree's
+# layout of the tools.
+TIMED_NODE = pathlib.Path(__file__).with_name("timed_node.py")
 DRAIN_S = 0.3  # s of listening after the last sample so the queues empty and a final diagnostics arrives
 CPU_SAMPLE_PERIOD_S = 0.25
 DEFAULT_DOMAIN_ID = 93
@@ -58,9 +61,9 @@ DEFAULT_DOMAIN_ID = 93
 
 # ------------------------------------------------------------------------------------------ in-process node
 def callback_cost(tree: pathlib.Path, seconds: float, rate_hz: float, domain_id: int) -> dict[str, float]:
-    """:func:`~dualslip_ros.tools.bench_callbacks.node_callback_cost` of the node in source ``tree``, in a
+    """:func:`~dualslip_ros.tools.bench.callbacks.node_callback_cost` of the node in source ``tree``, in a
     child process of its own (one rclpy, one package version per process)."""
-    script = pathlib.Path(__file__).with_name("bench_callbacks.py")
+    script = pathlib.Path(__file__).with_name("callbacks.py")
     with tempfile.TemporaryDirectory(prefix="dualslip_cb_") as tmp:
         out = pathlib.Path(tmp) / "cost.json"
         env = child_env(domain_id, {"PYTHONPATH": str(tree)})
@@ -124,14 +127,14 @@ def run_node_benchmark(
         spawn_ns = time.time_ns()
         with open(node_log, "wb") as log:
             node_proc = subprocess.Popen(
-                [sys.executable, "-m", "dualslip_ros.tools.bench_timed_node", str(timing_path)],
+                [sys.executable, str(TIMED_NODE), str(timing_path)],
                 env=node_env,
                 stdout=log,
                 stderr=subprocess.STDOUT,
             )
         walk = make_walk(duration_s, rate_hz)  # while the node starts
         save_walk(walk, rate_hz, duration_s, walk_path)
-        feeder_cmd = [sys.executable, "-m", "dualslip_ros.tools.bench_feeder", str(walk_path),
+        feeder_cmd = [sys.executable, "-m", "dualslip_ros.tools.bench.feeder", str(walk_path),
                       str(feed_path), "--domain", str(domain_id)]  # fmt: skip
         with open(feeder_log, "wb") as log:  # it waits for the node's subscriptions itself
             feeder = subprocess.Popen(feeder_cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
