@@ -60,7 +60,7 @@ setup(
         "console_scripts": [
             f"intent_node = {PACKAGE}.node.intent_node:main",
             f"build_library = {PACKAGE}.tools.build_cli:main",
-            f"report = {PACKAGE}.tools.report_cli:main",
+            f"report = {PACKAGE}.tools.report.cli:main",
             f"synth_walk = {PACKAGE}.tools.synth_cli:main",
             f"replay = {PACKAGE}.bags.replay:main",
             f"record = {PACKAGE}.bags.record:main",

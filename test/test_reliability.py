@@ -583,7 +583,7 @@ def test_replay_bad_arguments_exit_2(argv: list[str], message: str, tmp_path: pa
     ],
 )
 def test_report_bad_arguments_exit_2(argv: list[str], message: str, tmp_path: pathlib.Path, capsys) -> None:
-    from dualslip_ros.tools.report_cli import main
+    from dualslip_ros.tools.report.cli import main
 
     argv = [str(tmp_path / "r") if a == "OUT" else a for a in argv]
     assert _exit_code(main, argv) == 2

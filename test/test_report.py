@@ -14,7 +14,19 @@ import pytest
 from dualslip_ros.errors import LibraryError, ParameterError
 from dualslip_ros.library.gait_library import REQUIRED_CHANNELS, load_library
 from dualslip_ros.model.dual_slip import PARAM_NAMES
-from dualslip_ros.tools import report, report_checks, report_cli, report_render
+from dualslip_ros.tools.report import checks as report_checks
+from dualslip_ros.tools.report import cli as report_cli
+from dualslip_ros.tools.report import regressions
+from dualslip_ros.tools.report import render as report_render
+from dualslip_ros.tools.report.regressions import (
+    REGRESSED_PARAMETERS,
+    Regression,
+    compare_regressions,
+    fit_line,
+    read_reference,
+    regression_tables,
+)
+from dualslip_ros.tools.report.trends import FAMILY_BAND_QUANTITIES, family_band, gait_trends
 
 CHANNELS = REQUIRED_CHANNELS
 PHASES = (40, 30, 40)
@@ -22,7 +34,7 @@ PHASES = (40, 30, 40)
 _SHARED = pathlib.Path(__file__).resolve().parents[2] / "shared" / "reference" / "paper_regression_tables.csv"
 _COPY = pathlib.Path(__file__).parent / "data" / "paper_regression_tables.csv"
 REFERENCE = _SHARED if _SHARED.is_file() else _COPY
-PACKAGED = pathlib.Path(report.__file__).parents[1] / "data" / "paper_tables.csv"
+PACKAGED = pathlib.Path(regressions.__file__).parents[2] / "data" / "paper_tables.csv"
 
 # Known laws in slope (deg), per speed v: value = rate(v) * deg + offset(v).
 LAWS = {
@@ -166,19 +178,19 @@ def _rows(rows, parameter):
     return [r for r in rows if r.parameter == parameter]
 
 
-def _paper_rows(scale: float = 1.0, speeds=(1.0, 1.2, 1.4)) -> tuple[report.Regression, ...]:
+def _paper_rows(scale: float = 1.0, speeds=(1.0, 1.2, 1.4)) -> tuple[Regression, ...]:
     """A 'paper' with the synthetic laws' slopes times ``scale``."""
     out = []
-    for paper_name, library_name, table, _unit in report.REGRESSED_PARAMETERS:
+    for paper_name, library_name, table, _unit in REGRESSED_PARAMETERS:
         rate, offset = LAWS[library_name]
-        out += [report.Regression(paper_name, table, v, scale * rate(v), offset(v), 0.9) for v in speeds]
+        out += [Regression(paper_name, table, v, scale * rate(v), offset(v), 0.9) for v in speeds]
     return tuple(out)
 
 
 def test_regressions_recover_the_known_laws(library_file: pathlib.Path) -> None:
-    rows = report.regression_tables(_load(library_file))
+    rows = regression_tables(_load(library_file))
     assert len(rows) == 4 * 4
-    for paper_name, library_name, table, _unit in report.REGRESSED_PARAMETERS:
+    for paper_name, library_name, table, _unit in REGRESSED_PARAMETERS:
         rate, offset = LAWS[library_name]
         for r in _rows(rows, paper_name):
             assert r.table == table
@@ -194,17 +206,17 @@ def test_regressions_recover_the_known_laws(library_file: pathlib.Path) -> None:
 def test_fit_line_known_values_and_degenerate_cases() -> None:
     x = np.array([0.0, 1.0, 2.0, 3.0])
     y = np.array([1.0, 3.0, 2.0, 4.0])  # slope 0.8, intercept 1.3, R^2 = 0.64
-    fit = report.fit_line(x, y)
+    fit = fit_line(x, y)
     assert (fit.slope, fit.intercept, fit.r_squared, fit.n) == pytest.approx((0.8, 1.3, 0.64, 4))
-    assert math.isnan(report.fit_line(x[:2], y[:2]).slope)  # too few points
-    assert math.isnan(report.fit_line(x, np.full(4, 2.0)).r_squared)  # nothing to explain
-    assert report.fit_line(np.array([0.0, 1.0, np.nan, 2.0]), np.array([0.0, 2.0, 5.0, 4.0])).slope == 2.0
+    assert math.isnan(fit_line(x[:2], y[:2]).slope)  # too few points
+    assert math.isnan(fit_line(x, np.full(4, 2.0)).r_squared)  # nothing to explain
+    assert fit_line(np.array([0.0, 1.0, np.nan, 2.0]), np.array([0.0, 2.0, 5.0, 4.0])).slope == 2.0
 
 
 def test_csv_columns_match_the_reference_exactly(library_file: pathlib.Path) -> None:
     reference = REFERENCE if REFERENCE.is_file() else PACKAGED
     header = next(line for line in reference.read_text().splitlines() if not line.startswith("#"))
-    text = report_render.regression_csv(report.regression_tables(_load(library_file)))
+    text = report_render.regression_csv(regression_tables(_load(library_file)))
     assert text.splitlines()[0] == header
     parsed = list(csv.DictReader(text.splitlines()))
     assert len(parsed) == 16 and parsed[0]["parameter"] == "x_i" and float(parsed[0]["speed_mps"]) == 1.0
@@ -212,22 +224,18 @@ def test_csv_columns_match_the_reference_exactly(library_file: pathlib.Path) -> 
 
 
 def test_packaged_copy_has_the_reference_numbers() -> None:
-    packaged = report.read_reference(PACKAGED)
+    packaged = read_reference(PACKAGED)
     assert len(packaged) == 52 and {r.table for r in packaged} == {2, 3, 4, 5}
-    assert packaged == report.read_reference(REFERENCE)
+    assert packaged == read_reference(REFERENCE)
 
 
 def test_sign_agreement_and_magnitude_ratio(tmp_path: pathlib.Path) -> None:
     make_library(tmp_path / "ok.npz")
     make_library(tmp_path / "flipped.npz", flip="x_i")
     paper = _paper_rows(scale=2.0)
-    same = {
-        c.parameter: c
-        for c in report.compare_regressions(report.regression_tables(_load(tmp_path / "ok.npz")), paper)
-    }
+    same = {c.parameter: c for c in compare_regressions(regression_tables(_load(tmp_path / "ok.npz")), paper)}
     flipped = {
-        c.parameter: c
-        for c in report.compare_regressions(report.regression_tables(_load(tmp_path / "flipped.npz")), paper)
+        c.parameter: c for c in compare_regressions(regression_tables(_load(tmp_path / "flipped.npz")), paper)
     }
     for name in ("x_i", "xdot_i", "beta_A", "beta_B"):
         assert same[name].sign_matches is True and same[name].speeds_compared == 3
@@ -236,21 +244,19 @@ def test_sign_agreement_and_magnitude_ratio(tmp_path: pathlib.Path) -> None:
     assert flipped["x_i"].mismatched_speeds == pytest.approx((1.0, 1.2, 1.4))
     assert flipped["xdot_i"].sign_matches is True
     markdown = report_render.comparison_markdown(
-        report.regression_tables(_load(tmp_path / "flipped.npz")), paper, tuple(flipped.values()), "paper.csv"
+        regression_tables(_load(tmp_path / "flipped.npz")), paper, tuple(flipped.values()), "paper.csv"
     )
     assert "**differs**" in markdown and "no (differs at 1, 1.2, 1.4 m/s)" in markdown
 
 
 def test_no_common_speed_is_not_a_match(library_file: pathlib.Path) -> None:
-    comparisons = report.compare_regressions(
-        report.regression_tables(_load(library_file)), _paper_rows(speeds=(2.0,))
-    )
+    comparisons = compare_regressions(regression_tables(_load(library_file)), _paper_rows(speeds=(2.0,)))
     assert all(c.sign_matches is None and c.speeds_compared == 0 for c in comparisons)
 
 
 def test_trend_quantities_follow_their_definitions(library_file: pathlib.Path) -> None:
     lib = _load(library_file)
-    trends = report.gait_trends(lib)
+    trends = gait_trends(lib)
     t_td, t_lo, t_end = (lib.events[..., k] for k in range(3))
     ok = trends.feasible
     assert np.allclose(trends.stance_duration[ok], (t_lo + t_end - t_td)[ok])
@@ -269,7 +275,7 @@ def test_trend_quantities_follow_their_definitions(library_file: pathlib.Path) -
 
 
 def test_trend_checks_and_verdicts(library_file: pathlib.Path) -> None:
-    checks = {c.name: c for c in report_checks.check_trends(report.gait_trends(_load(library_file)))}
+    checks = {c.name: c for c in report_checks.check_trends(gait_trends(_load(library_file)))}
     assert report_checks.verdict(checks["step length vs slope"], +1) == "yes (3 of 3 speeds)"
     assert report_checks.verdict(checks["double support vs slope"], -1) == "yes (3 of 3 speeds)"
     assert report_checks.verdict(checks["double support vs slope"], +1) == "no (0 of 3 speeds)"
@@ -294,7 +300,7 @@ def test_trend_checks_and_verdicts(library_file: pathlib.Path) -> None:
     assert report_checks.paper_verdict(dataclasses.replace(ratio, band_max_deviation=0.05)).startswith("yes:")
     assert checks["step length vs slope"].monotone == 3
     # A U-shaped line has a fitted sign but is not monotonic.
-    trends = report.gait_trends(_load(library_file))
+    trends = gait_trends(_load(library_file))
     u_shape = np.where(
         trends.feasible, (trends.slopes_deg[None, :] + 0.5) ** 2 + 0.0 * trends.speeds[:, None], np.nan
     )
@@ -384,7 +390,7 @@ def test_bad_reference_gives_exit_code_2(library_file: pathlib.Path, tmp_path: p
     bad = tmp_path / "ref.csv"
     bad.write_text("parameter,table,speed\nx_i,2,1.0\n")
     with pytest.raises(ParameterError, match="expected columns"):
-        report.read_reference(bad)
+        read_reference(bad)
     assert (
         report_cli.main(
             ["--library", str(library_file), "--output", str(tmp_path / "o"), "--reference", str(bad)]
@@ -423,14 +429,14 @@ def test_default_reference_falls_back_to_the_packaged_copy(monkeypatch, tmp_path
 
 
 def test_family_band_surrounds_the_default_gait(tmp_path: pathlib.Path) -> None:
-    from dualslip_ros.tools.report_plots import plot_family_bands
+    from dualslip_ros.tools.report.plots import plot_family_bands
 
     library = load_library(None)
-    trends = report.gait_trends(library)
-    band = report.family_band(library)
+    trends = gait_trends(library)
+    band = family_band(library)
     assert band is not None
     ok = trends.feasible
-    for name in report.FAMILY_BAND_QUANTITIES:
+    for name in FAMILY_BAND_QUANTITIES:
         default = trends.values(name)[ok]
         low, high = band.lower[name][ok], band.upper[name][ok]
         assert np.all(low <= default + 1e-9) and np.all(default <= high + 1e-9), name
@@ -452,7 +458,7 @@ def test_family_band_surrounds_the_default_gait(tmp_path: pathlib.Path) -> None:
 
 def test_library_without_family_says_so(library_file: pathlib.Path, tmp_path: pathlib.Path) -> None:
     library = _load(library_file)  # a format 1 file
-    assert library.family is None and report.family_band(library) is None
+    assert library.family is None and family_band(library) is None
     out = tmp_path / "out"
     assert (
         report_cli.main(["--library", str(library_file), "--output", str(out), "--reference", str(PACKAGED)])

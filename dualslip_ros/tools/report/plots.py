@@ -13,7 +13,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from dualslip_ros.tools.report import TREND_QUANTITIES, FamilyBand, GaitTrends
+from dualslip_ros.tools.report.trends import TREND_QUANTITIES, FamilyBand, GaitTrends
 
 PAPER_FIGURES: tuple[tuple[str, str, str, str], ...] = (
     ("x_i", "fig4a_x_i", "x at mid-stance, $x_i$ (m)", "Fig. 4(a): CoM x position at mid-stance"),

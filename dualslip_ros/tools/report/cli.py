@@ -21,17 +21,11 @@ from importlib import resources
 
 from dualslip_ros.errors import DualSlipError, user_message
 from dualslip_ros.library.gait_library import load_library
-from dualslip_ros.tools.report import (
-    compare_regressions,
-    family_band,
-    feasibility,
-    gait_trends,
-    read_reference,
-    regression_tables,
-)
-from dualslip_ros.tools.report_checks import check_trends
-from dualslip_ros.tools.report_plots import write_figures
-from dualslip_ros.tools.report_render import comparison_markdown, regression_csv, report_markdown, trends_csv
+from dualslip_ros.tools.report.checks import check_trends
+from dualslip_ros.tools.report.plots import write_figures
+from dualslip_ros.tools.report.regressions import compare_regressions, read_reference, regression_tables
+from dualslip_ros.tools.report.render import comparison_markdown, regression_csv, report_markdown, trends_csv
+from dualslip_ros.tools.report.trends import family_band, feasibility, gait_trends
 
 REFERENCE_NAME = pathlib.Path("shared", "reference", "paper_regression_tables.csv")
 
@@ -39,7 +33,7 @@ REFERENCE_NAME = pathlib.Path("shared", "reference", "paper_regression_tables.cs
 def default_reference() -> pathlib.Path:
     """``../shared/reference/...`` from the working directory, then from the repository, else the packaged
     copy."""
-    repository = pathlib.Path(__file__).resolve().parents[2]
+    repository = pathlib.Path(__file__).resolve().parents[3]
     for base in (pathlib.Path.cwd().parent, repository.parent):
         candidate = base / REFERENCE_NAME
         if candidate.is_file():

@@ -1,6 +1,6 @@
 """The report's verdicts: each trend of the paper's Results judged from a library's numbers.
 
-For every trend (:data:`TREND_SPECS`) the per-speed or per-slope lines of :func:`.report.fit_line` are
+For every trend (:data:`TREND_SPECS`) the per-speed or per-slope lines of :func:`.regressions.fit_line` are
 counted by sign and set against what the paper reports for the model and what is known of humans.
 """
 
@@ -11,7 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dualslip_ros.tools.report import MIN_POINTS, GaitTrends, fit_line
+from dualslip_ros.tools.report.regressions import MIN_POINTS, fit_line
+from dualslip_ros.tools.report.trends import GaitTrends
 
 
 def _md(value: float, digits: int = 3) -> str:

@@ -8,19 +8,16 @@ import math
 
 import numpy as np
 
-from dualslip_ros.tools.report import (
+from dualslip_ros.tools.report.checks import TrendCheck, _md, group_rates, paper_verdict, verdict
+from dualslip_ros.tools.report.regressions import (
     MIN_POINTS,
     REGRESSED_PARAMETERS,
     REGRESSION_COLUMNS,
-    TREND_QUANTITIES,
-    FamilyBand,
-    GaitTrends,
     ParameterComparison,
     Regression,
-    SpeedFeasibility,
     paired_rows,
 )
-from dualslip_ros.tools.report_checks import TrendCheck, _md, group_rates, paper_verdict, verdict
+from dualslip_ros.tools.report.trends import TREND_QUANTITIES, FamilyBand, GaitTrends, SpeedFeasibility
 
 
 def _fmt(value: float, digits: int = 10) -> str:
