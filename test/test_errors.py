@@ -16,9 +16,8 @@ from dualslip_ros import errors
 
 PACKAGE = Path(__file__).resolve().parents[1] / "dualslip_ros"
 BUILTIN_ERRORS = {
-    name for name, value in vars(builtins).items()
-    if isinstance(value, type) and issubclass(value, Exception)
-}  # fmt: skip
+    name for name, value in vars(builtins).items() if isinstance(value, type) and issubclass(value, Exception)
+}
 
 
 def builtin_raises(source: str, filename: str = "<source>") -> list[str]:

@@ -267,9 +267,16 @@ def test_huber_weights_are_filled_for_the_windows_columns_once() -> None:
     speeds, slopes, features, _ = _linear_family(rng)
     ns, nt, nm, nf = features.shape
     fit = FamilyFit(
-        features, np.ones((ns, nt, nm), dtype=bool), np.zeros((ns, nt, nm, 2, nf)), np.full(nf, 0.01),
-        speeds, slopes, 1.0, 1.0, 3.0,
-    )  # fmt: skip
+        features,
+        np.ones((ns, nt, nm), dtype=bool),
+        np.zeros((ns, nt, nm, 2, nf)),
+        np.full(nf, 0.01),
+        speeds,
+        slopes,
+        1.0,
+        1.0,
+        3.0,
+    )
     z = features[6, :, 1] + rng.normal(scale=0.5, size=(nt, nf))
     var = np.full((nt, nf), 0.01)
     full = huber_weight(np.abs(z - features[6, 16, 1]) / np.sqrt(var + 0.01), 3.0)

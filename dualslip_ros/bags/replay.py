@@ -356,9 +356,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--delay", type=float, default=0.0, metavar="S", help="wait S seconds before playing")
     parser.add_argument(
-        "--wait-for", nargs="+", default=[], metavar="TOPIC",
+        "--wait-for",
+        nargs="+",
+        default=[],
+        metavar="TOPIC",
         help="before playing, wait until each TOPIC has a matched subscriber (see --wait-timeout)",
-    )  # fmt: skip
+    )
     parser.add_argument(
         "--wait-timeout", type=float, default=10.0, metavar="S", help="longest --wait-for wait (default 10 s)"
     )

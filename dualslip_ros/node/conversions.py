@@ -119,9 +119,13 @@ def odometry_fields(
     """What the node reads of an Odometry object, as :func:`decode_odometry` returns it."""
     h, p, v = msg.header, msg.pose.pose.position, msg.twist.twist.linear
     return (
-        h.stamp.sec, h.stamp.nanosec, h.frame_id.encode(), msg.child_frame_id.encode(),
-        (p.x, p.y, p.z), (v.x, v.y, v.z),
-    )  # fmt: skip
+        h.stamp.sec,
+        h.stamp.nanosec,
+        h.frame_id.encode(),
+        msg.child_frame_id.encode(),
+        (p.x, p.y, p.z),
+        (v.x, v.y, v.z),
+    )
 
 
 def wrench_fields(msg: WrenchStamped) -> tuple[int, int, bytes, tuple[float, float, float]]:
@@ -232,11 +236,15 @@ class ActuationGuard:
         lo, hi, isfinite = self.low - self.margin, self.high + self.margin, math.isfinite
         left, right = reference.left, reference.right
         if (  # the common case, checked without building anything (every com sample once locked)
-            isfinite(left.free_length) and isfinite(left.free_length_rate) and isfinite(left.axial_force)
-            and isfinite(right.free_length) and isfinite(right.free_length_rate)
+            isfinite(left.free_length)
+            and isfinite(left.free_length_rate)
+            and isfinite(left.axial_force)
+            and isfinite(right.free_length)
+            and isfinite(right.free_length_rate)
             and isfinite(right.axial_force)
-            and lo <= left.free_length <= hi and lo <= right.free_length <= hi
-        ):  # fmt: skip
+            and lo <= left.free_length <= hi
+            and lo <= right.free_length <= hi
+        ):
             return None
         for side, leg in (("left", reference.left), ("right", reference.right)):
             values = (leg.free_length, leg.free_length_rate, leg.axial_force)

@@ -247,8 +247,18 @@ def _run_processes(
     if options.library:
         node_cmd += ["--ros-args", "-p", f"library:={options.library}"]
     # The node's subscriptions must be matched before the first sample, or the start of the walk is lost.
-    replay_cmd = [*executable("replay"), str(options.bag), "--rate", f"{options.rate:g}", "--delay", "0.5",
-                  "--wait-for", *INPUT_TOPICS, "--wait-timeout", f"{options.start_timeout:g}"]  # fmt: skip
+    replay_cmd = [
+        *executable("replay"),
+        str(options.bag),
+        "--rate",
+        f"{options.rate:g}",
+        "--delay",
+        "0.5",
+        "--wait-for",
+        *INPUT_TOPICS,
+        "--wait-timeout",
+        f"{options.start_timeout:g}",
+    ]
     children: list[subprocess.Popen[bytes]] = []
     logs: list[IO[bytes]] = []
     try:

@@ -134,8 +134,15 @@ def run_node_benchmark(
             )
         walk = make_walk(duration_s, rate_hz)  # while the node starts
         save_walk(walk, rate_hz, duration_s, walk_path)
-        feeder_cmd = [sys.executable, "-m", "dualslip_ros.tools.bench.feeder", str(walk_path),
-                      str(feed_path), "--domain", str(domain_id)]  # fmt: skip
+        feeder_cmd = [
+            sys.executable,
+            "-m",
+            "dualslip_ros.tools.bench.feeder",
+            str(walk_path),
+            str(feed_path),
+            "--domain",
+            str(domain_id),
+        ]
         with open(feeder_log, "wb") as log:  # it waits for the node's subscriptions itself
             feeder = subprocess.Popen(feeder_cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
         deadline = time.monotonic() + START_TIMEOUT_S + duration_s + 30.0
