@@ -10,7 +10,11 @@ with the sensor-data QoS, feeds the samples by their header stamps to the estima
 * ``actuation/preview`` (JointTrajectory): the next step's free-length schedule, once per step;
 * ``diagnostics`` (DiagnosticArray): estimate, health and callback cost, every ``diagnostics_period``.
 
-The node holds no model maths: the estimator, library and message conversions live in their own modules.
+The node is the shell between messages and the estimator: it holds no model maths. Its publishers are
+:class:`~.outputs.NodeOutputs`, its problem counters and throttled warnings
+:class:`~.problems.NodeProblems`, its own cost per diagnostics period :class:`~.node_cost.NodeCost`, the
+content of its diagnostics :func:`~.diagnostics.diagnostics_content`, the streams' arrival staleness
+:class:`~.stream_monitor.StreamMonitor`, its parameters :mod:`.params`.
 doc/node.md is the user documentation (topics, parameters, safety and failure behaviour).
 """
 
@@ -23,23 +27,18 @@ import time
 from collections.abc import Callable, Sequence
 from typing import cast
 
-from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import TwistWithCovarianceStamped, WrenchStamped
+from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory
 
-from dualslip_ros.errors import CdrError, LibraryError, ParameterError
+from dualslip_ros.errors import CdrError, LibraryError
 from dualslip_ros.estimator.intent_estimator import (
     STREAMS,
-    ActuationReference,
     EstimatorConfig,
     IntentEstimate,
     IntentEstimator,
@@ -56,34 +55,37 @@ from dualslip_ros.node.diagnostics import (
     stiffness_text,
     wearer_library_command,
 )
+from dualslip_ros.node.node_cost import NodeCost
+from dualslip_ros.node.outputs import IntentHook, NodeOutputs
 from dualslip_ros.node.params import (
     NODE_PARAMETERS,
     STIFFNESS_PRIOR_SD,
     NodeSettings,
-    check_parameter,
     check_parameters,
-    descriptor,
+    declare_parameters,
+    estimator_changes,
     estimator_config,
     settings_from,
     wearer_of,
 )
+from dualslip_ros.node.problems import NodeProblems
 from dualslip_ros.node.spin import run
 from dualslip_ros.node.stream_monitor import COM, GRF_LEFT, GRF_RIGHT, StreamMonitor
 
-WARN_THROTTLE_S = 5.0
 INPUT_QUEUE_DEPTH = 1000  # samples per input topic queued (sensor-data QoS keeps 5): a 1 s burst at 1 kHz
 
 EstimatorFactory = Callable[[StiffnessSet, WearerScaling, EstimatorConfig], IntentEstimator]
-IntentHook = Callable[[int, int], None]
-"""Called after each ``intent`` publish with the stamp (ns) of the sample that completed the step and the
-``time.perf_counter_ns()`` at the entry of that sample's callback (the benchmark's latency probe)."""
 
 
 class IntentNode(Node):
     """The intent node.
 
     ``library_loader``/``estimator_factory`` exist so tests can substitute stand-ins; ``on_intent`` (see
-    :data:`IntentHook`) lets a benchmark time each intent without the node knowing about it.
+    :data:`~.outputs.IntentHook`) lets a benchmark time each intent without the node knowing about it.
+
+    Its state: the settings, the library set (and one being loaded for a parameter change), the estimator
+    and the actuation guard built for them, the latest input stamp, the streams' monitor, the problem
+    counters, the period's cost and the timers; everything else is computed where it is asked for.
     """
 
     def __init__(
@@ -98,25 +100,16 @@ class IntentNode(Node):
         super().__init__("intent_node", context=context, parameter_overrides=parameter_overrides)
         self._load = library_loader
         self._make_estimator = estimator_factory
-        self._settings = self._declare_parameters()
+        self._settings = declare_parameters(self)
         self._libraries = as_stiffness_set(self._load(self._settings.library))
         self._pending_libraries: dict[str, StiffnessSet] = {}
         self._stamp_now = math.nan
-        self._counters = {"wrong_frame": 0, "dropped_actuation": 0, "internal_errors": 0}
-        self._counters_reported = dict(self._counters)  # values at the last diagnostics message
-        self._last_warn: dict[str, float] = {}
-        self._cb_ns_sum = self._cb_ns_max = self._cb_count = 0
-        self._in_ns_sum = self._in_ns_max = self._in_count = 0
-        self._cb_total_count = 0
+        self._problems = NodeProblems(self.get_logger)
+        self._cost = NodeCost()
         self._last_resets = 0
-        self._on_intent = on_intent
         self._build_estimator()
 
-        self._pub_intent = self.create_publisher(TwistWithCovarianceStamped, "intent", 10)
-        self._pub_actuation = self.create_publisher(JointState, "actuation", 10)
-        self._pub_preview = self.create_publisher(JointTrajectory, "actuation/preview", 10)
-        self._pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
-        self._actuation_encoder = conv.ActuationEncoder()  # published as CDR bytes, see ActuationEncoder
+        self._out = NodeOutputs(self, on_intent)
         # Sensor-data QoS (best effort, volatile) with a deeper queue than its 5: at 1 kHz a step's
         # estimate takes a few ms, and a queue of 5 would drop the samples that arrive meanwhile.
         sensor_qos = QoSProfile(**{**_qos_fields(qos_profile_sensor_data), "depth": INPUT_QUEUE_DEPTH})
@@ -144,25 +137,14 @@ class IntentNode(Node):
         return self._estimator
 
     # ----------------------------------------------------------------------------------------- setup
-    def _declare_parameters(self) -> NodeSettings:
-        """Declare every parameter with its descriptor; an out-of-range override raises ParameterError.
+    @property
+    def _config(self) -> EstimatorConfig:
+        """The configuration the estimator was built with."""
+        return self._estimator.config
 
-        The override is first read without type or range checks so the refusal can name the range in our
-        words (rclpy's own refusal is an exception tuple), then the parameter is declared for real.
-        """
-        values: dict[str, object] = {}
-        for spec in NODE_PARAMETERS:
-            raw = self.declare_parameter(
-                spec.name, spec.default, ParameterDescriptor(dynamic_typing=True)
-            ).value
-            problem = check_parameter(spec, raw)
-            if problem is not None:
-                raise ParameterError(problem)
-            self.undeclare_parameter(spec.name)
-            values[spec.name] = self.declare_parameter(
-                spec.name, raw, descriptor(spec), ignore_override=True
-            ).value
-        return settings_from(values)
+    @property
+    def _frame(self) -> str:
+        return self._settings.world_frame
 
     @property
     def _library(self) -> GaitLibrary:
@@ -177,17 +159,12 @@ class IntentNode(Node):
         old = getattr(self, "_estimator", None)
         if old is not None:
             old.close()
-        s = self._settings
-        config = estimator_config(s)
         wearer = self._wearer()
-        self._config = config
-        self._estimator = self._make_estimator(self._libraries, wearer, config)
+        self._estimator = self._make_estimator(self._libraries, wearer, estimator_config(self._settings))
         # the step path in a process of its own: no GIL shared with the samples (estimator/step_process.py)
         self._estimator.start_worker(self._on_estimate, process=True)
         self._guard = conv.actuation_guard(self._libraries.libraries, wearer)
         self._last_resets = self._estimator.status.resets
-        self._frame = s.world_frame
-        self._frame_bytes = self._frame.encode()
 
     def _log_configuration(self) -> None:
         s, status = self._settings, self._estimator.status
@@ -249,14 +226,21 @@ class IntentNode(Node):
         self._grf(t0, k, side, *fields)
 
     def _com(
-        self, t0: int, sec: int, nanosec: int, frame: bytes, child: bytes,
-        position: tuple[float, float, float], velocity: tuple[float, float, float],
-    ) -> None:  # fmt: skip
+        self,
+        t0: int,
+        sec: int,
+        nanosec: int,
+        frame: bytes,
+        child: bytes,
+        position: tuple[float, float, float],
+        velocity: tuple[float, float, float],
+    ) -> None:
         try:
             if self._monitor.arrived(COM):
                 self._log_recovered(COM)
-            if frame != self._frame_bytes or (child and child != self._frame_bytes):
-                self._reject_frame("com", _text(frame if frame != self._frame_bytes else child))
+            world = self._settings.world_frame_bytes
+            if frame != world or (child and child != world):
+                self._reject_frame("com", _text(frame if frame != world else child))
                 return
             stamp = sec + nanosec * 1e-9
             self._note_stamp(stamp)
@@ -266,30 +250,28 @@ class IntentNode(Node):
             if reference is not None:
                 problem = self._guard.problem(reference)
                 if problem is None:
-                    self._pub_actuation.publish(self._actuation_encoder.encode(sec, nanosec, reference))
+                    self._out.actuation(sec, nanosec, reference)
                 else:
-                    self._counters["dropped_actuation"] += 1
-                    self._warn_throttled("actuation", lambda: f"actuation dropped: {problem}")
+                    self._problems.count(
+                        "dropped_actuation", "actuation", lambda: f"actuation dropped: {problem}"
+                    )
         except Exception as exc:  # noqa: BLE001 - a bug must not kill diagnostics; actuation stops instead
             self._internal_error(exc)
         finally:
-            self._account(t0)
+            self._cost.callbacks.add(t0)
 
     def _on_estimate(self, estimate: IntentEstimate, tag: object) -> None:
         """A step's estimate from the estimator's worker thread; ``tag`` is the completing ``com`` sample's
         ``(sec, nanosec, callback entry)``: the intent is stamped with that sample's stamp."""
         try:
             sec, nanosec, t0 = cast(tuple[int, int, int], tag)
-            stamp_msg = Time(sec=sec, nanosec=nanosec)
-            self._pub_intent.publish(conv.intent_message(estimate, self._frame, stamp_msg))
-            if self._on_intent is not None:
-                self._on_intent(sec * 1_000_000_000 + nanosec, t0)
-            dt = time.perf_counter_ns() - t0
-            self._in_ns_sum += dt
-            self._in_ns_max = max(self._in_ns_max, dt)
-            self._in_count += 1
+            stamp = self._out.intent(estimate, self._frame, sec, nanosec, t0)
+            self._cost.intents.add(t0)
             if not self._monitor.any_stale and not estimate.provisional:  # the actuation's next step
-                self._publish_preview(estimate, self._estimator.actuation(estimate.stamp), stamp_msg)
+                reference = self._estimator.actuation(estimate.stamp)
+                if self._settings.publish_preview and reference is not None:
+                    library = self._estimator.followed_library
+                    self._out.preview(library, self._wearer(), estimate, reference, stamp)
         except Exception as exc:  # noqa: BLE001 - see _com
             self._internal_error(exc)
 
@@ -302,13 +284,19 @@ class IntentNode(Node):
         super().destroy_node()
 
     def _grf(
-        self, t0: int, k: int, side: str, sec: int, nanosec: int, frame: bytes,
+        self,
+        t0: int,
+        k: int,
+        side: str,
+        sec: int,
+        nanosec: int,
+        frame: bytes,
         force: tuple[float, float, float],
-    ) -> None:  # fmt: skip
+    ) -> None:
         try:
             if self._monitor.arrived(k):
                 self._log_recovered(k)
-            if frame != self._frame_bytes:
+            if frame != self._settings.world_frame_bytes:
                 self._reject_frame(STREAMS[k], _text(frame))
                 return
             stamp = sec + nanosec * 1e-9
@@ -317,13 +305,13 @@ class IntentNode(Node):
         except Exception as exc:  # noqa: BLE001 - see _com
             self._internal_error(exc)
         finally:
-            self._account(t0)
+            self._cost.callbacks.add(t0)
 
     def _undecodable(self, k: int, exc: Exception, t0: int) -> None:
         if self._monitor.arrived(k):
             self._log_recovered(k)
         self._internal_error(exc)
-        self._account(t0)
+        self._cost.callbacks.add(t0)
 
     def _note_stamp(self, stamp: float) -> None:
         """Latest input stamp: the estimator's notion of "now"; follows a jump back by more than the
@@ -331,27 +319,7 @@ class IntentNode(Node):
         if not stamp <= self._stamp_now or stamp < self._stamp_now - self._config.backwards_reset:
             self._stamp_now = stamp
 
-    def _account(self, t0: int) -> None:
-        dt = time.perf_counter_ns() - t0
-        self._cb_ns_sum += dt
-        self._cb_count += 1
-        self._cb_ns_max = max(self._cb_ns_max, dt)
-
     # ----------------------------------------------------------------------------------------- outputs
-    def _publish_preview(
-        self, estimate: IntentEstimate, reference: ActuationReference | None, stamp: Time
-    ) -> None:
-        if not self._settings.publish_preview or reference is None:
-            return
-        left, right = reference.left.in_stance, reference.right.in_stance
-        if left == right:
-            return  # double support or flight at the step boundary: no single stance leg to preview from
-        member = None if math.isnan(estimate.family_member) else estimate.family_member
-        library = self._estimator.followed_library
-        preview = conv.step_preview(library, self._wearer(), estimate.speed, estimate.slope, member)
-        if preview is not None:
-            self._pub_preview.publish(conv.preview_message(preview, "left" if left else "right", stamp))
-
     def _on_stale_tick(self) -> None:
         now = self.get_clock().now().nanoseconds * 1e-9
         became = self._monitor.tick(now)
@@ -374,12 +342,9 @@ class IntentNode(Node):
         """Publish the ``diagnostics`` message now (the timer calls it every diagnostics_period)."""
         level, message, values = self.diagnostics_content()
         stamp = self.get_clock().now().to_msg()
-        self._counters_reported = dict(self._counters)
-        self._pub_diag.publish(
-            conv.diagnostic_array(stamp, f"{self.get_name()}: intent estimate", level, message, values)
-        )
-        self._cb_ns_sum = self._cb_ns_max = self._cb_count = 0
-        self._in_ns_sum = self._in_ns_max = self._in_count = 0
+        self._problems.mark_reported()
+        self._out.diagnostics(stamp, f"{self.get_name()}: intent estimate", level, message, values)
+        self._cost.restart()
 
     def diagnostics_content(self) -> tuple[bytes, str, list[tuple[str, str]]]:
         """Level, summary and key/values of the current state (:func:`~.diagnostics.diagnostics_content`)."""
@@ -393,36 +358,30 @@ class IntentNode(Node):
                 stale=stale,
                 waiting=self._monitor.waiting(),
                 received=self._monitor.received(),
-                counters=dict(self._counters),
-                recent={k: v - self._counters_reported[k] for k, v in self._counters.items()},
-                callback_ns=(self._cb_ns_sum, self._cb_ns_max, self._cb_count),
+                counters=self._problems.counts,
+                recent=self._problems.recent,
+                callback_ns=self._cost.callbacks.figures,
                 library=self._libraries.describe(),
                 frame=self._frame,
                 stiffness_tolerance=self._config.stiffness_tolerance,
-                intent_ns=(self._in_ns_sum, self._in_ns_max, self._in_count),
+                intent_ns=self._cost.intents.figures,
             )
         )
 
     # ----------------------------------------------------------------------------------------- problems
     def _reject_frame(self, stream: str, got: str) -> None:
-        self._counters["wrong_frame"] += 1
-        self._warn_throttled(
+        self._problems.count(
+            "wrong_frame",
             f"frame:{stream}",
             lambda: f"{stream}: rejected a sample in frame '{got}'; expected world_frame '{self._frame}'",
         )
 
     def _internal_error(self, exc: Exception) -> None:
-        self._counters["internal_errors"] += 1
-        self._warn_throttled(
-            "internal", lambda: f"internal error, sample dropped: {type(exc).__name__}: {exc}"
+        self._problems.count(
+            "internal_errors",
+            "internal",
+            lambda: f"internal error, sample dropped: {type(exc).__name__}: {exc}",
         )
-
-    def _warn_throttled(self, key: str, text: Callable[[], str]) -> None:
-        """Log ``text()`` at most every WARN_THROTTLE_S per key (the text is only built when logged)."""
-        now = time.monotonic()
-        if now - self._last_warn.get(key, -math.inf) >= WARN_THROTTLE_S:
-            self._last_warn[key] = now
-            self.get_logger().warning(text())
 
     # ----------------------------------------------------------------------------------------- parameters
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
@@ -446,8 +405,6 @@ class IntentNode(Node):
         if self._settings.library != old.library:
             self._libraries = self._pending_libraries.pop(self._settings.library)
         self._pending_libraries = {}
-        self._frame = self._settings.world_frame
-        self._frame_bytes = self._frame.encode()
         if self._settings.stale_timeout != old.stale_timeout:
             self._monitor.timeout = self._settings.stale_timeout
             self.destroy_timer(self._stale_timer)
@@ -455,18 +412,7 @@ class IntentNode(Node):
         if self._settings.diagnostics_period != old.diagnostics_period:
             self.destroy_timer(self._diag_timer)
             self._diag_timer = self.create_timer(self._settings.diagnostics_period, self.publish_diagnostics)
-        estimator_fields = (
-            "library",
-            "body_mass",
-            "leg_length",
-            "leg_stiffness",
-            "contact_threshold",
-            "stale_timeout",
-            "com_source",
-            "com_offset_sd",
-            "com_scale_sd",
-        )
-        changed = [f for f in estimator_fields if getattr(old, f) != getattr(self._settings, f)]
+        changed = estimator_changes(old, self._settings)
         if changed:
             self._build_estimator()
             self.get_logger().warning(f"parameters {', '.join(changed)} changed: estimator restarted")

@@ -8,10 +8,12 @@ whether it comes from ``--ros-args -p`` at startup or from a ``set_parameters`` 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, replace
 
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from dualslip_ros.errors import ParameterError
@@ -215,6 +217,11 @@ class NodeSettings:
     publish_preview: bool
     provisional_estimates: bool
 
+    @functools.cached_property
+    def world_frame_bytes(self) -> bytes:
+        """``world_frame`` as the bytes the node's CDR decoders compare frame ids with (encoded once)."""
+        return self.world_frame.encode()
+
 
 def estimator_config(settings: NodeSettings) -> EstimatorConfig:
     """The estimator's configuration from the node's settings: contact threshold, stale timeout, the CoM
@@ -255,3 +262,42 @@ def settings_from(values: dict[str, object]) -> NodeSettings:
     # The ignore: ``values`` is dict[str, object]; check_parameter above has checked each value's type
     # against its spec, which mypy cannot follow through the table.
     return NodeSettings(**{spec.name: values[spec.name] for spec in NODE_PARAMETERS})  # type: ignore[arg-type]
+
+
+ESTIMATOR_PARAMETERS = (
+    "library",
+    "body_mass",
+    "leg_length",
+    "leg_stiffness",
+    "contact_threshold",
+    "stale_timeout",
+    "com_source",
+    "com_offset_sd",
+    "com_scale_sd",
+)
+"""The parameters the node's estimator is built from: a change of any of them restarts it."""
+
+
+def estimator_changes(old: NodeSettings, new: NodeSettings) -> list[str]:
+    """The names of :data:`ESTIMATOR_PARAMETERS` whose value differs between ``old`` and ``new``."""
+    return [name for name in ESTIMATOR_PARAMETERS if getattr(old, name) != getattr(new, name)]
+
+
+def declare_parameters(node: Node) -> NodeSettings:
+    """Declare every parameter on ``node`` with its descriptor; an out-of-range override raises
+    ParameterError.
+
+    The override is first read without type or range checks so the refusal can name the range in our
+    words (rclpy's own refusal is an exception tuple), then the parameter is declared for real.
+    """
+    values: dict[str, object] = {}
+    for spec in NODE_PARAMETERS:
+        raw = node.declare_parameter(spec.name, spec.default, ParameterDescriptor(dynamic_typing=True)).value
+        problem = check_parameter(spec, raw)
+        if problem is not None:
+            raise ParameterError(problem)
+        node.undeclare_parameter(spec.name)
+        values[spec.name] = node.declare_parameter(
+            spec.name, raw, descriptor(spec), ignore_override=True
+        ).value
+    return settings_from(values)

@@ -17,7 +17,7 @@ import numpy as np
 
 
 class IntentTiming:
-    """The :data:`~dualslip_ros.node.intent_node.IntentHook` that keeps (stamp, entry, published) in ns."""
+    """The :data:`~dualslip_ros.node.outputs.IntentHook` that keeps (stamp, entry, published) in ns."""
 
     def __init__(self) -> None:
         self.rows: list[tuple[int, int, int]] = []
