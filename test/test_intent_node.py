@@ -30,7 +30,8 @@ from trajectory_msgs.msg import JointTrajectory
 
 import dualslip_ros.estimator.intent_estimator as est
 from dualslip_ros.errors import ParameterError
-from dualslip_ros.library.gait_library import REQUIRED_CHANNELS, GaitLibrary, save_library
+from dualslip_ros.library.gait_library import GaitLibrary, save_library
+from dualslip_ros.library.library_format import REQUIRED_CHANNELS
 from dualslip_ros.library.stiffness_set import StiffnessSet, as_stiffness_set
 from dualslip_ros.model.dual_slip import PARAM_NAMES
 from dualslip_ros.node import conversions as conv

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from dualslip_ros.errors import LibraryError, ParameterError
-from dualslip_ros.library.gait_library import REQUIRED_CHANNELS, load_library
+from dualslip_ros.library.gait_library import load_library
+from dualslip_ros.library.library_format import REQUIRED_CHANNELS
 from dualslip_ros.model.dual_slip import PARAM_NAMES
 from dualslip_ros.tools.report import checks as report_checks
 from dualslip_ros.tools.report import cli as report_cli

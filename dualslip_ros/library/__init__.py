@@ -1,6 +1,8 @@
 """The gait library: a grid over speed and slope of periodic gaits with their template trajectories.
 
-* :mod:`.gait_library` - the ``.npz`` file format, :class:`~.gait_library.GaitLibrary`, loading and checks;
+* :mod:`.gait_library` - :class:`~.gait_library.GaitLibrary`, loading and saving the ``.npz`` file;
+* :mod:`.library_format` - the file format's constants and its checks;
+* :mod:`.grid` - the one interpolation over the library's grids (speed, slope and the family's members);
 * :mod:`.family` - the gait family of a cell (:class:`~.family.GaitFamily`) and its continuation in step
   duration;
 * :mod:`.family_measure` - the family's dimension and extent at sample cells (doc/gait_family.md);

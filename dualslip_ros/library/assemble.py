@@ -19,7 +19,8 @@ from dualslip_ros import __version__
 from dualslip_ros.errors import DualSlipError
 from dualslip_ros.library.checkpoint import SpeedCheckpoint, checkpoint_path
 from dualslip_ros.library.family import FAMILY_RESIDUAL_TOLERANCE, GaitFamily
-from dualslip_ros.library.gait_library import FORMAT_VERSION, REQUIRED_CHANNELS, GaitLibrary
+from dualslip_ros.library.gait_library import GaitLibrary
+from dualslip_ros.library.library_format import FORMAT_VERSION, REQUIRED_CHANNELS
 from dualslip_ros.library.spec import BuildSpec
 from dualslip_ros.model import _kernels as K
 from dualslip_ros.model.continuation import LevelGait
