@@ -20,18 +20,12 @@ from dualslip_ros.library.gait_library import GaitLibrary, load_library
 from dualslip_ros.model import baseline
 from dualslip_ros.tools.accuracy import faults
 from dualslip_ros.tools.accuracy.cli import markdown
-from dualslip_ros.tools.accuracy.evaluation_set import (
-    KINDS,
-    EvalWalk,
-    all_specs,
-    build,
-    evaluation_set,
-    recipes,
-)
+from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk, build, evaluation_set
 from dualslip_ros.tools.accuracy.family import GaitSpec, load_shipped, solve_missing
 from dualslip_ros.tools.accuracy.human import human_walk
 from dualslip_ros.tools.accuracy.methods import MethodResult, StepEstimate, touchdowns
 from dualslip_ros.tools.accuracy.metrics import score
+from dualslip_ros.tools.accuracy.recipes import KINDS, all_specs, recipes
 from dualslip_ros.tools.accuracy.transitions import (
     NO_CHANGE,
     Change,

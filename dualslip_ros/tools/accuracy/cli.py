@@ -20,11 +20,12 @@ from pathlib import Path
 from dualslip_ros.errors import DualSlipError, ParameterError, user_message
 from dualslip_ros.library.gait_library import load_library
 from dualslip_ros.library.stiffness_set import load_stiffness_set
-from dualslip_ros.tools.accuracy.evaluation_set import KINDS, all_specs, evaluation_set
+from dualslip_ros.tools.accuracy.evaluation_set import evaluation_set
 from dualslip_ros.tools.accuracy.family import solve_all, solve_missing
 from dualslip_ros.tools.accuracy.methods import METHODS, MethodResult, run_method, templates_of
 from dualslip_ros.tools.accuracy.metrics import COLUMNS, Score, score
 from dualslip_ros.tools.accuracy.plots import plot_walk
+from dualslip_ros.tools.accuracy.recipes import KINDS, all_specs
 
 
 def progress(done: int, total: int, label: str, start: float) -> None:
