@@ -16,11 +16,14 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from dualslip_ros.bags.step_gaits import solved_step, template_step
+from dualslip_ros.bags.walk_synthesis import StepCondition, solve_condition
 from dualslip_ros.estimator.intent_estimator import IntentEstimate, IntentEstimator, WearerScaling
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
+from dualslip_ros.model.dual_slip import DualSlipModel
 from dualslip_ros.model.similarity import Similarity
 
-from walks import TemplateFn, Walk, feed, make_walk, optimiser_templates
+from walks import Walk, feed, make_walk
 
 DEG = math.pi / 180.0
 # The 2-sigma ellipse read strictly: Mahalanobis radius 2 (a calibrated 2-D Gaussian puts 86.5 % inside;
@@ -41,11 +44,6 @@ OFF_GRID = [
 @pytest.fixture(scope="module")
 def lib() -> GaitLibrary:
     return load_library(None)
-
-
-@pytest.fixture(scope="module")
-def solved(lib: GaitLibrary) -> TemplateFn:
-    return optimiser_templates(lib)
 
 
 @dataclass(frozen=True)
@@ -69,26 +67,33 @@ class Run:
 def _run(
     lib: GaitLibrary,
     conditions: list[tuple[float, float]],
-    template: TemplateFn | None = None,
+    solved: bool = False,
     seed: int = 0,
     **kw: object,
 ) -> Run:
-    walk = make_walk(lib, conditions, template=template, seed=seed, **kw)
+    walk = make_walk(lib, conditions, solved=solved, seed=seed, **kw)
     est, _ = feed(IntentEstimator(lib), walk)
     return Run(walk, est)
 
 
 @pytest.fixture(scope="module")
-def steady_runs(lib: GaitLibrary, solved: TemplateFn) -> list[Run]:
+def steady_runs(lib: GaitLibrary) -> list[Run]:
     runs = [_run(lib, [c] * 10, seed=k) for k, c in enumerate(ON_GRID)]
-    runs += [_run(lib, [c] * 10, template=solved, seed=100 + k) for k, c in enumerate(OFF_GRID)]
+    runs += [_run(lib, [c] * 10, solved=True, seed=100 + k) for k, c in enumerate(OFF_GRID)]
     return runs
 
 
-def test_off_grid_library_walks_are_solved_not_interpolated(lib: GaitLibrary, solved: TemplateFn) -> None:
+def test_off_grid_library_walks_are_solved_not_interpolated(lib: GaitLibrary) -> None:
     """The off-grid walks come from solved gaits (otherwise the test below would be the on-grid one)."""
     v, th = OFF_GRID[0]
-    diff = np.nanmax(np.abs(solved(v, th) - lib.interpolate_template(v, th)))
+    model = DualSlipModel(lib.mass, lib.stiffness, lib.gravity, lib.nominal_length)
+    same = Similarity(1.0, 1.0, 1.0, 1.0)
+    solved = solved_step(model, solve_condition(model, lib, StepCondition(v, th)), same)
+    interpolated = template_step(lib, v, th, same)
+    local = np.linspace(0.0, min(solved.duration, interpolated.duration), 400)
+    diff = max(
+        float(np.nanmax(np.abs(a - b))) for a, b in zip(solved.sample(local), interpolated.sample(local))
+    )
     assert diff > 0.0
     assert not any(np.isclose(v, lib.speeds)) and not any(np.isclose(th, lib.slopes))
 
@@ -134,9 +139,9 @@ def test_covariance_is_consistent_on_library_walks(steady_runs: list[Run]) -> No
     assert max(ratio) < 0.025
 
 
-def test_library_slope_step_is_followed_within_two_steps(lib: GaitLibrary, solved: TemplateFn) -> None:
+def test_library_slope_step_is_followed_within_two_steps(lib: GaitLibrary) -> None:
     change = 6
-    run = _run(lib, [(1.2, 0.0)] * change + [(1.2, 6.0 * DEG)] * 8, template=solved, seed=7)
+    run = _run(lib, [(1.2, 0.0)] * change + [(1.2, 6.0 * DEG)] * 8, solved=True, seed=7)
     t_change = run.walk.step_end[change - 1]
     after = [e for e in run.estimates if e.stamp > run.walk.step_end[change]]  # from the 2nd step at 6 deg
     before = [e for e in run.estimates if e.stamp < t_change and e.steps >= 3]
@@ -150,10 +155,10 @@ def test_library_slope_step_is_followed_within_two_steps(lib: GaitLibrary, solve
         assert e.in_library and e.confidence > 0.5  # followed by the filter, not only flagged kinematics
 
 
-def test_library_speed_ramp_is_followed_within_two_steps(lib: GaitLibrary, solved: TemplateFn) -> None:
+def test_library_speed_ramp_is_followed_within_two_steps(lib: GaitLibrary) -> None:
     ramp = [(1.1 + 0.04 * k, 0.5 * DEG) for k in range(1, 11)]
     conditions = [(1.1, 0.5 * DEG)] * 4 + ramp + [(1.5, 0.5 * DEG)] * 4
-    run = _run(lib, conditions, template=solved, seed=11)
+    run = _run(lib, conditions, solved=True, seed=11)
     start = run.walk.step_end[3]  # the ramp's first step ends at step_end[4]
     checked = 0
     for e in run.estimates:
@@ -187,7 +192,7 @@ def test_dynamically_similar_wearer_uses_the_same_library(lib: GaitLibrary) -> N
         body_mass=60.0, leg_length=0.9, leg_stiffness=lib.dimensionless_stiffness * 60.0 * 9.81 / 0.9
     )
     sim = Similarity.between(wearer, lib.mass, lib.nominal_length, lib.gravity)
-    walk = make_walk(lib, [(1.3, 3.0 * DEG)] * 10, seed=1, scale=sim)
+    walk = make_walk(lib, [(1.3, 3.0 * DEG)] * 10, seed=1, wearer=wearer)
     estimator = IntentEstimator(lib, wearer)
     estimates, _ = feed(estimator, walk)
     late = [e for e in estimates if e.steps >= 3]

@@ -17,9 +17,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from dualslip_ros.bags.walk_synthesis import similar_wearer
 from dualslip_ros.estimator.intent_estimator import EstimatorConfig, IntentEstimate, IntentEstimator
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
-from dualslip_ros.model.similarity import Similarity, WearerScaling
+from dualslip_ros.model.similarity import WearerScaling
 
 from walks import Walk, feed, make_walk, mirrored, rotated, running, standing
 
@@ -261,7 +262,7 @@ def test_slope_beyond_the_library_is_flagged_and_clamped(lib: GaitLibrary) -> No
 
 def test_speed_beyond_the_library_is_flagged_and_clamped(lib: GaitLibrary) -> None:
     # The 1.55 m/s gait of a walker 1.44x as long-legged, read as the default wearer: 1.86 m/s.
-    fast = make_walk(lib, [(1.55, 0.0)] * 9, seed=5, scale=Similarity(1.44, 1.2, 1.2, 1.0))
+    fast = make_walk(lib, [(1.55, 0.0)] * 9, seed=5, wearer=similar_wearer(lib, lib.mass, 1.44))
     late = _out_of_library(IntentEstimator(lib), fast, lib)
     assert all("outside_speed_range" in e.flags for e in late)
     assert all(e.speed <= lib.speed_range[1] + 1e-9 for e in late)
@@ -274,8 +275,7 @@ def test_a_small_slow_walker_is_actuated_though_the_offset_keeps_slope_uncertain
     for ever."""
     k = lib.dimensionless_stiffness * 56.0 * lib.gravity / 0.7
     wearer = WearerScaling(body_mass=56.0, leg_length=0.7, leg_stiffness=k)
-    sim = Similarity.between(wearer, lib.mass, lib.nominal_length, lib.gravity)
-    walk = make_walk(lib, [(1.0, -8.0 * DEG)] * 12, seed=9, scale=sim)
+    walk = make_walk(lib, [(1.0, -8.0 * DEG)] * 12, seed=9, wearer=wearer)
     config = EstimatorConfig()
     estimates, refs = feed(IntentEstimator(lib, wearer, config), walk, actuation=True)
     late = estimates[config.lock_steps :]
@@ -292,8 +292,7 @@ def test_a_slope_known_no_better_than_the_bound_is_not_actuated(lib: GaitLibrary
     waits."""
     k = lib.dimensionless_stiffness * 56.0 * lib.gravity / 0.7
     wearer = WearerScaling(body_mass=56.0, leg_length=0.7, leg_stiffness=k)
-    sim = Similarity.between(wearer, lib.mass, lib.nominal_length, lib.gravity)
-    walk = make_walk(lib, [(1.0, -8.0 * DEG)] * 12, seed=9, scale=sim)
+    walk = make_walk(lib, [(1.0, -8.0 * DEG)] * 12, seed=9, wearer=wearer)
     config = EstimatorConfig(bias_vertical_sd=0.04)
     estimates, refs = feed(IntentEstimator(lib, wearer, config), walk, actuation=True)
     late = estimates[config.lock_steps :]

@@ -1,32 +1,34 @@
-"""Test helper: world-frame GRF and CoM sample streams made from the library's own gait templates.
+"""Test helpers: walks of the package's generator as the tests feed them, and walks it does not make.
 
-Walks made here are the library's gaits, so estimates on them measure consistency, not accuracy
-(accuracy is measured on :mod:`dualslip_ros.tools.accuracy`'s evaluation set).
-
-A walk is a sequence of steps of the periodic gait; step ``k`` is one template (ground frame of the
-model, foot A at the origin), its legs alternating left/right, its origin moved to the foot placed
-by the previous step and rotated by its slope into the world frame (x forward horizontal, z up):
-``(x_g, y_g) -> (x_g cos th - y_g sin th, x_g sin th + y_g cos th)``. Samples are taken at a fixed
-rate with white noise on every GRF and CoM velocity component.
+:func:`make_walk` is :func:`~dualslip_ros.bags.walk_synthesis.synthesise` with the tests' defaults (1 kHz,
+GRF noise 2 % body weight and CoM velocity noise 0.02 m/s, white, on every component; the walk starting at
+10 s) and the conditions in the library model's speeds: the library's templates interpolated between its
+grid cells, or with ``solved`` the gaits the optimiser solves at the exact condition seeded by them. Both
+are the library's own gaits, so estimates on them measure consistency, not accuracy (accuracy is measured
+on :mod:`dualslip_ros.tools.accuracy`'s evaluation set). :class:`Walk` holds the streams and the truth of
+every step; :func:`mirrored`, :func:`rotated`, :func:`running` and :func:`standing` make walks the model
+does not; :func:`feed` and its variants play them into an estimator.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from dualslip_ros.bags.walk_synthesis import SynthesisedWalk
+from dualslip_ros.bags.walk_synthesis import (
+    SensorModel,
+    StepCondition,
+    SynthesisedWalk,
+    similar_wearer,
+    synthesise,
+)
 from dualslip_ros.estimator.intent_estimator import IntentEstimator
 from dualslip_ros.library.gait_library import GaitLibrary
-from dualslip_ros.model.dual_slip import DualSlipModel, GaitParameters, trajectory
-from dualslip_ros.model.optimiser import solve_gait
-from dualslip_ros.model.similarity import Similarity
+from dualslip_ros.model.similarity import Similarity, WearerScaling
 from dualslip_ros.tools.accuracy.methods import play
-
-TemplateFn = Callable[[float, float], np.ndarray]
 
 
 @dataclass(frozen=True, repr=False)
@@ -44,6 +46,27 @@ class Walk:
     step_slope: np.ndarray
     free_left: np.ndarray | None = None  # (n,) true free length of the left leg at com_t, NaN in swing
     free_right: np.ndarray | None = None
+
+    @classmethod
+    def of(cls, walk: SynthesisedWalk) -> Walk:
+        """The streams of a synthesised walk without dropped samples, each step's truth its condition, the
+        legs' true free lengths where the walk knows them."""
+        if not (walk.com_valid.all() and walk.left_valid.all() and walk.right_valid.all()):
+            raise ValueError("a Walk holds streams without dropped samples")
+        free = walk.actuation.free_length if walk.actuation is not None else None
+        return cls(
+            walk.t,
+            walk.com_position,
+            walk.com_velocity,
+            walk.t.copy(),
+            walk.grf_left,
+            walk.grf_right,
+            np.append(walk.step_start[1:], walk.end_time),
+            np.array([c.speed for c in walk.conditions]),
+            np.array([c.slope for c in walk.conditions]),
+            None if free is None else free[:, 0],
+            None if free is None else free[:, 1],
+        )
 
     def __repr__(self) -> str:
         return (
@@ -69,111 +92,29 @@ class Walk:
         return out
 
 
-def library_templates(lib: GaitLibrary) -> TemplateFn:
-    """Templates interpolated between the library's grid cells (exact at grid points)."""
-    return lib.interpolate_template
-
-
 def make_walk(
     lib: GaitLibrary,
     conditions: Sequence[tuple[float, float]],
-    template: TemplateFn | None = None,
+    solved: bool = False,
     rate: float = 1000.0,
     grf_noise: float = 0.02,
     velocity_noise: float = 0.02,
     seed: int = 0,
     first_leg_a: str = "left",
     t0: float = 10.0,
-    scale: Similarity | None = None,
+    wearer: WearerScaling | None = None,
 ) -> Walk:
-    """A walk of one step per ``(speed, slope)`` in ``conditions`` (m/s, rad).
+    """A walk of one step per ``(speed, slope)`` in ``conditions`` (the library model's m/s, rad).
 
     ``grf_noise`` is the GRF noise std as a fraction of body weight, ``velocity_noise`` in m/s.
-    ``scale`` carries the library's gaits over to another (dynamically similar) walker; the truth
-    speeds are then the walker's.
+    ``wearer`` (dynamically similar to the library's model, default its own walker) walks the library's
+    gaits carried over; the truth speeds are then the walker's.
     """
-    template = template or library_templates(lib)
-    ch = {c: i for i, c in enumerate(lib.template_channels)}
-    sim = scale or Similarity(1.0, 1.0, 1.0, 1.0)
-    weight = lib.mass * lib.gravity * sim.force
-    factor = np.ones(len(lib.template_channels))
-    for name in ("t",):
-        factor[ch[name]] = sim.time
-    for name in ("x", "y", "free_length_a", "free_length_b", "length_a", "length_b"):
-        factor[ch[name]] = sim.length
-    for name in ("xdot", "ydot"):
-        factor[ch[name]] = sim.speed
-    for name in ("force_a_x", "force_a_y", "force_b_x", "force_b_y"):
-        factor[ch[name]] = sim.force
-    foot = np.zeros(2)
-    start = t0
-    legs_a = []
-    steps = []
-    for k, (speed, slope) in enumerate(conditions):
-        tm = np.asarray(template(speed, slope), dtype=float) * factor[:, None]
-        t = tm[ch["t"]]
-        c, s = math.cos(slope), math.sin(slope)
-        rot = np.array([[c, -s], [s, c]])
-        pos = foot[:, None] + rot @ tm[[ch["x"], ch["y"]]]
-        vel = rot @ tm[[ch["xdot"], ch["ydot"]]]
-        fa = rot @ tm[[ch["force_a_x"], ch["force_a_y"]]]
-        fb = rot @ tm[[ch["force_b_x"], ch["force_b_y"]]]
-        d = tm[ch["x"], -1] - tm[ch["x"], 0]
-        steps.append((start, t, pos, vel, fa, fb, tm[ch["free_length_a"]], tm[ch["free_length_b"]]))
-        side_a = first_leg_a if k % 2 == 0 else _other(first_leg_a)
-        legs_a.append(side_a)
-        foot = foot + rot @ np.array([d, 0.0])
-        start += float(t[-1])
-    ends = np.array([s[0] + s[1][-1] for s in steps])
-    times = np.arange(t0, ends[-1], 1.0 / rate)
-    idx = np.clip(np.searchsorted(ends, times, side="right"), 0, len(steps) - 1)
-    com_p = np.zeros((times.size, 3))
-    com_v = np.zeros((times.size, 3))
-    left = np.zeros((times.size, 3))
-    right = np.zeros((times.size, 3))
-    free = {"left": np.full(times.size, np.nan), "right": np.full(times.size, np.nan)}
-    for k, (st, t, pos, vel, fa, fb, la, lb) in enumerate(steps):
-        sel = idx == k
-        tau = times[sel] - st
-        # Free lengths: leg A in stance until LO (la finite), leg B from TD (lb finite).
-        for side, lengths in ((legs_a[k], la), (_other(legs_a[k]), lb)):
-            ok = np.isfinite(lengths)
-            if ok.any():
-                inside = (tau >= t[ok][0]) & (tau <= t[ok][-1])
-                vals = np.where(inside, np.interp(tau, t[ok], lengths[ok]), np.nan)
-                free[side][sel] = np.where(np.isfinite(vals), vals, free[side][sel])
-        for dim, row in ((0, 0), (2, 1)):
-            com_p[sel, dim] = np.interp(tau, t, pos[row])
-            com_v[sel, dim] = np.interp(tau, t, vel[row])
-            a_val = np.interp(tau, t, fa[row])
-            b_val = np.interp(tau, t, fb[row])
-            if legs_a[k] == "left":
-                left[sel, dim], right[sel, dim] = a_val, b_val
-            else:
-                right[sel, dim], left[sel, dim] = a_val, b_val
-    rng = np.random.default_rng(seed)
-    noise_f = grf_noise * weight
-    left[:, [0, 2]] += rng.normal(0.0, noise_f, (times.size, 2))
-    right[:, [0, 2]] += rng.normal(0.0, noise_f, (times.size, 2))
-    com_v[:, [0, 2]] += rng.normal(0.0, velocity_noise, (times.size, 2))
-    cond = np.asarray(conditions, dtype=float)
-    return Walk(
-        times,
-        com_p,
-        com_v,
-        times.copy(),
-        left,
-        right,
-        ends,
-        cond[:, 0] * sim.speed,
-        cond[:, 1],
-        free["left"],
-        free["right"],
-    )
-
-
-def _other(side: str) -> str:
-    return "right" if side == "left" else "left"
+    walker = wearer or similar_wearer(lib, lib.mass, lib.nominal_length)
+    sim = Similarity.between(walker, lib.mass, lib.nominal_length, lib.gravity)
+    conds = [StepCondition(speed * sim.speed, slope) for speed, slope in conditions]
+    sensor = SensorModel(rate_hz=rate, grf_noise=grf_noise, com_velocity_noise=velocity_noise, seed=seed)
+    return Walk.of(synthesise(lib, conds, sensor, walker, t0, solve=solved, first_leg_a=first_leg_a))
 
 
 def mirrored(walk: Walk) -> Walk:
@@ -294,42 +235,3 @@ def feed_synthesised(estimator: IntentEstimator, walk: SynthesisedWalk) -> tuple
         refs.append(ref)
         asked.append(t)
     return estimates, refs, asked
-
-
-def optimiser_templates(lib: GaitLibrary) -> TemplateFn:
-    """Templates of gaits the fast optimiser solves at the exact condition, seeded by the library's gait.
-
-    These land on the library's own member of the gait family between its grid points (parameters
-    within about 5e-5 of the interpolation), so walks made of them test consistency, not estimation.
-    A condition without a gait raises GaitNotFound: nothing falls back to the interpolated template.
-    """
-    model = DualSlipModel(lib.mass, lib.stiffness, lib.gravity, lib.nominal_length)
-    cache: dict[tuple[float, float], np.ndarray] = {}
-
-    def solve(speed: float, slope: float) -> np.ndarray:
-        key = (round(speed, 9), round(slope, 9))
-        if key not in cache:
-            seed = GaitParameters.from_array(lib.interpolate_params(speed, slope))
-            sol = solve_gait(model, speed, slope, seed)
-            tr = trajectory(
-                model, sol.params, slope, sol.step, tuple(int(n) for n in lib.template_phase_samples)
-            )
-            rows = {
-                "t": tr.t,
-                "x": tr.position[:, 0],
-                "y": tr.position[:, 1],
-                "xdot": tr.velocity[:, 0],
-                "ydot": tr.velocity[:, 1],
-                "force_a_x": tr.force_a[:, 0],
-                "force_a_y": tr.force_a[:, 1],
-                "force_b_x": tr.force_b[:, 0],
-                "force_b_y": tr.force_b[:, 1],
-                "free_length_a": tr.free_length_a,
-                "free_length_b": tr.free_length_b,
-                "length_a": tr.length_a,
-                "length_b": tr.length_b,
-            }
-            cache[key] = np.vstack([rows[c] for c in lib.template_channels])
-        return cache[key]
-
-    return solve

@@ -3,12 +3,19 @@
 A walk is a sequence of steps, each with an intended (speed, slope). :func:`synthesise` solves every
 distinct condition with the fast optimiser (:func:`dualslip_ros.model.optimiser.solve_gait`), seeded by
 the library's gaits interpolated to that condition: the library's own member of the gait family
-there, so such walks test consistency, not estimation. :func:`stitch` takes steps from any source
-(:class:`StepGait`), e.g. the independent gaits of the accuracy evaluation. Steps are stitched at
+there, so such walks test consistency, not estimation; with ``solve=False`` it takes the library's
+templates interpolated to the condition instead, without solving (:func:`~.step_gaits.template_step`).
+:func:`stitch` takes steps from any source (:class:`~.step_gaits.StepGait`), e.g. the independent gaits of
+the accuracy evaluation. Steps are stitched at
 mid-stance (the end of one step is the start of the next, legs swapping roles: leading leg B becomes
 trailing leg A).
 Where the condition changes, the new stance foot is placed so that the CoM position is continuous;
 the CoM velocity then jumps by the (small) difference of the two gaits' mid-stance velocities.
+
+The walk carries the walker's own leg actuation where its steps know it (:class:`WalkActuation`: free
+length, its rate and the axial leg force of each leg at every sample, NaN in swing), the content of a
+bag's ``/truth/actuation``. The sensor's noise, drift and dropouts are drawn from one generator seeded by
+``SensorModel.seed``, in a fixed order (CoM position, CoM velocity, left GRF, right GRF, dropouts).
 
 Ground frame -> world frame (x forward horizontal, z up) for slope ``theta``:
 ``x_w = x cos(theta) - y sin(theta)``, ``z_w = x sin(theta) + y cos(theta)``.
@@ -21,20 +28,15 @@ lengths scale by ``L'/L``, times and speeds by ``sqrt(L'/L)``, forces by ``m'/m`
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from dualslip_ros.bags.step_gaits import StepGait, solved_step, template_step
 from dualslip_ros.errors import GaitNotFound, ParameterError
 from dualslip_ros.library.gait_library import GaitLibrary
-from dualslip_ros.model.dual_slip import (
-    DualSlipModel,
-    GaitParameters,
-    StepResult,
-    StepTrajectory,
-    trajectory,
-)
+from dualslip_ros.model.dual_slip import DualSlipModel, GaitParameters
 from dualslip_ros.model.optimiser import GaitSolution, solve_gait
 from dualslip_ros.model.similarity import Similarity, WearerScaling
 
@@ -73,8 +75,21 @@ class SensorModel:
 
 
 @dataclass(frozen=True)
+class WalkActuation:
+    """The walker's own leg actuation at every sample, each (n, 2) with columns (left, right), NaN for a leg
+    in swing: the free length of its spring (m), its rate (m/s) and the axial leg force (N, positive in
+    compression)."""
+
+    free_length: np.ndarray
+    free_length_rate: np.ndarray
+    axial_force: np.ndarray
+
+
+@dataclass(frozen=True)
 class SynthesisedWalk:
-    """Sampled streams in the world frame; ``*_valid`` are False where a sample was dropped."""
+    """Sampled streams in the world frame; ``*_valid`` are False where a sample was dropped. ``actuation``
+    is the walker's true leg actuation where the steps knew it (None otherwise), ``end_time`` the end of
+    the last step (NaN where unknown)."""
 
     t: np.ndarray  # (n,) s
     com_position: np.ndarray  # (n, 3)
@@ -90,6 +105,8 @@ class SynthesisedWalk:
     conditions: tuple[StepCondition, ...]
     wearer: WearerScaling
     stiffness: float  # N/m, the walker's true leg stiffness (may differ from wearer.leg_stiffness)
+    actuation: WalkActuation | None = None
+    end_time: float = math.nan  # s
 
 
 def scenario(name: str, speed: float, slope_deg: float, steps: int) -> list[StepCondition]:
@@ -124,23 +141,6 @@ def scenario(name: str, speed: float, slope_deg: float, steps: int) -> list[Step
     raise ParameterError(f"unknown scenario {name!r}; choose from {', '.join(SCENARIOS)}")
 
 
-@dataclass(frozen=True)
-class StepGait:
-    """One periodic step in the ground frame of its slope, in the walker's own units (m, s, N).
-
-    ``start`` is the CoM at mid-stance A relative to foot A, ``end`` the CoM at mid-stance B relative
-    to foot A, ``duration`` the step time and ``sample(local)`` returns at local times (s, 0 =
-    mid-stance A) the CoM position (relative to foot A) and velocity and the forces of legs A and B
-    on the body, each (n, 2).
-    """
-
-    start: tuple[float, float]
-    end: tuple[float, float]
-    step_length: float
-    duration: float
-    sample: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
-
-
 def similar_wearer(library: GaitLibrary, body_mass: float = 80.0, leg_length: float = 1.0) -> WearerScaling:
     """The walker of ``body_mass`` and ``leg_length`` dynamically similar to the library's model."""
     stiffness = library.dimensionless_stiffness * body_mass * library.gravity / leg_length
@@ -159,39 +159,21 @@ def solve_condition(model: DualSlipModel, library: GaitLibrary, cond: StepCondit
     return solve_gait(model, cond.speed, cond.slope, seed)
 
 
-def library_step(model: DualSlipModel, sol: GaitSolution, sim: Similarity) -> StepGait:
-    """The fast path's step of ``sol``, carried over to a dynamically similar walker by ``sim``."""
-    step = sol.step
-    n_phase = tuple(
-        max(20, int(d / 4e-4)) for d in (step.t_td, step.t_lo - step.t_td, step.t_end - step.t_lo)
-    )
-    tr = trajectory(model, sol.params, sol.slope, step, n_phase)  # type: ignore[arg-type]
-
-    def sample(local: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        pos, vel, fa, fb = _sample(tr, np.asarray(local) / sim.time, step)
-        return pos * sim.length, vel * sim.speed, fa * sim.force, fb * sim.force
-
-    end = (step.state_end[0] * sim.length, step.state_end[1] * sim.length)
-    return StepGait(
-        start=(sol.params.x_i * sim.length, sol.params.y_i * sim.length),
-        end=end,
-        step_length=step.step_length * sim.length,
-        duration=step.t_end * sim.time,
-        sample=sample,
-    )
-
-
 def synthesise(
     library: GaitLibrary,
     conditions: list[StepCondition],
     sensor: SensorModel = SensorModel(),
     wearer: WearerScaling | None = None,
     start_time: float = 1.0,
+    solve: bool = True,
+    first_leg_a: str = "left",
 ) -> SynthesisedWalk:
     """Sample a walk of the library model's gaits at ``conditions`` (wearer speeds) as ``sensor`` sees it.
 
     The wearer must be dynamically similar to the library's model (:func:`similar_wearer`, the
-    default: the library's own walker).
+    default: the library's own walker). ``solve``: each distinct condition's periodic gait solved by the
+    optimiser (:func:`solve_condition`); False: the library's templates interpolated there, no solving.
+    ``first_leg_a``: the trailing leg A of the first step (:func:`stitch`).
     """
     wearer = wearer or similar_wearer(library, library.mass, library.nominal_length)
     if abs(wearer.dimensionless_stiffness / library.dimensionless_stiffness - 1.0) > 1e-6:
@@ -206,13 +188,16 @@ def synthesise(
         if cond in solved:
             continue
         lib_cond = StepCondition(cond.speed / sim.speed, cond.slope)  # v' = v sqrt(g' L' / (g L))
+        if not solve:
+            solved[cond] = template_step(library, lib_cond.speed, lib_cond.slope, sim)
+            continue
         try:
-            solved[cond] = library_step(model, solve_condition(model, library, lib_cond), sim)
+            solved[cond] = solved_step(model, solve_condition(model, library, lib_cond), sim)
         except GaitNotFound as exc:
             raise GaitNotFound(
                 f"no periodic gait for {cond.speed:.3f} m/s at {math.degrees(cond.slope):+.2f} deg: {exc}"
             ) from None
-    return stitch([solved[c] for c in conditions], conditions, sensor, wearer, start_time)
+    return stitch([solved[c] for c in conditions], conditions, sensor, wearer, start_time, first_leg_a)
 
 
 def stitch(
@@ -221,16 +206,23 @@ def stitch(
     sensor: SensorModel,
     wearer: WearerScaling,
     start_time: float = 1.0,
+    first_leg_a: str = "left",
 ) -> SynthesisedWalk:
     """Sample consecutive steps (legs swapping roles at every mid-stance) into world-frame streams.
 
+    Leg A of the first step is ``first_leg_a`` ("left" or "right"), then the legs alternate.
     Ground frame -> world: ``x_w = x cos(theta) - y sin(theta)``, ``z_w = x sin(theta) + y cos(theta)``;
     where the condition changes the new stance foot is placed so that the CoM position is continuous.
+    The walk's :class:`WalkActuation` is the steps' ``legs`` where every step has them.
     """
     if len(steps) != len(conditions) or not steps:
         raise ParameterError("stitch needs one step per condition, and at least one")
+    if first_leg_a not in ("left", "right"):
+        raise ParameterError(f"first_leg_a must be 'left' or 'right', got {first_leg_a!r}")
+    swapped = first_leg_a == "right"  # leg A is left on even steps unless the walk starts on the right
     dt = 1.0 / sensor.rate_hz
     rows_t, rows_p, rows_v, rows_l, rows_r, rows_ts, rows_th, starts = [], [], [], [], [], [], [], []
+    legs: list[tuple[np.ndarray, ...]] | None = [] if all(step.legs is not None for step in steps) else None
     foot = np.zeros(2)  # world (x, z) of the trailing foot
     t0 = start_time
     next_sample = t0
@@ -243,7 +235,11 @@ def stitch(
         ts = np.arange(next_sample, t0 + step.duration - 1e-12, dt)
         pos, vel, fa, fb = step.sample(ts - t0)
         pos_w = foot + (rot @ pos.T).T
-        left, right = (fa, fb) if k % 2 == 0 else (fb, fa)  # leg A is left on even steps
+        a_is_left = (k % 2 == 0) != swapped
+        left, right = (fa, fb) if a_is_left else (fb, fa)
+        if legs is not None and step.legs is not None:
+            order = [0, 1] if a_is_left else [1, 0]  # columns (A, B) to (left, right)
+            legs.append(tuple(a[:, order] for a in step.legs(ts - t0)))
         rows_t.append(ts)
         rows_p.append(pos_w)
         rows_v.append((rot @ vel.T).T)
@@ -270,6 +266,10 @@ def stitch(
         left3 += rng.normal(0.0, sensor.grf_noise * wearer.weight, (n, 3))
         right3 += rng.normal(0.0, sensor.grf_noise * wearer.weight, (n, 3))
     keep = rng.random((3, n)) >= sensor.drop_fraction
+    actuation = None
+    if legs is not None:
+        free, rate, axial = (np.concatenate([row[i] for row in legs]) for i in range(3))
+        actuation = WalkActuation(free_length=free, free_length_rate=rate, axial_force=axial)
     return SynthesisedWalk(
         t=t,
         com_position=pos3,
@@ -285,6 +285,8 @@ def stitch(
         conditions=tuple(conditions),
         wearer=wearer,
         stiffness=wearer.leg_stiffness,
+        actuation=actuation,
+        end_time=t0,
     )
 
 
@@ -293,26 +295,3 @@ def _xz_to_3d(xz: np.ndarray) -> np.ndarray:
     out[:, 0] = xz[:, 0]
     out[:, 2] = xz[:, 1]
     return out
-
-
-def _sample(
-    tr: StepTrajectory, local: np.ndarray, step: StepResult
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Interpolate a step's dense trajectory at local times, phase by phase (forces jump at events)."""
-    bounds = (0.0, step.t_td, step.t_lo, step.t_end)
-    pos = np.empty((len(local), 2))
-    vel = np.empty((len(local), 2))
-    fa = np.zeros((len(local), 2))
-    fb = np.zeros((len(local), 2))
-    for phase in range(3):
-        sel = (local >= bounds[phase]) & (
-            (local < bounds[phase + 1]) if phase < 2 else np.ones_like(local, bool)
-        )
-        if not sel.any():
-            continue
-        rows = tr.phase == phase
-        tp = tr.t[rows]
-        for out, src in ((pos, tr.position), (vel, tr.velocity), (fa, tr.force_a), (fb, tr.force_b)):
-            for c in range(2):
-                out[sel, c] = np.interp(local[sel], tp, src[rows, c])
-    return pos, vel, fa, fb

@@ -6,10 +6,12 @@ Examples::
     synth_walk --scenario slope-step --speed 1.3 --slope 6 --steps 16 --grf-noise 0.02 --output step.mcap
 
 Topics (see the interface): ``/com`` (nav_msgs/Odometry), ``/grf/left``, ``/grf/right``
-(geometry_msgs/WrenchStamped) at the sample rate, and the ground truth ``/truth/intent``
+(geometry_msgs/WrenchStamped) at the sample rate, and the ground truth: ``/truth/intent``
 (geometry_msgs/TwistWithCovarianceStamped, linear = v (cos theta, 0, sin theta)) at every step start
-and at 50 Hz. The bag's ``dualslip_ros`` metadata records the generator, its version, the command,
-the model, the wearer, the noise settings and the seed.
+and at 50 Hz, ``/truth/actuation`` (sensor_msgs/JointState, joints ``left_leg``, ``right_leg``: position
+= the walker's free length in m, velocity = its rate in m/s, effort = the axial leg force in N, NaN for a
+leg in swing) at every sample, dropped or not. The bag's ``dualslip_ros`` metadata records the generator,
+its version, the command, the model, the wearer, the noise settings and the seed.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from dualslip_ros.bags.walk_synthesis import (
     SCENARIOS,
     SensorModel,
     SynthesisedWalk,
+    WalkActuation,
     scenario,
     similar_wearer,
     synthesise,
@@ -38,12 +41,13 @@ from dualslip_ros.library.gait_library import GaitLibrary, load_library
 TRUTH_RATE_HZ = 50.0
 
 
-def _messages() -> tuple[Any, Any, Any]:
+def _messages() -> tuple[Any, Any, Any, Any]:
     # Imported here so that --help works without a ROS environment.
     from geometry_msgs.msg import TwistWithCovarianceStamped, WrenchStamped
     from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import JointState
 
-    return Odometry, WrenchStamped, TwistWithCovarianceStamped
+    return Odometry, WrenchStamped, TwistWithCovarianceStamped, JointState
 
 
 def _stamp(msg: Any, t: float) -> None:
@@ -58,7 +62,7 @@ def write_walk(
     """Write ``walk`` to ``path``; returns the number of messages."""
     from dualslip_ros.bags.rosbag_io import BagWriter
 
-    odometry, wrench, twist = _messages()
+    odometry, wrench, twist, joint_state = _messages()
     var_v = sensor.com_velocity_noise**2
     var_p = sensor.com_position_noise**2
     truth_times = set(np.round(walk.step_start, 9))
@@ -75,6 +79,10 @@ def write_walk(
                 msg.twist.twist.linear.z = v * math.sin(th)
                 bag.write("/truth/intent", msg, ns)
                 next_truth = t + 1.0 / TRUTH_RATE_HZ - 1e-9
+            if walk.actuation is not None:
+                bag.write(
+                    "/truth/actuation", _truth_actuation(joint_state(), walk.actuation, i, t, frame), ns
+                )
             if walk.com_valid[i]:
                 msg = odometry()
                 _stamp(msg, t)
@@ -103,6 +111,20 @@ def write_walk(
                     msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z = map(float, force)
                     bag.write(topic, msg, ns)
         return bag.message_count
+
+
+def _truth_actuation(msg: Any, actuation: WalkActuation, i: int, t: float, frame: str) -> Any:
+    """``/truth/actuation`` at sample ``i``: the walker's free lengths, rates and axial forces, joints named
+    as the node's ``actuation``."""
+    from dualslip_ros.node.conversions import JOINT_NAMES  # with the ROS side, as _messages
+
+    _stamp(msg, t)
+    msg.header.frame_id = frame
+    msg.name = list(JOINT_NAMES)
+    msg.position = [float(v) for v in actuation.free_length[i]]
+    msg.velocity = [float(v) for v in actuation.free_length_rate[i]]
+    msg.effort = [float(v) for v in actuation.axial_force[i]]
+    return msg
 
 
 def provenance(

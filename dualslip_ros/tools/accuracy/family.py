@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dualslip_ros.bags.walk_synthesis import StepGait
+from dualslip_ros.bags.step_gaits import StepGait
 from dualslip_ros.errors import GaitNotFound, ParameterError
 from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.model import baseline
