@@ -33,7 +33,7 @@ SUBGRID = BuildSpec(speeds=(1.25, 1.3), slopes_deg=tuple(np.round(np.arange(-1.0
 # pinv; glibc's FMA or plain sin and cos) tilts them by sigma / (fd_step |J|) = 7e-9, and the gait moves by
 # that times its way from the level gait (0.074 at most here, in parameter units) times SLSQP's
 # quasi-Newton amplification. Measured here: up to 2.4e-9 (four OpenBLAS kernels, Prescott to SkylakeX),
-# 1.3e-9 (glibc's non-FMA libm), 7.3e-10 (the issue-21 machine), 0 with numba compiling for a generic x86-64
+# 1.3e-9 (glibc's non-FMA libm), 7.3e-10 (another machine's CPU), 0 with numba compiling for a generic x86-64
 # or not at all (the kernels use no fastmath); the whole library's longer continuations reach 1.7e-8. 4x
 # the largest here. Changes the shipped library must follow fail it: fd_step 1.1e-7 moves the gaits by
 # 5.9e-8, 1e-5 more mass by 1.5e-6; RK4's step 2.4e-4 for 2.5e-4 (at most 7e-9) does not, nor need it.
@@ -295,8 +295,8 @@ def test_a_wearer_without_gaits_is_named_with_its_stiffness(tmp_path: Path, caps
 
 
 def test_a_stiff_wearer_is_seeded_by_a_shorter_passive_step(tmp_path: Path) -> None:
-    """k L / (m g) = 34.0 (26667 N/m) has no passive gait of the walk ratio's step time at 1.3 m/s (the build
-    used to end with no gait); a 10 % shorter one exists and seeds the level gait."""
+    """k L / (m g) = 34.0 (26667 N/m) has no passive gait of the walk ratio's step time at 1.3 m/s (a build
+    seeded by the walk ratio alone ends with no gait); a 10 % shorter one exists and seeds the level gait."""
     model = DualSlipModel(mass=80.0, stiffness=26667.0, nominal_length=1.0)
     seed = passive_seed(model, 1.3)
     walk_ratio_time = math.sqrt(60.0 * WALK_RATIO * 1.3) / 1.3

@@ -1,7 +1,7 @@
 """End to end: every shipped walk (bags/*.mcap) replayed by the package's own player into the real
 ``IntentNode``, its outputs recorded to an MCAP and read back, and judged against the bag's ``/truth/intent``.
 
-Targets (issue 3), from the third estimate on: slope RMSE <= 0.3 deg, speed RMSE <= 0.02 m/s (for a bag
+Targets, from the third estimate on: slope RMSE <= 0.3 deg, speed RMSE <= 0.02 m/s (for a bag
 whose truth changes, the steady RMSE that leaves out the estimates whose step straddles a change); every
 change of truth followed within 2 estimates (error < 1 deg and 0.05 m/s); 2-sigma coverage >= 90 % per
 axis (speed and slope separately). ``actuation``: finite, joints left_leg/right_leg, free lengths within
@@ -73,7 +73,7 @@ INPUTS = ("/com", "/grf/left", "/grf/right")
 TRUTH = "/truth/intent"
 NS = 1_000_000_000
 
-# Targets (issue 3); not to be loosened.
+# Targets of the package's accuracy on its own walks; not to be loosened.
 MAX_RMSE_SLOPE_DEG = 0.3
 MAX_RMSE_SPEED = 0.02
 MAX_FOLLOW_ESTIMATES = 2
@@ -173,7 +173,7 @@ def assert_intent_targets(
             f"rejected {st.rejected_samples}, last problem {st.last_problem!r}"
         )
     print(f"\n{name}: {text}")
-    # Not an issue target: estimates must keep coming (the interface: at least once per step once locked).
+    # Not a target above: estimates must keep coming (the interface: at least once per step once locked).
     assert len(intents) >= expected_steps // 2, (
         f"{name}: too few estimates for {expected_steps} steps ({text})"
     )

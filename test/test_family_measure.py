@@ -1,4 +1,5 @@
-"""Measuring the gait family's reach: issue 12's shares, and the longest step of a branch."""
+"""Measuring the gait family's reach: the shares of cells whose family spans +-10 %, and the longest step of
+a branch."""
 
 from __future__ import annotations
 

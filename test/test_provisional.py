@@ -1,4 +1,4 @@
-"""Provisional estimates within a step (issue 25): the steps so far that the gait events open, the
+"""Provisional estimates within a step: the steps so far that the gait events open, the
 templates' prefix, and the estimator on evaluation walks of the test split (made by the baseline
 generator, not from the library's templates), beside the estimator without them and the kinematic baseline.
 """

@@ -38,7 +38,7 @@ def test_embedded_set_spans_the_wearers(embedded: StiffnessSet) -> None:
 
 def test_embedded_set_fits_the_size_budget_and_shares_one_member_grid(embedded: StiffnessSet) -> None:
     files = [Path(lib.source) for lib in embedded.libraries]
-    assert sum(f.stat().st_size for f in files) < 60e6  # issue 23's budget for the shipped libraries
+    assert sum(f.stat().st_size for f in files) < 60e6  # the budget for the shipped libraries' data
     grids = {tuple(np.round(lib.family.relative_step_time, 9)) for lib in embedded.libraries if lib.family}
     assert len(grids) == 1 and min(next(iter(grids))) <= -0.3  # the family's short side reaches far
 

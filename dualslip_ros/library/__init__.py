@@ -11,11 +11,15 @@
 * :mod:`.template_features` - the step features of one template (what the estimator compares);
 * :mod:`.gait_members` - the library's gaits as members of the gait family
   (:class:`~.gait_members.GaitMembers`: one view with or without a family, interpolated between members);
+* :mod:`.stiffness_set` - libraries of one model at several leg stiffnesses
+  (:class:`~.stiffness_set.StiffnessSet`);
 * :mod:`.spec` - what determines a library's numbers (:class:`~.spec.BuildSpec`);
 * :mod:`.tasks` - the build's units of work, pure functions run in any worker;
 * :mod:`.checkpoint` - per-speed checkpoints of a build;
 * :mod:`.assemble` - checkpoints to a library, every gait re-simulated and checked;
-* :mod:`.build` - building a library: the tasks on this process, a local pool or another executor.
+* :mod:`.build` - building a library: the tasks on this process, a local pool or another executor;
+* :mod:`.cluster` - the build's tasks on a Dask cluster (the optional ``distributed``).
 
-May import: numpy, scipy, :mod:`dualslip_ros.model`, :mod:`dualslip_ros.errors`. Never rclpy.
+May import: numpy, scipy, threadpoolctl, the optional ``distributed`` (:mod:`.cluster`),
+:mod:`dualslip_ros.model`, :mod:`dualslip_ros.errors`. Never rclpy.
 """

@@ -313,7 +313,8 @@ def measure_reach(lib: GaitLibrary, cells: list[tuple[int, int]], seeds: int = 3
 
 def family_shares(lib: GaitLibrary, members: int = 5, span: float = 0.10) -> dict[str, float]:
     """Shares of the feasible cells whose family holds at least ``members`` members, reaches the grid's
-    shortest and longest member, and spans ``-span .. +span`` of ``T_0`` (issue 12's criterion)."""
+    shortest and longest member, and spans ``-span .. +span`` of ``T_0`` (doc/gait_family.md: a family of
+    at least 5 members spanning +-10 % at 80 % of the feasible cells)."""
     fam = lib.family
     if fam is None:
         return {}
@@ -370,7 +371,11 @@ def main() -> int:
     parser.add_argument(
         "--restart-seeds", type=int, default=3, metavar="K", help="restarts per missing member (0: none)"
     )
-    parser.add_argument("--shares", action="store_true", help="issue 12's shares of the library's family")
+    parser.add_argument(
+        "--shares",
+        action="store_true",
+        help="shares of the feasible cells whose family holds at least 5 members and spans +-10 %%",
+    )
     args = parser.parse_args()
     lib = load_library(args.library)
     if args.shares:

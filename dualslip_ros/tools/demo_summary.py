@@ -24,7 +24,7 @@ from dualslip_ros.tools.accuracy.kinematic_baseline import stride_velocities, to
 TRUTH_TOPIC = "/truth/intent"
 SETTLE_ESTIMATES = 3  # RMSE and coverage from the third estimate on
 FIRST_STEP_GUESS_S = 0.5  # s: the first estimate has no predecessor; a step of a walk lasts about this
-FOLLOW_SLOPE_DEG = 1.0  # a change is followed once the error stays below these (the targets)
+FOLLOW_SLOPE_DEG = 1.0  # a change is followed once the error stays below these (the end-to-end test's too)
 FOLLOW_SPEED = 0.05
 
 

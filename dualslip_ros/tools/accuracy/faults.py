@@ -1,7 +1,8 @@
 """Measurement of a clean walk: white noise, dropouts, and the faults of real sensors and walkers.
 
 Every function takes a clean :class:`~dualslip_ros.bags.walk_synthesis.SynthesisedWalk` and returns a new one
-(the truth fields unchanged). Magnitudes are those of the evaluation issue, not tuned to the estimator.
+(the truth fields unchanged). Magnitudes are those of real sensors and walkers (doc/accuracy.md), not
+tuned to the estimator.
 """
 
 from __future__ import annotations

@@ -68,7 +68,7 @@ def latencies_ms(
 # ------------------------------------------------------------------------------------------------ targets
 @dataclass(frozen=True)
 class Target:
-    """One requirement of issue 5, checked on a run's numbers."""
+    """One performance target of the package, checked on a run's numbers."""
 
     name: str
     key: str
