@@ -1,6 +1,7 @@
 """The actuated planar dual-SLIP model of slope walking and its periodic gaits.
 
 * :mod:`.dual_slip` - parameters, one step from mid-stance A to mid-stance B (Eqs 1-13), trajectories;
+* :mod:`.ground_frame` - the world and ground frames of Fig. 1: a mean velocity's speed and slope;
 * :mod:`._kernels` - the compiled RK4 integrator and event location behind it (numba);
 * :mod:`.optimiser` - a periodic gait as the constrained optimisation of Table 1 and Eqs 14-16;
 * :mod:`.continuation` - passive seeds and the continuation over slope;

@@ -16,7 +16,8 @@ error costs ``m g v d_theta`` of mechanical power, and a CoM velocity offset ``b
 removes, see the filter) is ``b_z / v`` of slope, so a bound in degrees would hold a slow or small walker to a
 CoM source better than a fast one's.
 Model-free kinematics: over a whole periodic step the CoM returns to its height above the ground, so its
-mean velocity ``(vx, vz)`` lies along the ground: slope ``atan2(vz, |vx|)``, speed ``|v|``.
+mean velocity ``(vx, vz)`` lies along the ground: speed and slope by
+:func:`~dualslip_ros.model.ground_frame.speed_and_slope`, the speed negative when ``vx`` is.
 
 Confidence ``= fit * steps * precision`` with ``fit = 1 / (1 + max(0, chi2/dof - 1) / fit_tolerance)``,
 ``steps = min(1, n / lock_steps)``, ``precision = exp(-((sd_v / 0.05)^2 + (sd_theta / 1 deg)^2) / 2)``,
@@ -34,6 +35,7 @@ from dualslip_ros.estimator.config import EstimatorConfig, IntentEstimate
 from dualslip_ros.estimator.matching.template_bank import spacing
 from dualslip_ros.estimator.scaling import Similarity
 from dualslip_ros.library.gait_library import GaitLibrary
+from dualslip_ros.model.ground_frame import speed_and_slope
 
 
 @dataclass(frozen=True)
@@ -64,11 +66,12 @@ class Assessment:
 
     def kinematics(self, mean_velocity: np.ndarray) -> tuple[float, float]:
         """Model-free speed (library units, negative when walking backwards) and slope (rad)."""
-        vx, vz = float(mean_velocity[0]), float(mean_velocity[1])
-        v = math.hypot(vx, vz)
+        vx = float(mean_velocity[0])
+        v, slope = speed_and_slope(vx, float(mean_velocity[1]))
         if v < 0.1 * self._sim.speed:  # hardly moving: the direction is noise, call it level
             return v / self._sim.speed, 0.0
-        return (v if vx > 0 else -v) / self._sim.speed, math.atan2(vz, abs(vx))
+        signed = v if vx > 0 else -v  # walking backwards: a negative speed, outside the library's range
+        return signed / self._sim.speed, slope
 
     def range_flags(self, kin_speed: float, kin_slope: float, flags: list[str]) -> None:
         lo, hi = self._lib.speed_range

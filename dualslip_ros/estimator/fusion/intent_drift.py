@@ -2,8 +2,9 @@
 
 The filter models the intent as a random walk, ``x_k = x_{k-1} + w_k``, ``w ~ N(0, Q)``, and every step's
 mean CoM velocity as ``u_k = x_k + n_k``, ``n ~ N(0, R)`` (here in intent coordinates: speed
-``hypot(v_x, v_z)`` and slope ``atan2(v_z, v_x)``; a constant CoM bias and the legs' asymmetry, which
-cancels two steps apart, drop out of the differences below). Differences of one leg's steps then have
+``hypot(v_x, v_z)`` and slope ``atan2(v_z, |v_x|)``, :func:`~dualslip_ros.model.ground_frame.speed_and_slope`;
+a constant CoM bias and the legs' asymmetry, which cancels two steps apart, drop out of the differences
+below). Differences of one leg's steps then have
 
     Var(u_k - u_{k-2}) = 2 R + 2 Q,        Var(u_k - u_{k-4}) = 2 R + 4 Q,
 
@@ -22,11 +23,10 @@ intent that the filter took as one (a restart of the intent) are left out: the r
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from dualslip_ros.estimator.fusion.running_mean import RunningMean
+from dualslip_ros.model.ground_frame import speed_and_slope
 
 
 class IntentDrift:
@@ -49,12 +49,12 @@ class IntentDrift:
         return np.maximum(self._mean.mean(self.prior), 0.0)
 
     def add(self, mean_velocity: np.ndarray, restart: bool = False, changed: bool = False) -> None:
-        """One step's mean CoM velocity ``(v_x, v_z)`` (2,), taken as the intent ``(hypot(v_x, v_z),
-        atan2(v_z, |v_x|))``. ``restart``: the step does not follow the previous one (a gap), the history
-        starts again from it; ``changed``: the filter took the step as a change of intent, so no difference
-        reaches back over it."""
+        """One step's mean CoM velocity ``(v_x, v_z)`` (2,), taken as the intent (speed, slope) it gives
+        (:func:`~dualslip_ros.model.ground_frame.speed_and_slope`). ``restart``: the step does not follow the
+        previous one (a gap), the history starts again from it; ``changed``: the filter took the step as a
+        change of intent, so no difference reaches back over it."""
         vx, vz = (float(c) for c in mean_velocity)
-        u = np.array([math.hypot(vx, vz), math.atan2(vz, abs(vx))])
+        u = np.array(speed_and_slope(vx, vz))
         if restart or changed or not np.all(np.isfinite(u)):
             # a step holding a change is of neither intent; after a gap the next step starts the history
             self._history = [u] if restart and np.all(np.isfinite(u)) else []

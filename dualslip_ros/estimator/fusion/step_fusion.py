@@ -463,11 +463,8 @@ class StepFusion:
         """The step's template match against the intent its mean velocity gives (library units, the
         velocity corrected by the filter's biases), for the templates' online error."""
         b_z, scale = self._filter.x[2], self._filter.x[3]
-        vx, vz = mean_v[0] / (1.0 + scale), mean_v[1] - b_z
-        v2 = max(vx * vx + vz * vz, 1e-12)
-        kin = np.array([math.sqrt(v2), math.atan2(vz, abs(vx))])
-        noise = np.diag(r_t) + np.array([r_k[0, 0], r_k[1, 1] / v2])
-        self._template_error.add(np.asarray(match) - kin, noise)
+        velocity = (mean_v[0] / (1.0 + scale), mean_v[1] - b_z)
+        self._template_error.add_step(match, r_t, velocity, r_k)
 
     def _coupling(
         self,

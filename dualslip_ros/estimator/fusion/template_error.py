@@ -1,7 +1,8 @@
 """How far this walker's templates are off, measured online from their disagreement with the kinematics.
 
 Per step the template match ``m`` and the intent the step's mean CoM velocity gives, ``k`` (speed
-``hypot(v_x, v_z)``, slope ``atan2(v_z, v_x)``, the velocity corrected by the filter's biases), are two
+``hypot(v_x, v_z)``, slope ``atan2(v_z, |v_x|)``, :func:`~dualslip_ros.model.ground_frame.speed_and_slope`;
+the velocity corrected by the filter's biases), are two
 measurements of one intent: ``d = m - k = e + n_T - n_K`` with ``e`` the templates' error (another member of
 the gait family, another leg, a human) and ``n_T``, ``n_K`` the two measurements' noise of known variance.
 Covariance matching (innovation-based adaptive estimation): the templates' error variance is the running
@@ -20,10 +21,13 @@ off is weighted as such after a few steps; one whose templates fit is weighted b
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from dualslip_ros.estimator.fusion.intent_filter import inv2
 from dualslip_ros.estimator.fusion.running_mean import RunningMean
+from dualslip_ros.model.ground_frame import speed_and_slope
 
 
 class TemplateError:
@@ -47,6 +51,19 @@ class TemplateError:
         if not np.all(np.isfinite(d)):
             return
         self._mean.add(np.maximum(d * d - np.asarray(noise_var, dtype=float), 0.0))
+
+    def add_step(
+        self, match: tuple[float, float], r_t: np.ndarray, velocity: tuple[float, float], r_k: np.ndarray
+    ) -> None:
+        """One step's template match ``m = (v, theta)`` (covariance ``r_t``) against the intent ``k`` its mean
+        CoM velocity gives, ``velocity`` = ``(v_x, v_z)`` with the CoM's biases taken off (covariance ``r_k``;
+        library units): :meth:`add` of ``d = m - k``."""
+        vx, vz = velocity
+        v2 = max(vx * vx + vz * vz, 1e-12)  # floored: the slope's noise divides by it
+        # the speed as sqrt(v2), not by the conversion's hypot (which moves grf_only's estimates by 2e-11)
+        kin = np.array([math.sqrt(v2), speed_and_slope(vx, vz)[1]])
+        noise = np.diag(r_t) + np.array([r_k[0, 0], r_k[1, 1] / v2])
+        self.add(np.asarray(match) - kin, noise)
 
 
 class PrefixError:
