@@ -31,24 +31,20 @@ from dualslip_ros.errors import ParameterError
 from dualslip_ros.estimator.actuation.lookup import ActuationLookup, SliceGaits
 from dualslip_ros.estimator.actuation.reference import ActuationReference, LegActuation
 from dualslip_ros.estimator.actuation.transition import Choice
-from dualslip_ros.estimator.config import (
-    STREAMS,
-    EstimatorConfig,
-    EstimatorStatus,
-    IntentEstimate,
-    stiffness_mismatch,
-    with_com_source,
-)
+from dualslip_ros.estimator.com_sources import with_com_source
+from dualslip_ros.estimator.config import EstimatorConfig
 from dualslip_ros.estimator.fusion.assessment import Verdict
 from dualslip_ros.estimator.fusion.slice_banks import slice_banks
 from dualslip_ros.estimator.fusion.step_fusion import StepFusion, Window
+from dualslip_ros.estimator.results import EstimatorStatus, IntentEstimate
 from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.estimator.segmentation.gait_events import SIDES, PartialStep, StepWindow
-from dualslip_ros.estimator.segmentation.input_gate import InputGate, ProblemLog, Stamp
+from dualslip_ros.estimator.segmentation.input_gate import STREAMS, InputGate, ProblemLog, Stamp
 from dualslip_ros.estimator.segmentation.sample_buffer import SampleBuffer
 from dualslip_ros.estimator.segmentation.segmenter import NonWalk, StepSegmenter
 from dualslip_ros.estimator.step_process import RemoteFusion
 from dualslip_ros.estimator.step_worker import Job, StepWorker
+from dualslip_ros.estimator.stiffness_check import stiffness_message, stiffness_mismatch
 from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.library.stiffness_set import StiffnessSet, as_stiffness_set
 
@@ -114,10 +110,7 @@ class IntentEstimator:
         self._worker: StepWorker[IntentEstimate] | None = None
         self._shared: contextlib.AbstractContextManager[object] = contextlib.nullcontext()
         if far:
-            self._log.note(
-                f"wearer's dimensionless stiffness k L/(m g) = {k_w:.1f} is far from the library's "
-                f"{k_l:.1f}: the library's gaits may not be the wearer's"
-            )
+            self._log.note(stiffness_message(k_w, k_l))
         self._clear()
 
     def _clear(self) -> None:

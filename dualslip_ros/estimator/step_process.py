@@ -19,10 +19,11 @@ from multiprocessing.connection import Connection
 from typing import Any
 
 from dualslip_ros.errors import StepFailure
-from dualslip_ros.estimator.config import EstimatorConfig, IntentEstimate
+from dualslip_ros.estimator.config import EstimatorConfig
 from dualslip_ros.estimator.fusion.assessment import Verdict
 from dualslip_ros.estimator.fusion.slice_banks import slice_banks
 from dualslip_ros.estimator.fusion.step_fusion import StepFusion
+from dualslip_ros.estimator.results import IntentEstimate
 from dualslip_ros.estimator.scaling import WearerScaling
 from dualslip_ros.library.stiffness_set import StiffnessSet
 

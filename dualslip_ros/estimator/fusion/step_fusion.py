@@ -16,7 +16,7 @@ from dataclasses import replace
 import numpy as np
 
 from dualslip_ros.estimator.actuation.transition import Choice, choose_gait
-from dualslip_ros.estimator.config import EstimatorConfig, IntentEstimate
+from dualslip_ros.estimator.config import EstimatorConfig
 from dualslip_ros.estimator.fusion.assessment import Assessment, Verdict
 from dualslip_ros.estimator.fusion.com_scale import ScaleEvidence, step_scale
 from dualslip_ros.estimator.fusion.intent_drift import IntentDrift
@@ -40,6 +40,7 @@ from dualslip_ros.estimator.matching.template_bank import (
     Observation,
     TemplateBank,
 )
+from dualslip_ros.estimator.results import IntentEstimate
 from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.estimator.segmentation.gait_events import StepWindow
 from dualslip_ros.library.stiffness_set import StiffnessSet

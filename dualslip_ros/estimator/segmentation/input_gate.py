@@ -16,8 +16,13 @@ import math
 from collections.abc import Sequence
 from enum import Enum
 
-from dualslip_ros.estimator.config import STREAMS, EstimatorConfig
+from dualslip_ros.estimator.config import EstimatorConfig
 
+STREAMS: tuple[str, str, str] = (
+    "com",
+    "grf/left",
+    "grf/right",
+)  # the inputs, in the order the node counts them
 ComSample = tuple[float, float, float, float, float]  # (t, px, pz, vx, vz), world frame
 
 
