@@ -14,7 +14,10 @@ import numpy as np
 import pytest
 
 from dualslip_ros.estimator.fusion.intent_drift import IntentDrift
-from dualslip_ros.estimator.fusion.intent_filter import IntentFilter, inv2, step_information
+from dualslip_ros.estimator.fusion.intent_filter import IntentFilter
+from dualslip_ros.estimator.fusion.linalg2 import inv2
+from dualslip_ros.estimator.fusion.measurement_model import step_information
+from dualslip_ros.estimator.part_settings import FilterSettings
 
 DEG = math.pi / 180.0
 SD_T = np.array([0.005, 0.1 * DEG])  # template match sd (speed m/s, slope rad), as measured on model walks
@@ -23,13 +26,17 @@ SD_K = 0.005  # m/s, a step's mean CoM velocity
 
 def _filter() -> IntentFilter:
     return IntentFilter(
-        process=np.diag([0.03, 0.5 * DEG]) ** 2,
-        floor=np.diag([0.004, 0.08 * DEG]) ** 2,
-        gate=16.0,
-        bias_prior=np.diag([0.03, 0.05]) ** 2,
-        bias_process=np.diag([0.001, 0.001]) ** 2,
-        kinematic_gate=25.0,
-        jump=np.diag([0.05, 1.0 * DEG]) ** 2,
+        FilterSettings(
+            process=np.diag([0.03, 0.5 * DEG]) ** 2,
+            floor=np.diag([0.004, 0.08 * DEG]) ** 2,
+            change_gate=16.0,
+            bias_prior=np.diag([0.03, 0.05]) ** 2,
+            bias_process=np.diag([0.001, 0.001]) ** 2,
+            kinematic_gate=25.0,
+            jump=np.diag([0.05, 1.0 * DEG]) ** 2,
+            model_error=np.zeros((2, 2)),
+            memory=10.0,
+        )
     )
 
 
@@ -198,13 +205,17 @@ def test_the_published_covariance_is_the_error_covariance_where_the_bias_cannot_
 def test_without_a_bias_prior_the_error_covariance_is_the_gains_covariance() -> None:
     """A drift-free CoM (bias prior and walk zero): nothing is left out of ``P``, and ``P_err`` equals it."""
     flt = IntentFilter(
-        process=np.diag([0.03, 0.5 * DEG]) ** 2,
-        floor=np.diag([0.004, 0.08 * DEG]) ** 2,
-        gate=16.0,
-        bias_prior=np.zeros((2, 2)),
-        bias_process=np.zeros((2, 2)),
-        kinematic_gate=25.0,
-        jump=np.diag([0.05, 1.0 * DEG]) ** 2,
+        FilterSettings(
+            process=np.diag([0.03, 0.5 * DEG]) ** 2,
+            floor=np.diag([0.004, 0.08 * DEG]) ** 2,
+            change_gate=16.0,
+            bias_prior=np.zeros((2, 2)),
+            bias_process=np.zeros((2, 2)),
+            kinematic_gate=25.0,
+            jump=np.diag([0.05, 1.0 * DEG]) ** 2,
+            model_error=np.zeros((2, 2)),
+            memory=10.0,
+        )
     )
     rng = np.random.default_rng(7)
     _walk(flt, rng, 10, 1.25, 2.0 * DEG, 0.0, 0.0)

@@ -19,12 +19,12 @@ import pytest
 from dualslip_ros.estimator.actuation.lookup import ActuationLookup, SliceGaits
 from dualslip_ros.estimator.actuation.reference import ActuationReference, MatchedGait, free_length_bounds
 from dualslip_ros.estimator.actuation.transition import Choice, choose_gait
-from dualslip_ros.estimator.fusion.intent_filter import StepFit
 from dualslip_ros.estimator.gait_members import GaitMembers
 from dualslip_ros.estimator.intent_estimator import EstimatorConfig, IntentEstimator
 from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.estimator.segmentation.gait_events import LIFTOFF, TOUCHDOWN, GaitEvent
 from dualslip_ros.estimator.segmentation.input_gate import ProblemLog
+from dualslip_ros.estimator.step_fit import StepFit
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
 from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk, evaluation_set
 from dualslip_ros.tools.accuracy.methods import kinematic_baseline

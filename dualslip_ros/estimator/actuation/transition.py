@@ -2,8 +2,9 @@
 
 After every step the actuation follows one library gait, or none (withheld): the step's estimate, or the gait
 it followed before the step. Each is judged by the step's own two measurements, as the filter's gates judge
-them (:meth:`~..fusion.intent_filter.IntentFilter.step_fit`: the squared Mahalanobis distances of the step's
-template match and of its mean CoM velocity from what that intent predicts):
+them (:meth:`~..fusion.intent_filter.IntentFilter.step_fit`'s :class:`~..step_fit.StepFit`: the squared
+Mahalanobis distances of the step's template match and of its mean CoM velocity from what that intent
+predicts):
 
 * a gait the step's mean velocity puts beyond ``kinematic_gate`` is never followed: the kinematics are
   model-free and a step's mean velocity is good to 0.002 m/s (0.1 deg of slope), so a gait they refute is
@@ -29,7 +30,7 @@ from __future__ import annotations
 import math
 from enum import Enum
 
-from dualslip_ros.estimator.fusion.intent_filter import StepFit
+from dualslip_ros.estimator.step_fit import StepFit
 
 
 class Choice(Enum):

@@ -40,6 +40,7 @@ from dualslip_ros.estimator.matching.template_bank import (
     Observation,
     TemplateBank,
 )
+from dualslip_ros.estimator.part_settings import filter_settings
 from dualslip_ros.estimator.results import IntentEstimate
 from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.estimator.segmentation.gait_events import StepWindow
@@ -85,30 +86,13 @@ class StepFusion:
             stiffness_set.stiffness, stiffness_set.primary, config.stiffness_memory, prior
         )
         self._noise = NoiseModel(cfg.grf_noise, cfg.velocity_noise, cfg.event_time_noise)
-        q = np.diag([cfg.process_speed / sim.speed, math.radians(cfg.process_slope_deg)]) ** 2
-        floor = np.diag([cfg.speed_floor / sim.speed, math.radians(cfg.slope_floor_deg)]) ** 2
-        bias0 = np.diag([cfg.bias_vertical_sd / sim.speed, cfg.bias_scale_sd]) ** 2
-        bias_q = np.diag([cfg.bias_vertical_walk / sim.speed, cfg.bias_scale_walk]) ** 2
-        jump = np.diag([cfg.jump_speed_sd / sim.speed, math.radians(cfg.jump_slope_deg)]) ** 2
-        model_error = (
-            np.diag([cfg.model_error_speed / sim.speed, math.radians(cfg.model_error_slope_deg)]) ** 2
-        )
-        self._filter = IntentFilter(
-            q,
-            floor,
-            cfg.change_gate,
-            bias0,
-            bias_q,
-            cfg.kinematic_gate,
-            jump,
-            model_error,
-            cfg.model_error_memory,
-            estimate_biases=banks.offset_free,
-        )
-        self._template_error = TemplateError(np.diag(model_error), memory=cfg.model_error_memory)
-        self._prefix_error = PrefixError(np.diag(model_error), memory=cfg.model_error_memory)
+        settings = filter_settings(cfg, sim, estimate_biases=banks.offset_free)
+        self._filter = IntentFilter(settings)
+        model_error = np.diag(settings.model_error)
+        self._template_error = TemplateError(model_error, memory=cfg.model_error_memory)
+        self._prefix_error = PrefixError(model_error, memory=cfg.model_error_memory)
         self._kinematic_scatter = KinematicScatter(prior_steps=0.1, memory=cfg.model_error_memory)
-        self._drift = IntentDrift(np.diag(q), prior_steps=0.01, memory=cfg.model_error_memory)
+        self._drift = IntentDrift(np.diag(settings.process), prior_steps=0.01, memory=cfg.model_error_memory)
         self._asymmetry = LegAsymmetry(cfg.model_error_memory, STEP_GAP)
         self._scale = ScaleEvidence(cfg.scale_z, cfg.scale_min_steps)
         self.assess = Assessment(library, sim, cfg, stiffness_far)
@@ -463,9 +447,7 @@ class StepFusion:
     ) -> None:
         """The step's template match against the intent its mean velocity gives (library units, the
         velocity corrected by the filter's biases), for the templates' online error."""
-        b_z, scale = self._filter.x[2], self._filter.x[3]
-        velocity = (mean_v[0] / (1.0 + scale), mean_v[1] - b_z)
-        self._template_error.add_step(match, r_t, velocity, r_k)
+        self._template_error.add_step(match, r_t, self._filter.unbiased_velocity(mean_v), r_k)
 
     def _coupling(
         self,
