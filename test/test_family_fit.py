@@ -10,6 +10,33 @@ import pytest
 
 from dualslip_ros.estimator.matching import _family_kernels as F
 from dualslip_ros.estimator.matching.family_fit import FamilyFit, huber_weight
+from dualslip_ros.estimator.matching.template_grid import TemplateGrid
+from dualslip_ros.estimator.part_settings import BankSettings, FamilyFitSettings
+
+
+def _family_fit(
+    features: np.ndarray,
+    feasible: np.ndarray,
+    tangents: np.ndarray,
+    model_var: np.ndarray,
+    speeds: np.ndarray,
+    slopes: np.ndarray,
+    tangent_sd: float,
+    member_sd: float,
+    huber: float,
+) -> FamilyFit:
+    """A FamilyFit of these arrays and priors, its grid and settings built as the template bank does."""
+    grid = TemplateGrid(
+        features=features,
+        feasible=feasible,
+        speeds=speeds,
+        slopes=slopes,
+        model_var=model_var,
+        observed=features.shape[-1],
+    )
+    return FamilyFit(
+        grid, tangents, FamilyFitSettings(tangent_sd=tangent_sd, member_sd=member_sd, huber=huber)
+    )
 
 
 def _reference(z, var, weight, model_var, features, directions, feasible, prior):
@@ -147,7 +174,7 @@ def test_fit_recovers_speed_slope_and_the_nuisance_of_linear_features() -> None:
     z_row = base + truth_v * a_v + truth_t * a_t + 1.0 * a_m + eta @ tang  # member 1 exactly
     z = np.broadcast_to(z_row, (nt, nf)).copy()  # the observation does not depend on the candidate slope
     var = np.full((nt, nf), 1e-4)
-    fit = FamilyFit(features, feasible, tangents, np.full(nf, 1e-6), speeds, slopes, 100.0, 100.0, math.inf)
+    fit = _family_fit(features, feasible, tangents, np.full(nf, 1e-6), speeds, slopes, 100.0, 100.0, math.inf)
     for start in ((6, 16), (5, 12), (8, 20)):
         got = fit.fit(z, var, start, 1)
         assert got is not None
@@ -181,7 +208,7 @@ def test_the_member_direction_is_one_sided_at_the_familys_last_feasible_member()
     ns, nt, nm, nf = features.shape
     feasible = np.ones((ns, nt, nm), dtype=bool)
     feasible[:, :5, 2] = False  # the last member infeasible on the first slope columns
-    fit = FamilyFit(
+    fit = _family_fit(
         features, feasible, np.zeros((ns, nt, nm, 2, nf)), np.ones(nf), speeds, slopes, 1.0, 1.0, math.inf
     )
     member_dir = fit.directions[..., 2, :]
@@ -203,7 +230,7 @@ def test_a_gait_beyond_the_last_feasible_member_is_reached() -> None:
     truth_v, truth_t = 1.27, math.radians(-0.7)
     z = np.broadcast_to(base + truth_v * a_v + truth_t * a_t + 2.6 * a_m, (nt, nf)).copy()
     var = np.full((nt, nf), 1e-4)
-    fit = FamilyFit(
+    fit = _family_fit(
         features,
         feasible,
         np.zeros((ns, nt, nm, 2, nf)),
@@ -228,7 +255,7 @@ def test_the_profiles_quadratic_gives_its_minimum_and_curvature() -> None:
     member's) is left out; a saddle has no minimum."""
     speeds, slopes = np.linspace(1.0, 1.6, 13), np.radians(np.linspace(-4.0, 4.0, 33))
     nf = 4
-    fit = FamilyFit(
+    fit = _family_fit(
         np.zeros((13, 33, 1, nf)),
         np.ones((13, 33, 1), dtype=bool),
         np.zeros((13, 33, 1, 2, nf)),
@@ -266,7 +293,7 @@ def test_huber_weights_are_filled_for_the_windows_columns_once() -> None:
     rng = np.random.default_rng(6)
     speeds, slopes, features, _ = _linear_family(rng)
     ns, nt, nm, nf = features.shape
-    fit = FamilyFit(
+    fit = _family_fit(
         features, np.ones((ns, nt, nm), dtype=bool), np.zeros((ns, nt, nm, 2, nf)), np.full(nf, 0.01),
         speeds, slopes, 1.0, 1.0, 3.0,
     )  # fmt: skip
@@ -288,7 +315,7 @@ def test_huber_weights_are_filled_for_the_windows_columns_once() -> None:
 
 def test_fit_without_a_feasible_node_is_none() -> None:
     ns, nt, nm, nf = 3, 3, 1, 8
-    fit = FamilyFit(
+    fit = _family_fit(
         np.zeros((ns, nt, nm, nf)),
         np.zeros((ns, nt, nm), dtype=bool),
         np.zeros((ns, nt, nm, 2, nf)),
@@ -308,6 +335,13 @@ def test_the_bank_fits_the_family_only_where_the_library_has_matching_tangents()
 
     lib = load_library(None)
     on = 60.0 / (lib.mass * lib.gravity)
-    assert TemplateBank(lib, on, 0.5 * on, 10, tangent_sd=1.0).family_fit is not None
-    assert TemplateBank(lib, on, 0.5 * on, 10, tangent_sd=0.0).family_fit is None  # asked not to
-    assert TemplateBank(lib, on, 0.5 * on, 8, tangent_sd=1.0).family_fit is None  # tangents are of 10 bins
+    fit = FamilyFitSettings(tangent_sd=1.0, member_sd=0.5, huber=math.inf)
+
+    def bank(bins: int, family: FamilyFitSettings | None) -> TemplateBank:
+        return TemplateBank.of(
+            lib, BankSettings(threshold_on_bw=on, threshold_off_bw=0.5 * on, bins=bins, family=family)
+        )
+
+    assert bank(10, fit).family_fit is not None
+    assert bank(10, None).family_fit is None  # asked not to
+    assert bank(8, fit).family_fit is None  # tangents are of 10 bins

@@ -35,12 +35,13 @@ from dualslip_ros.estimator.com_sources import with_com_source
 from dualslip_ros.estimator.config import EstimatorConfig
 from dualslip_ros.estimator.fusion.assessment import Verdict
 from dualslip_ros.estimator.fusion.slice_banks import slice_banks
-from dualslip_ros.estimator.fusion.step_fusion import StepFusion, Window
+from dualslip_ros.estimator.fusion.step_fusion import StepFusion
+from dualslip_ros.estimator.part_settings import bank_settings
 from dualslip_ros.estimator.results import EstimatorStatus, IntentEstimate
 from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.estimator.segmentation.gait_events import SIDES, PartialStep, StepWindow
 from dualslip_ros.estimator.segmentation.input_gate import STREAMS, InputGate, ProblemLog, Stamp
-from dualslip_ros.estimator.segmentation.sample_buffer import SampleBuffer
+from dualslip_ros.estimator.segmentation.sample_buffer import SampleBuffer, Window
 from dualslip_ros.estimator.segmentation.segmenter import NonWalk, StepSegmenter
 from dualslip_ros.estimator.step_process import RemoteFusion
 from dualslip_ros.estimator.step_worker import Job, StepWorker
@@ -84,7 +85,7 @@ class IntentEstimator:
         self.stiffness_set = stiffness_set = as_stiffness_set(library)
         self.library = library = stiffness_set.primary_library
         self._sim = sim = Similarity.between(wearer, library.mass, library.nominal_length, library.gravity)
-        self._banks = slice_banks(stiffness_set, wearer, cfg, offset_free)
+        self._banks = slice_banks(stiffness_set, bank_settings(cfg, wearer, offset_free))
         self._bank = self._banks.full[stiffness_set.primary]
         self._log = ProblemLog()
         self._gate = InputGate(cfg, wearer.weight, self._log)

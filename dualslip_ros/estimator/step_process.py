@@ -23,6 +23,7 @@ from dualslip_ros.estimator.config import EstimatorConfig
 from dualslip_ros.estimator.fusion.assessment import Verdict
 from dualslip_ros.estimator.fusion.slice_banks import slice_banks
 from dualslip_ros.estimator.fusion.step_fusion import StepFusion
+from dualslip_ros.estimator.part_settings import bank_settings
 from dualslip_ros.estimator.results import IntentEstimate
 from dualslip_ros.estimator.scaling import WearerScaling
 from dualslip_ros.library.stiffness_set import StiffnessSet
@@ -39,7 +40,7 @@ def _serve(
     stiffness_far: bool,
 ) -> None:
     """The child: a StepFusion built as the estimator builds its own, serving calls until "stop" or EOF."""
-    banks = slice_banks(stiffness_set, wearer, config, offset_free)
+    banks = slice_banks(stiffness_set, bank_settings(config, wearer, offset_free))
     fusion = StepFusion(stiffness_set, wearer, config, banks, stiffness_far)
     while True:
         try:

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dualslip_ros.estimator.config import EstimatorConfig
-from dualslip_ros.estimator.matching.template_bank import spacing
+from dualslip_ros.estimator.matching.template_grid import spacing
 from dualslip_ros.estimator.results import IntentEstimate
 from dualslip_ros.estimator.scaling import Similarity
 from dualslip_ros.library.gait_library import GaitLibrary

@@ -20,7 +20,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from dualslip_ros.estimator.matching.template_bank import Measurement
+from dualslip_ros.estimator.matching.observation import Measurement
 
 
 def slope_at_speed(

@@ -4,29 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from dualslip_ros.estimator.config import EstimatorConfig
 from dualslip_ros.estimator.matching.template_bank import TemplateBank
-from dualslip_ros.estimator.scaling import WearerScaling
-from dualslip_ros.library.gait_library import GaitLibrary
+from dualslip_ros.estimator.part_settings import BankSettings
 from dualslip_ros.library.stiffness_set import StiffnessSet
-
-
-def template_bank(
-    library: GaitLibrary, wearer: WearerScaling, config: EstimatorConfig, offset_free: bool
-) -> TemplateBank:
-    """The library's templates for the wearer's contact thresholds (the estimator's and the step path's)."""
-    on = config.contact_threshold / wearer.weight
-    return TemplateBank(
-        library,
-        on,
-        on * config.contact_hysteresis,
-        config.bins_per_phase,
-        config.model_error_scale,
-        config.outlier_threshold,
-        config.member_sd,
-        config.tangent_sd,
-        offset_free,
-    )
 
 
 @dataclass(frozen=True)
@@ -47,14 +27,13 @@ class SliceBanks:
         return self.full[0].offset_free
 
 
-def slice_banks(
-    stiffness_set: StiffnessSet, wearer: WearerScaling, config: EstimatorConfig, offset_free: bool
-) -> SliceBanks:
-    """The set's templates for the wearer's contact thresholds (:func:`template_bank` for each slice)."""
-    full = [template_bank(lib, wearer, config, offset_free) for lib in stiffness_set.libraries]
+def slice_banks(stiffness_set: StiffnessSet, settings: BankSettings) -> SliceBanks:
+    """The set's templates for the wearer's contact thresholds (``settings``, :func:`..part_settings
+    .bank_settings`), one :class:`~..matching.template_bank.TemplateBank` per slice."""
+    full = [TemplateBank.of(lib, settings) for lib in stiffness_set.libraries]
     if stiffness_set.size == 1:
         return SliceBanks(tuple(full), tuple(full))
     comparable = list(full)
     p = stiffness_set.primary
-    comparable[p] = template_bank(stiffness_set.comparable()[p], wearer, config, offset_free)
+    comparable[p] = TemplateBank.of(stiffness_set.comparable()[p], settings)
     return SliceBanks(tuple(comparable), tuple(full))

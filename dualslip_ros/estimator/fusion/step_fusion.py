@@ -31,19 +31,15 @@ from dualslip_ros.estimator.fusion.template_error import (
     TemplateError,
     misfit_variance,
 )
+from dualslip_ros.estimator.matching.observation import Measurement, Observation
 from dualslip_ros.estimator.matching.step_prefix import PHASES
 from dualslip_ros.estimator.matching.stiffness_secant import stiffness_offset
-from dualslip_ros.estimator.matching.template_bank import (
-    FAMILY_MEMBER_SD_FLOOR,
-    Measurement,
-    NoiseModel,
-    Observation,
-    TemplateBank,
-)
-from dualslip_ros.estimator.part_settings import filter_settings
+from dualslip_ros.estimator.matching.template_bank import TemplateBank
+from dualslip_ros.estimator.part_settings import filter_settings, noise_model
 from dualslip_ros.estimator.results import IntentEstimate
 from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.estimator.segmentation.gait_events import StepWindow
+from dualslip_ros.estimator.segmentation.sample_buffer import Window
 from dualslip_ros.library.stiffness_set import StiffnessSet
 
 COUPLING_STEP = 0.01  # m/s: the vertical offset by which the match's dependence on the CoM bias is measured
@@ -52,7 +48,6 @@ COUPLING_EVERY = 4  # steps between two measurements of that dependence
 # steps of stiffness evidence after which a step is matched against the two slices bracketing the estimate
 # only (once its sd is also within a quarter of the slices' least spacing)
 SETTLED_STEPS = 5
-Window = tuple[np.ndarray, np.ndarray]  # a stream's stamps and values over a span
 
 
 class StepFusion:
@@ -71,7 +66,6 @@ class StepFusion:
         prior = None
         if config.stiffness_prior_sd > 0.0:
             prior = (wearer.dimensionless_stiffness, config.stiffness_prior_sd)
-        self._member_sd = max(config.member_sd, FAMILY_MEMBER_SD_FLOOR)
         # How far the templates' speed may lie from the step's measured mean speed (library m/s): their own
         # error, the mean's, and the CoM's horizontal scale at the library's top speed. It weighs the slices'
         # fits (_match: which slice the stiffness is measured from), never the estimate.
@@ -85,7 +79,7 @@ class StepFusion:
         self._stiffness = StiffnessState(
             stiffness_set.stiffness, stiffness_set.primary, config.stiffness_memory, prior
         )
-        self._noise = NoiseModel(cfg.grf_noise, cfg.velocity_noise, cfg.event_time_noise)
+        self._noise = noise_model(cfg)
         settings = filter_settings(cfg, sim, estimate_biases=banks.offset_free)
         self._filter = IntentFilter(settings)
         model_error = np.diag(settings.model_error)
@@ -358,8 +352,7 @@ class StepFusion:
         log_k = self._stiffness.log_k
         secant = None
         if not isinstance(fit, str):
-            cfg = self.config
-            secant = stiffness_offset(banks.comparable, log_k, q, *fit, cfg.tangent_sd, self._member_sd)
+            secant = stiffness_offset(banks.comparable, log_k, q, *fit)
             if secant is not None:
                 self._stiffness.add(float(log_k[q]) + secant.offset, secant.var)
         self.stiffness = est = self._stiffness.estimate()
@@ -373,9 +366,7 @@ class StepFusion:
             fit = got[q]
             if isinstance(fit, str):
                 return fit
-            secant = stiffness_offset(
-                banks.comparable, log_k, q, *fit, self.config.tangent_sd, self._member_sd
-            )
+            secant = stiffness_offset(banks.comparable, log_k, q, *fit)
         match = fit if banks.full[q] is banks.comparable[q] else run(banks.full[q])
         delta = math.log(est.value) - float(log_k[q])
         if isinstance(match, str) or secant is None or not abs(delta) > 2.0 * est.sd / est.value:

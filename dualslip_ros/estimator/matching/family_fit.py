@@ -41,11 +41,19 @@ import math
 import numpy as np
 
 from dualslip_ros.estimator.matching import _family_kernels as _family
+from dualslip_ros.estimator.matching.template_grid import TemplateGrid, contiguous
+from dualslip_ros.estimator.part_settings import FamilyFitSettings
 
-WINDOW_SPEEDS = 2  # speed rows either side of the plain match's node
-WINDOW_SLOPES = 8  # slope columns either side (2 deg on the shipped 0.25 deg grid)
-WINDOW_MOVES = 4  # times a best node on the window's border moves the window (8 deg of slope in all)
-PROFILE_SPEEDS = 1  # nodes either side of the profile's least one that its quadratic is fitted to
+# The window around the plain match's node: +-2 speed rows and +-8 slope columns (2 deg on the shipped
+# 0.25 deg grid), moved up to 4 times (8 deg of slope in all) while its least node lies on its border: the
+# GRF and timing place the slope less sharply than the speed: the plain match put the evaluation set's base
+# gait b (1.42 m/s, -5.3 deg) at 1.35 m/s and -5.9 deg, 0.07 m/s and 0.6 deg off
+WINDOW_SPEEDS = 2
+WINDOW_SLOPES = 8
+WINDOW_MOVES = 4
+# nodes either side of the profile's least one that its quadratic is fitted to: 3 x 5 nodes, the fewest that
+# determine a quadratic in two variables (6 coefficients) with a node's worth of margin on each side
+PROFILE_SPEEDS = 1
 PROFILE_SLOPES = 2
 # chi2 above the least node's beyond which a node is left out of the quadratic: neighbouring speed rows sit
 # 20-70 above it, a node where another member is feasible or the tangents are missing 300 and more
@@ -55,21 +63,12 @@ PROFILE_JUMP = 150.0
 class FamilyFit:
     """The linear fit over the family's nuisance directions near a node (see the module docstring)."""
 
-    def __init__(
-        self,
-        features: np.ndarray,
-        feasible: np.ndarray,
-        tangents: np.ndarray,
-        model_var: np.ndarray,
-        speeds: np.ndarray,
-        slopes: np.ndarray,
-        tangent_sd: float,
-        member_sd: float,
-        huber: float,
-    ) -> None:
-        """``features`` (ns, nt, nm, nf) and ``feasible`` (ns, nt, nm) of every member; ``tangents``
+    def __init__(self, grid: TemplateGrid, tangents: np.ndarray, settings: FamilyFitSettings) -> None:
+        """``grid``: the features of every member over the grid and their model error; ``tangents``
         (ns, nt, nm, 2, nf) the features' derivatives along the family's two other directions (NaN: none
-        there); ``tangent_sd`` (scaled parameter units) and ``member_sd`` (member spacings) the prior sds."""
+        there); ``settings``: the priors' sds and Huber's threshold."""
+        self.settings = settings
+        features, feasible = grid.features, grid.feasible
         ns, nt, nm, nf = features.shape
         member = np.zeros((ns, nt, nm, nf))
         ok = feasible[..., None] & np.isfinite(features)
@@ -89,14 +88,15 @@ class FamilyFit:
                 ),
             )
         directions = np.concatenate([np.nan_to_num(tangents, nan=0.0), member[:, :, :, None, :]], axis=3)
-        self.directions = _c(directions)  # (ns, nt, nm, 3, nf)
-        self.features = _c(features)
+        self.directions = contiguous(directions)  # (ns, nt, nm, 3, nf)
+        self.features = contiguous(features)
         self.feasible = np.ascontiguousarray(feasible, dtype=np.bool_)
-        self.model_var = _c(model_var)
-        self.speeds = _c(speeds)
-        self.slopes = _c(slopes)
-        self.prior = _c(np.diag([1.0 / tangent_sd**2, 1.0 / tangent_sd**2, 1.0 / max(member_sd, 1e-3) ** 2]))
-        self.huber = float(huber)
+        self.model_var = contiguous(grid.model_var)
+        self.speeds = contiguous(grid.speeds)
+        self.slopes = contiguous(grid.slopes)
+        t_sd, m_sd = settings.tangent_sd, settings.member_sd
+        self.prior = contiguous(np.diag([1.0 / t_sd**2, 1.0 / t_sd**2, 1.0 / max(m_sd, 1e-3) ** 2]))
+        self.huber = float(settings.huber)
 
     def profile(
         self, z: np.ndarray, var: np.ndarray, rows: range, cols: range, members: range, weight: np.ndarray
@@ -105,10 +105,21 @@ class FamilyFit:
         and the fitted member offset at each node (inf where no member is feasible). The per-node fit is
         :func:`._family_kernels.family_profile`."""
         chi2, coef = _family.family_profile(
-            _c(z), _c(var), _c(weight), self.model_var,
-            self.features, self.directions, self.feasible, self.prior,
-            rows.start, rows.stop, cols.start, cols.stop, members.start, members.stop,
-        )  # fmt: skip
+            z=contiguous(z),
+            var=contiguous(var),
+            weight=contiguous(weight),
+            model_var=self.model_var,
+            features=self.features,
+            directions=self.directions,
+            feasible=self.feasible,
+            prior=self.prior,
+            i_lo=rows.start,
+            i_hi=rows.stop,
+            j_lo=cols.start,
+            j_hi=cols.stop,
+            k_lo=members.start,
+            k_hi=members.stop,
+        )
         best = np.argmin(chi2, axis=2)
         take = np.take_along_axis
         return (
@@ -124,7 +135,7 @@ class FamilyFit:
         ``node`` = (speed row, slope column) and ``member`` (library units); None without a usable minimum.
         ``z``, ``var`` (nt, nf): the observation's features and their sensor variances per candidate slope."""
         ns, nt, nm = self.feasible.shape
-        z, var = _c(z), _c(var)
+        z, var = contiguous(z), contiguous(var)
         i0, j0 = node
         centre = (i0, j0, member)
         weight = np.ones_like(z)
@@ -212,9 +223,20 @@ class FamilyFit:
         nuisances, ``chi2`` the linearised minimum's (inf when the step was limited); None where there is
         no step (:func:`._family_kernels.family_step`)."""
         ok, speed, slope, info, offset, cost = _family.family_step(
-            _c(z), _c(var), _c(weight), self.model_var, self.features, self.directions, self.feasible,
-            self.prior, self.speeds, self.slopes, i, j, k,
-        )  # fmt: skip
+            z=contiguous(z),
+            var=contiguous(var),
+            weight=contiguous(weight),
+            model_var=self.model_var,
+            features=self.features,
+            directions=self.directions,
+            feasible=self.feasible,
+            prior=self.prior,
+            speeds=self.speeds,
+            slopes=self.slopes,
+            i=i,
+            j=j,
+            k=k,
+        )
         return (float(speed), float(slope), info, float(offset), float(cost)) if ok else None
 
     def _huber_weight(
@@ -235,15 +257,18 @@ class FamilyFit:
             return
         template = self.features[i, j, k]
         _family.huber_columns(
-            z, var, self.model_var, template, self.huber, cols.start, cols.stop, weight, weighted
+            z=z,
+            var=var,
+            model_var=self.model_var,
+            template=template,
+            huber=self.huber,
+            c_lo=cols.start,
+            c_hi=cols.stop,
+            weight=weight,
+            weighted=weighted,
         )
 
 
 def huber_weight(u: np.ndarray, c: float) -> np.ndarray:
     """Huber's IRLS weight ``min(1, c / |u|)`` of residuals ``u`` in sigmas (1 where ``u`` is not finite)."""
     return np.where(np.isfinite(u) & (u > c), c / np.maximum(u, 1e-300), 1.0)
-
-
-def _c(a: np.ndarray) -> np.ndarray:
-    """``a`` as C-contiguous float64 (the kernel's layout)."""
-    return np.ascontiguousarray(a, dtype=np.float64)

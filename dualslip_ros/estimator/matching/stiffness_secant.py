@@ -29,7 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dualslip_ros.estimator.matching.template_bank import Measurement, Observation, TemplateBank
+from dualslip_ros.estimator.matching.observation import Measurement, Observation
+from dualslip_ros.estimator.matching.template_bank import TemplateBank
 
 
 @dataclass(frozen=True)
@@ -49,11 +50,10 @@ def stiffness_offset(
     s: int,
     meas: Measurement,
     obs: Observation,
-    tangent_sd: float,
-    member_sd: float,
 ) -> StiffnessSecant | None:
     """The step's ``log k~`` offset from slice ``s`` (its match ``meas``, ``obs`` on the slices' common grid),
-    see the module docstring; None where the node's derivatives are not all defined."""
+    see the module docstring, the nuisances' prior that of the slice's family fit; None where the node's
+    derivatives are not all defined."""
     bank = banks[s]
     i, j = meas.node
     k = meas.member_index
@@ -69,7 +69,8 @@ def stiffness_offset(
     if fit is not None:
         directions = fit.directions[i, j, k]  # (3, nf): the two tangents and the member direction
         cols += [directions[0], directions[1], directions[2]]
-        prior += [tangent_sd**-2, tangent_sd**-2, max(member_sd, 1e-3) ** -2]
+        t_sd, m_sd = fit.settings.tangent_sd, fit.settings.member_sd
+        prior += [t_sd**-2, t_sd**-2, max(m_sd, 1e-3) ** -2]
     x = np.stack(cols, axis=1)  # (nf, p)
     r = obs.z[j] - h
     w = 1.0 / (obs.var[j] + bank.model_var)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+Window = tuple[np.ndarray, np.ndarray]  # a stream's stamps (n,) and values (n, width) over a span
+
 
 class SampleBuffer:
     """Keeps the last ``capacity`` samples ``(t, values[width])`` with strictly increasing ``t``.
@@ -38,7 +40,7 @@ class SampleBuffer:
     def first_time(self) -> float:
         return float(self._t[0]) if self._n else float("nan")
 
-    def window(self, t0: float, t1: float) -> tuple[np.ndarray, np.ndarray]:
+    def window(self, t0: float, t1: float) -> Window:
         """Samples with ``t0 <= t <= t1`` plus one neighbour on each side when there is one (views)."""
         t = self._t[: self._n]
         a = max(int(np.searchsorted(t, t0, side="left")) - 1, 0)
