@@ -112,18 +112,18 @@ def test_a_settled_stiffness_is_matched_at_its_two_bracketing_slices_only(
 ) -> None:
     """Once the estimate has settled, a step is matched against the two slices around it (and the primary at
     full resolution where it measures), and the estimates are those of matching every slice."""
-    from dualslip_ros.estimator.fusion import step_fusion
+    from dualslip_ros.estimator.fusion import slice_choice, step_fusion
     from dualslip_ros.estimator.matching.template_bank import TemplateBank
 
     stiffness_set, walk = load_stiffness_set(None), wearer_walks[0]
-    settled = step_fusion.SETTLED_STEPS
+    settled = slice_choice.SETTLED_STEPS
     calls: list[int] = []
     per_step: list[int] = []
     bank_match, step_match = TemplateBank.match, step_fusion.StepFusion._match
 
-    def counted(self: TemplateBank, *args: Any) -> Any:
+    def counted(self: TemplateBank, *args: Any, **kwargs: Any) -> Any:
         calls.append(id(self))
-        return bank_match(self, *args)
+        return bank_match(self, *args, **kwargs)
 
     def one_step(self: step_fusion.StepFusion, *args: Any) -> Any:
         calls.clear()
@@ -135,7 +135,7 @@ def test_a_settled_stiffness_is_matched_at_its_two_bracketing_slices_only(
     monkeypatch.setattr(step_fusion.StepFusion, "_match", one_step)
     bracketed = _run(walk, stiffness_set)
     steps = list(per_step)
-    monkeypatch.setattr(step_fusion, "SETTLED_STEPS", 10**6)  # every slice, every step
+    monkeypatch.setattr(slice_choice, "SETTLED_STEPS", 10**6)  # every slice, every step
     every = _run(walk, stiffness_set)
     assert len(every) == len(bracketed) >= 15
     assert steps[:settled] == [5] * settled  # at first all five

@@ -94,7 +94,9 @@ class IntentEstimator:
         # with slices the estimate is checked against their range (flag stiffness_outside_library)
         far = stiffness_set.size == 1 and stiffness_mismatch(k_w, k_l, cfg.stiffness_tolerance)
         self._stiffness_far = far
-        self._fusion: StepFusion | RemoteFusion = StepFusion(stiffness_set, wearer, cfg, self._banks, far)
+        self._fusion: StepFusion | RemoteFusion = StepFusion(
+            stiffness_set, wearer, cfg, banks=self._banks, stiffness_far=far
+        )
         unit = wearer.weight / wearer.leg_length  # N/m per unit of k L/(m g)
         slices = [
             SliceGaits(lib, bank.members, bank.threshold_events, lib.dimensionless_stiffness * unit)
@@ -241,7 +243,11 @@ class IntentEstimator:
                     # the step process is gone (killed, out of memory): go on in this process, from scratch
                     fusion.close()
                     self._fusion = StepFusion(
-                        self.stiffness_set, self.wearer, self.config, self._banks, self._stiffness_far
+                        self.stiffness_set,
+                        self.wearer,
+                        self.config,
+                        banks=self._banks,
+                        stiffness_far=self._stiffness_far,
                     )
                     self._reset(f"the step process stopped ({exc}); steps are matched in this process")
             return None

@@ -41,7 +41,7 @@ def _serve(
 ) -> None:
     """The child: a StepFusion built as the estimator builds its own, serving calls until "stop" or EOF."""
     banks = slice_banks(stiffness_set, bank_settings(config, wearer, offset_free))
-    fusion = StepFusion(stiffness_set, wearer, config, banks, stiffness_far)
+    fusion = StepFusion(stiffness_set, wearer, config, banks=banks, stiffness_far=stiffness_far)
     while True:
         try:
             op, args, kwargs = conn.recv()

@@ -13,6 +13,7 @@ plate's zero offset, a CoM whose mean acceleration was removed) and ``c_2`` a la
 first-order lag ``tau`` turns ``u(t)`` into ``u(t - tau) ~ u(t) - tau a_x(t)``), so neither reads as a scale.
 The scale is relative to the body mass the estimator is told: a mass 3 % low reads as ``s = +3 %``.
 
+:func:`grf_step_scale` is one step's ``(s, sd)`` from the step's CoM and both legs' GRF streams.
 :class:`ScaleEvidence` keeps the last steps' estimates. Their mean over the steps within ``OUTLIER_MADS``
 median absolute deviations of the median (a step that straddles a stumble or a change of gait is not the
 CoM's scale) has the standard error ``se = sqrt(v / n)`` with ``v`` the per-step variance pooled from a prior
@@ -42,10 +43,16 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import norm, t
 
-OUTLIER_MADS = 4.0  # median absolute deviations (scaled to sd) beyond which a step's estimate is left out
+# median absolute deviations (scaled to sd) beyond which a step's estimate is left out: a normal step lies
+# beyond 4 sd with probability 6e-5, a step across a stumble or a change of gait far beyond
+OUTLIER_MADS = 4.0
 PRIOR_RATIO = 1.5  # the per-step scatter over the formal sd, median over the evaluation set's training walks
-PRIOR_STEPS = 4.0  # nu_0: the steps the prior per-step variance is worth
-MIN_SE = 1e-4  # least standard error of the mean: a run of identical steps is not infinitely sure
+# nu_0: the steps the prior per-step variance is worth, as many as the scale needs before it can be identified
+# (EstimatorConfig.scale_min_steps, 4): at the first identification the prior and the steps weigh alike
+PRIOR_STEPS = 4.0
+# least standard error of the mean: a run of identical steps is not infinitely sure (0.01 %, far below any
+# CoM source's scale error)
+MIN_SE = 1e-4
 
 
 def step_scale(t: np.ndarray, vx: np.ndarray, ax: np.ndarray) -> tuple[float, float] | None:
@@ -125,3 +132,16 @@ class ScaleEvidence:
         identified = n >= self.min_steps and abs(mean) > self._critical[n] * se
         self.verdict = ScaleVerdict(mean, se, n, identified)
         return self.verdict
+
+
+def grf_step_scale(
+    ct: np.ndarray, vx: np.ndarray, grf: tuple[tuple[np.ndarray, np.ndarray], ...], body_mass: float
+) -> tuple[float, float] | None:
+    """:func:`step_scale` of a step from its CoM stamps ``ct`` and horizontal velocity ``vx`` (world m/s)
+    and both legs' GRF ``grf`` (each leg's stamps and world forces (n, 2), N) for a wearer of ``body_mass``
+    (kg): the legs' horizontal force at the CoM stamps over the mass. None where a stream is too thin."""
+    (ta, fa), (tb, fb) = grf
+    if ct.size < 12 or ta.size < 2 or tb.size < 2:
+        return None
+    ax = (np.interp(ct, ta, fa[:, 0]) + np.interp(ct, tb, fb[:, 0])) / body_mass
+    return step_scale(ct, vx, ax)

@@ -343,7 +343,7 @@ class TemplateBank:
     ) -> tuple[Measurement, Observation] | str:
         """The step's measurement and observation (:meth:`observe`, :meth:`chi2_near`, :meth:`best_node`,
         :meth:`fit_node`), or why there is none."""
-        obs = self.observe(win, com, grf_a, grf_b, wearer, noise)
+        obs = self.observe(win=win, com=com, grf_a=grf_a, grf_b=grf_b, wearer=wearer, noise=noise)
         if obs is None:
             return f"step ending {win.td_a_next:.3f} s skipped: too few samples in it"
         chi2 = self.chi2_near(obs, prior, gate)
