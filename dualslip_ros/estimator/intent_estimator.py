@@ -12,7 +12,8 @@ The facade fed sample by sample (``add_grf``, ``add_com``) over the parts of the
   moves with them, ``coupling``), :mod:`.fusion.assessment` (flags, confidence, what is published for walks
   no gait explains);
 * :mod:`.actuation.lookup` - the matched gait's reference actuation;
-* :mod:`.step_worker` - with :meth:`IntentEstimator.start_worker`, the step path on a thread of its own.
+* :mod:`.async_mode` - with :meth:`IntentEstimator.start_worker`, the step path on a thread of its own
+  (:mod:`.step_worker`), or in a process of its own (:mod:`.step_process`), and the samples held meanwhile.
 
 Safety: nothing raises out of ``add_*``/``actuation``; NaN never leaves; walks the library cannot explain
 (running, standing, backwards, too steep, too fast) give flagged, clamped, low-confidence estimates, and the
@@ -24,13 +25,15 @@ from __future__ import annotations
 import contextlib
 import math
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
 from dualslip_ros.errors import ParameterError
-from dualslip_ros.estimator.actuation.lookup import ActuationLookup, SliceGaits
+from dualslip_ros.estimator.actuation.lookup import ActuationLookup, slice_gaits
 from dualslip_ros.estimator.actuation.reference import ActuationReference, LegActuation
 from dualslip_ros.estimator.actuation.transition import Choice
+from dualslip_ros.estimator.async_mode import AsyncMode
 from dualslip_ros.estimator.com_sources import with_com_source
 from dualslip_ros.estimator.config import EstimatorConfig
 from dualslip_ros.estimator.fusion.assessment import Verdict
@@ -41,7 +44,7 @@ from dualslip_ros.estimator.results import EstimatorStatus, IntentEstimate
 from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.estimator.segmentation.gait_events import SIDES, PartialStep, StepWindow
 from dualslip_ros.estimator.segmentation.input_gate import STREAMS, InputGate, ProblemLog, Stamp
-from dualslip_ros.estimator.segmentation.sample_buffer import SampleBuffer, Window
+from dualslip_ros.estimator.segmentation.sample_buffer import StreamBuffers, Window
 from dualslip_ros.estimator.segmentation.segmenter import NonWalk, StepSegmenter
 from dualslip_ros.estimator.step_process import RemoteFusion
 from dualslip_ros.estimator.step_worker import Job, StepWorker
@@ -72,6 +75,7 @@ class IntentEstimator:
         library: GaitLibrary | StiffnessSet,
         wearer: WearerScaling | None = None,
         config: EstimatorConfig | None = None,
+        *,
         offset_free: bool = False,
     ) -> None:
         """``offset_free``: templates that hold no constant CoM velocity offset
@@ -84,7 +88,9 @@ class IntentEstimator:
         # one library is a set of one: the wearer's stiffness is then the library's
         self.stiffness_set = stiffness_set = as_stiffness_set(library)
         self.library = library = stiffness_set.primary_library
-        self._sim = sim = Similarity.between(wearer, library.mass, library.nominal_length, library.gravity)
+        sim = Similarity.between(
+            wearer, mass=library.mass, length=library.nominal_length, gravity=library.gravity
+        )
         self._banks = slice_banks(stiffness_set, bank_settings(cfg, wearer, offset_free))
         self._bank = self._banks.full[stiffness_set.primary]
         self._log = ProblemLog()
@@ -97,28 +103,18 @@ class IntentEstimator:
         self._fusion: StepFusion | RemoteFusion = StepFusion(
             stiffness_set, wearer, cfg, banks=self._banks, stiffness_far=far
         )
-        unit = wearer.weight / wearer.leg_length  # N/m per unit of k L/(m g)
-        slices = [
-            SliceGaits(lib, bank.members, bank.threshold_events, lib.dimensionless_stiffness * unit)
-            for lib, bank in zip(stiffness_set.libraries, self._banks.full)
-        ]
-        if stiffness_set.size == 1:  # the gaits are the library's; the legs' force is the told stiffness's
-            slices = [
-                SliceGaits(library, self._bank.members, self._bank.threshold_events, wearer.leg_stiffness)
-            ]
+        slices = slice_gaits(stiffness_set.libraries, self._banks.full, wearer)
         self._lookup = ActuationLookup(slices, sim, self._log)
-        self._com = SampleBuffer(4, cfg.buffer_samples)
-        self._grf = {s: SampleBuffer(2, cfg.buffer_samples) for s in SIDES}
+        self._buffers = StreamBuffers(cfg.buffer_samples)
         self._resets = 0
-        self._worker: StepWorker[IntentEstimate] | None = None
+        self._async: AsyncMode | None = None  # the asynchronous mode's worker, once started
         self._shared: contextlib.AbstractContextManager[object] = contextlib.nullcontext()
         if far:
             self._log.note(stiffness_message(k_w, k_l))
         self._clear()
 
     def _clear(self) -> None:
-        for b in (self._com, *self._grf.values()):
-            b.clear()
+        self._buffers.clear()
         self._gate.clear()
         self._segmenter.restart()
         self._segmenter.last_step_end = None
@@ -154,15 +150,17 @@ class IntentEstimator:
         told = self.wearer.dimensionless_stiffness
         k_est = est.stiffness if est is not None and math.isfinite(est.stiffness) else math.nan
         return EstimatorStatus(
-            state,
-            self._fusion.steps_seen,
-            self._log.rejected,
-            self._resets,
-            self._log.last,
-            (k_est if math.isfinite(k_est) else self.library.dimensionless_stiffness) if fitted else told,
-            self.library.dimensionless_stiffness,
-            est.cadence if est is not None else math.nan,
-            est.velocity_bias if est is not None else (0.0, 0.0),
+            state=state,
+            steps_seen=self._fusion.steps_seen,
+            rejected_samples=self._log.rejected,
+            resets=self._resets,
+            last_problem=self._log.last,
+            dimensionless_stiffness=(
+                (k_est if math.isfinite(k_est) else self.library.dimensionless_stiffness) if fitted else told
+            ),
+            library_dimensionless_stiffness=self.library.dimensionless_stiffness,
+            cadence=est.cadence if est is not None else math.nan,
+            velocity_bias=est.velocity_bias if est is not None else (0.0, 0.0),
             stiffness_fitted=fitted,
             stiffness_sd=est.stiffness_sd if est is not None and fitted else math.nan,
             stiffness_range=self.stiffness_set.range,
@@ -182,54 +180,55 @@ class IntentEstimator:
     def start_worker(
         self, on_estimate: Callable[[IntentEstimate, object], None], process: bool = False
     ) -> None:
-        """Match steps on a worker thread (:mod:`.step_worker`): ``add_com`` then returns None at once and
+        """Match steps on a worker thread (:mod:`.async_mode`): ``add_com`` then returns None at once and
         ``on_estimate(estimate, tag)`` is called on that thread with what it would have returned, ``tag``
         being what the completing sample's ``add_com`` was given. The estimates are those of the synchronous
         mode; only ``actuation()`` follows a new gait a match's duration later. ``process``: the step path's
         state in a child process (:mod:`.step_process`, the node's choice), started with ``spawn``: the
         program's main module must import without side effects (``if __name__ == "__main__":``)."""
-        if self._worker is not None:
+        if self._async is not None:
             raise ParameterError("the estimator's worker is already running: start_worker() once")
         if process:  # the step path's state in a child process (.step_process), before any step
             self._fusion = RemoteFusion(
-                self.stiffness_set, self.wearer, self.config, self._bank.offset_free, self._stiffness_far
+                self.stiffness_set,
+                self.wearer,
+                self.config,
+                offset_free=self._bank.offset_free,
+                stiffness_far=self._stiffness_far,
             )
-        self._held_last: dict[str, float] = {}
-        self._worker = StepWorker(self._run_job, self._replay, on_estimate)
-        self._shared = self._worker.lock
+        self._async = AsyncMode(
+            self._run_job,
+            self._replay,
+            on_estimate,
+            last_stamp=lambda stream: self._gate.last[stream],
+            gap_reset=self.config.gap_reset,
+        )
+        self._shared = self._async.lock
+
+    @property
+    def _worker(self) -> StepWorker[IntentEstimate] | None:
+        """The asynchronous mode's worker thread (None in the synchronous mode)."""
+        return None if self._async is None else self._async.worker
 
     def wait_idle(self, timeout: float | None = None) -> bool:
         """Wait until the worker has nothing in flight (True at once in the synchronous mode)."""
-        if self._worker is None:
+        if self._async is None:
             return True
-        with self._worker.lock:
-            return self._worker.wait_idle(timeout)
+        with self._async.lock:
+            return self._async.wait_idle(timeout)
 
     def close(self) -> None:
         """Stop the worker after the jobs in flight (nothing to do in the synchronous mode)."""
-        if self._worker is not None:
-            self._worker.close()
+        if self._async is not None:
+            self._async.close()
         if isinstance(self._fusion, RemoteFusion):
             self._fusion.close()
 
     def _wait_idle(self) -> None:
         """Before a reset or a restart (lock held): let the worker finish and replay what it holds, so that
         they come in stamp order. Replayed entries are in order already."""
-        if self._worker is not None and not self._worker.on_worker_thread:
-            self._worker.wait_idle()
-
-    def _holdable(self, stream: str, stamp: float) -> bool:
-        """Whether a sample of ``stream`` may wait for the job in flight: its stamp follows the stream's
-        previous one plainly (no reset, gap or reordering for the input gate to judge out of turn)."""
-        try:
-            t = float(stamp)
-        except (TypeError, ValueError):
-            return False
-        prev = self._held_last.get(stream, self._gate.last[stream])
-        if prev is not None and not prev < t <= prev + self.config.gap_reset:
-            return False
-        self._held_last[stream] = t
-        return True
+        if self._async is not None and not self._async.on_worker_thread:
+            self._async.wait_idle()
 
     def _run_job(self, job: Job) -> IntentEstimate | None:
         """The worker's part: the job's steps, as ``add_com`` would have run them."""
@@ -252,18 +251,17 @@ class IntentEstimator:
                     self._reset(f"the step process stopped ({exc}); steps are matched in this process")
             return None
 
-    def _replay(self, entry: tuple[object, ...]) -> None:
+    def _replay(self, entry: tuple[Any, ...]) -> None:
         """One held entry, in arrival order, once the jobs before it are done (lock held)."""
         if entry[0] == "grf":
             _, stamp, side, force = entry
-            stream = f"grf/{side}"
-            if self._held_last.get(stream) == stamp:
-                del self._held_last[stream]
-            self._add_grf(stamp, side, force)  # type: ignore[arg-type]
+            assert self._async is not None  # only the asynchronous mode holds entries
+            self._async.released(f"grf/{side}", stamp)
+            self._add_grf(stamp, side, force)
             return
         _, t, tag = entry
         try:
-            self._com_due(float(t), tag)  # type: ignore[arg-type]
+            self._com_due(float(t), tag)
         except Exception as exc:  # noqa: BLE001 - the safety net, as in add_com
             self._log.reject(f"com: sample dropped ({type(exc).__name__}: {exc})")
 
@@ -287,12 +285,8 @@ class IntentEstimator:
     def add_grf(self, stamp: float, side: str, force: Sequence[float]) -> None:
         """One GRF sample of leg ``side`` ("left"/"right"): world-frame (fx, fy, fz) in N."""
         with self._shared:
-            worker = self._worker
-            if worker is not None and worker.busy:
-                if side in SIDES and worker.room and self._holdable("grf/" + side, stamp):
-                    worker.hold(("grf", stamp, side, force))  # its normal force needs the job's slope
-                    return
-                worker.wait_idle()
+            if self._async is not None and self._async.hold_grf(stamp, side, force):
+                return
             self._add_grf(stamp, side, force)
 
     def _add_grf(self, stamp: float, side: str, force: Sequence[float]) -> None:
@@ -300,13 +294,13 @@ class IntentEstimator:
             if side not in SIDES:
                 self._log.reject(f"grf: unknown side {side!r}")
                 return
-            sample = self._gate.grf(stamp, side, force, self._cos, self._sin)
+            sample = self._gate.grf(stamp, side, force, cos=self._cos, sin=self._sin)
             if sample is None or not self._stamp("grf/" + side, sample[0]):
                 return
             t, fx, fz, f_n = sample
-            self._grf[side].append(t, (fx, fz))
+            self._buffers.grf[side].append(t, (fx, fz))
             last = self._gate.last
-            self._segmenter.add(side, t, f_n, last["grf/left"], last["grf/right"])
+            self._segmenter.add(side, t, f_n, t_left=last["grf/left"], t_right=last["grf/right"])
         except Exception as exc:  # noqa: BLE001 - the safety net: a bad sample must never stop the node
             self._log.reject(f"grf: sample dropped ({type(exc).__name__}: {exc})")
 
@@ -322,13 +316,9 @@ class IntentEstimator:
                     return None
                 self._gate.com_accepted(sample)
                 t = sample[0]
-                self._com.append(t, sample[1:])
-                worker = self._worker
-                if worker is not None and worker.busy:
-                    if worker.room:
-                        worker.hold(("com", t, tag))  # which steps are due needs the job's events
-                        return None
-                    worker.wait_idle()  # a feed faster than the matches: keep pace with them
+                self._buffers.com.append(t, sample[1:])
+                if self._async is not None and self._async.hold_com(t, tag):
+                    return None
                 return self._com_due(t, tag)
             except Exception as exc:  # noqa: BLE001 - the safety net
                 self._log.reject(f"com: sample dropped ({type(exc).__name__}: {exc})")
@@ -338,10 +328,10 @@ class IntentEstimator:
         """What the CoM stream reaching ``t`` closes: run now, or handed to the worker with copies of the
         samples each item reads (the buffers move on meanwhile)."""
         items = self._segmenter.due(t)
-        if self._worker is None:
+        if self._async is None:
             return self._run_items(t, tuple((item, None) for item in items))
         if items or self._segmenter.timed_out(t) is not None:
-            self._worker.submit(Job(t, tuple((item, self._samples(item, until=t)) for item in items), tag))
+            self._async.submit(Job(t, tuple((item, self._samples(item, until=t)) for item in items), tag))
         return None
 
     def _run_items(
@@ -364,34 +354,17 @@ class IntentEstimator:
         """The samples ``item`` reads: CoM, and for a step (or the step so far) both legs' GRF, over its
         span; with ``until`` copies for the worker, as ``add_com`` at ``until`` saw them (no CoM sample after
         it)."""
-        got: tuple[Window, ...]
         if isinstance(item, StepWindow | PartialStep):
-            win = item if isinstance(item, StepWindow) else item.window
-            lo, hi = win.lo_b_prev, win.td_a_next
-            got = (
-                self._com.window(lo, hi),
-                self._grf[win.side_a].window(lo, hi),
-                self._grf[win.side_b].window(lo, hi),
-            )
-        else:
-            got = (self._com.window(item.start, item.end),)
-        if until is not None:
-            keep = got[0][0] <= until
-            got = (
-                (got[0][0][keep].copy(), got[0][1][keep].copy()),
-                *((a.copy(), b.copy()) for a, b in got[1:]),
-            )
-        return got
+            return self._buffers.step(item if isinstance(item, StepWindow) else item.window, until)
+        return self._buffers.com_between(item.start, item.end, until)
 
     def _timeout_samples(self, idle: NonWalk, t: float) -> tuple[Window, ...] | None:
         """The CoM samples of a timed-out interval ending at ``t`` as ``add_com`` at ``t`` saw them (None:
         read them now, synchronously); the worker's buffer has newer samples, which are left out."""
-        if self._worker is None:
+        if self._async is None:
             return None
         with self._shared:
-            ts, v = self._com.window(idle.start, idle.end)
-            keep = ts <= t
-            return ((ts[keep].copy(), v[keep].copy()),)
+            return self._buffers.com_between(idle.start, idle.end, until=t)
 
     # ---- steps -------------------------------------------------------------------------------
     def _step(
@@ -405,7 +378,7 @@ class IntentEstimator:
             return None
         self._segmenter.last_step_end = win.td_a_next
         verdict, choice, extra = got
-        return self._publish(stamp, verdict, choice, win.td_a_next, **extra)
+        return self._publish(stamp, verdict, choice, since=win.td_a_next, **extra)
 
     def _provisional(
         self, item: PartialStep, stamp: float, data: tuple[Window, ...] | None = None

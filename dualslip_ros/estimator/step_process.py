@@ -36,6 +36,7 @@ def _serve(
     stiffness_set: StiffnessSet,
     wearer: WearerScaling,
     config: EstimatorConfig,
+    *,
     offset_free: bool,
     stiffness_far: bool,
 ) -> None:
@@ -65,14 +66,18 @@ class RemoteFusion:
         stiffness_set: StiffnessSet,
         wearer: WearerScaling,
         config: EstimatorConfig,
+        *,
         offset_free: bool,
         stiffness_far: bool,
     ) -> None:
+        """The step path of an estimator of ``stiffness_set``, ``wearer`` and ``config`` (``offset_free``
+        templates; ``stiffness_far``: its told stiffness far from a single library's)."""
         ctx = multiprocessing.get_context("spawn")
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(
             target=_serve,
-            args=(child, stiffness_set, wearer, config, offset_free, stiffness_far),
+            args=(child, stiffness_set, wearer, config),
+            kwargs={"offset_free": offset_free, "stiffness_far": stiffness_far},
             name="dualslip_step",
             daemon=True,
         )

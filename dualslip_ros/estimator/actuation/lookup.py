@@ -31,7 +31,8 @@ from dualslip_ros.estimator.actuation.reference import (
 )
 from dualslip_ros.estimator.actuation.transition import Choice
 from dualslip_ros.estimator.gait_members import GaitMembers
-from dualslip_ros.estimator.scaling import Similarity
+from dualslip_ros.estimator.matching.template_bank import TemplateBank
+from dualslip_ros.estimator.scaling import Similarity, WearerScaling
 from dualslip_ros.estimator.segmentation.gait_events import LIFTOFF, SIDES, TOUCHDOWN
 from dualslip_ros.estimator.segmentation.input_gate import ProblemLog
 from dualslip_ros.estimator.segmentation.segmenter import StepSegmenter
@@ -50,6 +51,23 @@ class SliceGaits:
     members: GaitMembers
     threshold_events: np.ndarray
     stiffness: float
+
+
+def slice_gaits(
+    libraries: Sequence[GaitLibrary], banks: Sequence[TemplateBank], wearer: WearerScaling
+) -> list[SliceGaits]:
+    """One :class:`SliceGaits` per stiffness slice (its library and templates, ``banks`` at full
+    resolution), the legs' stiffness the slice's ``k~`` in the wearer's N/m; a single library's gaits get
+    the wearer's told stiffness (the library's ``k~`` is not fitted then)."""
+    if len(libraries) == 1:
+        stiffness = [wearer.leg_stiffness]
+    else:
+        unit = wearer.weight / wearer.leg_length  # N/m per unit of k L/(m g)
+        stiffness = [lib.dimensionless_stiffness * unit for lib in libraries]
+    return [
+        SliceGaits(lib=lib, members=bank.members, threshold_events=bank.threshold_events, stiffness=k)
+        for lib, bank, k in zip(libraries, banks, stiffness)
+    ]
 
 
 class ActuationLookup:
@@ -101,14 +119,14 @@ class ActuationLookup:
             try:
                 gait.matched = MatchedGait.at(
                     sl.lib,
-                    sl.threshold_events,
-                    speed,
-                    slope,
-                    self._sim,
-                    sl.stiffness,
-                    member,
-                    sl.members,
-                    self._bounds[k],
+                    threshold_events=sl.threshold_events,
+                    speed=speed,
+                    slope=slope,
+                    sim=self._sim,
+                    stiffness=sl.stiffness,
+                    member=member,
+                    members=sl.members,
+                    bounds=self._bounds[k],
                 )
             except Exception as exc:  # noqa: BLE001 - a bad interpolation must only cost the actuation
                 self.locked = False

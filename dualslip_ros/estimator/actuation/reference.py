@@ -146,14 +146,14 @@ class MatchedGait:
     def schedule(self) -> FreeLengthSchedule | None:
         """The free-length schedule of one step of this gait (:func:`free_length_schedule`)."""
         return free_length_schedule(
-            self.free_length_ms,
-            self.free_length_td,
-            self.free_length_lo,
-            self.beta_a,
-            self.beta_b,
-            self.t_td,
-            self.t_lo,
-            self.t_end,
+            l_ms=self.free_length_ms,
+            l_td=self.free_length_td,
+            l_lo=self.free_length_lo,
+            beta_a=self.beta_a,
+            beta_b=self.beta_b,
+            t_td=self.t_td,
+            t_lo=self.t_lo,
+            t_end=self.t_end,
         )
 
     @property
@@ -179,15 +179,18 @@ class MatchedGait:
             free, rate = self.free_length_lo, 0.0
         actual = self._actual_length(s)
         free = self._clamp(free)
-        return LegActuation(free, rate, max(self.stiffness * (free - actual), 0.0), True)
+        force = max(self.stiffness * (free - actual), 0.0)
+        return LegActuation(free_length=free, free_length_rate=rate, axial_force=force, in_stance=True)
 
     def swing_leg(self, since_liftoff: float) -> LegActuation:
         """Reference of a leg ``since_liftoff`` seconds after its (threshold) lift-off."""
         s = max(since_liftoff - self.lo_offset, 0.0)
         rate = (self.free_length_td - self.free_length_lo) / self.swing_duration
         if s >= self.swing_duration:
-            return LegActuation(self._clamp(self.free_length_td), 0.0, 0.0, False)
-        return LegActuation(self._clamp(self.free_length_lo + rate * s), rate, 0.0, False)
+            free = self._clamp(self.free_length_td)
+            return LegActuation(free_length=free, free_length_rate=0.0, axial_force=0.0, in_stance=False)
+        free = self._clamp(self.free_length_lo + rate * s)
+        return LegActuation(free_length=free, free_length_rate=rate, axial_force=0.0, in_stance=False)
 
     def phase(self, since_touchdown: float) -> float:
         """Phase (0..1) in the paper's step (mid-stance to mid-stance) from the latest touchdown."""
@@ -255,18 +258,19 @@ def step_schedule(
     members = GaitMembers.of(lib)
     if not members.feasible.any():
         return None
-    sim = Similarity.between(wearer, lib.mass, lib.nominal_length, lib.gravity)
+    sim = Similarity.between(wearer, mass=lib.mass, length=lib.nominal_length, gravity=lib.gravity)
     m = float(members.default if member is None else member)
-    p = members.interpolate(members.params, speed / sim.speed, slope, m)
-    t_td, t_lo, t_end = (
-        float(v) * sim.time for v in members.interpolate(members.events, speed / sim.speed, slope, m)
-    )
+    at = {"speed": speed / sim.speed, "slope": slope, "member": m}
+    p = members.interpolate(members.params, **at)
+    t_td, t_lo, t_end = (float(v) * sim.time for v in members.interpolate(members.events, **at))
     names = list(lib.param_names)
     l_ms, l_td, l_lo = (
         float(p[names.index(n)]) * sim.length for n in ("free_length_ms", "free_length_td", "free_length_lo")
     )
     beta_a, beta_b = (float(p[names.index(n)]) * sim.rate for n in ("beta_a", "beta_b"))
-    return free_length_schedule(l_ms, l_td, l_lo, beta_a, beta_b, t_td, t_lo, t_end)
+    return free_length_schedule(
+        l_ms=l_ms, l_td=l_td, l_lo=l_lo, beta_a=beta_a, beta_b=beta_b, t_td=t_td, t_lo=t_lo, t_end=t_end
+    )
 
 
 def free_length_bounds(lib: GaitLibrary, members: GaitMembers | None = None) -> tuple[float, float]:

@@ -56,7 +56,7 @@ class Assessment:
     """Flags and confidence of estimates against one library (see the module docstring)."""
 
     def __init__(
-        self, lib: GaitLibrary, sim: Similarity, config: EstimatorConfig, stiffness_far: bool
+        self, lib: GaitLibrary, sim: Similarity, config: EstimatorConfig, *, stiffness_far: bool
     ) -> None:
         self._lib = lib
         self._sim = sim
@@ -115,7 +115,7 @@ class Assessment:
         )
         if self.stiffness_flag:
             flags.append(self.stiffness_flag)
-        conf = self.confidence(red, cov, in_library, steps)
+        conf = self.confidence(red=red, cov=cov, in_library=in_library, steps=steps)
         sd_speed = math.sqrt(max(cov[0, 0], 0.0)) * self._sim.speed
         sd_vertical = math.sqrt(max(cov[1, 1], 0.0)) * abs(speed) * self._sim.speed
         settled = (
@@ -124,7 +124,15 @@ class Assessment:
             and sd_speed < cfg.settle_speed_sd
             and sd_vertical < cfg.settle_vertical_sd
         )
-        return Verdict(speed, slope, cov, conf, in_library, tuple(flags), settled)
+        return Verdict(
+            speed=speed,
+            slope=slope,
+            covariance=cov,
+            confidence=conf,
+            in_library=in_library,
+            flags=tuple(flags),
+            settled=settled,
+        )
 
     def non_walk(self, flag: str, mean_velocity: np.ndarray) -> Verdict:
         """A flagged, clamped, zero-confidence verdict for an interval that is not a walking step."""
@@ -141,7 +149,15 @@ class Assessment:
         )
         if self.stiffness_flag:
             flags.append(self.stiffness_flag)
-        return Verdict(speed, slope, cov, 0.0, False, tuple(flags), False)
+        return Verdict(
+            speed=speed,
+            slope=slope,
+            covariance=cov,
+            confidence=0.0,
+            in_library=False,
+            flags=tuple(flags),
+            settled=False,
+        )
 
     def confidence(self, red: float, cov: np.ndarray, in_library: bool, steps: int) -> float:
         cfg = self._cfg

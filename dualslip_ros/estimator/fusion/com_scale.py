@@ -95,6 +95,9 @@ class ScaleVerdict:
         return self.scale / self.se if self.se > 0.0 else 0.0
 
 
+NO_EVIDENCE = ScaleVerdict(scale=0.0, se=math.inf, steps=0, identified=False)  # before any step
+
+
 class ScaleEvidence:
     """The horizontal CoM scale over the last ``memory`` steps (see the module docstring)."""
 
@@ -105,11 +108,11 @@ class ScaleEvidence:
         # the critical |mean| / se for n steps is _critical[n] (PRIOR_STEPS + n - 1 degrees of freedom)
         tail = float(norm.sf(self.z))
         self._critical = [float(t.isf(tail, PRIOR_STEPS + n - 1)) for n in range(memory + 1)]
-        self.verdict = ScaleVerdict(0.0, math.inf, 0, False)
+        self.verdict = NO_EVIDENCE
 
     def clear(self) -> None:
         self._steps.clear()
-        self.verdict = ScaleVerdict(0.0, math.inf, 0, False)
+        self.verdict = NO_EVIDENCE
 
     def add(self, step: tuple[float, float] | None) -> ScaleVerdict:
         """Take one step's ``(s, sd)`` (None: nothing measured) and return the evidence."""
@@ -130,7 +133,7 @@ class ScaleEvidence:
         pooled = (PRIOR_STEPS * v0 + (n - 1) * float(np.var(s[keep], ddof=1))) / (PRIOR_STEPS + n - 1)
         se = max(math.sqrt(pooled / n), MIN_SE)
         identified = n >= self.min_steps and abs(mean) > self._critical[n] * se
-        self.verdict = ScaleVerdict(mean, se, n, identified)
+        self.verdict = ScaleVerdict(scale=mean, se=se, steps=n, identified=identified)
         return self.verdict
 
 

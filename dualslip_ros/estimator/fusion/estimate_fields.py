@@ -41,7 +41,8 @@ def estimate_fields(
     from the library to the wearer and the wearer's ``stiffness`` estimate."""
     b_z, s = bias
     member = meas.member if members.count > 1 else None
-    t_end = members.interpolate(members.events, verdict.speed, verdict.slope, meas.member)[2] * sim.time
+    events = members.interpolate(members.events, speed=verdict.speed, slope=verdict.slope, member=meas.member)
+    t_end = events[2] * sim.time
     return {
         "cadence": 60.0 / t_end if t_end > 0.0 else math.nan,
         "step_time": float(step_time),

@@ -111,8 +111,8 @@ def kinematic_jump(
         nu, s, d2 = template_innovation(state, np.asarray(match, dtype=float), r_t)
         agrees = d2 <= change_gate
         if agrees:
-            state.kalman(nu, state.h_t, r_t, s)
-    if agrees and kinematic_update(state, y, r_k, kinematic_gate):
+            state.kalman(nu=nu, h=state.h_t, r=r_t, s=s)
+    if agrees and kinematic_update(state, y=y, r_k=r_k, kinematic_gate=kinematic_gate):
         return True
     state.load(kept)
     return False

@@ -233,7 +233,7 @@ class IntentFilter:
                 st.restart_intent(np.asarray(match, dtype=float), r_t, error_var)
                 st.error_from_match()
         else:
-            st.predict(error_var, self._q, self._q_err, self._phi)
+            st.predict(error_var, q=self._q, q_err=self._q_err, phi=self._phi)
             predicted = st.copies()
             if match is not None:
                 m = np.asarray(match, dtype=float)
@@ -243,10 +243,10 @@ class IntentFilter:
                     st.restart_intent(m, r_t + cfg.jump, error_var)
                     st.error_from_match()
                 else:
-                    st.kalman(nu, st.h_t, r_t, s)
+                    st.kalman(nu=nu, h=st.h_t, r=r_t, s=s)
             if mean_velocity is not None and r_k is not None and not self.jumped:
                 y = np.asarray(mean_velocity, dtype=float)
-                self.kinematics_used = self._kinematics(y, r_k, match, predicted)
+                self.kinematics_used = self._kinematics(y=y, r_k=r_k, match=match, predicted=predicted)
                 if not self.kinematics_used:
                     self.kinematics_used = self.jumped = gates.kinematic_jump(
                         st,
@@ -260,13 +260,13 @@ class IntentFilter:
                         change_gate=cfg.change_gate,
                         kinematic_gate=cfg.kinematic_gate,
                     )
-                self._step = StepRecord(match, r_t, y, r_k, predicted)
+                self._step = StepRecord(match=match, r_t=r_t, mean_velocity=y, r_k=r_k, predicted=predicted)
                 return
         if mean_velocity is not None and r_k is not None:
             y = np.asarray(mean_velocity, dtype=float)
-            self.kinematics_used = gates.kinematic_update(st, y, r_k, cfg.kinematic_gate)
+            self.kinematics_used = gates.kinematic_update(st, y=y, r_k=r_k, kinematic_gate=cfg.kinematic_gate)
         kin = None if mean_velocity is None else np.asarray(mean_velocity, dtype=float)
-        self._step = StepRecord(match, r_t, kin, r_k, predicted)
+        self._step = StepRecord(match=match, r_t=r_t, mean_velocity=kin, r_k=r_k, predicted=predicted)
 
     def _kinematics(
         self, y: np.ndarray, r_k: np.ndarray, match: tuple[float, float] | None, predicted: Saved
@@ -275,13 +275,13 @@ class IntentFilter:
         a match, at the prediction instead: the two disagree, and the mean velocity that the prediction holds
         wins (the match is the outlier, e.g. a step that holds two gaits and was matched as neither)."""
         st, gate = self._state, self.settings.kinematic_gate
-        if gates.kinematic_update(st, y, r_k, gate):
+        if gates.kinematic_update(st, y=y, r_k=r_k, kinematic_gate=gate):
             return True
         if match is None:
             return False
         after = st.save()
         st.load((predicted[0].copy(), predicted[1].copy(), predicted[2].copy()))
-        if gates.kinematic_update(st, y, r_k, gate):
+        if gates.kinematic_update(st, y=y, r_k=r_k, kinematic_gate=gate):
             return True
         st.load(after)
         return False
@@ -294,9 +294,9 @@ class IntentFilter:
         if step is None:
             return None
         if intent is None:
-            return gates.fit_of(self._state, self.x, self._state.p_err, step)
+            return gates.fit_of(self._state, x=self.x, p_err=self._state.p_err, step=step)
         if step.predicted is None:
             return None
         x = step.predicted[0].copy()
         x[INTENT] = intent
-        return gates.fit_of(self._state, x, step.predicted[2], step)
+        return gates.fit_of(self._state, x=x, p_err=step.predicted[2], step=step)

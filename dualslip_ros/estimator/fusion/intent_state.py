@@ -106,7 +106,7 @@ class IntentState:
         ``s = H P H^T + r``."""
         k = (inv2(s) @ (h @ self.p)).T
         self.x = self.x + k @ nu
-        self.p, self.p_err = joseph(np.eye(N) - k @ h, k, r, self.p, self.p_err)
+        self.p, self.p_err = joseph(a=np.eye(N) - k @ h, k=k, r=r, covs=(self.p, self.p_err))
 
     def kinematic_update(self, y: np.ndarray, r_k: np.ndarray) -> None:
         """Iterated EKF update by the mean velocity ``y`` (covariance ``r_k``): Gauss-Newton on the
@@ -129,7 +129,7 @@ class IntentState:
             if done:
                 break
         self.x = xi
-        self.p, self.p_err = joseph(np.eye(N) - k @ jac, k, r_k, p0, self.p_err)
+        self.p, self.p_err = joseph(a=np.eye(N) - k @ jac, k=k, r=r_k, covs=(p0, self.p_err))
 
     def restart_intent(
         self, m: np.ndarray, cov: np.ndarray, error_var: np.ndarray, from_match: bool = True

@@ -23,7 +23,9 @@ def inv2(a: np.ndarray) -> np.ndarray:
         return np.array([[a11, -a01], [-a10, a00]]) / det
 
 
-def joseph(a: np.ndarray, k: np.ndarray, r: np.ndarray, *covs: np.ndarray) -> tuple[np.ndarray, ...]:
+def joseph(
+    a: np.ndarray, k: np.ndarray, r: np.ndarray, covs: tuple[np.ndarray, ...]
+) -> tuple[np.ndarray, ...]:
     """``A P A^T + K R K^T`` (symmetrised) of each ``P`` in ``covs``: the Joseph form, the error covariance
     after an update with gain ``K`` whichever gain it is."""
     noise = k @ r @ k.T

@@ -112,4 +112,5 @@ class OnlineMeasures:
         prior_k = np.full(2, (self._velocity_noise**2 / samples + self._kinematic_noise**2))
         r_k = np.diag(prior_k / self._speed_unit**2)
         step_v = mean_v - self.asymmetry.correction(side_b)
-        return StepKinematics(mean_v, step_v, r_k, (float(obs.ms_a[j]), float(obs.ms_b[j])))
+        span = (float(obs.ms_a[j]), float(obs.ms_b[j]))
+        return StepKinematics(mean_velocity=mean_v, step_velocity=step_v, noise=r_k, span=span)

@@ -80,7 +80,13 @@ def at_predicted_speed(
     if prior is None:
         return meas
     speed_var = float(np.linalg.inv(np.asarray(prior[2], dtype=float))[0, 0]) + extra_var
-    speed, slope, info = slope_at_speed(meas.speed, meas.slope, meas.information, prior[0], speed_var)
+    speed, slope, info = slope_at_speed(
+        speed=meas.speed,
+        slope=meas.slope,
+        information=meas.information,
+        speed_given=prior[0],
+        speed_var=speed_var,
+    )
     return replace(meas, speed=speed, slope=slope, information=info)
 
 
@@ -113,7 +119,7 @@ class ProvisionalPath:
         (ct, cv), grf_a, grf_b = data
         vel = template_velocity(cv, flt.bias[1])  # the CoM scale as the whole step's match takes it
         got = self._slices.match_so_far(
-            phases, win, (ct, vel), (grf_a, grf_b), prior=flt.prior(), gate=cfg.change_gate
+            phases, win=win, com=(ct, vel), grf=(grf_a, grf_b), prior=flt.prior(), gate=cfg.change_gate
         )
         if isinstance(got, str):
             return got

@@ -87,7 +87,7 @@ class SliceChoice:
         if config.stiffness_prior_sd > 0.0:
             prior = (wearer.dimensionless_stiffness, config.stiffness_prior_sd)
         self._state = StiffnessState(
-            stiffness_set.stiffness, stiffness_set.primary, config.stiffness_memory, prior
+            stiffness_set.stiffness, stiffness_set.primary, memory=config.stiffness_memory, prior=prior
         )
         # How far the templates' speed may lie from the step's measured mean speed (library m/s): their own
         # error, the mean's, and the CoM's horizontal scale at the library's top speed. It weighs the slices'
@@ -148,7 +148,7 @@ class SliceChoice:
     ) -> Match:
         """The step so far, its first ``phases`` phases, against the followed slice's prefix templates
         (:meth:`.TemplateBank.prefix`); no stiffness evidence is taken from it."""
-        return self._run(self.bank.prefix(phases), win, com, grf, prior, gate)
+        return self._run(self.bank.prefix(phases), win=win, com=com, grf=grf, prior=prior, gate=gate)
 
     def match(
         self, win: StepWindow, com: Window, grf: tuple[Window, Window], *, prior: Prior | None, gate: float
@@ -158,10 +158,10 @@ class SliceChoice:
         state (module docstring); ``prior`` and ``gate`` those of the grid search."""
         banks = self._banks
         if banks.size == 1:
-            return self._run(banks.full[0], win, com, grf, prior, gate)
+            return self._run(banks.full[0], win=win, com=com, grf=grf, prior=prior, gate=gate)
 
         def run(bank: TemplateBank) -> Match:
-            return self._run(bank, win, com, grf, prior, gate)
+            return self._run(bank, win=win, com=com, grf=grf, prior=prior, gate=gate)
 
         def fit_of(g: Match, bank: TemplateBank) -> float:
             """A slice's fit: its features' chi2 and its speed against the step's measured mean speed."""

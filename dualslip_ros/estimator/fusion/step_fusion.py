@@ -66,7 +66,9 @@ class StepFusion:
         ``stiffness_far``: the wearer's told stiffness is far from a single library's (a flag)."""
         library = stiffness_set.primary_library
         self.wearer, self.config = wearer, config
-        self._sim = sim = Similarity.between(wearer, library.mass, library.nominal_length, library.gravity)
+        self._sim = sim = Similarity.between(
+            wearer, mass=library.mass, length=library.nominal_length, gravity=library.gravity
+        )
         noise = noise_model(config)
         settings = filter_settings(config, sim, estimate_biases=banks.offset_free)
         self._filter = IntentFilter(settings)
@@ -78,7 +80,7 @@ class StepFusion:
             speed_unit=sim.speed,
         )
         self._bias_coupling = Coupling(wearer, noise, sim.speed)
-        self.assess = Assessment(library, sim, config, stiffness_far)
+        self.assess = Assessment(library, sim, config, stiffness_far=stiffness_far)
         self._provisional = ProvisionalPath(
             flt=self._filter,
             slices=self._slices,
@@ -182,7 +184,9 @@ class StepFusion:
         )
         if not edge and not flt.jumped:  # the templates' error: the match against the mean velocity's intent
             velocity = flt.unbiased_velocity(step_v / sim.speed)
-            measures.template_error.add_step((meas.speed, meas.slope), r_t, velocity, r_k)
+            measures.template_error.add_step(
+                match=(meas.speed, meas.slope), r_t=r_t, velocity=velocity, r_k=r_k
+            )
         verdict = self.assess.step(
             mean=flt.mean,
             cov=flt.error_cov,
@@ -238,7 +242,8 @@ class StepFusion:
         prior = self.config.bias_scale_sd
         if prior <= 0.0 or self._bank.offset_free:  # offset-free templates: the filter estimates the scale
             return
-        verdict = self._measures.scale.add(grf_step_scale(ct, cv[:, 2], grf, self.wearer.body_mass))
+        step = grf_step_scale(ct=ct, vx=cv[:, 2], grf=grf, body_mass=self.wearer.body_mass)
+        verdict = self._measures.scale.add(step)
         if verdict.identified:
             self._filter.set_scale(verdict.scale, verdict.se**2)
         else:

@@ -76,7 +76,11 @@ class StiffnessState:
         for a set of one slice."""
         if self.log_k.size == 1 or (self.steps == 0 and self.prior is None):
             return StiffnessEstimate(
-                float(np.exp(self.log_k[self.primary])), math.nan, self.steps, False, self.primary
+                value=float(np.exp(self.log_k[self.primary])),
+                sd=math.nan,
+                steps=self.steps,
+                outside=False,
+                slice=self.primary,
             )
         w, wu, wuu = self._w, self._wu, self._wuu
         if self.prior is not None:
@@ -92,4 +96,4 @@ class StiffnessState:
         value = min(max(mean, self.bounds[0]), self.bounds[1])
         nearest = int(np.argmin(np.abs(self.log_k - value)))
         k = math.exp(value)
-        return StiffnessEstimate(k, k * sd, self.steps, bool(outside), nearest)
+        return StiffnessEstimate(value=k, sd=k * sd, steps=self.steps, outside=bool(outside), slice=nearest)

@@ -144,8 +144,10 @@ class FamilyFit:
             rows = range(max(i0 - WINDOW_SPEEDS, 0), min(i0 + WINDOW_SPEEDS + 1, ns))
             cols = range(max(j0 - WINDOW_SLOPES, 0), min(j0 + WINDOW_SLOPES + 1, nt))
             members = range(max(member - 1, 0), min(member + 2, nm))
-            self._huber_weight(z, var, centre, cols, weight, weighted)
-            chi2, best_member, offset = self.profile(z, var, rows, cols, members, weight)
+            self._huber_weight(z, var, centre=centre, cols=cols, weight=weight, weighted=weighted)
+            chi2, best_member, offset = self.profile(
+                z, var, rows=rows, cols=cols, members=members, weight=weight
+            )
             if not np.any(np.isfinite(chi2)):
                 return None
             a, b = np.unravel_index(int(np.argmin(chi2)), chi2.shape)
@@ -156,14 +158,14 @@ class FamilyFit:
                 break
             i0, j0, member = i, j, int(best_member[a, b])
         k = int(best_member[a, b])
-        got = self._gauss_newton(z, var, weight, i, j, k)
+        got = self._gauss_newton(z, var, weight=weight, i=i, j=j, k=k)
         if got is not None and math.isfinite(got[4]):
             speed, slope, info, offset_m, cost = got
             m = k + float(np.clip(offset_m, -0.5, 0.5))
             return speed, slope, info, min(cost, float(chi2[a, b])), (i, j), k, m
         # The linearised step left the cell (or had no minimum): the profile's own quadratic.
         m = k + float(np.clip(offset[a, b], -0.5, 0.5))
-        quad = self._profile_minimum(chi2, int(a), int(b), rows, cols)
+        quad = self._profile_minimum(chi2, a=int(a), b=int(b), rows=rows, cols=cols)
         if quad is not None:
             speed, slope, info, cost = quad
             return speed, slope, info, min(cost, float(chi2[a, b])), (i, j), k, m

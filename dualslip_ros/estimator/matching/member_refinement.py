@@ -57,7 +57,7 @@ class MemberRefinement:
         row, j = node
         i, k = divmod(row, nm)
         fits = [
-            (kk, *self.refine_member(obs, i, j, kk, float(chi2_grid[i * nm + kk, j])))
+            (kk, *self.refine_member(obs, i=i, j=j, k=kk, node_chi2=float(chi2_grid[i * nm + kk, j])))
             for kk in (k - 1, k, k + 1)
             if 0 <= kk < nm
         ]
@@ -65,7 +65,9 @@ class MemberRefinement:
         kb, cost, speed, slope, info = best
         member = float(kb)
         if len(fits) == 1:
-            return Measurement(speed, slope, info, float(cost), observed - 2, (i, j), member, kb)
+            return _measurement(
+                speed, slope, info, cost=cost, dof=observed - 2, node=(i, j), member=member, index=kb
+            )
         # Cov = J^-1 + var(m) g g^T with g = d(speed, slope)/dm along the profile of best fits and
         # var(m) = 2 / (d^2 chi2 / dm^2) from the parabola (that of the family's whole range where it has no
         # minimum, or the valley of equal fits along the member is flatter than that).
@@ -86,7 +88,9 @@ class MemberRefinement:
             info = np.linalg.inv(cov) if np.all(np.isfinite(cov)) else info
         except np.linalg.LinAlgError:
             pass
-        return Measurement(speed, slope, info, float(cost), observed - 3, (i, j), member, kb)
+        return _measurement(
+            speed, slope, info, cost=cost, dof=observed - 3, node=(i, j), member=member, index=kb
+        )
 
     def refine_member(
         self, obs: Observation, i: int, j: int, k: int, node_chi2: float
@@ -124,3 +128,27 @@ class MemberRefinement:
             [[jtj[0, 0] / (ds * ds), jtj[0, 1] / (ds * dt)], [jtj[1, 0] / (ds * dt), jtj[1, 1] / (dt * dt)]]
         )
         return float(cost), s0 + u * (s1 - s0), t0 + v * (t1 - t0), info
+
+
+def _measurement(
+    speed: float,
+    slope: float,
+    info: np.ndarray,
+    *,
+    cost: float,
+    dof: int,
+    node: tuple[int, int],
+    member: float,
+    index: int,
+) -> Measurement:
+    """The refinement's :class:`~.observation.Measurement`."""
+    return Measurement(
+        speed=speed,
+        slope=slope,
+        information=info,
+        chi2=float(cost),
+        dof=dof,
+        node=node,
+        member=member,
+        member_index=index,
+    )

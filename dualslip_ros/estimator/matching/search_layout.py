@@ -116,5 +116,7 @@ class SearchLayout:
         else:
             inv = prior[2]
             packed = np.array([prior[0], prior[1], inv[0][0], inv[0][1], inv[1][1]], dtype=np.float64)
-        i, j = _search.best_node(chi2_grid, self.row_speeds, self.slopes, packed, float(gate))
+        i, j = _search.best_node(
+            chi2=chi2_grid, speeds=self.row_speeds, slopes=self.slopes, prior=packed, gate=float(gate)
+        )
         return None if i < 0 else (int(i), int(j))

@@ -71,9 +71,9 @@ def prefix_arrays(
     of ``phases`` phases sees them, each member with its own phase durations as weights; infeasible
     members NaN."""
     w = prefix_weights(durations_of(features, bins), bins, phases)
-    out = restrict(features, w, bins, phases)
+    out = restrict(features, w, bins=bins, phases=phases)
     out[~feasible] = np.nan
-    return out, None if tangents is None else restrict(tangents, w[..., None, :], bins, phases)
+    return out, None if tangents is None else restrict(tangents, w[..., None, :], bins=bins, phases=phases)
 
 
 def void_unwalked(z: np.ndarray, var: np.ndarray, bins: int, phases: int) -> None:

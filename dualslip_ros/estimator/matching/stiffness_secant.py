@@ -58,9 +58,10 @@ def stiffness_offset(
     i, j = meas.node
     k = meas.member_index
     h = bank.features[i, j, k]
-    d_u = _slice_derivative(banks, log_k, s, i, j, k)
-    d_v = _grid_derivative(bank, i, j, k, axis=0)
-    d_th = _grid_derivative(bank, i, j, k, axis=1)
+    node = (i, j, k)
+    d_u = _slice_derivative(banks, log_k, s=s, node=node)
+    d_v = _grid_derivative(bank, node, axis=0)
+    d_th = _grid_derivative(bank, node, axis=1)
     if d_u is None or d_v is None or d_th is None:
         return None
     cols = [d_v, d_th, d_u]
@@ -93,7 +94,12 @@ def stiffness_offset(
     var = float(cov[2, 2]) * max(1.0, red)
     if not (math.isfinite(beta[2]) and math.isfinite(var) and var > 0.0):
         return None
-    return StiffnessSecant(float(beta[2]), var, float(cov[0, 2] / cov[2, 2]), float(cov[1, 2] / cov[2, 2]))
+    return StiffnessSecant(
+        offset=float(beta[2]),
+        var=var,
+        speed_per_u=float(cov[0, 2] / cov[2, 2]),
+        slope_per_u=float(cov[1, 2] / cov[2, 2]),
+    )
 
 
 REACH = 2  # grid steps (or slices) a derivative looks for a feasible neighbour on each side
@@ -125,7 +131,10 @@ def _difference(at: int, values: np.ndarray, node: Callable[[int], np.ndarray | 
     return None
 
 
-def _features(bank: TemplateBank, i: int, j: int, k: int) -> np.ndarray | None:
+def _features(bank: TemplateBank, node: tuple[int, int, int]) -> np.ndarray | None:
+    """The features of ``bank`` at ``node`` = (speed row, slope column, member), None where it is outside
+    the grid, infeasible or not finite."""
+    i, j, k = node
     if (
         not (0 <= i < bank.feasible.shape[0] and 0 <= j < bank.feasible.shape[1])
         or not bank.feasible[i, j, k]
@@ -136,15 +145,17 @@ def _features(bank: TemplateBank, i: int, j: int, k: int) -> np.ndarray | None:
 
 
 def _slice_derivative(
-    banks: Sequence[TemplateBank], log_k: np.ndarray, s: int, i: int, j: int, k: int
+    banks: Sequence[TemplateBank], log_k: np.ndarray, *, s: int, node: tuple[int, int, int]
 ) -> np.ndarray | None:
-    """``d h / d u`` at node (i, j, k) of slice ``s``, between the slices that have the node."""
-    return _difference(s, log_k, lambda q: _features(banks[q], i, j, k))
+    """``d h / d u`` at ``node`` (speed row, slope column, member) of slice ``s``, between the slices that
+    have the node."""
+    return _difference(s, log_k, lambda q: _features(banks[q], node))
 
 
-def _grid_derivative(bank: TemplateBank, i: int, j: int, k: int, axis: int) -> np.ndarray | None:
+def _grid_derivative(bank: TemplateBank, node: tuple[int, int, int], axis: int) -> np.ndarray | None:
     """``d h / d speed`` (axis 0, per m/s of the library) or ``d h / d slope`` (axis 1, per rad) at the node,
     between its grid neighbours where they are feasible."""
+    i, j, k = node
     if axis == 0:
-        return _difference(i, bank.lib.speeds, lambda q: _features(bank, q, j, k))
-    return _difference(j, bank.lib.slopes, lambda q: _features(bank, i, q, k))
+        return _difference(i, bank.lib.speeds, lambda q: _features(bank, (q, j, k)))
+    return _difference(j, bank.lib.slopes, lambda q: _features(bank, (i, q, k)))

@@ -120,13 +120,13 @@ class LibraryTemplates:
         units = FeatureUnits.of(lib.mass, lib.gravity, lib.nominal_length)
         for i, j, k in zip(*np.nonzero(feasible)):
             features[i, j, k], threshold_events[i, j, k] = template_features(
-                members.templates[i, j, k][ch],
-                float(members.events[i, j, k, 2]),
-                phases,
-                units,
-                settings.threshold_on_bw,
-                settings.threshold_off_bw,
-                bins,
+                signals=members.templates[i, j, k][ch],
+                t_end=float(members.events[i, j, k, 2]),
+                phase_samples=phases,
+                units=units,
+                threshold_on_bw=settings.threshold_on_bw,
+                threshold_off_bw=settings.threshold_off_bw,
+                bins=bins,
             )
         fam = lib.family
         tangents = None
@@ -140,7 +140,15 @@ class LibraryTemplates:
         ):
             tangents = np.asarray(fam.tangents, dtype=float)
         compile_kernels()
-        return cls(lib, members, settings, features, feasible, threshold_events, tangents)
+        return cls(
+            lib=lib,
+            members=members,
+            settings=settings,
+            features=features,
+            feasible=feasible,
+            threshold_events=threshold_events,
+            tangents=tangents,
+        )
 
 
 class TemplateBank:
@@ -161,7 +169,9 @@ class TemplateBank:
             features, observed = templates.features, templates.features.shape[3]
         else:  # the prefix's features and tangents, mapped alike (the tangents as the family fit takes them)
             two = None if tangents is None else np.nan_to_num(tangents, nan=0.0)
-            features, tangents = prefix_arrays(templates.features, two, templates.feasible, bins, phases)
+            features, tangents = prefix_arrays(
+                templates.features, two, templates.feasible, bins=bins, phases=phases
+            )
             observed = int(np.count_nonzero(prefix_mask(bins, phases)))
         lib = self.lib
         self.grid = grid = TemplateGrid(
@@ -274,7 +284,7 @@ class TemplateBank:
         if self.phases < PHASES:  # the step so far: its walked bins centred on their own mean, the rest void
             widths[:, self.phases * bins :] = 0.0
         centre_velocity(z, widths, bins)
-        void_unwalked(z, var, bins, self.phases)
+        void_unwalked(z, var, bins=bins, phases=self.phases)
         return Observation(z=z, var=var, ms_a=ms[:, 0], ms_b=ms[:, 1], mean_velocity=mean_v)
 
     # ---- the likelihood over the grid ------------------------------------------------------
@@ -311,11 +321,12 @@ class TemplateBank:
         """``(speed, slope)`` of ``meas``'s member refined again near its node on another observation of the
         same step (no search: how the match moves with a change of the observation)."""
         if self.family_fit is not None:
-            got = self.family_fit.fit(obs.z, obs.var, meas.node, meas.member_index)
+            got = self.family_fit.fit(obs.z, obs.var, node=meas.node, member=meas.member_index)
             if got is not None:
                 return got[0], got[1]
         i, j = meas.node
-        _, speed, slope, _ = self._refinement.refine_member(obs, i, j, meas.member_index, meas.chi2)
+        refined = self._refinement.refine_member(obs, i=i, j=j, k=meas.member_index, node_chi2=meas.chi2)
+        _, speed, slope, _ = refined
         return speed, slope
 
     def fit_node(self, obs: Observation, node: tuple[int, int], chi2_grid: np.ndarray) -> Measurement:
@@ -324,10 +335,19 @@ class TemplateBank:
         (or without a usable minimum there) :meth:`refine`."""
         if self.family_fit is not None:
             i, k = divmod(node[0], self.members.count)
-            got = self.family_fit.fit(obs.z, obs.var, (i, node[1]), k)
+            got = self.family_fit.fit(obs.z, obs.var, node=(i, node[1]), member=k)
             if got is not None:
                 speed, slope, info, chi2, cell, kb, m = got
-                return Measurement(speed, slope, info, chi2, self.grid.observed - 5, cell, m, kb)
+                return Measurement(
+                    speed=speed,
+                    slope=slope,
+                    information=info,
+                    chi2=chi2,
+                    dof=self.grid.observed - 5,
+                    node=cell,
+                    member=m,
+                    member_index=kb,
+                )
         return self.refine(obs, node, chi2_grid)
 
     def match(

@@ -64,7 +64,7 @@ def compile_kernels() -> None:
         j_step=1,
     )
     for prior in (np.zeros(0), np.ones(5)):
-        _search.best_node(chi2, np.arange(2.0), np.arange(2.0), prior, 16.0)
+        _search.best_node(chi2=chi2, speeds=np.arange(2.0), slopes=np.arange(2.0), prior=prior, gate=16.0)
     cells = np.array([[0, 1, 0, 1]], dtype=np.int64)
     _search.solve_cells(z=z, var=var + 1.0, model_var=np.ones(nf), features=features, cells=cells)
     cell_ok = np.ones((1, 1), dtype=np.bool_)

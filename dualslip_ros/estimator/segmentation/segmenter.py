@@ -53,7 +53,13 @@ class StepSegmenter:
         self._log = log
         on = config.contact_threshold
         self.detector = {
-            s: ContactDetector(s, on, on * config.contact_hysteresis, config.debounce_samples) for s in SIDES
+            s: ContactDetector(
+                s,
+                threshold_on=on,
+                threshold_off=on * config.contact_hysteresis,
+                debounce=config.debounce_samples,
+            )
+            for s in SIDES
         }
         self.last_step_end: float | None = None
         self.restart()
