@@ -41,11 +41,22 @@ from scipy.optimize import least_squares, minimize
 from dualslip_ros.errors import GaitNotFound, ParameterError
 from dualslip_ros.model import _kernels as K
 from dualslip_ros.model.dual_slip import DualSlipModel, GaitParameters, StepResult, simulate_step
+from dualslip_ros.model.gait_problem import PARAM_SCALE, GaitProblem, evaluate
+from dualslip_ros.model.gait_projection import polish, predict
+
+__all__ = [
+    "PARAM_SCALE",
+    "SEED_STEP_TIME_FACTORS",
+    "TIE_BREAKS",
+    "WALK_RATIO",
+    "GaitSolution",
+    "OptimiserSettings",
+    "PassiveSeed",
+    "passive_seed",
+    "solve_gait",
+]
 
 TIE_BREAKS = ("warm-start", "neighbour", "effort")
-
-# Typical magnitudes of the parameters, for the neighbour tie-break and finite-difference steps.
-PARAM_SCALE = np.array([0.05, 0.05, 0.1, 0.05, 0.05, 0.05, 0.05, 0.05, 0.1, 0.1, 0.05])
 
 # Walk ratio of healthy adults, step length over cadence: about 0.0065 m per (step/min)
 # (Sekiya & Nagasaki). It picks the passive seed out of the one-parameter family of passive gaits
@@ -54,10 +65,6 @@ WALK_RATIO = 0.0065
 # Step times (fractions of the walk ratio's) tried in turn for a passive seed where none of the walk ratio's
 # step time exists: nearest first, shorter before longer (stiff legs walk with short steps).
 SEED_STEP_TIME_FACTORS = (1.0, 0.95, 1.05, 0.9, 1.1, 0.85, 1.15, 0.8, 1.2, 0.75, 0.7)
-
-# Gauss-Newton steps with a refreshed Jacobian when the predictor's chord steps fail: a member next to
-# its seed converges in 2-3 (quadratically); more only spend Jacobians on a seed too far away.
-NEWTON_ITERATIONS = 8
 
 
 @dataclass(frozen=True)
@@ -121,204 +128,6 @@ class GaitSolution:
         return float(np.max(np.abs(self.residual_eq)))
 
 
-def _evaluate(model: DualSlipModel, p: np.ndarray, slope: float, speed: float) -> tuple[int, np.ndarray]:
-    out = np.empty(K.N_EVAL)
-    status = K.evaluate(p, model.consts(slope), speed, model.step_size, model.t_max, out)
-    return status, out
-
-
-class _Problem:
-    """Caches one simulation and its finite-difference Jacobian per point, for SLSQP's callbacks.
-
-    The Jacobian (11 more simulations) is computed only where a Jacobian is asked for: SLSQP's line
-    search asks for values alone.
-    """
-
-    def __init__(
-        self,
-        model: DualSlipModel,
-        speed: float,
-        slope: float,
-        seed: np.ndarray,
-        s: OptimiserSettings,
-        step_time: float | None = None,
-    ):
-        self.model, self.speed, self.slope, self.seed, self.s = model, speed, slope, seed, s
-        self.step_time = step_time
-        # Rows of the equalities in the kernel's output: 1..6, plus t_END (row 10) for a family member.
-        self.eq_rows = [1, 2, 3, 4, 5, 6] + ([] if step_time is None else [10])
-        self.eq_offset = np.zeros(len(self.eq_rows))
-        if step_time is not None:
-            self.eq_offset[-1] = step_time
-        self.consts = model.consts(slope)
-        self.steps = s.fd_step * np.maximum(1.0, np.abs(seed))
-        self._x: np.ndarray | None = None
-        self._jac_x: np.ndarray | None = None
-        self._val = np.empty(K.N_EVAL)
-        self._jac = np.empty((K.N_EVAL, 11))
-        self.evaluations = 0
-        self.status = K.OK
-
-    def _at(self, x: np.ndarray) -> None:
-        if self._x is not None and np.array_equal(x, self._x):
-            return
-        val = np.empty(K.N_EVAL)
-        status = K.evaluate(x, self.consts, self.speed, self.model.step_size, self.model.t_max, val)
-        self._val = val
-        self.status = int(status)
-        self._x = x.copy()
-        self.evaluations += 1
-
-    def _jac_at(self, x: np.ndarray) -> None:
-        if self._jac_x is not None and np.array_equal(x, self._jac_x):
-            return
-        status, val = K.evaluate_fd(
-            x, self.consts, self.speed, self.model.step_size, self.model.t_max, self.steps, self._jac
-        )
-        self._val = val
-        self.status = int(status)
-        self._x = x.copy()
-        self._jac_x = x.copy()
-
-    def tie_break(self, x: np.ndarray) -> tuple[float, np.ndarray]:
-        s = self.s
-        if s.tie_break == "neighbour":
-            scale = np.asarray(s.neighbour_scale)
-            z = (x - self.seed) / scale
-            return float(z @ z), 2.0 * z / scale
-        if s.tie_break == "effort":
-            m = self.model
-            gl = m.gravity * m.nominal_length
-            grad = np.zeros(11)
-            grad[8] = 2.0 * x[8] / gl
-            grad[9] = 2.0 * x[9] / gl
-            grad[3] = 2.0 * (x[3] - m.nominal_length) / m.nominal_length**2
-            val = (x[8] ** 2 + x[9] ** 2) / gl + ((x[3] - m.nominal_length) / m.nominal_length) ** 2
-            return float(val), grad
-        return 0.0, np.zeros(11)  # warm-start: the seed alone selects the zero-cost gait
-
-    def objective(self, x: np.ndarray) -> tuple[float, np.ndarray]:
-        self._at(x)
-        tb, gtb = self.tie_break(x)
-        w = self.s.tie_break_weight
-        # Eq 16 is linear in the parameters: its gradient is exact.
-        grad_f = np.zeros(11)
-        grad_f[[4, 6]] = 1.0
-        grad_f[[5, 7]] = -1.0
-        return float(self._val[0]) + w * tb, grad_f + w * gtb
-
-    def eq(self, x: np.ndarray) -> np.ndarray:
-        self._at(x)
-        return self._val[self.eq_rows] - self.eq_offset
-
-    def eq_jac(self, x: np.ndarray) -> np.ndarray:
-        self._jac_at(x)
-        return self._jac[self.eq_rows].copy()
-
-    def ineq(self, x: np.ndarray) -> np.ndarray:
-        self._at(x)
-        return self._val[7:10].copy()
-
-    def ineq_jac(self, x: np.ndarray) -> np.ndarray:
-        self._jac_at(x)
-        return self._jac[7:10].copy()
-
-    def jacobian(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        self._jac_at(x)
-        return self._val.copy(), self._jac.copy()
-
-
-def _polish(problem: _Problem, x: np.ndarray, iterations: int = 8) -> np.ndarray:
-    """Minimum-norm Gauss-Newton steps onto the equalities and the active inequalities."""
-    s = problem.s
-    lower, upper = np.array(s.lower), np.array(s.upper)
-    for _ in range(iterations):
-        val, jac = problem.jacobian(x)
-        eq = val[problem.eq_rows] - problem.eq_offset
-        active = val[7:10] < 1e-7
-        rows = np.concatenate([eq, val[7:10][active]])
-        mat = np.vstack([jac[problem.eq_rows], jac[7:10][active]])
-        if np.max(np.abs(eq)) < 1e-12 and np.all(val[7:10] > -1e-12):
-            break
-        dx = np.linalg.lstsq(mat * PARAM_SCALE, -rows, rcond=None)[0] * PARAM_SCALE
-        x = np.clip(x + dx, lower, upper)
-    return x
-
-
-def _predict(problem: _Problem, seed: np.ndarray, iterations: int = 25) -> np.ndarray | None:
-    """Damped chord (fixed-Jacobian Gauss-Newton) steps from ``seed`` onto the equalities and the active
-    inequalities.
-
-    The Jacobian is the seed's, computed once; each step is the minimum-norm solution of the
-    linearised rows (in ``PARAM_SCALE`` units), halved until the largest residual decreases. An
-    inequality that the converged point violates joins the active set and the steps start again
-    from the seed (at most three times: there are three inequalities). ``None`` when no step
-    decreases the residual or it is not below 1e-12 after ``iterations`` steps (a fold of the family
-    or a failed step).
-    """
-    s = problem.s
-    lower, upper = np.array(s.lower), np.array(s.upper)
-    val0, jac = problem.jacobian(seed)
-    if problem.status != K.OK:
-        return None
-    active = val0[7:10] < 1e-7
-    for _ in range(4):
-        x = _chord(problem, seed, val0, jac, active, lower, upper, iterations)
-        if x is None:
-            # The seed's Jacobian is too far off: Gauss-Newton with the Jacobian refreshed each step.
-            x = _chord(problem, seed, val0, jac, active, lower, upper, NEWTON_ITERATIONS, refresh=True)
-        if x is None:
-            return None
-        _, out = _evaluate(problem.model, x, problem.slope, problem.speed)
-        violated = out[7:10] < -1e-12
-        if not np.any(violated & ~active):
-            return x
-        active = active | violated
-    return None
-
-
-def _chord(
-    problem: _Problem,
-    x: np.ndarray,
-    val: np.ndarray,
-    jac: np.ndarray,
-    active: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    iterations: int,
-    refresh: bool = False,
-) -> np.ndarray | None:
-    def inverse(j: np.ndarray) -> np.ndarray:
-        return np.linalg.pinv(np.vstack([j[problem.eq_rows], j[7:10][active]]) * PARAM_SCALE)
-
-    pinv = inverse(jac)
-
-    def rows(v: np.ndarray) -> np.ndarray:
-        return np.concatenate([v[problem.eq_rows] - problem.eq_offset, v[7:10][active]])
-
-    r = rows(val)
-    norm = float(np.max(np.abs(r)))
-    for _ in range(iterations):
-        if norm < 1e-12:
-            return x
-        dx = -(pinv @ r) * PARAM_SCALE
-        t = 1.0
-        while True:
-            trial = np.clip(x + t * dx, lower, upper)
-            status, out = _evaluate(problem.model, trial, problem.slope, problem.speed)
-            r_trial = rows(out)
-            n_trial = float(np.max(np.abs(r_trial)))
-            if status == K.OK and n_trial < norm:
-                x, r, norm = trial, r_trial, n_trial
-                if refresh and norm >= 1e-12:
-                    pinv = inverse(problem.jacobian(x)[1])
-                break
-            t *= 0.5
-            if t < 1.0 / 64:
-                return None
-    return x if norm < 1e-12 else None
-
-
 def solve_gait(
     model: DualSlipModel,
     speed: float,
@@ -335,11 +144,11 @@ def solve_gait(
     if step_time is not None and not (math.isfinite(step_time) and step_time > 0.0):
         raise ParameterError(f"step_time must be a positive number of seconds, got {step_time!r}")
     x0 = np.clip(seed.as_array(), settings.lower, settings.upper)
-    problem = _Problem(model, speed, slope, x0, settings, step_time)
+    problem = GaitProblem(model, speed=speed, slope=slope, seed=x0, settings=settings, step_time=step_time)
     if step_time is not None:
         # Predictor: damped minimum-norm Gauss-Newton steps from the seed onto the new duration, with
         # the seed's active inequalities held; SLSQP then starts on (or next to) the family.
-        predicted = _predict(problem, x0)
+        predicted = predict(problem, x0)
         if predicted is not None:
             x0 = predicted
         elif settings.predictor_only:
@@ -359,15 +168,16 @@ def solve_gait(
         ],
         options={"maxiter": settings.max_iterations, "ftol": settings.ftol},
     )
-    x = _polish(problem, np.asarray(res.x, dtype=float))
-    return _verify(model, speed, slope, x, problem, int(res.nit), str(res.message))
+    x = polish(problem, np.asarray(res.x, dtype=float))
+    return _verify(problem, x, nit=int(res.nit), message=str(res.message))
 
 
-def _verify(
-    model: DualSlipModel, speed: float, slope: float, x: np.ndarray, problem: _Problem, nit: int, message: str
-) -> GaitSolution:
+def _verify(problem: GaitProblem, x: np.ndarray, *, nit: int, message: str) -> GaitSolution:
+    """``x`` as the solution of ``problem`` after ``nit`` SLSQP iterations (its ``message``): simulated again
+    and checked against the settings' tolerances; raises GaitNotFound naming what fails."""
+    model, speed, slope = problem.model, problem.speed, problem.slope
     s = problem.s
-    status, val = _evaluate(model, x, slope, speed)
+    status, val = evaluate(model, x, slope, speed)
     step = simulate_step(model, x, slope)
     where = f"speed {speed:.3f} m/s, slope {math.degrees(slope):+.3f} deg"
     if status != K.OK:
@@ -446,7 +256,7 @@ def _passive_gait(model: DualSlipModel, speed: float, target: float) -> PassiveS
 
     def residuals(z: np.ndarray) -> np.ndarray:
         gait = GaitParameters.passive(z[0], z[1], z[2], length)
-        st, val = _evaluate(model, gait.as_array(), 0.0, speed)
+        st, val = evaluate(model, gait.as_array(), 0.0, speed)
         if st != K.OK:
             return np.full(5, 1.0)
         step = simulate_step(model, gait, 0.0)
