@@ -5,5 +5,9 @@
 * :mod:`.transition` - which gait the actuation follows after a step (the estimate, on a change of intent
   the gait it followed, or none): never one the step's own mean CoM velocity refutes;
 * :mod:`.lookup` - the followed gait's reference at a CoM stamp, given only while a gait is followed and
-  every stream is live, each leg passing to a new gait at its own next contact event.
+  every stream is live, each leg passing to a new gait at its own next contact event; the slices' gaits.
+
+May import: numpy, :mod:`..matching` (the templates' threshold instants), :mod:`..segmentation` (the
+contact events), the estimator's shared modules (:mod:`..step_fit`, :mod:`..gait_members`,
+:mod:`..scaling`), :mod:`dualslip_ros.library`.
 """

@@ -38,6 +38,17 @@ from dualslip_ros.estimator.scaling import Similarity
 from dualslip_ros.library.gait_library import GaitLibrary
 from dualslip_ros.model.ground_frame import speed_and_slope
 
+# library m/s: below this mean speed an interval is standing, its velocity's direction noise (the assumed
+# 0.02 m/s of velocity noise is 11 deg at 0.1 m/s), and the slope is called level: a tenth of the library's
+# slowest gait
+STANDING_SPEED = 0.1
+# The confidence's precision term falls to exp(-1/2) at these sds (m/s, deg), the size of the widening a
+# change of intent gets (EstimatorConfig.jump_speed_sd, jump_slope_deg); an estimate outside the library is
+# worth at most OUTSIDE_CONFIDENCE (it is clamped, the actuation withheld)
+CONFIDENCE_SPEED_SD = 0.05
+CONFIDENCE_SLOPE_SD_DEG = 1.0
+OUTSIDE_CONFIDENCE = 0.2
+
 
 @dataclass(frozen=True)
 class Verdict:
@@ -69,7 +80,7 @@ class Assessment:
         """Model-free speed (library units, negative when walking backwards) and slope (rad)."""
         vx = float(mean_velocity[0])
         v, slope = speed_and_slope(vx, float(mean_velocity[1]))
-        if v < 0.1 * self._sim.speed:  # hardly moving: the direction is noise, call it level
+        if v < STANDING_SPEED * self._sim.speed:  # hardly moving: the direction is noise, call it level
             return v / self._sim.speed, 0.0
         signed = v if vx > 0 else -v  # walking backwards: a negative speed, outside the library's range
         return signed / self._sim.speed, slope
@@ -165,10 +176,16 @@ class Assessment:
         count = min(1.0, steps / cfg.lock_steps)
         sd_speed = math.sqrt(max(cov[0, 0], 0.0)) * self._sim.speed
         sd_slope = math.sqrt(max(cov[1, 1], 0.0))
-        precision = math.exp(-0.5 * ((sd_speed / 0.05) ** 2 + (sd_slope / math.radians(1.0)) ** 2))
+        precision = math.exp(
+            -0.5
+            * (
+                (sd_speed / CONFIDENCE_SPEED_SD) ** 2
+                + (sd_slope / math.radians(CONFIDENCE_SLOPE_SD_DEG)) ** 2
+            )
+        )
         conf = fit * count * precision
         if not in_library:
-            conf = min(conf, 0.2)
+            conf = min(conf, OUTSIDE_CONFIDENCE)
         return float(min(max(conf, 0.0), 1.0)) if math.isfinite(conf) else 0.0
 
     def publish(self, stamp: float, verdict: Verdict, steps: int, **extra: object) -> IntentEstimate:

@@ -53,6 +53,9 @@ PRIOR_STEPS = 4.0
 # least standard error of the mean: a run of identical steps is not infinitely sure (0.01 %, far below any
 # CoM source's scale error)
 MIN_SE = 1e-4
+# steps the evidence keeps: a CoM source's scale drifts far slower than a gait changes, so four times the
+# step path's other memories (EstimatorConfig.model_error_memory, 10 steps)
+MEMORY_STEPS = 40
 
 
 def step_scale(t: np.ndarray, vx: np.ndarray, ax: np.ndarray) -> tuple[float, float] | None:
@@ -101,7 +104,9 @@ NO_EVIDENCE = ScaleVerdict(scale=0.0, se=math.inf, steps=0, identified=False)  #
 class ScaleEvidence:
     """The horizontal CoM scale over the last ``memory`` steps (see the module docstring)."""
 
-    def __init__(self, z: float = 4.0, min_steps: int = 4, memory: int = 40) -> None:
+    def __init__(self, *, z: float, min_steps: int, memory: int = MEMORY_STEPS) -> None:
+        """``z``: the normal quantile of the test's two-sided tail; ``min_steps``: the least steps before
+        the scale is identified; ``memory``: steps kept."""
         self.z, self.min_steps = float(z), max(int(min_steps), 2)
         memory = max(int(memory), self.min_steps)
         self._steps: deque[tuple[float, float]] = deque(maxlen=memory)

@@ -34,7 +34,9 @@ class IntentDrift:
 
     LAGS = 4  # steps of history: d_2 and d_4 are one leg's differences
 
-    def __init__(self, prior: np.ndarray, prior_steps: float = 0.01, memory: float = 10.0) -> None:
+    def __init__(self, prior: np.ndarray, *, prior_steps: float, memory: float) -> None:
+        """``prior`` (2,): the configured random walk, ``Q_0``, worth ``prior_steps`` steps at the start;
+        ``memory``: steps."""
         self.prior = np.asarray(prior, dtype=float)
         self._mean = RunningMean(prior_steps, memory, forget_prior=True)
         self.clear()

@@ -41,9 +41,11 @@ STEP_GAP = 0.05
 # evaluation set's CoM noise, and a weight of 1 left the published sd 1.3-1.7 times the error), the
 # configured drift 0.01 (at 0.1 the configured walk, a hundred times the drift the steps show, still set most
 # of Q after 10 steps: 0.05 deg on human_incline where the steps say about 0.03); both chosen on the
-# training split. The calibrated template and prefix errors keep their own 3 steps (template_error).
+# training split. The calibrated model error is the template and prefix errors' floor and is worth 3
+# steps for good: a walker's first steps are weighed by the calibration, its tenth mostly by itself.
 KINEMATIC_PRIOR_STEPS = 0.1
 DRIFT_PRIOR_STEPS = 0.01
+ERROR_PRIOR_STEPS = 3.0
 
 
 class StepKinematics(NamedTuple):
@@ -66,12 +68,12 @@ class OnlineMeasures:
         prior; ``drift_prior`` (2,): the configured random walk's variances, the drift's start (both library
         units); ``speed_unit``: the wearer's m/s per library m/s."""
         memory = config.model_error_memory
-        self.template_error = TemplateError(model_error, memory=memory)
-        self.prefix_error = PrefixError(model_error, memory=memory)
+        self.template_error = TemplateError(model_error, prior_steps=ERROR_PRIOR_STEPS, memory=memory)
+        self.prefix_error = PrefixError(model_error, prior_steps=ERROR_PRIOR_STEPS, memory=memory)
         self.kinematic_scatter = KinematicScatter(prior_steps=KINEMATIC_PRIOR_STEPS, memory=memory)
         self.drift = IntentDrift(drift_prior, prior_steps=DRIFT_PRIOR_STEPS, memory=memory)
-        self.asymmetry = LegAsymmetry(memory, STEP_GAP)
-        self.scale = ScaleEvidence(config.scale_z, config.scale_min_steps)
+        self.asymmetry = LegAsymmetry(memory=memory, gap=STEP_GAP)
+        self.scale = ScaleEvidence(z=config.scale_z, min_steps=config.scale_min_steps)
         self._velocity_noise, self._kinematic_noise = config.velocity_noise, config.kinematic_noise
         self._speed_unit = speed_unit
         self._last_end: float | None = None  # the end (s) of the previous step's mean velocity

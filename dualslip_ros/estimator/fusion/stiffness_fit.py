@@ -21,7 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-DEFAULT_MEMORY = 20.0  # steps
+from dualslip_ros.estimator.config import EstimatorConfig
+
+DEFAULT_MEMORY = EstimatorConfig.stiffness_memory  # steps: the configuration's default
 
 
 @dataclass(frozen=True)

@@ -33,7 +33,8 @@ from dualslip_ros.model.ground_frame import speed_and_slope
 class TemplateError:
     """``E`` (2,) of ``(speed, slope)`` in library units, from its prior and the steps' disagreements."""
 
-    def __init__(self, prior: np.ndarray, prior_steps: float = 3.0, memory: float = 10.0) -> None:
+    def __init__(self, prior: np.ndarray, *, prior_steps: float, memory: float) -> None:
+        """``prior`` (2,): ``E_0``, worth ``prior_steps`` steps for good; ``memory``: steps."""
         self.prior = np.asarray(prior, dtype=float)
         self._mean = RunningMean(prior_steps, memory, forget_prior=False)
 
@@ -68,15 +69,16 @@ class TemplateError:
 
 class PrefixError:
     """How far this walker's step prefixes are off the whole step's match, measured online (the touchdown's
-    provisional estimate, issue 25). A prefix matched at leg B's touchdown (key: that touchdown's stamp)
+    provisional estimate). A prefix matched at leg B's touchdown (key: that touchdown's stamp)
     is kept until the whole step it began is matched; ``d = m_prefix - m_step`` is then one sample of the
     prefix's own error beyond the whole step's (both made of the same step's samples), and its variance is
     estimated as :class:`TemplateError` does, ``E_p = max(E_0, running mean of max(d^2 - var, 0))``, with the
     calibrated model error as ``E_0``. The prefix's update adds ``E_p`` to the templates' error, so that a
     walker whose prefixes wander moves its provisional estimates as little as they deserve."""
 
-    def __init__(self, prior: np.ndarray, prior_steps: float = 3.0, memory: float = 10.0) -> None:
-        self._error = TemplateError(prior, prior_steps, memory)
+    def __init__(self, prior: np.ndarray, *, prior_steps: float, memory: float) -> None:
+        """``prior`` (2,): ``E_0``, worth ``prior_steps`` steps for good; ``memory``: steps."""
+        self._error = TemplateError(prior, prior_steps=prior_steps, memory=memory)
         self._pending: tuple[float, np.ndarray, np.ndarray] | None = None  # the latest: key, match, var
 
     def clear(self) -> None:
@@ -111,9 +113,12 @@ class KinematicScatter:
     cut short by dropouts: not noise). The prior is a start, not a floor: the noise model is a guess the
     walker's own steps replace."""
 
+    # sds beyond which a difference is no noise: a normal one lies beyond with probability 6e-7, a change of
+    # intent or a step cut short far beyond
     GATE = 5.0
 
-    def __init__(self, prior_steps: float = 1.0, memory: float = 10.0) -> None:
+    def __init__(self, *, prior_steps: float, memory: float) -> None:
+        """The noise model worth ``prior_steps`` steps at the start; ``memory``: steps."""
         self._mean = RunningMean(prior_steps, memory, forget_prior=True)
         self.clear()
 
@@ -150,9 +155,13 @@ class LegAsymmetry:
     cancel, where a stride mean lags by half a step's change. A step that the filter took as a change of
     intent is left out (its difference is the change, not the legs)."""
 
-    GATE = 5.0
+    GATE = (
+        5.0  # sds of a step mean's noise beyond which a half difference is no asymmetry (as KinematicScatter)
+    )
 
-    def __init__(self, memory: float = 10.0, gap: float = 0.05) -> None:
+    def __init__(self, *, memory: float, gap: float) -> None:
+        """``memory``: steps; ``gap`` (s): a step that starts further from the previous one's end does not
+        follow it."""
         self._mean = RunningMean(0.0, memory, forget_prior=False)
         self._gap = float(gap)
         self.clear()
