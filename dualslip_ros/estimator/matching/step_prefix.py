@@ -1,4 +1,4 @@
-"""The step so far: the features a gait event has seen, for the provisional match of issue 25.
+"""The step so far: the features a gait event has seen, for a provisional match within the step.
 
 A step's features (:mod:`dualslip_ros.library.template_features`) are laid out per signal (CoM velocity
 ``x, y``; leg A's GRF ``x, y``; leg B's ``x, y``) over the three phases' bins (SS_A from mid-stance A, DS,
