@@ -121,7 +121,7 @@ class IntentEstimator:
         self._fusion.clear()
         self._lookup.clear()
         self.estimate: IntentEstimate | None = None
-        self._cos, self._sin = 1.0, 0.0
+        self._ground = (1.0, 0.0)  # cos and sin of the slope the GRF are resolved against
 
     def reset(self, reason: str) -> None:
         """Forget everything learnt from the streams (counters of rejects and resets are kept)."""
@@ -294,7 +294,8 @@ class IntentEstimator:
             if side not in SIDES:
                 self._log.reject(f"grf: unknown side {side!r}")
                 return
-            sample = self._gate.grf(stamp, side, force, cos=self._cos, sin=self._sin)
+            cos, sin = self._ground
+            sample = self._gate.grf(stamp, side, force, cos=cos, sin=sin)
             if sample is None or not self._stamp("grf/" + side, sample[0]):
                 return
             t, fx, fz, f_n = sample
@@ -413,7 +414,7 @@ class IntentEstimator:
             self.estimate = estimate
             at = (verdict.speed, verdict.slope, self._fusion.member, self._fusion.stiffness_slice)
             self._lookup.take(choice, at, since)
-            self._cos, self._sin = math.cos(verdict.slope), math.sin(verdict.slope)
+            self._ground = (math.cos(verdict.slope), math.sin(verdict.slope))
         return estimate
 
     # ---- output ------------------------------------------------------------------------------
