@@ -109,10 +109,10 @@ def test_the_checks_catch_violations(tmp_path: Path) -> None:
     assert upward_imports("tools", root) == []  # the top layer may import every layer, and errors
 
 
-MAX_MODULE_LINES = 500  # the layout's limit: a module longer than this holds more than one idea
+MAX_MODULE_LINES = 450  # the layout's limit: a module longer than this holds more than one idea
 
 
-def test_every_module_is_at_most_500_lines() -> None:
+def test_every_module_is_at_most_450_lines() -> None:
     long = {
         str(path.relative_to(PACKAGE)): n
         for path in sorted(PACKAGE.rglob("*.py"))

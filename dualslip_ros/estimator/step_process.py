@@ -19,10 +19,12 @@ from multiprocessing.connection import Connection
 from typing import Any
 
 from dualslip_ros.errors import StepFailure
-from dualslip_ros.estimator.config import EstimatorConfig, IntentEstimate
+from dualslip_ros.estimator.config import EstimatorConfig
 from dualslip_ros.estimator.fusion.assessment import Verdict
 from dualslip_ros.estimator.fusion.slice_banks import slice_banks
 from dualslip_ros.estimator.fusion.step_fusion import StepFusion
+from dualslip_ros.estimator.part_settings import bank_settings
+from dualslip_ros.estimator.results import IntentEstimate
 from dualslip_ros.library.stiffness_set import StiffnessSet
 from dualslip_ros.model.similarity import WearerScaling
 
@@ -34,12 +36,13 @@ def _serve(
     stiffness_set: StiffnessSet,
     wearer: WearerScaling,
     config: EstimatorConfig,
+    *,
     offset_free: bool,
     stiffness_far: bool,
 ) -> None:
     """The child: a StepFusion built as the estimator builds its own, serving calls until "stop" or EOF."""
-    banks = slice_banks(stiffness_set, wearer, config, offset_free)
-    fusion = StepFusion(stiffness_set, wearer, config, banks, stiffness_far)
+    banks = slice_banks(stiffness_set, bank_settings(config, wearer, offset_free))
+    fusion = StepFusion(stiffness_set, wearer, config, banks=banks, stiffness_far=stiffness_far)
     while True:
         try:
             op, args, kwargs = conn.recv()
@@ -63,14 +66,18 @@ class RemoteFusion:
         stiffness_set: StiffnessSet,
         wearer: WearerScaling,
         config: EstimatorConfig,
+        *,
         offset_free: bool,
         stiffness_far: bool,
     ) -> None:
+        """The step path of an estimator of ``stiffness_set``, ``wearer`` and ``config`` (``offset_free``
+        templates; ``stiffness_far``: its told stiffness far from a single library's)."""
         ctx = multiprocessing.get_context("spawn")
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(
             target=_serve,
-            args=(child, stiffness_set, wearer, config, offset_free, stiffness_far),
+            args=(child, stiffness_set, wearer, config),
+            kwargs={"offset_free": offset_free, "stiffness_far": stiffness_far},
             name="dualslip_step",
             daemon=True,
         )

@@ -1,12 +1,13 @@
 """The demo's analysis and output: intent messages back to speed and slope, errors against truth, table, plot.
 
 The speed ``v`` and slope ``theta`` come back from the intent twist ``(vx, vz) = v (cos theta, sin theta)``
-as ``v = hypot(vx, vz)``, ``theta = atan2(vz, vx)``, and their covariance as ``J^-1 B J^-T`` from the twist's
-(x, z) covariance block ``B`` with ``J = [[cos theta, -v sin theta], [sin theta, v cos theta]]`` (the inverse
-of :func:`dualslip_ros.node.conversions.intent_covariance`). The truth of an estimate is the bag's
-``/truth/intent`` midway between this estimate's stamp and the previous one's (an estimate is published when
-a step completes and describes that step). No ROS here but the bag reader: :mod:`dualslip_ros.tools.demo`
-runs the processes and listens.
+as ``v = hypot(vx, vz)``, ``theta = atan2(vz, |vx|)``
+(:func:`~dualslip_ros.model.ground_frame.speed_and_slope`), and their covariance as ``J^-1 B J^-T`` from the
+twist's (x, z) covariance block ``B`` with ``J = [[cos theta, -v sin theta], [sin theta, v cos theta]]``
+(the inverse of :func:`dualslip_ros.node.conversions.intent_covariance`). The truth of an estimate is the
+bag's ``/truth/intent`` midway between this estimate's stamp and the previous one's (an estimate is
+published when a step completes and describes that step). No ROS here but the bag reader:
+:mod:`dualslip_ros.tools.demo` runs the processes and listens.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from dualslip_ros.errors import BagError
+from dualslip_ros.model.ground_frame import speed_and_slope
 from dualslip_ros.tools.accuracy.kinematic_baseline import stride_velocities, touchdown_times
 
 TRUTH_TOPIC = "/truth/intent"
@@ -43,8 +45,7 @@ class IntentSample:
 def intent_from_twist(stamp: float, vx: float, vz: float, covariance: Sequence[float]) -> IntentSample:
     """Invert ``(vx, vz) = v (cos theta, sin theta)`` and propagate the (x, z) covariance block back
     (module docstring): ``C = J^-1 B J^-T``, ``J^-1 = [[cos, sin], [-sin / v, cos / v]]``."""
-    speed = math.hypot(vx, vz)
-    slope = math.atan2(vz, vx)
+    speed, slope = speed_and_slope(vx, vz)
     cov = np.asarray(covariance, dtype=np.float64).reshape(6, 6)
     block = cov[np.ix_((0, 2), (0, 2))]
     c, s = math.cos(slope), math.sin(slope)
@@ -84,7 +85,7 @@ def load_truth(path: Path) -> Truth:
     for item in read_bag(path, [TRUTH_TOPIC]):
         stamp = item.msg.header.stamp
         lin = item.msg.twist.twist.linear
-        rows.append((stamp.sec + stamp.nanosec * 1e-9, math.hypot(lin.x, lin.z), math.atan2(lin.z, lin.x)))
+        rows.append((stamp.sec + stamp.nanosec * 1e-9, *speed_and_slope(lin.x, lin.z)))
     if not rows:
         raise BagError(
             f"{path} has no {TRUTH_TOPIC}: the demo needs a synthesised walk with its ground truth"

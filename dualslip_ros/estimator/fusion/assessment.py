@@ -16,7 +16,8 @@ error costs ``m g v d_theta`` of mechanical power, and a CoM velocity offset ``b
 removes, see the filter) is ``b_z / v`` of slope, so a bound in degrees would hold a slow or small walker to a
 CoM source better than a fast one's.
 Model-free kinematics: over a whole periodic step the CoM returns to its height above the ground, so its
-mean velocity ``(vx, vz)`` lies along the ground: slope ``atan2(vz, |vx|)``, speed ``|v|``.
+mean velocity ``(vx, vz)`` lies along the ground: speed and slope by
+:func:`~dualslip_ros.model.ground_frame.speed_and_slope`, the speed negative when ``vx`` is.
 
 Confidence ``= fit * steps * precision`` with ``fit = 1 / (1 + max(0, chi2/dof - 1) / fit_tolerance)``,
 ``steps = min(1, n / lock_steps)``, ``precision = exp(-((sd_v / 0.05)^2 + (sd_theta / 1 deg)^2) / 2)``,
@@ -30,10 +31,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dualslip_ros.estimator.config import EstimatorConfig, IntentEstimate
-from dualslip_ros.estimator.matching.template_bank import spacing
+from dualslip_ros.estimator.config import EstimatorConfig
+from dualslip_ros.estimator.results import IntentEstimate
 from dualslip_ros.library.gait_library import GaitLibrary
+from dualslip_ros.library.grid import spacing
+from dualslip_ros.model.ground_frame import speed_and_slope
 from dualslip_ros.model.similarity import Similarity
+
+# library m/s: below this mean speed an interval is standing, its velocity's direction noise (the assumed
+# 0.02 m/s of velocity noise is 11 deg at 0.1 m/s), and the slope is called level: a tenth of the library's
+# slowest gait
+STANDING_SPEED = 0.1
+# The confidence's precision term falls to exp(-1/2) at these sds (m/s, deg), the size of the widening a
+# change of intent gets (EstimatorConfig.jump_speed_sd, jump_slope_deg); an estimate outside the library is
+# worth at most OUTSIDE_CONFIDENCE (it is clamped, the actuation withheld)
+CONFIDENCE_SPEED_SD = 0.05
+CONFIDENCE_SLOPE_SD_DEG = 1.0
+OUTSIDE_CONFIDENCE = 0.2
 
 
 @dataclass(frozen=True)
@@ -53,7 +67,7 @@ class Assessment:
     """Flags and confidence of estimates against one library (see the module docstring)."""
 
     def __init__(
-        self, lib: GaitLibrary, sim: Similarity, config: EstimatorConfig, stiffness_far: bool
+        self, lib: GaitLibrary, sim: Similarity, config: EstimatorConfig, *, stiffness_far: bool
     ) -> None:
         self._lib = lib
         self._sim = sim
@@ -64,11 +78,12 @@ class Assessment:
 
     def kinematics(self, mean_velocity: np.ndarray) -> tuple[float, float]:
         """Model-free speed (library units, negative when walking backwards) and slope (rad)."""
-        vx, vz = float(mean_velocity[0]), float(mean_velocity[1])
-        v = math.hypot(vx, vz)
-        if v < 0.1 * self._sim.speed:  # hardly moving: the direction is noise, call it level
+        vx = float(mean_velocity[0])
+        v, slope = speed_and_slope(vx, float(mean_velocity[1]))
+        if v < STANDING_SPEED * self._sim.speed:  # hardly moving: the direction is noise, call it level
             return v / self._sim.speed, 0.0
-        return (v if vx > 0 else -v) / self._sim.speed, math.atan2(vz, abs(vx))
+        signed = v if vx > 0 else -v  # walking backwards: a negative speed, outside the library's range
+        return signed / self._sim.speed, slope
 
     def range_flags(self, kin_speed: float, kin_slope: float, flags: list[str]) -> None:
         lo, hi = self._lib.speed_range
@@ -111,7 +126,7 @@ class Assessment:
         )
         if self.stiffness_flag:
             flags.append(self.stiffness_flag)
-        conf = self.confidence(red, cov, in_library, steps)
+        conf = self.confidence(red=red, cov=cov, in_library=in_library, steps=steps)
         sd_speed = math.sqrt(max(cov[0, 0], 0.0)) * self._sim.speed
         sd_vertical = math.sqrt(max(cov[1, 1], 0.0)) * abs(speed) * self._sim.speed
         settled = (
@@ -120,7 +135,15 @@ class Assessment:
             and sd_speed < cfg.settle_speed_sd
             and sd_vertical < cfg.settle_vertical_sd
         )
-        return Verdict(speed, slope, cov, conf, in_library, tuple(flags), settled)
+        return Verdict(
+            speed=speed,
+            slope=slope,
+            covariance=cov,
+            confidence=conf,
+            in_library=in_library,
+            flags=tuple(flags),
+            settled=settled,
+        )
 
     def non_walk(self, flag: str, mean_velocity: np.ndarray) -> Verdict:
         """A flagged, clamped, zero-confidence verdict for an interval that is not a walking step."""
@@ -137,7 +160,15 @@ class Assessment:
         )
         if self.stiffness_flag:
             flags.append(self.stiffness_flag)
-        return Verdict(speed, slope, cov, 0.0, False, tuple(flags), False)
+        return Verdict(
+            speed=speed,
+            slope=slope,
+            covariance=cov,
+            confidence=0.0,
+            in_library=False,
+            flags=tuple(flags),
+            settled=False,
+        )
 
     def confidence(self, red: float, cov: np.ndarray, in_library: bool, steps: int) -> float:
         cfg = self._cfg
@@ -145,10 +176,16 @@ class Assessment:
         count = min(1.0, steps / cfg.lock_steps)
         sd_speed = math.sqrt(max(cov[0, 0], 0.0)) * self._sim.speed
         sd_slope = math.sqrt(max(cov[1, 1], 0.0))
-        precision = math.exp(-0.5 * ((sd_speed / 0.05) ** 2 + (sd_slope / math.radians(1.0)) ** 2))
+        precision = math.exp(
+            -0.5
+            * (
+                (sd_speed / CONFIDENCE_SPEED_SD) ** 2
+                + (sd_slope / math.radians(CONFIDENCE_SLOPE_SD_DEG)) ** 2
+            )
+        )
         conf = fit * count * precision
         if not in_library:
-            conf = min(conf, 0.2)
+            conf = min(conf, OUTSIDE_CONFIDENCE)
         return float(min(max(conf, 0.0), 1.0)) if math.isfinite(conf) else 0.0
 
     def publish(self, stamp: float, verdict: Verdict, steps: int, **extra: object) -> IntentEstimate:

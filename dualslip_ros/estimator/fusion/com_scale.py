@@ -13,6 +13,7 @@ plate's zero offset, a CoM whose mean acceleration was removed) and ``c_2`` a la
 first-order lag ``tau`` turns ``u(t)`` into ``u(t - tau) ~ u(t) - tau a_x(t)``), so neither reads as a scale.
 The scale is relative to the body mass the estimator is told: a mass 3 % low reads as ``s = +3 %``.
 
+:func:`grf_step_scale` is one step's ``(s, sd)`` from the step's CoM and both legs' GRF streams.
 :class:`ScaleEvidence` keeps the last steps' estimates. Their mean over the steps within ``OUTLIER_MADS``
 median absolute deviations of the median (a step that straddles a stumble or a change of gait is not the
 CoM's scale) has the standard error ``se = sqrt(v / n)`` with ``v`` the per-step variance pooled from a prior
@@ -42,10 +43,19 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import norm, t
 
-OUTLIER_MADS = 4.0  # median absolute deviations (scaled to sd) beyond which a step's estimate is left out
+# median absolute deviations (scaled to sd) beyond which a step's estimate is left out: a normal step lies
+# beyond 4 sd with probability 6e-5, a step across a stumble or a change of gait far beyond
+OUTLIER_MADS = 4.0
 PRIOR_RATIO = 1.5  # the per-step scatter over the formal sd, median over the evaluation set's training walks
-PRIOR_STEPS = 4.0  # nu_0: the steps the prior per-step variance is worth
-MIN_SE = 1e-4  # least standard error of the mean: a run of identical steps is not infinitely sure
+# nu_0: the steps the prior per-step variance is worth, as many as the scale needs before it can be identified
+# (EstimatorConfig.scale_min_steps, 4): at the first identification the prior and the steps weigh alike
+PRIOR_STEPS = 4.0
+# least standard error of the mean: a run of identical steps is not infinitely sure (0.01 %, far below any
+# CoM source's scale error)
+MIN_SE = 1e-4
+# steps the evidence keeps: a CoM source's scale drifts far slower than a gait changes, so four times the
+# step path's other memories (EstimatorConfig.model_error_memory, 10 steps)
+MEMORY_STEPS = 40
 
 
 def step_scale(t: np.ndarray, vx: np.ndarray, ax: np.ndarray) -> tuple[float, float] | None:
@@ -88,21 +98,26 @@ class ScaleVerdict:
         return self.scale / self.se if self.se > 0.0 else 0.0
 
 
+NO_EVIDENCE = ScaleVerdict(scale=0.0, se=math.inf, steps=0, identified=False)  # before any step
+
+
 class ScaleEvidence:
     """The horizontal CoM scale over the last ``memory`` steps (see the module docstring)."""
 
-    def __init__(self, z: float = 4.0, min_steps: int = 4, memory: int = 40) -> None:
+    def __init__(self, *, z: float, min_steps: int, memory: int = MEMORY_STEPS) -> None:
+        """``z``: the normal quantile of the test's two-sided tail; ``min_steps``: the least steps before
+        the scale is identified; ``memory``: steps kept."""
         self.z, self.min_steps = float(z), max(int(min_steps), 2)
         memory = max(int(memory), self.min_steps)
         self._steps: deque[tuple[float, float]] = deque(maxlen=memory)
         # the critical |mean| / se for n steps is _critical[n] (PRIOR_STEPS + n - 1 degrees of freedom)
         tail = float(norm.sf(self.z))
         self._critical = [float(t.isf(tail, PRIOR_STEPS + n - 1)) for n in range(memory + 1)]
-        self.verdict = ScaleVerdict(0.0, math.inf, 0, False)
+        self.verdict = NO_EVIDENCE
 
     def clear(self) -> None:
         self._steps.clear()
-        self.verdict = ScaleVerdict(0.0, math.inf, 0, False)
+        self.verdict = NO_EVIDENCE
 
     def add(self, step: tuple[float, float] | None) -> ScaleVerdict:
         """Take one step's ``(s, sd)`` (None: nothing measured) and return the evidence."""
@@ -123,5 +138,18 @@ class ScaleEvidence:
         pooled = (PRIOR_STEPS * v0 + (n - 1) * float(np.var(s[keep], ddof=1))) / (PRIOR_STEPS + n - 1)
         se = max(math.sqrt(pooled / n), MIN_SE)
         identified = n >= self.min_steps and abs(mean) > self._critical[n] * se
-        self.verdict = ScaleVerdict(mean, se, n, identified)
+        self.verdict = ScaleVerdict(scale=mean, se=se, steps=n, identified=identified)
         return self.verdict
+
+
+def grf_step_scale(
+    ct: np.ndarray, vx: np.ndarray, grf: tuple[tuple[np.ndarray, np.ndarray], ...], body_mass: float
+) -> tuple[float, float] | None:
+    """:func:`step_scale` of a step from its CoM stamps ``ct`` and horizontal velocity ``vx`` (world m/s)
+    and both legs' GRF ``grf`` (each leg's stamps and world forces (n, 2), N) for a wearer of ``body_mass``
+    (kg): the legs' horizontal force at the CoM stamps over the mass. None where a stream is too thin."""
+    (ta, fa), (tb, fb) = grf
+    if ct.size < 12 or ta.size < 2 or tb.size < 2:
+        return None
+    ax = (np.interp(ct, ta, fa[:, 0]) + np.interp(ct, tb, fb[:, 0])) / body_mass
+    return step_scale(ct, vx, ax)

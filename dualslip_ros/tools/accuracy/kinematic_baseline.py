@@ -2,7 +2,8 @@
 
 A stride runs from a touchdown of one leg to that leg's next touchdown. The time average of the CoM
 velocity over it, ``(vx, vz)`` in the world frame, gives the speed ``hypot(vx, vz)`` and the slope
-``atan2(vz, vx)``: the interface's convention for ``intent``. A touchdown is the foot's vertical GRF
+``atan2(vz, |vx|)`` (:func:`~dualslip_ros.model.ground_frame.speed_and_slope`; for a forward walk the
+interface's ``atan2(z, x)`` of ``intent``). A touchdown is the foot's vertical GRF
 rising above ``TOUCHDOWN_BW`` body weights after at least ``MIN_SWING`` s below ``RELEASE_BW``, the
 event at the stamp of the first sample above, the first sample deciding whether the foot starts in
 contact: the package's contact detector
@@ -13,13 +14,13 @@ the library, which is the point of it.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from dualslip_ros.estimator.segmentation import gait_events
+from dualslip_ros.model.ground_frame import speed_and_slope
 
 TOUCHDOWN_BW = 0.2
 RELEASE_BW = 0.05
@@ -70,6 +71,6 @@ def stride_velocities(
         start = last.get(side)
         if start is not None and np.count_nonzero((t_com >= start) & (t_com < stamp)) >= min_samples:
             vx, vz = (time_mean(t_com, v_com[:, c], start, stamp) for c in (0, 2))
-            out.append(StrideVelocity(stamp, math.hypot(vx, vz), math.atan2(vz, vx)))
+            out.append(StrideVelocity(stamp, *speed_and_slope(vx, vz)))
         last[side] = stamp
     return tuple(out)
