@@ -11,7 +11,8 @@ it drives four parts, each a subpackage, in the order a sample flows through the
 
 Shared by the parts: :mod:`.config` (settings, results, the stream names), :mod:`.scaling` (the wearer by
 dynamic similarity), :mod:`.gait_members` (the library's gaits as members of the gait family). Beside them,
-:mod:`.kinematic_baseline`, the model-free baseline every accuracy figure stands beside.
+:mod:`.kinematic_baseline`, the model-free baseline every accuracy figure stands beside, and :mod:`.feed`,
+recorded streams fed to the facade in stamp order (the offline tools' one feed loop).
 
 May import: numpy, numba, :mod:`dualslip_ros.library`, :mod:`dualslip_ros.model`,
 :mod:`dualslip_ros.errors`. Never rclpy.

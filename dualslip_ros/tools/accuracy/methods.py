@@ -34,6 +34,7 @@ import numpy as np
 
 from dualslip_ros.bags.walk_synthesis import SynthesisedWalk
 from dualslip_ros.errors import ParameterError
+from dualslip_ros.estimator import feed
 from dualslip_ros.estimator.config import com_source_priors
 from dualslip_ros.estimator.intent_estimator import (
     ActuationReference,
@@ -213,17 +214,23 @@ def _run_estimator(
 def play(
     estimator: IntentEstimator, w: SynthesisedWalk
 ) -> Iterator[tuple[float, IntentEstimate | None, ActuationReference | None]]:
-    """Feed ``w``'s valid samples to ``estimator`` in stamp order (a stamp's GRF before its CoM); per CoM
-    sample, its stamp, the estimate ``add_com`` returned and the actuation there (None where withheld)."""
-    for i in range(w.t.size):
-        t = float(w.t[i])
-        if w.left_valid[i]:
-            estimator.add_grf(t, "left", w.grf_left[i])
-        if w.right_valid[i]:
-            estimator.add_grf(t, "right", w.grf_right[i])
-        if w.com_valid[i]:
-            e = estimator.add_com(t, w.com_position[i], w.com_velocity[i])
-            yield t, e, estimator.actuation(t)
+    """Feed ``w``'s valid samples to ``estimator`` in stamp order (a stamp's GRF before its CoM,
+    :func:`dualslip_ros.estimator.feed.play`); per CoM sample, its stamp, the estimate ``add_com`` returned
+    and the actuation there (None where withheld)."""
+    return feed.play(estimator, streams_of(w))
+
+
+def streams_of(w: SynthesisedWalk) -> feed.SampleStreams:
+    """``w``'s valid samples as the three streams of :class:`~dualslip_ros.estimator.feed.SampleStreams`."""
+    return feed.SampleStreams(
+        com_time=w.t[w.com_valid],
+        com_position=w.com_position[w.com_valid],
+        com_velocity=w.com_velocity[w.com_valid],
+        left_time=w.t[w.left_valid],
+        left_force=w.grf_left[w.left_valid],
+        right_time=w.t[w.right_valid],
+        right_force=w.grf_right[w.right_valid],
+    )
 
 
 def touchdowns(w: SynthesisedWalk) -> list[tuple[float, str]]:
