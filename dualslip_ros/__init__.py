@@ -9,6 +9,8 @@ Layers, each importing only the ones above it in this list (``test/test_layers.p
 * :mod:`.estimator` - gait events, template matching, wearer scaling, the intent filter and the actuation
   lookup. No ROS.
 * :mod:`.bags` - rosbag2 MCAP reader and writer, replay, record, walk synthesis.
+* :mod:`.lab` - walks recorded in a gait lab (C3D, CSV) as the estimator's streams in the world frame. No
+  ROS.
 * :mod:`.node` - ``intent_node``, the thin rclpy shell around the estimator.
 * :mod:`.tools` - demo, benchmarks, report and the command-line entry points.
 

@@ -91,6 +91,27 @@ class DemoFailure(DualSlipError):
     advice = "read the node's and the player's logs in the demo's output directory"
 
 
+class RecordingError(DualSlipError):
+    """A lab recording (C3D, CSV) that cannot become a walk: a missing channel, marker or column, units the
+    values contradict (mm taken for m, forces in body weights), time not increasing, a gap, NaN, or feet that
+    one force plate cannot tell apart.
+
+    ``source`` is the file, ``where`` the channel, column, marker or row the problem is in; the message
+    names both.
+    """
+
+    advice = (
+        "correct the file, or tell import_walk/estimate what it holds (--help: units, axes, --plate, "
+        "--foot-markers, --com-markers, --body-mass)"
+    )
+
+    def __init__(self, source: object, where: str, problem: str) -> None:
+        super().__init__(f"{source}: {where}: {problem}")
+        self.source = str(source)
+        self.where = where
+        self.problem = problem
+
+
 OS_ADVICE = "check the path and its permissions"
 
 

@@ -13,8 +13,8 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "dualslip_ros"
 # Each layer may import the layers listed before it (and itself); errors is open to all.
-LAYERS = ("model", "library", "estimator", "bags", "node", "tools")
-ROS_FREE = ("model", "library", "estimator")
+LAYERS = ("model", "library", "estimator", "bags", "lab", "node", "tools")
+ROS_FREE = ("model", "library", "estimator", "lab")
 ROS_MODULES = (
     "rclpy",
     "rosidl_runtime_py",
