@@ -37,7 +37,8 @@ setup(
     ],
     extras_require={
         "ros": ROS_WHEELS,
-        # distributed: the cluster build's tests run a LocalCluster (a skipped test fails CI).
+        # distributed: the cluster build's tests run a LocalCluster (a skipped test fails CI); ezc3d: the
+        # lab import's tests write their own C3D files.
         "test": [
             "pytest>=7",
             "hypothesis>=6",
@@ -45,7 +46,11 @@ setup(
             "ruff>=0.4",
             "mypy>=1.8",
             "distributed>=2024.1",
+            "ezc3d>=1.5",
         ],
+        # import_walk / estimate on C3D files: ezc3d, the biomechanics community's C3D reader and writer
+        # (pyomeca, OpenSim pipelines); CSV and bags need nothing more.
+        "lab": ["ezc3d>=1.5"],
         # build_library --scheduler: the build's tasks on a Dask cluster (the standard of scientific Python
         # for spreading Python tasks over machines); the local pool needs nothing.
         "cluster": ["distributed>=2024.1"],
@@ -67,6 +72,8 @@ setup(
             f"demo = {PACKAGE}.tools.demo:main",
             f"bench = {PACKAGE}.tools.bench:main",
             f"accuracy = {PACKAGE}.tools.accuracy.cli:main",
+            f"import_walk = {PACKAGE}.tools.import_cli:main",
+            f"estimate = {PACKAGE}.tools.estimate_cli:main",
         ],
     },
 )

@@ -341,7 +341,8 @@ def format_summary(
 
 
 def plot(rows: Sequence[StepRow], truth: Truth, path: Path, title: str) -> Path:
-    """Speed and slope (deg) against time: the estimate with its 2-sigma band, and the truth."""
+    """Speed and slope (deg) against time: the estimate with its 2-sigma band, and the truth (where
+    ``truth`` has samples)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -360,7 +361,8 @@ def plot(rows: Sequence[StepRow], truth: Truth, path: Path, title: str) -> Path:
     )
     for ax, (label, true, est, std) in zip(axes, panels, strict=True):
         est_a, std_a = np.array(est), np.array(std)
-        ax.plot(truth.stamps, true, color="black", drawstyle="steps-post", label="truth")
+        if truth.stamps.size:  # a walk without ground truth (a recorded one) shows the estimate alone
+            ax.plot(truth.stamps, true, color="black", drawstyle="steps-post", label="truth")
         if len(rows):
             ax.fill_between(
                 t,
