@@ -21,6 +21,7 @@ transducer's position, in plate axes. ``ANALOG:SCALE`` is 0.5 for the forces and
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -144,6 +145,7 @@ def write_c3d(
     the point rate: the GRF are the walk's own samples, the points every ``analog_ratio``-th sample."""
     import ezc3d
 
+    walk = whole_frames(walk, analog_ratio)
     rate = 1.0 / float(np.median(np.diff(walk.t)))
     first = round(walk.t[0] * rate / analog_ratio)
     every = slice(None, None, analog_ratio)
@@ -191,21 +193,30 @@ def write_c3d(
     c["parameters"]["ANALOG"]["SCALE"]["value"] = scales
     c["data"]["analogs"] = np.hstack(channels).T[None, :, :]
     n = len(layout)
-    _int_parameter(c, "FORCE_PLATFORM", "USED", [n], [1])
-    _int_parameter(c, "FORCE_PLATFORM", "TYPE", [2] * n, [n])
-    _int_parameter(c, "FORCE_PLATFORM", "CHANNEL", list(range(1, 6 * n + 1)), [6, n])
+    set_int_parameter(c, "FORCE_PLATFORM", "USED", [n])
+    set_int_parameter(c, "FORCE_PLATFORM", "TYPE", [2] * n)
+    set_int_parameter(c, "FORCE_PLATFORM", "CHANNEL", np.arange(1, 6 * n + 1).reshape(n, 6).T)
     c.add_parameter("FORCE_PLATFORM", "CORNERS", np.stack([corners.T for corners, _ in layout], axis=2))
     c.add_parameter("FORCE_PLATFORM", "ORIGIN", np.tile(ORIGIN_MM[:, None], (1, n)))
     c.write(str(path))
     return path
 
 
-def _int_parameter(c: object, group: str, name: str, values: list[int], shape: list[int]) -> None:
-    """An INT parameter, as motion-capture systems write USED, TYPE and CHANNEL (values column-major)."""
+def whole_frames(walk: SynthesisedWalk, ratio: int) -> SynthesisedWalk:
+    """``walk`` cut to a whole number of point frames of ``ratio`` analog samples each."""
+    n = len(walk.t) // ratio * ratio
+    per_sample = ("t", "com_position", "com_velocity", "grf_left", "grf_right", "com_valid", "left_valid")
+    per_sample += ("right_valid", "truth_speed", "truth_slope")
+    return replace(walk, **{name: getattr(walk, name)[:n] for name in per_sample})
+
+
+def set_int_parameter(c: object, group: str, name: str, values: np.ndarray | list[int]) -> None:
+    """An INT parameter of the shape of ``values``, as motion-capture systems write USED, TYPE and CHANNEL."""
     import ezc3d
 
+    array = np.asarray(values, dtype=int)
     param = ezc3d.ezc3d.Parameter(name)
-    param.set(ezc3d.ezc3d.VecInt(values), shape)
+    param.set(ezc3d.ezc3d.VecInt([int(v) for v in array.ravel(order="F")]), list(array.shape))
     c["parameters"].add_parameter(group, param)  # type: ignore[index]
 
 
