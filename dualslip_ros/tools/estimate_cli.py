@@ -95,8 +95,8 @@ def _line(result: TrialResult) -> str:
     return (
         f"{result.name}: {s['steps']} steps ({s['provisional']} provisional estimates), speed "
         f"{s['speed_mean_mps'] or '-'} m/s, slope {s['slope_mean_deg'] or '-'} deg; {duration:.1f} s of "
-        f"walk: read {t['read_s']:.2f} s, estimator {t['estimator_s']:.2f} s ({factor:.0f}x real time), "
-        f"outputs {t['outputs_s']:.2f} s"
+        f"walk: read {t['read_s']:.2f} s, estimator set-up {t['setup_s']:.2f} s and run "
+        f"{t['estimator_s']:.2f} s ({factor:.0f}x real time), outputs {t['outputs_s']:.2f} s"
     )
 
 

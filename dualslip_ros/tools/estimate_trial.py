@@ -280,7 +280,7 @@ def samples_csv(run: EstimatorRun) -> str:
 @dataclass(frozen=True)
 class TrialResult:
     """One trial's outcome: its summary row (:data:`SUMMARY_COLUMNS`) and, when it ran, its tables and
-    PNG; ``timing`` (s): reading, estimator, outputs."""
+    PNG; ``timing`` (s): reading, the estimator's set-up (built or copied), its run, outputs."""
 
     name: str
     summary: dict[str, str]
@@ -369,7 +369,10 @@ def run_trial(name: str, data: bytes, suffix: str, options: TrialOptions) -> Tri
             trial = load_trial(path, options, name)
             read = time.perf_counter() - start
         settings = settings_for(trial, options)
-        run = estimate_streams(fresh_estimator(settings), trial.streams)
+        start = time.perf_counter()
+        estimator = fresh_estimator(settings)
+        setup = time.perf_counter() - start
+        run = estimate_streams(estimator, trial.streams)
         start = time.perf_counter()
         rows = step_rows(run.estimates, trial.truth, step_time(trial.streams))
         summary = summary_row(trial, settings, run, rows)
@@ -380,7 +383,12 @@ def run_trial(name: str, data: bytes, suffix: str, options: TrialOptions) -> Tri
             steps_csv(run.estimates, rows),
             samples_csv(run) if options.per_sample else None,
             png,
-            {"read_s": read, "estimator_s": run.seconds, "outputs_s": time.perf_counter() - start},
+            {
+                "read_s": read,
+                "setup_s": setup,
+                "estimator_s": run.seconds,
+                "outputs_s": time.perf_counter() - start,
+            },
         )
     except (DualSlipError, OSError) as exc:
         return TrialResult(name, failed_row(name, suffix, exc))
