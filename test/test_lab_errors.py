@@ -155,6 +155,12 @@ def test_a_missing_force_channel_is_named(walk: SynthesisedWalk, tmp_path: Path,
     )
 
 
+def test_a_plate_the_file_does_not_have(walk: SynthesisedWalk, tmp_path: Path, capsys) -> None:
+    path = lab_files.write_c3d(walk, tmp_path / "walk.c3d", foot_markers=False)
+    line = refused(path, ["--plate", "left=1,right=3", "--com-point", "CentreOfMass"], capsys)
+    assert ": FORCE_PLATFORM 3: --plate names it, but the file has 2 force platform(s)" in line
+
+
 def test_time_not_increasing_names_the_row(walk: SynthesisedWalk, tmp_path: Path, capsys) -> None:
     lines = csv_lines(walk, tmp_path)
     lines[2 + 100], lines[2 + 101] = lines[2 + 101], lines[2 + 100]

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from dualslip_ros.errors import RecordingError
+from dualslip_ros.errors import ParameterError, RecordingError
 from dualslip_ros.lab.checks import fill_nan, require_finite
 from dualslip_ros.lab.kinematics import centroid
 from dualslip_ros.lab.plates import Plate, carry, still
@@ -172,7 +172,7 @@ def _screen_up(f: _File) -> np.ndarray:
         if text:
             try:
                 return axis_vector(text)
-            except Exception:  # noqa: BLE001 - an unreadable Y_SCREEN is as good as none
+            except ParameterError:  # an unreadable Y_SCREEN is as good as none
                 pass
     return axis_vector("+z")
 
@@ -253,6 +253,13 @@ def _forces(
     ta = first / rate + np.arange(analogs.shape[1]) / a_rate
     notes = [f"GRF at the analog rate {a_rate:g} Hz, CoM at the point rate {rate:g} Hz"]
     told = dict(options.plates)
+    unknown = sorted(set(told) - {plate.number for plate in plates})
+    if unknown:
+        raise RecordingError(
+            path,
+            f"FORCE_PLATFORM {', '.join(map(str, unknown))}",
+            f"--plate names it, but the file has {len(plates)} force platform(s)",
+        )
     feet: dict[str, np.ndarray] | None = None
     stills: dict[str, np.ndarray] = {}
     ok = np.isfinite(com).all(axis=1)

@@ -133,7 +133,8 @@ _BUILT: Counter[tuple[object, ...]] = Counter()
 
 def fresh_estimator(settings: NodeSettings) -> IntentEstimator:
     """A new estimator as the node builds it from ``settings``: the first one of a configuration built,
-    later ones copied from a pristine one kept per process (a copy of a fresh estimator is a fresh one)."""
+    later ones copied from a pristine one kept per process, of the configuration last seen twice (a copy
+    of a fresh estimator is a fresh one)."""
     if settings.library not in _LIBRARIES:
         _LIBRARIES[settings.library] = load_stiffness_set(settings.library or None)
     libraries = _LIBRARIES[settings.library]
@@ -145,6 +146,7 @@ def fresh_estimator(settings: NodeSettings) -> IntentEstimator:
     _BUILT[key] += 1
     estimator = IntentEstimator(libraries, wearer, config)
     if _BUILT[key] > 1:  # a second trial of this configuration: keep a pristine one for the next ones
+        _PRISTINE.clear()  # one kept (some 370 MB of template banks): a study's trials come by wearer
         _PRISTINE[key] = copy.deepcopy(estimator)
     return estimator
 
