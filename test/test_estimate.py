@@ -315,3 +315,12 @@ def test_a_study_of_20_trials_runs_locally_and_on_dask_to_one_table(study: Path,
         assert float(r["slope_mean_deg"]) == pytest.approx(slope, abs=1.0), r
     for name in ("trial00_steps.csv", "trial07_steps.csv", "trial11_steps.csv"):
         assert (tmp_path / "pool" / name).read_text() == (tmp_path / "dask" / name).read_text()
+
+
+def test_help_lists_the_node_parameters_with_their_ranges(capsys) -> None:
+    with pytest.raises(SystemExit) as done:
+        estimate_main(["--help"])
+    out = capsys.readouterr().out
+    assert done.value.code == 0
+    assert "--leg-stiffness" in out and "(20 % sd)" in out and "[0.4, 1.5] m (default 1.0)" in out
+    assert "--com-source" in out and "--plate SPEC" in out and "--jobs" in out and "--scheduler" in out

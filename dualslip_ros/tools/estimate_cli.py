@@ -67,6 +67,7 @@ def _parser() -> argparse.ArgumentParser:
         spec = SPECS_BY_NAME[name]
         kind = float if spec.is_float else (_bool if isinstance(spec.default, bool) else str)
         text = f"{spec.description}; {spec.range_text()}" if spec.is_float else spec.description
+        text = text.replace("%", "%%")  # argparse formats help strings with %
         g.add_argument(
             f"--{name.replace('_', '-')}", type=kind, default=None, help=f"{text} (default {spec.default!r})"
         )
