@@ -176,3 +176,35 @@ def test_a_recording_error_names_the_file_and_where(tmp_path: Path) -> None:
     exc = RecordingError(tmp_path / "a.csv", "column com_x", "unit 'furlong'")
     assert str(exc) == f"{tmp_path / 'a.csv'}: column com_x: unit 'furlong'"
     assert exc.where == "column com_x"
+
+
+def test_a_diagonal_walk_in_a_y_up_lab_is_found_from_the_forces_and_the_com(
+    incline: SynthesisedWalk, tmp_path: Path
+) -> None:
+    """Lab axes with y up (the header says so) and the walk 30 deg off the lab's x: gravity from the forces
+    against the stated axis, the direction from the CoM's mean velocity (not snapped: far from any axis)."""
+    angle = np.radians(30.0)
+    forward = np.array([np.cos(angle), 0.0, np.sin(angle)])
+    up = np.array([0.0, 1.0, 0.0])
+    q = np.column_stack([forward, np.cross(up, forward), up])  # world basis vectors in lab axes
+    columns = {"time[s]": incline.t}
+    for name, values in (("com_", incline.com_position), ("com_v", incline.com_velocity)):
+        for k, a in enumerate("xyz"):
+            columns[f"{name}{a}[{'m/s' if name == 'com_v' else 'm'}]"] = (values @ q.T)[:, k]
+    for side, force in (("left", incline.grf_left), ("right", incline.grf_right)):
+        for k, a in enumerate("xyz"):
+            columns[f"grf_{side}_{a}[N]"] = (force @ q.T)[:, k]
+    lines = ["# up=+y", ",".join(columns)]
+    lines += [",".join(repr(float(v)) for v in row) for row in np.column_stack(list(columns.values()))]
+    path = tmp_path / "diagonal.csv"
+    path.write_text("\n".join(lines) + "\n")
+    walk = load_walk(path, ImportOptions(body_mass=80.0))
+    heading = np.degrees(np.arctan2(walk.rotation[0, 2], walk.rotation[0, 0]))
+    assert heading == pytest.approx(30.0, abs=0.05) and walk.provenance["up_axis"] == "+y"
+    # the lateral noise of the CoM's mean velocity turns the heading by 3e-4 rad at most: the forward
+    # velocity takes that much of the lateral one (up to 0.08 m/s of noise), the lateral that much of the
+    # forward one (the estimator ignores it)
+    np.testing.assert_allclose(walk.com_velocity[:, [0, 2]], incline.com_velocity[:, [0, 2]], atol=3e-5)
+    np.testing.assert_allclose(walk.com_velocity[:, 1], incline.com_velocity[:, 1], atol=5e-4)
+    np.testing.assert_allclose(walk.grf_left[:, [0, 2]], incline.grf_left[:, [0, 2]], atol=0.05)
+    np.testing.assert_allclose(walk.grf_right[:, [0, 2]], incline.grf_right[:, [0, 2]], atol=0.05)
