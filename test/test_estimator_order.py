@@ -25,7 +25,7 @@ LEVELS: tuple[tuple[str, ...], ...] = (
     ("matching",),
     ("actuation",),
     ("fusion",),
-    ("intent_estimator", "async_mode", "step_worker", "step_process"),
+    ("intent_estimator", "async_mode", "step_worker", "step_process", "feed"),
 )
 
 

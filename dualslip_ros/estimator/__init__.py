@@ -12,7 +12,8 @@ it drives four parts, each a subpackage, in the order a sample flows through the
   stiffness slices' choice, the assessment of what it estimates, the provisional estimates.
 
 Beside the facade: :mod:`.async_mode` (the asynchronous mode's held samples), :mod:`.step_worker` (its worker
-thread) and :mod:`.step_process` (the step path in a child process).
+thread) and :mod:`.step_process` (the step path in a child process); :mod:`.feed` (recorded streams fed to
+the facade in stamp order, the offline tools' one feed loop).
 
 Shared by the parts: :mod:`.config` (:class:`~.config.EstimatorConfig`, every tunable and why its value),
 :mod:`.part_settings` (each part's settings made from it in library units), :mod:`.results` (the estimate and
