@@ -72,8 +72,8 @@ setup(
             f"demo = {PACKAGE}.tools.demo:main",
             f"bench = {PACKAGE}.tools.bench.cli:main",
             f"accuracy = {PACKAGE}.tools.accuracy.cli:main",
-            f"import_walk = {PACKAGE}.tools.import_cli:main",
-            f"estimate = {PACKAGE}.tools.estimate_cli:main",
+            f"import_walk = {PACKAGE}.tools.trials.import_cli:main",
+            f"estimate = {PACKAGE}.tools.trials.estimate_cli:main",
         ],
     },
 )

@@ -251,7 +251,7 @@ def walk_of_bag(path: Path) -> SynthesisedWalk:
     """A bag whose three inputs share their stamps (every shipped bag but the one with dropouts) as a
     :class:`SynthesisedWalk`, to be written as a lab file."""
     from dualslip_ros.estimator.scaling import WearerScaling
-    from dualslip_ros.tools.walk_bag import read_bag_walk
+    from dualslip_ros.tools.trials.walk_bag import read_bag_walk
 
     bag = read_bag_walk(path)
     s = bag.streams

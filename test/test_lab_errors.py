@@ -15,7 +15,7 @@ from dualslip_ros.bags.walk_synthesis import SensorModel, SynthesisedWalk, scena
 from dualslip_ros.lab.formats import load_walk
 from dualslip_ros.lab.recording import ImportOptions
 from dualslip_ros.library.gait_library import load_library
-from dualslip_ros.tools.import_cli import main as import_main
+from dualslip_ros.tools.trials.import_cli import main as import_main
 
 REPO = Path(__file__).resolve().parents[1]
 INCLINE = REPO / "bags" / "incline_6deg_1.10mps.mcap"

@@ -8,7 +8,8 @@
 * :mod:`.accuracy` - ``accuracy``: the estimator against truth on the evaluation set, beside the kinematic
   baseline;
 * :mod:`.bench` - ``bench``: the benchmarks;
-* :mod:`.report` - ``report``: a gait library against the paper's figures, tables and trends.
+* :mod:`.report` - ``report``: a gait library against the paper's figures, tables and trends;
+* :mod:`.trials` - ``import_walk`` and ``estimate``: a lab's own walks in, a study's estimates out.
 
 May import every layer of the package, and rclpy; a subpackage may import another's modules
 (:mod:`.demo_summary` uses :mod:`.accuracy.kinematic_baseline`).

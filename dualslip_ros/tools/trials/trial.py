@@ -94,7 +94,7 @@ def load_trial(path: Path, options: TrialOptions, name: str | None = None) -> Tr
     """The walk in ``path`` (``.mcap``, ``.c3d``, ``.csv``); BagError or RecordingError if it cannot be."""
     name = name or path.name
     if path.suffix.lower() == ".mcap":
-        from dualslip_ros.tools.walk_bag import read_bag_walk
+        from dualslip_ros.tools.trials.walk_bag import read_bag_walk
 
         frame = str(dict(options.parameters).get("world_frame", "odom"))
         bag = read_bag_walk(path, frame)

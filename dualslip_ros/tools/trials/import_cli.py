@@ -187,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--output {args.output}: the bag is an .mcap file")
     try:
         walk = load_walk(args.walk, lab_options(args))
-        from dualslip_ros.tools.walk_bag import write_lab_bag  # rclpy: only once the walk is good
+        from dualslip_ros.tools.trials.walk_bag import write_lab_bag  # rclpy: only once the walk is good
 
         count = write_lab_bag(args.output, walk, bag_metadata(walk, argv))
     except (RecordingError, ParameterError) as exc:

@@ -1,6 +1,6 @@
 """A study of ``estimate``: many trials, here, in a local process pool or on a Dask cluster, to one table.
 
-Every trial is :func:`~.estimate_trial.run_trial` on its file's bytes, so the three ways give the same
+Every trial is :func:`~.trial.run_trial` on its file's bytes, so the three ways give the same
 rows: ``jobs`` 1 runs them in this process, ``jobs`` N in N spawned processes
 (``concurrent.futures.ProcessPoolExecutor``), ``scheduler`` on the workers of a running ``dask
 scheduler`` (Dask distributed, as ``build_library --scheduler`` does: :mod:`dualslip_ros.library.cluster`;
@@ -21,7 +21,7 @@ from pathlib import Path
 
 from dualslip_ros.errors import DualSlipError, RecordingError
 from dualslip_ros.library.cluster import distributed_module
-from dualslip_ros.tools.estimate_trial import SUFFIXES, SUMMARY_COLUMNS, TrialOptions, TrialResult, run_trial
+from dualslip_ros.tools.trials.trial import SUFFIXES, SUMMARY_COLUMNS, TrialOptions, TrialResult, run_trial
 
 
 def discover(inputs: Sequence[Path]) -> list[tuple[str, Path]]:
@@ -130,7 +130,7 @@ def write_trial(result: TrialResult, directory: Path) -> list[Path]:
 
 
 def study_csv(results: Iterable[TrialResult]) -> str:
-    """The study table as CSV, one row per trial (:data:`~.estimate_trial.SUMMARY_COLUMNS`)."""
+    """The study table as CSV, one row per trial (:data:`~.trial.SUMMARY_COLUMNS`)."""
     lines = [",".join(SUMMARY_COLUMNS)]
     for r in results:
         lines.append(",".join(_cell(r.summary[c]) for c in SUMMARY_COLUMNS))
