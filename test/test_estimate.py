@@ -23,7 +23,9 @@ import pytest
 
 from dualslip_ros.bags.walk_synthesis import SensorModel, scenario, synthesise
 from dualslip_ros.library.gait_library import load_library
+from dualslip_ros.tools.synth_cli import write_walk
 from dualslip_ros.tools.trials.estimate_cli import main as estimate_main
+from dualslip_ros.tools.trials.import_cli import main as import_main
 from dualslip_ros.tools.trials.trial import (
     SUMMARY_COLUMNS,
     TrialOptions,
@@ -32,8 +34,6 @@ from dualslip_ros.tools.trials.trial import (
     load_trial,
     settings_for,
 )
-from dualslip_ros.tools.trials.import_cli import main as import_main
-from dualslip_ros.tools.synth_cli import write_walk
 
 from conftest import spin_until, test_domain
 

@@ -7,8 +7,8 @@ import math
 
 import numpy as np
 
-from dualslip_ros.estimator.fusion.intent_drift import IntentDrift
-from dualslip_ros.estimator.fusion.running_mean import RunningMean
+from dualslip_ros.estimator.fusion.measures.intent_drift import IntentDrift
+from dualslip_ros.estimator.fusion.measures.running_mean import RunningMean
 
 DEG = math.pi / 180.0
 PRIOR = np.array([0.03, 0.5 * DEG]) ** 2  # the configured random walk (variances per step)

@@ -13,10 +13,10 @@ import math
 import numpy as np
 import pytest
 
-from dualslip_ros.estimator.fusion.intent_drift import IntentDrift
-from dualslip_ros.estimator.fusion.intent_filter import IntentFilter
-from dualslip_ros.estimator.fusion.linalg2 import inv2
-from dualslip_ros.estimator.fusion.measurement_model import step_information
+from dualslip_ros.estimator.fusion.filter.intent_filter import IntentFilter
+from dualslip_ros.estimator.fusion.filter.linalg2 import inv2
+from dualslip_ros.estimator.fusion.filter.measurement_model import step_information
+from dualslip_ros.estimator.fusion.measures.intent_drift import IntentDrift
 from dualslip_ros.estimator.part_settings import FilterSettings
 
 DEG = math.pi / 180.0

@@ -13,7 +13,7 @@ import pytest
 
 from dualslip_ros.errors import ParameterError
 from dualslip_ros.estimator.config import EstimatorConfig
-from dualslip_ros.estimator.fusion.template_error import PrefixError
+from dualslip_ros.estimator.fusion.measures.template_error import PrefixError
 from dualslip_ros.estimator.intent_estimator import IntentEstimator
 from dualslip_ros.estimator.matching.step_prefix import prefix_mask, prefix_weights, restrict
 from dualslip_ros.estimator.segmentation.gait_events import (

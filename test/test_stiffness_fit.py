@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from dualslip_ros.estimator.fusion.stiffness_fit import StiffnessState
+from dualslip_ros.estimator.fusion.measures.stiffness_fit import StiffnessState
 from dualslip_ros.library.gait_library import GaitLibrary, load_library
 from dualslip_ros.library.stiffness_set import StiffnessSet, load_stiffness_set
 from dualslip_ros.tools.accuracy.evaluation_set import EvalWalk, evaluation_set

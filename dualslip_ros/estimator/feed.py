@@ -17,8 +17,8 @@ import numpy as np
 
 from dualslip_ros.errors import ParameterError
 from dualslip_ros.estimator.actuation.reference import ActuationReference
-from dualslip_ros.estimator.config import IntentEstimate
 from dualslip_ros.estimator.intent_estimator import IntentEstimator
+from dualslip_ros.estimator.results import IntentEstimate
 
 LEFT, RIGHT, COM = 0, 1, 2  # the feed order at one stamp
 

@@ -7,10 +7,10 @@ The facade fed sample by sample (``add_grf``, ``add_com``) over the parts of the
   (mid-stance of leg A to mid-stance of leg B, leg A = the leg that lifts off);
 * :mod:`.matching.template_bank` - the step against every library gait: a continuous measurement
   ``(speed, slope)`` with covariance ``R = (J^T J)^-1 max(1, chi2/dof)`` plus a floor;
-* :mod:`.fusion.step_fusion` - one step's match fused into the intent: :mod:`.fusion.intent_filter` (the
-  random-walk intent, its Kalman update and the change-of-intent gate, the CoM bias states and how the match
-  moves with them, ``coupling``), :mod:`.fusion.assessment` (flags, confidence, what is published for walks
-  no gait explains);
+* :mod:`.fusion.step_fusion` - one step's match fused into the intent: :mod:`.fusion.filter.intent_filter`
+  (the random-walk intent, its Kalman update and the change-of-intent gate, the CoM bias states and how the
+  match moves with them, ``coupling``), :mod:`.fusion.assessment` (flags, confidence, what is published for
+  walks no gait explains);
 * :mod:`.actuation.lookup` - the matched gait's reference actuation;
 * :mod:`.async_mode` - with :meth:`IntentEstimator.start_worker`, the step path on a thread of its own
   (:mod:`.step_worker`), or in a process of its own (:mod:`.step_process`), and the samples held meanwhile.

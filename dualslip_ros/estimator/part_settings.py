@@ -10,7 +10,7 @@ the functions that make them from the configuration (and, where units need it, t
 * :class:`BankSettings` (:func:`bank_settings`) - a template bank's thresholds, bins and robust weights
   (:mod:`.matching.template_bank`);
 * :class:`FilterSettings` (:func:`filter_settings`) - the intent filter's random walks, floors, gates and
-  priors (:mod:`.fusion.intent_filter`).
+  priors (:mod:`.fusion.filter.intent_filter`).
 
 Every part takes its settings object; none reads the configuration for a value this module converts.
 """
@@ -107,9 +107,9 @@ class BankSettings:
 
 @dataclass(frozen=True, eq=False)
 class FilterSettings:
-    """The intent filter's settings (:class:`~.fusion.intent_filter.IntentFilter`), library units: speed in
-    the library's m/s, slope in rad. The (2, 2) arrays are diagonal covariances over ``(speed, slope)`` or,
-    for the biases, over ``(b_z, s)`` (vertical offset in the library's m/s, relative scale).
+    """The intent filter's settings (:class:`~.fusion.filter.intent_filter.IntentFilter`), library units:
+    speed in the library's m/s, slope in rad. The (2, 2) arrays are diagonal covariances over ``(speed,
+    slope)`` or, for the biases, over ``(b_z, s)`` (vertical offset in the library's m/s, relative scale).
 
     Attributes
     ----------

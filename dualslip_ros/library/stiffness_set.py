@@ -4,7 +4,7 @@ The gaits of the actuated dual-SLIP depend on the wearer through one number, the
 stiffness ``k~ = k L / (m g)`` (dynamic similarity: mass, leg length and gravity only scale them). A
 :class:`StiffnessSet` holds one :class:`~.gait_library.GaitLibrary` per ``k~`` (a *slice*), sorted by
 it; the estimator matches a step against each and finds the wearer's ``k~`` from which fits best
-(:mod:`dualslip_ros.estimator.fusion.stiffness_fit`).
+(:mod:`dualslip_ros.estimator.fusion.measures.stiffness_fit`).
 
 The embedded set (``load_stiffness_set(None)``) is the default library (``data/gait_library.npz``, the
 *primary*: the paper's 80 kg, 20 kN/m, 1 m model, ``k~ = 25.5``) and the slices in
@@ -108,8 +108,8 @@ class StiffnessSet:
 
     def comparable(self) -> tuple[GaitLibrary, ...]:
         """Every library on the slices' common grid (the primary subsampled to it where it is finer), so
-        that fits against them compare (:mod:`dualslip_ros.estimator.fusion.stiffness_fit`); a set of one
-        is itself."""
+        that fits against them compare (:mod:`dualslip_ros.estimator.fusion.measures.stiffness_fit`); a set of
+        one is itself."""
         if self.size == 1:
             return self.libraries
         others = [lib for i, lib in enumerate(self.libraries) if i != self.primary]

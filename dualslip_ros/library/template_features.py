@@ -82,7 +82,7 @@ def centre_velocity(z: np.ndarray, widths: np.ndarray, bins: int) -> None:
     (bin widths ``widths`` (n, 3 bins)), in place.
 
     The step's mean CoM velocity is measured separately, with its own error model (the bias states of
-    :mod:`dualslip_ros.estimator.fusion.intent_filter`):
+    :mod:`dualslip_ros.estimator.fusion.filter.intent_filter`):
     the templates then see the velocity's fluctuation within
     the step only, which no constant offset of the CoM velocity changes.
     """

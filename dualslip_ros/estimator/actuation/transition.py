@@ -2,7 +2,7 @@
 
 After every step the actuation follows one library gait, or none (withheld): the step's estimate, or the gait
 it followed before the step. Each is judged by the step's own two measurements, as the filter's gates judge
-them (:meth:`~..fusion.intent_filter.IntentFilter.step_fit`'s :class:`~..step_fit.StepFit`: the squared
+them (:meth:`~..fusion.filter.intent_filter.IntentFilter.step_fit`'s :class:`~..step_fit.StepFit`: the squared
 Mahalanobis distances of the step's template match and of its mean CoM velocity from what that intent
 predicts):
 

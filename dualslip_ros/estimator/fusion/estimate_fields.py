@@ -13,8 +13,8 @@ import math
 import numpy as np
 
 from dualslip_ros.estimator.fusion.assessment import Verdict
-from dualslip_ros.estimator.fusion.com_scale import ScaleVerdict
-from dualslip_ros.estimator.fusion.stiffness_fit import StiffnessEstimate
+from dualslip_ros.estimator.fusion.measures.com_scale import ScaleVerdict
+from dualslip_ros.estimator.fusion.measures.stiffness_fit import StiffnessEstimate
 from dualslip_ros.estimator.matching.observation import Measurement
 from dualslip_ros.library.gait_members import GaitMembers
 from dualslip_ros.model.similarity import Similarity

@@ -40,12 +40,12 @@ import numpy as np
 
 from dualslip_ros.estimator.config import EstimatorConfig
 from dualslip_ros.estimator.fusion.assessment import Assessment, Verdict
-from dualslip_ros.estimator.fusion.coupling import Coupling
 from dualslip_ros.estimator.fusion.estimate_fields import estimate_fields
-from dualslip_ros.estimator.fusion.intent_filter import IntentFilter
-from dualslip_ros.estimator.fusion.online_measures import OnlineMeasures
+from dualslip_ros.estimator.fusion.filter.intent_filter import IntentFilter
+from dualslip_ros.estimator.fusion.measures.coupling import Coupling
+from dualslip_ros.estimator.fusion.measures.online_measures import OnlineMeasures
+from dualslip_ros.estimator.fusion.measures.template_error import misfit_variance
 from dualslip_ros.estimator.fusion.slice_choice import SliceChoice, template_velocity
-from dualslip_ros.estimator.fusion.template_error import misfit_variance
 from dualslip_ros.estimator.matching.observation import Measurement
 from dualslip_ros.estimator.matching.step_prefix import PHASES
 from dualslip_ros.estimator.segmentation.gait_events import StepWindow

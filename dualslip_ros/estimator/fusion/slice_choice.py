@@ -5,10 +5,10 @@ Given a stiffness set (:mod:`dualslip_ros.library.stiffness_set`), every step is
 slice on the slices' common grid until the stiffness estimate has settled, then against the two slices that
 bracket it (:meth:`SliceChoice.bracket`); the slice whose fit is best (its ``chi2`` and its speed against the
 step's measured mean speed) is continued along the stiffness axis (:mod:`..matching.stiffness_secant`),
-which measures the step's ``log k~`` for the stiffness state (:mod:`.stiffness_fit`). The step's measurement
-is the match of the slice :meth:`SliceChoice.measuring_slice` names (at full resolution where that slice is
-the primary library), carried to the estimated stiffness by the same fit's ``d(speed, slope)/du``. A set of
-one slice is the library's own match, its stiffness not fitted.
+which measures the step's ``log k~`` for the stiffness state (:mod:`.measures.stiffness_fit`). The step's
+measurement is the match of the slice :meth:`SliceChoice.measuring_slice` names (at full resolution where that
+slice is the primary library), carried to the estimated stiffness by the same fit's ``d(speed, slope)/du``. A
+set of one slice is the library's own match, its stiffness not fitted.
 
 Contract: :meth:`SliceChoice.match` gives the step's match (or why there is none) and updates the stiffness
 estimate (:attr:`SliceChoice.estimate`) and the slice the step path follows (:attr:`SliceChoice.slice`,
@@ -24,8 +24,8 @@ from dataclasses import replace
 import numpy as np
 
 from dualslip_ros.estimator.config import EstimatorConfig
+from dualslip_ros.estimator.fusion.measures.stiffness_fit import StiffnessEstimate, StiffnessState
 from dualslip_ros.estimator.fusion.slice_banks import SliceBanks
-from dualslip_ros.estimator.fusion.stiffness_fit import StiffnessEstimate, StiffnessState
 from dualslip_ros.estimator.matching.observation import Measurement, Observation
 from dualslip_ros.estimator.matching.search_layout import Prior
 from dualslip_ros.estimator.matching.stiffness_secant import stiffness_offset

@@ -6,11 +6,11 @@ worker thread (:mod:`dualslip_ros.estimator.step_worker`) or in a process of its
 
 * :mod:`.slice_choice` - the step's match against the stiffness slice that fits it, carried to the wearer's
   stiffness estimate;
-* :mod:`.coupling` - how that match moves with a vertical CoM velocity offset;
-* :mod:`.intent_filter` - the intent, CoM-bias and template-error states, updated by the match and the
+* :mod:`.measures.coupling` - how that match moves with a vertical CoM velocity offset;
+* :mod:`.filter.intent_filter` - the intent, CoM-bias and template-error states, updated by the match and the
   step's mean CoM velocity;
-* :mod:`.online_measures` - the templates' error, the kinematics' scatter, the intent's drift, the legs'
-  asymmetry and the CoM's horizontal scale against the GRF impulse, measured on the walker's steps;
+* :mod:`.measures.online_measures` - the templates' error, the kinematics' scatter, the intent's drift, the
+  legs' asymmetry and the CoM's horizontal scale against the GRF impulse, measured on the walker's steps;
 * :mod:`.assessment` - the verdict's flags, confidence and whether the actuation may follow it, and
   :mod:`..actuation.transition` which gait it follows;
 * :mod:`.provisional` - the provisional estimates about the step so far, from the same parts.
@@ -30,16 +30,16 @@ import numpy as np
 from dualslip_ros.estimator.actuation.transition import Choice, choose_gait
 from dualslip_ros.estimator.config import EstimatorConfig
 from dualslip_ros.estimator.fusion.assessment import Assessment, Verdict
-from dualslip_ros.estimator.fusion.com_scale import grf_step_scale
-from dualslip_ros.estimator.fusion.coupling import Coupling
 from dualslip_ros.estimator.fusion.estimate_fields import estimate_fields
-from dualslip_ros.estimator.fusion.intent_filter import IntentFilter
-from dualslip_ros.estimator.fusion.online_measures import OnlineMeasures
+from dualslip_ros.estimator.fusion.filter.intent_filter import IntentFilter
+from dualslip_ros.estimator.fusion.measures.com_scale import grf_step_scale
+from dualslip_ros.estimator.fusion.measures.coupling import Coupling
+from dualslip_ros.estimator.fusion.measures.online_measures import OnlineMeasures
+from dualslip_ros.estimator.fusion.measures.stiffness_fit import StiffnessEstimate
+from dualslip_ros.estimator.fusion.measures.template_error import misfit_variance
 from dualslip_ros.estimator.fusion.provisional import ProvisionalPath
 from dualslip_ros.estimator.fusion.slice_banks import SliceBanks
 from dualslip_ros.estimator.fusion.slice_choice import Match, SliceChoice, template_velocity
-from dualslip_ros.estimator.fusion.stiffness_fit import StiffnessEstimate
-from dualslip_ros.estimator.fusion.template_error import misfit_variance
 from dualslip_ros.estimator.matching.observation import Measurement
 from dualslip_ros.estimator.matching.template_bank import TemplateBank
 from dualslip_ros.estimator.part_settings import filter_settings, noise_model
@@ -236,9 +236,10 @@ class StepFusion:
         return got
 
     def _measure_scale(self, ct: np.ndarray, cv: np.ndarray, grf: tuple[Window, Window]) -> None:
-        """The step's horizontal CoM scale against the GRF impulse (:mod:`.com_scale`), and the filter told
-        the scale it corrects the kinematics by: the evidence's once identified, else none (its prior in the
-        published covariance). Without a scale prior (a CoM source that is not scaled) nothing is measured."""
+        """The step's horizontal CoM scale against the GRF impulse (:mod:`.measures.com_scale`), and the
+        filter told the scale it corrects the kinematics by: the evidence's once identified, else none (its
+        prior in the published covariance). Without a scale prior (a CoM source that is not scaled) nothing is
+        measured."""
         prior = self.config.bias_scale_sd
         if prior <= 0.0 or self._bank.offset_free:  # offset-free templates: the filter estimates the scale
             return
@@ -252,9 +253,9 @@ class StepFusion:
     def _coupling(
         self, win: StepWindow, ct: np.ndarray, vel: np.ndarray, grf: tuple[Window, Window], meas: Measurement
     ) -> np.ndarray | None:
-        """The match's coupling ``d (speed, slope) / d b_z`` for this step (:mod:`.coupling`, the CoM samples
-        ``ct``, ``vel`` as the match saw them): measured when due (:meth:`.Coupling.due`, the previous step's
-        change of intent included), else the last one measured."""
+        """The match's coupling ``d (speed, slope) / d b_z`` for this step (:mod:`.measures.coupling`, the CoM
+        samples ``ct``, ``vel`` as the match saw them): measured when due (:meth:`.Coupling.due`, the previous
+        step's change of intent included), else the last one measured."""
         part = self._bias_coupling
         if not part.due(self.steps_seen, self._filter.jumped):
             return part.latest

@@ -2,7 +2,7 @@
 
 ``E`` (``EstimatorConfig.model_error_speed``, ``model_error_slope_deg``) is the standard deviation of what the
 template match of a walk's steps is off by however many steps are averaged
-(:mod:`dualslip_ros.estimator.fusion.intent_filter`).
+(:mod:`dualslip_ros.estimator.fusion.filter.intent_filter`).
 Per training walk, over its scored steps (as :mod:`.metrics` scores them), the mean of the step's template
 match alone (``template_speed``, ``template_slope``) minus the truth, the estimator run with its CoM-bias
 states held at zero (:func:`.methods.drift_free`: the counted walks' CoM is unbiased, and a bias estimate

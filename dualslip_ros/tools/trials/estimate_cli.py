@@ -24,6 +24,7 @@ from pathlib import Path
 
 from dualslip_ros.errors import DualSlipError, ParameterError, RecordingError, user_message
 from dualslip_ros.node.params import SPECS_BY_NAME
+from dualslip_ros.tools.trials.import_cli import add_lab_arguments, lab_options
 from dualslip_ros.tools.trials.study import (
     discover,
     run_study,
@@ -33,7 +34,6 @@ from dualslip_ros.tools.trials.study import (
     write_trial,
 )
 from dualslip_ros.tools.trials.trial import ESTIMATOR_PARAMETERS, TrialOptions, TrialResult
-from dualslip_ros.tools.trials.import_cli import add_lab_arguments, lab_options
 
 EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE = 0, 1, 2
 

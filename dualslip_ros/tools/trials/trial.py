@@ -30,10 +30,10 @@ import numpy as np
 
 from dualslip_ros.errors import DualSlipError, user_message
 from dualslip_ros.estimator.actuation.reference import ActuationReference
-from dualslip_ros.estimator.config import IntentEstimate
 from dualslip_ros.estimator.feed import SampleStreams, play
 from dualslip_ros.estimator.intent_estimator import IntentEstimator
 from dualslip_ros.estimator.kinematic_baseline import touchdown_times
+from dualslip_ros.estimator.results import IntentEstimate
 from dualslip_ros.lab.formats import READERS, load_walk
 from dualslip_ros.lab.recording import ImportOptions
 from dualslip_ros.library.stiffness_set import StiffnessSet, load_stiffness_set

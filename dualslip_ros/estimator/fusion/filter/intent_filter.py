@@ -13,7 +13,7 @@ by its changes per step (measured online, :meth:`IntentFilter.set_process`), the
 the biases start at ``N(0, B)``. The template error is a first-order Gauss-Markov process,
 ``e_k = phi e_{k-1} + w_e``, ``phi = 1 - 1 / memory``, whose stationary variance is what the fits say it
 may be: the running mean (over the same memory) of each step's ``E + kappa J^-1 max(0, chi2 - dof)``, ``E``
-the templates' error measured online for this walker (:mod:`.template_error`, the evaluation set's
+the templates' error measured online for this walker (:mod:`..measures.template_error`, the evaluation set's
 calibration its floor) and ``kappa`` chosen on its training walks. The second term is the size a
 systematic residual of that chi2 can move the estimate by: a shift ``d`` that a misfit explains has
 ``d^T J d <= chi2 - dof`` (``kappa = 1`` is that worst case).
@@ -74,11 +74,11 @@ import math
 
 import numpy as np
 
-from dualslip_ros.estimator.fusion import gates
-from dualslip_ros.estimator.fusion.gates import StepRecord
-from dualslip_ros.estimator.fusion.intent_state import IntentState, Saved
-from dualslip_ros.estimator.fusion.linalg2 import inv2
-from dualslip_ros.estimator.fusion.measurement_model import BIASES, INTENT, N, velocity_less_biases
+from dualslip_ros.estimator.fusion.filter import gates
+from dualslip_ros.estimator.fusion.filter.gates import StepRecord
+from dualslip_ros.estimator.fusion.filter.intent_state import IntentState, Saved
+from dualslip_ros.estimator.fusion.filter.linalg2 import inv2
+from dualslip_ros.estimator.fusion.filter.measurement_model import BIASES, INTENT, N, velocity_less_biases
 from dualslip_ros.estimator.part_settings import FilterSettings
 from dualslip_ros.estimator.step_fit import StepFit
 from dualslip_ros.model.ground_frame import speed_and_slope
@@ -166,16 +166,17 @@ class IntentFilter:
 
     def set_process(self, process: np.ndarray) -> None:
         """The intent's random walk ``Q`` (2,) (variances per step, library units) from the next step on: the
-        walker's own, measured online (:mod:`.intent_drift`), in place of the settings'."""
+        walker's own, measured online (:mod:`..measures.intent_drift`), in place of the settings'."""
         q = np.diag(np.asarray(process, dtype=float))
         self._q[INTENT, INTENT] = q
         self._q_err[INTENT, INTENT] = q
         self._q2 = q
 
     def set_scale(self, scale: float, variance: float) -> None:
-        """The CoM's horizontal scale error as measured elsewhere (:mod:`.com_scale`): ``scale`` the value the
-        kinematics are corrected by (0 until it is identified), ``variance`` its error's (the prior's until
-        then). No update of this filter moves it: it is an input, its error in ``P_err`` only."""
+        """The CoM's horizontal scale error as measured elsewhere (:mod:`..measures.com_scale`): ``scale`` the
+        value the kinematics are corrected by (0 until it is identified), ``variance`` its error's (the
+        prior's until then). No update of this filter moves it: it is an input, its error in ``P_err``
+        only."""
         p_err = self._state.p_err
         self.x[3] = float(scale)
         p_err[3, :], p_err[:, 3] = 0.0, 0.0

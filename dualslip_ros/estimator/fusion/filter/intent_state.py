@@ -32,8 +32,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from dualslip_ros.estimator.fusion.linalg2 import inv2, joseph
-from dualslip_ros.estimator.fusion.measurement_model import (
+from dualslip_ros.estimator.fusion.filter.linalg2 import inv2, joseph
+from dualslip_ros.estimator.fusion.filter.measurement_model import (
     BIASES,
     ERRORS,
     INTENT,

@@ -23,9 +23,9 @@ from typing import NamedTuple
 import numpy as np
 
 from dualslip_ros.estimator.config import EstimatorConfig
-from dualslip_ros.estimator.fusion.com_scale import ScaleEvidence
-from dualslip_ros.estimator.fusion.intent_drift import IntentDrift
-from dualslip_ros.estimator.fusion.template_error import (
+from dualslip_ros.estimator.fusion.measures.com_scale import ScaleEvidence
+from dualslip_ros.estimator.fusion.measures.intent_drift import IntentDrift
+from dualslip_ros.estimator.fusion.measures.template_error import (
     KinematicScatter,
     LegAsymmetry,
     PrefixError,

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dualslip_ros.estimator.fusion.running_mean import RunningMean
+from dualslip_ros.estimator.fusion.measures.running_mean import RunningMean
 from dualslip_ros.model.ground_frame import speed_and_slope
 
 

@@ -25,8 +25,8 @@ import math
 
 import numpy as np
 
-from dualslip_ros.estimator.fusion.linalg2 import inv2
-from dualslip_ros.estimator.fusion.running_mean import RunningMean
+from dualslip_ros.estimator.fusion.filter.linalg2 import inv2
+from dualslip_ros.estimator.fusion.measures.running_mean import RunningMean
 from dualslip_ros.model.ground_frame import speed_and_slope
 
 

@@ -3,9 +3,10 @@
 The match is made on the CoM velocity as measured in the vertical, so a vertical offset ``b_z`` moves it:
 mid-stance, where the ground-normal velocity crosses zero, moves with the offset; no other feature does
 (the velocity bins are centred on the step's mean). The filter models the match as ``... + c b_z`` with
-``c = d (speed, slope) / d b_z`` (:mod:`.intent_filter`), and this part measures ``c`` on the step itself:
-the step observed again with its CoM velocity offset by ``COUPLING_STEP`` vertically and refined near the
-same node and member (:meth:`~..matching.template_bank.TemplateBank.refit`), the difference over the offset.
+``c = d (speed, slope) / d b_z`` (:mod:`..filter.intent_filter`), and this part measures ``c`` on the step
+itself: the step observed again with its CoM velocity offset by ``COUPLING_STEP`` vertically and refined near
+the same node and member (:meth:`~..matching.template_bank.TemplateBank.refit`), the difference over the
+offset.
 
 Contract: :meth:`Coupling.due` says whether a step should measure it (it changes with the gait only: every
 ``COUPLING_EVERY`` steps and after a change of intent); :meth:`Coupling.measure` measures and keeps it, None

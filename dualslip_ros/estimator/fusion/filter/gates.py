@@ -30,9 +30,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from dualslip_ros.estimator.fusion.intent_state import IntentState, Saved
-from dualslip_ros.estimator.fusion.linalg2 import inv2
-from dualslip_ros.estimator.fusion.measurement_model import (
+from dualslip_ros.estimator.fusion.filter.intent_state import IntentState, Saved
+from dualslip_ros.estimator.fusion.filter.linalg2 import inv2
+from dualslip_ros.estimator.fusion.filter.measurement_model import (
     kinematic_jacobian,
     kinematic_model,
     velocity_less_biases,
