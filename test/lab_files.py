@@ -250,7 +250,7 @@ def write_csv(walk: SynthesisedWalk, path: Path, velocity: bool = True, belt: fl
 def walk_of_bag(path: Path) -> SynthesisedWalk:
     """A bag whose three inputs share their stamps (every shipped bag but the one with dropouts) as a
     :class:`SynthesisedWalk`, to be written as a lab file."""
-    from dualslip_ros.estimator.scaling import WearerScaling
+    from dualslip_ros.model.similarity import WearerScaling
     from dualslip_ros.tools.trials.walk_bag import read_bag_walk
 
     bag = read_bag_walk(path)

@@ -14,6 +14,7 @@ Run as a script (``python PATH/callbacks.py OUT.json``) it imports ``dualslip_ro
 
 from __future__ import annotations
 
+import importlib
 import json
 import sys
 import time
@@ -41,9 +42,10 @@ def node_callback_cost(seconds: float, rate_hz: float, domain_id: int) -> dict[s
     from dualslip_ros.node.intent_node import IntentNode
 
     try:
-        from dualslip_ros.tools.bench.estimator import make_walk
+        bench_estimator = importlib.import_module("dualslip_ros.tools.bench.estimator")
     except ImportError:  # a source tree whose benchmarks lie flat in tools/ (bench_estimator.py)
-        from dualslip_ros.tools.bench_estimator import make_walk
+        bench_estimator = importlib.import_module("dualslip_ros.tools.bench_estimator")
+    make_walk = bench_estimator.make_walk
 
     # as the node process runs (node/spin.py), where that tree sets it
     sys.setswitchinterval(getattr(spin, "SWITCH_INTERVAL_S", sys.getswitchinterval()))

@@ -32,12 +32,12 @@ from dualslip_ros.errors import DualSlipError, user_message
 from dualslip_ros.estimator.actuation.reference import ActuationReference
 from dualslip_ros.estimator.feed import SampleStreams, play
 from dualslip_ros.estimator.intent_estimator import IntentEstimator
-from dualslip_ros.estimator.kinematic_baseline import touchdown_times
 from dualslip_ros.estimator.results import IntentEstimate
 from dualslip_ros.lab.formats import READERS, load_walk
 from dualslip_ros.lab.recording import ImportOptions
 from dualslip_ros.library.stiffness_set import StiffnessSet, load_stiffness_set
 from dualslip_ros.node.params import NODE_PARAMETERS, NodeSettings, estimator_config, settings_from, wearer_of
+from dualslip_ros.tools.accuracy.kinematic_baseline import touchdown_times
 from dualslip_ros.tools.demo_summary import (
     FIRST_STEP_GUESS_S,
     SETTLE_ESTIMATES,
